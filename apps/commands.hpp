@@ -1,0 +1,12 @@
+#pragma once
+// Subcommands of the strapcal CLI: each apps/cmd_<name>.cpp defines one
+// Add<Name>() that registers its options and its action on the app.
+#include <CLI/CLI.hpp>
+
+namespace strapcal::cli {
+
+int Main(int argc, char** argv);
+
+void AddSimulate(CLI::App& app);
+
+}  // namespace strapcal::cli

@@ -1,0 +1,7 @@
+file(GLOB STRAPCAL_EXAMPLES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/example-*.cpp)
+foreach(src ${STRAPCAL_EXAMPLES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE strapcal)
+  add_test(NAME ${name} COMMAND ${name})
+endforeach()

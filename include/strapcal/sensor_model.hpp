@@ -1,0 +1,62 @@
+#pragma once
+/// @file sensor_model.hpp
+/// Error model of one sensor triad (gyro or accelerometer) and of an IMU.
+///
+/// Model, in device units (counts), for the true input u (rad/s or m/s^2)
+/// and specific force f (m/s^2), element-wise products written as ∘:
+///
+///     y = K∘[(I + E) u + K2∘u∘u + G f] + B + K∘(noise)
+///
+/// Row i of (I + E) is the sensing axis of sensor i in the body frame, so
+/// E (zero diagonal, 6 small angles, rad) is the misalignment. Only its
+/// symmetric (non-orthogonal) part is visible to a norm method; its
+/// rotational part is indistinguishable from attitude (method.md §4.1).
+/// The paper's simplified model is E = 0, K2 = 0, G = 0.
+#include <Eigen/Core>
+#include <string>
+
+namespace strapcal {
+
+/// Which triad.
+enum class Sensor { kGyro, kAccel };
+const char* ToString(Sensor s);  ///< "gyro" or "accel"
+/// Physical unit of a triad's input, for messages: "rad/s" or "m/s^2".
+const char* InputUnit(Sensor s);
+
+/// True (or nominal) parameters of one triad. Defaults are an ideal sensor
+/// with unit scale factor.
+struct TriadModel {
+  Eigen::Vector3d scale_factor = Eigen::Vector3d::Ones();  ///< K (counts per rad/s | counts per m/s^2), signed
+  Eigen::Vector3d bias = Eigen::Vector3d::Zero();          ///< B (counts)
+  Eigen::Matrix3d misalignment = Eigen::Matrix3d::Zero();  ///< E (rad), zero diagonal
+  Eigen::Vector3d second_order = Eigen::Vector3d::Zero();  ///< K2 (1/(m/s^2)), accelerometers
+  Eigen::Matrix3d g_sensitivity = Eigen::Matrix3d::Zero(); ///< G ((rad/s)/(m/s^2)), gyros
+  Eigen::Vector3d white_noise_density = Eigen::Vector3d::Zero();  ///< ARW/VRW (unit/sqrt(Hz))
+  Eigen::Vector3d bias_instability = Eigen::Vector3d::Zero();     ///< flicker floor B, ADEV min = 0.664 B (unit)
+  Eigen::Vector3d random_walk = Eigen::Vector3d::Zero();          ///< rate/accel random walk K: ADEV = K sqrt(tau/3) (unit/sqrt(s))
+  Eigen::Vector3d quantization_counts = Eigen::Vector3d::Zero();  ///< output step (counts); 0 = continuous
+
+  /// Ideal output without noise for input u and specific force f (counts).
+  Eigen::Vector3d Output(const Eigen::Vector3d& u, const Eigen::Vector3d& f) const;
+  /// Inverse of the deterministic linear part, ignoring K2 and G:
+  /// u = (I + E)^-1 diag(1/K) (y - B) (unit).
+  Eigen::Vector3d Input(const Eigen::Vector3d& y) const;
+};
+
+/// The same triad written in the triangular convention a norm method can
+/// identify (method.md §4.1): (I + E)^-1 diag(1/K) = Q T diag(1/K'), with Q
+/// a rotation and T unit upper triangular; returns K' as scale_factor and
+/// E' = T^-1 - I (strictly upper triangular) as misalignment. Other fields
+/// are copied. Use it to compare a truth with a norm-m9 estimate.
+TriadModel TriangularEquivalent(const TriadModel& m);
+
+/// A whole IMU: both triads and a name.
+struct ImuModel {
+  std::string name;
+  TriadModel gyro;
+  TriadModel accel;
+  const TriadModel& triad(Sensor s) const { return s == Sensor::kGyro ? gyro : accel; }
+  TriadModel& triad(Sensor s) { return s == Sensor::kGyro ? gyro : accel; }
+};
+
+}  // namespace strapcal

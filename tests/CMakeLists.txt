@@ -1,0 +1,12 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+# One gtest executable from every tests/*_test.cpp; each TEST is a ctest case.
+file(GLOB STRAPCAL_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
+add_executable(strapcal_tests ${STRAPCAL_TEST_SOURCES})
+target_link_libraries(strapcal_tests PRIVATE strapcal nlohmann_json::nlohmann_json fmt::fmt GTest::gtest_main)
+target_compile_definitions(strapcal_tests PRIVATE
+  STRAPCAL_CLI="$<TARGET_FILE:strapcal_cli>"
+  STRAPCAL_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
+  STRAPCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+add_dependencies(strapcal_tests strapcal_cli)
+gtest_discover_tests(strapcal_tests DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
