@@ -28,8 +28,8 @@ TEST(Site, EarthRateComponentsAreOmegaCosAndSinLatitude) {
   const Site s = Site::At(43.88, 220.0);
   const Eigen::Vector3d w = s.EarthRateEnu();
   EXPECT_DOUBLE_EQ(w.x(), 0.0);
-  EXPECT_NEAR(w.y(), 7.2921150e-5 * 0.720836, 1e-10);
-  EXPECT_NEAR(w.z(), 7.2921150e-5 * 0.693115, 1e-10);
+  EXPECT_NEAR(w.y(), 7.2921150e-5 * 0.72079311, 1e-10);
+  EXPECT_NEAR(w.z(), 7.2921150e-5 * 0.69315027, 1e-10);
   EXPECT_NEAR(w.norm(), strapcal::kEarthRate, 1e-18);
 }
 
