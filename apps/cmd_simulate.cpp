@@ -1,5 +1,80 @@
+// strapcal simulate: a recording with known truth (imu.csv, truth.json, session.json).
+#include <chrono>
+#include <filesystem>
+#include <fmt/format.h>
+
 #include "commands.hpp"
+#include "strapcal/error.hpp"
+#include "strapcal/simulator.hpp"
+#include "strapcal/units.hpp"
 
 namespace strapcal::cli {
-void AddSimulate(CLI::App& app) { app.add_subcommand("simulate", "Simulate an IMU recording with known truth"); }
+
+void AddSimulate(CLI::App& app) {
+  auto* cmd = app.add_subcommand("simulate", "Simulate an IMU recording with known truth");
+  struct Args {
+    std::string procedure = "best6", imu = "paper-fog", out;
+    std::uint64_t seed = 1;
+    double latitude = 43.88, height = 220, dwell = 300, rate = 200, placement = 5.0 / 3600.0;
+    double turn_rate = 10, turns = 5;
+    std::optional<double> gravity;
+    bool temperature = false, quiet = false;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("--procedure,-p", a->procedure,
+                  "Preset (classic6, best6, paper-table3, cube24, paper24, tilted12, polar6, rate) or a JSON file")
+      ->capture_default_str();
+  cmd->add_option("--imu,-i", a->imu, "IMU preset (paper-fog, nav-fog, tactical-fog, mems) or a JSON parameter file")
+      ->capture_default_str();
+  cmd->add_option("--seed", a->seed, "Random seed: the same seed gives the same bytes")->capture_default_str();
+  cmd->add_option("--latitude", a->latitude, "Geodetic latitude (deg)")->capture_default_str();
+  cmd->add_option("--height", a->height, "Height above the ellipsoid (m)")->capture_default_str();
+  cmd->add_option("--gravity", a->gravity, "Local gravity (m/s^2), instead of WGS-84 normal gravity");
+  cmd->add_option("--dwell", a->dwell, "Static dwell per position (s)")->capture_default_str();
+  cmd->add_option("--rate", a->rate, "Output rate (Hz)")->capture_default_str();
+  cmd->add_option("--placement-error-deg", a->placement, "1-sigma placement error per axis and position (deg)")
+      ->capture_default_str();
+  cmd->add_option("--turn-rate-deg-s", a->turn_rate, "Table rate of the rate procedure (deg/s)")->capture_default_str();
+  cmd->add_option("--turns", a->turns, "Whole turns per run of the rate procedure")->capture_default_str();
+  cmd->add_flag("--temperature", a->temperature, "Add a temp_c column (deg C)");
+  cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
+  cmd->add_option("--out,-o", a->out, "Output directory")->required();
+  cmd->callback([a] {
+    const auto t0 = std::chrono::steady_clock::now();
+    const Site site = Site::At(a->latitude, a->height, a->gravity);
+    Procedure proc;
+    if (a->procedure == "rate")
+      proc = ProcedurePreset("rate", a->latitude, units::DegToRad(a->turn_rate), a->turns);
+    else
+      proc = ResolveProcedure(a->procedure, a->latitude);
+    ImuPreset imu;
+    if (std::filesystem::exists(a->imu) && !std::filesystem::is_directory(a->imu)) {
+      imu.truth = LoadImuModel(a->imu);
+      imu.nominal = imu.truth;
+      if (imu.truth.name.empty()) imu.truth.name = imu.nominal.name = std::filesystem::path(a->imu).stem().string();
+    } else {
+      imu = MakeImuPreset(a->imu, a->seed);
+    }
+    SimulationOptions opt;
+    opt.seed = a->seed;
+    opt.dwell_s = a->dwell;
+    opt.rate_hz = a->rate;
+    opt.placement_error_deg = a->placement;
+    opt.temperature = a->temperature;
+    if (const std::string err = opt.Validate(); !err.empty()) throw UsageError(err);
+    const Session s = SimulateToDirectory(imu, proc, site, opt, a->out);
+    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (!a->quiet) {
+      const double duration = s.positions.empty() && s.rotations.empty()
+                                  ? 0.0
+                                  : std::max(s.positions.empty() ? 0.0 : s.positions.back().end_s,
+                                             s.rotations.empty() ? 0.0 : s.rotations.back().end_s);
+      fmt::print("simulate: {} on {} at {:.4f} deg, {:.0f} m (g {:.6f} m/s^2), {} positions, {} rotations, "
+                 "{:.0f} s at {:g} Hz, seed {} -> {}/{{imu.csv,truth.json,session.json}} in {:.2f} s\n",
+                 imu.truth.name, proc.name, site.latitude_deg, site.height_m, site.gravity_mps2, s.positions.size(),
+                 s.rotations.size(), duration, s.sample_rate_hz, a->seed, a->out, secs);
+    }
+  });
+}
+
 }  // namespace strapcal::cli

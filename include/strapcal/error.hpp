@@ -27,10 +27,13 @@ class Error : public std::runtime_error {
 
  private:
   static std::string Locate(const std::string& file, long line, long column) {
-    std::string s = file;
-    if (line > 0) s += ":" + std::to_string(line);
-    if (column > 0) s += ":" + std::to_string(column);
-    return s.empty() ? s : s + ": ";
+    std::string s;
+    s.reserve(file.size() + 32);
+    s.append(file);
+    if (line > 0) s.append(":").append(std::to_string(line));
+    if (column > 0) s.append(":").append(std::to_string(column));
+    if (!s.empty()) s.append(": ");
+    return s;
   }
   std::string file_;
   long line_ = 0, column_ = 0;

@@ -1,0 +1,69 @@
+#pragma once
+/// @file simulator.hpp
+/// Simulator of IMU recordings with known truth (method.md §8.1): static
+/// dwells and rotations joined by real slews, Earth rate and gravity at the
+/// site, the full sensor error model, white noise, bias instability (a sum of
+/// Gauss-Markov processes), random walk and quantization with remainder carry.
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "strapcal/earth.hpp"
+#include "strapcal/imu_presets.hpp"
+#include "strapcal/procedure.hpp"
+#include "strapcal/session.hpp"
+
+namespace strapcal {
+
+struct SimulationOptions {
+  std::uint64_t seed = 1;
+  double dwell_s = 300;             ///< default static dwell (s), for steps without their own
+  double rate_hz = 200;             ///< output rate (Hz)
+  double slew_rate_deg_s = 20;      ///< mean rate of slews between positions (deg/s)
+  double min_slew_s = 4;            ///< shortest slew (s)
+  double spin_up_s = 2;             ///< rate ramp before and after a rotation (s)
+  /// 1-sigma per-axis placement error of each position (deg): 0.0014 (5 arcsec)
+  /// for a precision table, 0.5-2 for positions set by hand.
+  double placement_error_deg = 5.0 / 3600.0;
+  bool temperature = false;         ///< add a temp_c column (deg C); the model has no temperature terms
+  std::string Validate() const;     ///< empty when valid
+};
+
+/// What the simulator knows and the calibration does not.
+struct SimulationTruth {
+  ImuModel imu;                            ///< true parameters
+  Site site;
+  std::uint64_t seed = 0;
+  std::vector<std::string> labels;         ///< per procedure step
+  std::vector<Eigen::Matrix3d> c_b_n_true; ///< true attitude per step (at its start)
+};
+
+/// Receives each sample: time (s), gyro and accel outputs (counts), temperature (deg C).
+using SampleSink = std::function<void(double t_s, const Eigen::Vector3d& gyro, const Eigen::Vector3d& accel,
+                                      double temp_c)>;
+
+/// Runs the procedure and streams samples to `sink`. Returns the session
+/// (what a calibration command may know) and fills `truth`.
+Session Simulate(const ImuPreset& imu, const Procedure& procedure, const Site& site,
+                 const SimulationOptions& options, const SampleSink& sink, SimulationTruth* truth);
+
+/// Simulate and write DIR/imu.csv, DIR/truth.json, DIR/session.json, each
+/// atomically. Creates DIR if needed. Returns the session.
+Session SimulateToDirectory(const ImuPreset& imu, const Procedure& procedure, const Site& site,
+                            const SimulationOptions& options, const std::string& dir, SimulationTruth* truth = nullptr);
+
+/// JSON text of truth.json.
+std::string TruthToJson(const SimulationTruth& t, const std::string& procedure_name);
+
+/// Allan deviation floor of strapcal's bias-instability process per unit
+/// sigma of each Gauss-Markov component; the simulator scales by
+/// 0.664 B / this so the ADEV plateau (3 s to 3000 s) sits at 0.664 B.
+double GaussMarkovSumPlateau();
+
+/// 1-sigma error of a `window_s` average of the simulator's bias-instability
+/// process with floor B (unit): larger than 0.664 B, since flicker noise
+/// correlated over more than the window does not average out.
+double BiasInstabilityWindowSd(double bias_instability, double window_s);
+
+}  // namespace strapcal

@@ -1,0 +1,379 @@
+#include "strapcal/simulator.hpp"
+
+#include <Eigen/Geometry>
+#include <array>
+#include <cmath>
+#include <filesystem>
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "strapcal/atomic_file.hpp"
+#include "strapcal/error.hpp"
+#include "strapcal/orientation.hpp"
+#include "strapcal/rng.hpp"
+#include "strapcal/units.hpp"
+
+namespace strapcal {
+namespace {
+
+constexpr int kGm = 8;  // Gauss-Markov processes for bias instability
+
+double GmTau(int i) { return std::pow(10.0, -0.5 + i / 1.5); }  // 0.32 s ... 1.5e4 s
+
+// Allan variance of a first-order Gauss-Markov process of unit variance.
+double AvarGm(double tau, double T) {
+  const double q = tau / T;
+  return 2.0 * T / tau * (1.0 - T / (2.0 * tau) * (3.0 - 4.0 * std::exp(-q) + std::exp(-2.0 * q)));
+}
+
+// A piece of the timeline: attitude and table rate as functions of time.
+struct Segment {
+  enum class Kind { kStatic, kSlew, kRotate } kind;
+  double t0, t1;
+  Eigen::Matrix3d c0;          // attitude at t0
+  Eigen::Vector3d axis;        // slew: nav axis; rotate: nav or body axis
+  bool body_axis = false;
+  double angle = 0;            // slew: total angle (rad)
+  double rate = 0;             // rotate: constant rate (rad/s)
+  double ramp = 0;             // rotate: spin-up time (s)
+  int step = -1;               // procedure step
+};
+
+// Rotation angle at time tau into a rotate segment with ramps.
+double RotateAngle(const Segment& s, double tau, double* rate) {
+  const double T = s.t1 - s.t0, r = s.ramp;
+  if (tau < r) {
+    *rate = s.rate * tau / r;
+    return 0.5 * s.rate * tau * tau / r;
+  }
+  if (tau > T - r) {
+    const double u = T - tau;
+    *rate = s.rate * u / r;
+    return s.rate * (T - r) - 0.5 * s.rate * u * u / r;
+  }
+  *rate = s.rate;
+  return s.rate * (tau - 0.5 * r);
+}
+
+// Attitude C_b^n and table rate in the body frame at time t in segment s.
+void Evaluate(const Segment& s, double t, Eigen::Matrix3d* c, Eigen::Vector3d* w_table_b) {
+  const double tau = t - s.t0;
+  switch (s.kind) {
+    case Segment::Kind::kStatic:
+      *c = s.c0;
+      w_table_b->setZero();
+      return;
+    case Segment::Kind::kSlew: {
+      const double T = s.t1 - s.t0;
+      const double x = std::clamp(tau / T, 0.0, 1.0);
+      const double frac = 0.5 * (1.0 - std::cos(units::kPi * x));
+      const double dfrac = 0.5 * units::kPi / T * std::sin(units::kPi * x);
+      *c = RotationAbout(s.axis, frac * s.angle) * s.c0;
+      *w_table_b = c->transpose() * (s.axis * (dfrac * s.angle));
+      return;
+    }
+    case Segment::Kind::kRotate: {
+      double rate = 0;
+      const double a = RotateAngle(s, std::clamp(tau, 0.0, s.t1 - s.t0), &rate);
+      if (s.body_axis) {
+        *c = s.c0 * RotationAbout(s.axis, a);
+        *w_table_b = s.axis * rate;
+      } else {
+        *c = RotationAbout(s.axis, a) * s.c0;
+        *w_table_b = c->transpose() * (s.axis * rate);
+      }
+      return;
+    }
+  }
+}
+
+// Per-channel stochastic error in input units: white + bias instability + random walk.
+class ChannelNoise {
+ public:
+  ChannelNoise(double white_density, double bias_instability, double random_walk, double dt, Rng rng)
+      : rng_(rng), dt_(dt) {
+    white_sd_ = white_density / std::sqrt(dt);
+    rw_sd_ = random_walk * std::sqrt(dt);
+    if (bias_instability > 0) {
+      const double sigma = 0.664 * bias_instability / GaussMarkovSumPlateau();
+      for (int i = 0; i < kGm; ++i) {
+        const double T = GmTau(i);
+        // Long correlation times need no per-sample update: hold for T/200.
+        every_[i] = std::max<long>(1, static_cast<long>(T / 200.0 / dt));
+        const double h = every_[i] * dt;
+        phi_[i] = std::exp(-h / T);
+        q_[i] = sigma * std::sqrt(1.0 - phi_[i] * phi_[i]);
+        x_[i] = sigma * rng_.Gaussian();  // stationary start
+      }
+      gm_ = true;
+    }
+  }
+  double Next(long k) {
+    double e = 0;
+    if (white_sd_ > 0) e += white_sd_ * rng_.Gaussian();
+    if (gm_)
+      for (int i = 0; i < kGm; ++i) {
+        if (k % every_[i] == 0) x_[i] = phi_[i] * x_[i] + q_[i] * rng_.Gaussian();
+        e += x_[i];
+      }
+    if (rw_sd_ > 0) {
+      e += rw_;
+      rw_ += rw_sd_ * rng_.Gaussian();
+    }
+    return e;
+  }
+
+ private:
+  Rng rng_;
+  double dt_;
+  double white_sd_ = 0, rw_sd_ = 0, rw_ = 0;
+  bool gm_ = false;
+  std::array<double, kGm> x_{}, phi_{}, q_{};
+  std::array<long, kGm> every_{};
+};
+
+nlohmann::json J(const Eigen::Vector3d& v) { return {v(0), v(1), v(2)}; }
+nlohmann::json J(const Eigen::Matrix3d& m) {
+  nlohmann::json r = nlohmann::json::array();
+  for (int i = 0; i < 3; ++i) r.push_back({m(i, 0), m(i, 1), m(i, 2)});
+  return r;
+}
+
+}  // namespace
+
+double GaussMarkovSumPlateau() {
+  // Geometric mean of the ADEV of the sum over 3 s ... 3000 s.
+  static const double plateau = [] {
+    double acc = 0;
+    int n = 0;
+    for (double lt = std::log10(3.0); lt <= std::log10(3000.0) + 1e-12; lt += 0.05, ++n) {
+      double avar = 0;
+      for (int i = 0; i < kGm; ++i) avar += AvarGm(std::pow(10.0, lt), GmTau(i));
+      acc += 0.5 * std::log(avar);
+    }
+    return std::exp(acc / n);
+  }();
+  return plateau;
+}
+
+double BiasInstabilityWindowSd(double B, double T) {
+  const double sigma = 0.664 * B / GaussMarkovSumPlateau();
+  double var = 0;
+  for (int i = 0; i < kGm; ++i) {
+    const double r = GmTau(i) / T;
+    var += 2.0 * sigma * sigma * r * (1.0 - r * (1.0 - std::exp(-1.0 / r)));
+  }
+  return std::sqrt(var);
+}
+
+std::string SimulationOptions::Validate() const {
+  if (!(dwell_s > 0)) return fmt::format("invalid option: dwell = {} (s); expected > 0", dwell_s);
+  if (!(rate_hz > 0) || rate_hz > 100000) return fmt::format("invalid option: rate = {} (Hz); expected 0 < rate <= 100000", rate_hz);
+  if (!(slew_rate_deg_s > 0)) return fmt::format("invalid option: slew rate = {} (deg/s); expected > 0", slew_rate_deg_s);
+  if (!(placement_error_deg >= 0) || placement_error_deg > 30)
+    return fmt::format("invalid option: placement error = {} (deg); expected 0 to 30", placement_error_deg);
+  if (!(min_slew_s >= 0) || !(spin_up_s > 0)) return "invalid option: slew and spin-up times must be positive (s)";
+  return "";
+}
+
+Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, const SimulationOptions& opt,
+                 const SampleSink& sink, SimulationTruth* truth) {
+  if (const std::string err = opt.Validate(); !err.empty()) throw UsageError(err);
+  if (proc.steps.empty()) throw Error("procedure \"" + proc.name + "\" has no steps");
+  for (const auto& st : proc.steps)
+    if (st.duration_s < 0)
+      throw UsageError(fmt::format("step \"{}\": negative dwell {} s", st.label, st.duration_s));
+
+  Rng rng(opt.seed);
+  Rng place_rng = rng.Split(100);
+  const double sd_place = units::DegToRad(opt.placement_error_deg);
+
+  Session session;
+  session.site = site;
+  session.sample_rate_hz = opt.rate_hz;
+  session.imu_name = imu.nominal.name;
+  session.procedure = proc.name;
+  session.nominal = imu.nominal;
+  SimulationTruth tr;
+  tr.imu = imu.truth;
+  tr.site = site;
+  tr.seed = opt.seed;
+
+  // Build the timeline.
+  std::vector<Segment> segs;
+  double t = 0;
+  Eigen::Matrix3d cur;
+  bool have_cur = false;
+  auto slew_to = [&](const Eigen::Matrix3d& target) {
+    if (!have_cur) {
+      cur = target;
+      have_cur = true;
+      return;
+    }
+    const Eigen::AngleAxisd aa(Eigen::Matrix3d(target * cur.transpose()));
+    const double angle = aa.angle();
+    if (angle < 1e-12) return;
+    const double T = std::max(opt.min_slew_s, 1.5 * units::RadToDeg(angle) / opt.slew_rate_deg_s);
+    segs.push_back({Segment::Kind::kSlew, t, t + T, cur, aa.axis(), false, angle, 0, 0, -1});
+    t += T;
+    cur = target;
+  };
+  for (std::size_t i = 0; i < proc.steps.size(); ++i) {
+    const ProcedureStep& st = proc.steps[i];
+    Eigen::Vector3d dtheta(sd_place * place_rng.Gaussian(), sd_place * place_rng.Gaussian(),
+                           sd_place * place_rng.Gaussian());
+    const Eigen::Matrix3d c_true = SmallRotation(dtheta) * st.c_b_n;
+    tr.labels.push_back(st.label);
+    tr.c_b_n_true.push_back(c_true);
+    slew_to(c_true);
+    if (st.kind == ProcedureStep::Kind::kStatic) {
+      const double d = st.duration_s > 0 ? st.duration_s : opt.dwell_s;
+      segs.push_back({Segment::Kind::kStatic, t, t + d, cur, Eigen::Vector3d::UnitZ(), false, 0, 0, 0,
+                      static_cast<int>(i)});
+      SessionPosition p;
+      p.label = st.label;
+      p.c_b_n = st.c_b_n;
+      p.orientation = LettersFromOrientation(st.c_b_n, 1e-9).value_or("");
+      p.start_s = t;
+      p.end_s = t + d;
+      session.positions.push_back(p);
+      t += d;
+    } else {
+      const double ramp = opt.spin_up_s;
+      const double T_const = st.turns * 2.0 * units::kPi / std::abs(st.rate_radps);
+      Segment s{Segment::Kind::kRotate, t, t + T_const + 2 * ramp, cur, st.axis.normalized(), st.frame == "body",
+                0, st.rate_radps, ramp, static_cast<int>(i)};
+      segs.push_back(s);
+      SessionRotation r;
+      r.label = st.label;
+      r.frame = st.frame;
+      r.axis = st.axis.normalized();
+      r.rate_radps = st.rate_radps;
+      r.turns = st.turns;
+      r.c_b_n_start = st.c_b_n;
+      r.orientation = LettersFromOrientation(st.c_b_n, 1e-9).value_or("");
+      r.start_s = t + ramp;
+      r.end_s = t + ramp + T_const;
+      session.rotations.push_back(r);
+      double dummy;
+      const double total = RotateAngle(s, s.t1 - s.t0, &dummy);
+      cur = s.body_axis ? Eigen::Matrix3d(cur * RotationAbout(s.axis, total))
+                        : Eigen::Matrix3d(RotationAbout(s.axis, total) * cur);
+      t = s.t1;
+    }
+  }
+  const double t_end = t;
+
+  // Noise per channel: gyro x, y, z, accel x, y, z.
+  const double dt = 1.0 / opt.rate_hz;
+  std::vector<ChannelNoise> noise;
+  for (int ch = 0; ch < 6; ++ch) {
+    const TriadModel& m = ch < 3 ? imu.truth.gyro : imu.truth.accel;
+    const int i = ch % 3;
+    noise.emplace_back(m.white_noise_density(i), m.bias_instability(i), m.random_walk(i), dt, rng.Split(ch));
+  }
+  Rng temp_rng = rng.Split(200);
+  std::array<double, 6> carry{};
+  const Eigen::Vector3d w_ie_n = site.EarthRateEnu();
+  const Eigen::Vector3d f_n = site.SpecificForceEnu();
+  const long n_samples = static_cast<long>(std::floor(t_end * opt.rate_hz));
+  std::size_t si = 0;
+  Eigen::Matrix3d c;
+  Eigen::Vector3d w_table_b;
+  for (long k = 0; k < n_samples; ++k) {
+    const double tk = k * dt;
+    while (si + 1 < segs.size() && tk >= segs[si].t1) ++si;
+    Evaluate(segs[si], tk, &c, &w_table_b);
+    const Eigen::Vector3d w_b = c.transpose() * w_ie_n + w_table_b;
+    const Eigen::Vector3d f_b = c.transpose() * f_n;
+    Eigen::Vector3d out[2] = {imu.truth.gyro.Output(w_b, f_b), imu.truth.accel.Output(f_b, Eigen::Vector3d::Zero())};
+    for (int ch = 0; ch < 6; ++ch) {
+      const TriadModel& m = ch < 3 ? imu.truth.gyro : imu.truth.accel;
+      const int i = ch % 3;
+      double y = out[ch / 3](i) + m.scale_factor(i) * noise[ch].Next(k);
+      const double q = m.quantization_counts(i);
+      if (q > 0) {
+        // Pulse output with remainder carry: the running sum stays exact.
+        const double s = y / q + carry[ch];
+        const double c_out = std::floor(s + 0.5);
+        carry[ch] = s - c_out;
+        y = c_out * q;
+      }
+      out[ch / 3](i) = y;
+    }
+    const double temp = opt.temperature ? 25.0 + 2.0 * (1.0 - std::exp(-tk / 1800.0)) + 0.01 * temp_rng.Gaussian() : 0.0;
+    sink(tk, out[0], out[1], temp);
+  }
+  if (truth) *truth = tr;
+  return session;
+}
+
+std::string TruthToJson(const SimulationTruth& t, const std::string& procedure_name) {
+  nlohmann::json j;
+  j["format"] = "strapcal-truth";
+  j["version"] = 1;
+  j["imu"] = t.imu.name;
+  j["procedure"] = procedure_name;
+  j["seed"] = t.seed;
+  j["site"] = {{"latitude_deg", t.site.latitude_deg},
+               {"height_m", t.site.height_m},
+               {"gravity_mps2", t.site.gravity_mps2},
+               {"earth_rate_radps", t.site.earth_rate_radps}};
+  j["units"] = {{"gyro_scale_factor", "counts per rad/s"}, {"accel_scale_factor", "counts per m/s^2"},
+                {"bias", "counts"}, {"misalignment", "rad"}, {"white_noise_density", "rad/s/sqrt(Hz); m/s^2/sqrt(Hz)"},
+                {"bias_instability", "rad/s; m/s^2"}, {"random_walk", "rad/s/sqrt(s); m/s^2/sqrt(s)"}};
+  j["gyro"] = nlohmann::json::parse(TriadToJson(t.imu.gyro));
+  j["accel"] = nlohmann::json::parse(TriadToJson(t.imu.accel));
+  nlohmann::json att = nlohmann::json::array();
+  for (std::size_t i = 0; i < t.labels.size(); ++i) {
+    const Eigen::Vector4d q = QuaternionFromOrientation(t.c_b_n_true[i]);
+    att.push_back({{"label", t.labels[i]}, {"quaternion", {q(0), q(1), q(2), q(3)}}});
+  }
+  j["true_attitudes"] = att;
+  return j.dump(2) + "\n";
+}
+
+Session SimulateToDirectory(const ImuPreset& imu, const Procedure& procedure, const Site& site,
+                            const SimulationOptions& options, const std::string& dir, SimulationTruth* truth_out) {
+  namespace fs = std::filesystem;
+  if (const std::string err = options.Validate(); !err.empty()) throw UsageError(err);
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec || !fs::is_directory(dir)) throw Error(fmt::format("{}: cannot create the output directory: {}", dir, ec.message()));
+  AtomicFile csv(dir + "/imu.csv");
+  fmt::memory_buffer buf;
+  fmt::format_to(std::back_inserter(buf), "t,gx,gy,gz,ax,ay,az{}\n", options.temperature ? ",temp_c" : "");
+  const bool qg = (imu.truth.gyro.quantization_counts.array() == 1.0).all();
+  const bool qa = (imu.truth.accel.quantization_counts.array() == 1.0).all();
+  auto put = [&](const Eigen::Vector3d& v, bool integer) {
+    for (int i = 0; i < 3; ++i) {
+      if (integer)
+        fmt::format_to(std::back_inserter(buf), ",{}", static_cast<long long>(v(i)));
+      else
+        fmt::format_to(std::back_inserter(buf), ",{:.4f}", v(i));
+    }
+  };
+  SimulationTruth truth;
+  Session s = Simulate(
+      imu, procedure, site, options,
+      [&](double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double temp) {
+        fmt::format_to(std::back_inserter(buf), "{:.6f}", t);
+        put(g, qg);
+        put(a, qa);
+        if (options.temperature) fmt::format_to(std::back_inserter(buf), ",{:.3f}", temp);
+        buf.push_back('\n');
+        if (buf.size() > (1 << 20)) {
+          csv.Write(std::string(buf.data(), buf.size()));
+          buf.clear();
+        }
+      },
+      &truth);
+  csv.Write(std::string(buf.data(), buf.size()));
+  WriteFileAtomic(dir + "/truth.json", TruthToJson(truth, procedure.name));
+  SaveSession(s, dir + "/session.json");
+  csv.Commit();
+  if (truth_out) *truth_out = truth;
+  return s;
+}
+
+}  // namespace strapcal

@@ -1,0 +1,60 @@
+#pragma once
+// Helpers shared by the tests: temporary directories, running the CLI,
+// and a plain overlapping Allan deviation by direct summation.
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+namespace strapcal::test {
+
+inline std::string TempDir(const std::string& name) {
+  const auto p = std::filesystem::temp_directory_path() / ("strapcal_test_" + name);
+  std::filesystem::remove_all(p);
+  std::filesystem::create_directories(p);
+  return p.string();
+}
+
+struct CliResult {
+  int exit_code = -1;
+  std::string out, err;
+};
+
+/// Runs `strapcal <args>` and captures stdout, stderr and the exit code.
+inline CliResult RunCli(const std::string& args, const std::string& tag = "cli") {
+  const std::string dir = std::filesystem::temp_directory_path().string();
+  const std::string o = dir + "/strapcal_" + tag + ".out", e = dir + "/strapcal_" + tag + ".err";
+  const std::string cmd = std::string(STRAPCAL_CLI) + " " + args + " >" + o + " 2>" + e;
+  const int rc = std::system(cmd.c_str());
+  CliResult r;
+  r.exit_code = WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  auto slurp = [](const std::string& f) {
+    std::ifstream in(f);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+  };
+  r.out = slurp(o);
+  r.err = slurp(e);
+  return r;
+}
+
+/// Overlapping Allan deviation at cluster size m of a rate series x with
+/// sample time dt, by direct summation over the integrated signal.
+inline double AdevDirect(const std::vector<double>& x, std::size_t m, double dt) {
+  std::vector<long double> theta(x.size() + 1, 0.0L);
+  for (std::size_t k = 0; k < x.size(); ++k) theta[k + 1] = theta[k] + static_cast<long double>(x[k]) * dt;
+  const std::size_t n = theta.size();
+  long double acc = 0;
+  for (std::size_t k = 0; k + 2 * m < n; ++k) {
+    const long double d = theta[k + 2 * m] - 2 * theta[k + m] + theta[k];
+    acc += d * d;
+  }
+  const double tau = m * dt;
+  return std::sqrt(static_cast<double>(acc / (2.0L * tau * tau * (n - 2 * m))));
+}
+
+}  // namespace strapcal::testing
