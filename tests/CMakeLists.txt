@@ -10,3 +10,8 @@ target_compile_definitions(strapcal_tests PRIVATE
   STRAPCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(strapcal_tests strapcal_cli)
 gtest_discover_tests(strapcal_tests DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+
+# find_package(strapcal) works after cmake --install.
+add_test(NAME InstalledPackageIsFoundByADownstreamProject
+         COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/run.sh ${PROJECT_BINARY_DIR})
+set_tests_properties(InstalledPackageIsFoundByADownstreamProject PROPERTIES TIMEOUT 300)
