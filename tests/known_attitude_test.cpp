@@ -124,6 +124,38 @@ TEST(KnownAttitude, Paper24PositionDesignRecoversAccelBiasScaleAndMisalignmentWi
   }
 }
 
+TEST(KnownAttitude, ReportedSigmaMatchesTheMonteCarloScatterOnThePaper24Design) {
+  const Site site = PaperSite();
+  const TriadModel truth = PaperImu().accel;
+  const int trials = 300;
+  Eigen::Vector3d ms_b = Eigen::Vector3d::Zero(), ms_k = Eigen::Vector3d::Zero(), v_b = Eigen::Vector3d::Zero(),
+                  v_k = Eigen::Vector3d::Zero();
+  double ms_e = 0.0, v_e = 0.0;
+  for (int t = 0; t < trials; ++t) {
+    Normal rnd(9000 + t);
+    const auto c = KnownAttitudeCalibrate(Synthesize(Paper24(), truth, Sensor::kAccel, site, rnd), site, {}).calibration;
+    ms_b += (c.bias - truth.bias).cwiseAbs2() / trials;
+    ms_k += (c.scale_factor - truth.scale_factor).cwiseAbs2() / trials;
+    v_b += c.bias_sd.cwiseAbs2() / trials;
+    v_k += c.scale_factor_sd.cwiseAbs2() / trials;
+    ms_e += std::pow((*c.misalignment)(1, 2) - truth.misalignment(1, 2), 2) / trials;
+    v_e += std::pow((*c.misalignment_sd)(1, 2), 2) / trials;
+  }
+  const Eigen::Vector3d rb = ms_b.cwiseSqrt().cwiseQuotient(v_b.cwiseSqrt());
+  const Eigen::Vector3d rk = ms_k.cwiseSqrt().cwiseQuotient(v_k.cwiseSqrt());
+  const double re = std::sqrt(ms_e / v_e);
+  std::printf("[ figures ] paper24 accel, %d trials: rms error / rms reported sigma: bias %.2f %.2f %.2f, K %.2f %.2f "
+              "%.2f, E_yz %.2f\n", trials, rb(0), rb(1), rb(2), rk(0), rk(1), rk(2), re);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_GT(rb(i), 0.8);
+    EXPECT_LT(rb(i), 1.1);
+    EXPECT_GT(rk(i), 0.8);
+    EXPECT_LT(rk(i), 1.1);
+  }
+  EXPECT_GT(re, 0.8);
+  EXPECT_LT(re, 1.1);
+}
+
 TEST(KnownAttitude, ClassicSixPositionEqualsTheClosedFormMeanAndHalfDifference) {
   const Site site = PaperSite();
   const TriadModel truth = PaperImu().accel;

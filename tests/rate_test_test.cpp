@@ -42,12 +42,16 @@ struct Synthetic {
 
 // Sample by sample at `fs_hz`: ω_ib^b = C(t)ᵀ ω_ie^n + C0ᵀ a ω, C(t) = R(a, ω t) C0;
 // y = truth.Output(ω_ib^b, f^b) + K∘(white noise of density N·√fs).
+// Optional coloured noise: a first-order Gauss-Markov rate error of 1σ
+// `gm_sigma_radps` (rad/s) and correlation time `gm_tau_s` (s) per axis.
 Synthetic Synthesize(const std::vector<RunSpec>& specs, const TriadModel& truth, const Site& site, Normal& rnd,
-                     double fs_hz = 100.0) {
+                     double fs_hz = 100.0, double gm_sigma_radps = 0.0, double gm_tau_s = 1.0) {
   Synthetic s;
   const double dt = 1.0 / fs_hz;
   const Eigen::Vector3d a = Eigen::Vector3d::UnitZ();
   const Eigen::Vector3d sigma = truth.scale_factor.cwiseAbs().cwiseProduct(truth.white_noise_density) * std::sqrt(fs_hz);
+  const double phi = std::exp(-dt / gm_tau_s);
+  Eigen::Vector3d gm = gm_sigma_radps * rnd.Vec();
   double t = 0.0;
   for (const auto& spec : specs) {
     const double w = spec.rate_degps * units::kDeg;
@@ -71,7 +75,8 @@ Synthetic Synthesize(const std::vector<RunSpec>& specs, const TriadModel& truth,
       const Eigen::Vector3d omega = c.transpose() * site.EarthRateEnu() + c0.transpose() * a * w;
       const Eigen::Vector3d f = c.transpose() * site.SpecificForceEnu();
       s.rec.t.push_back(tk);
-      s.rec.gyro.push_back(truth.Output(omega, f) + sigma.cwiseProduct(rnd.Vec()));
+      if (gm_sigma_radps > 0.0) gm = phi * gm + gm_sigma_radps * std::sqrt(1.0 - phi * phi) * rnd.Vec();
+      s.rec.gyro.push_back(truth.Output(omega + gm, f) + sigma.cwiseProduct(rnd.Vec()));
       s.rec.accel.push_back(Eigen::Vector3d::Zero());
     }
     s.runs.push_back(r);
@@ -168,6 +173,43 @@ TEST(RateTest, HandlesARateThatIsNotCommensurateWithTheSampleRate) {
       EXPECT_LT(std::fabs(r.calibration.scale_factor(j) - truth.scale_factor(j)), 3.5 * r.calibration.scale_factor_sd(j));
       EXPECT_LT(std::fabs(r.calibration.bias(j) - truth.bias(j)), 3.5 * r.calibration.bias_sd(j));
     }
+  }
+}
+
+// Monte Carlo: the reported 1σ is the actual scatter, with white noise and
+// with strong coloured (Gauss-Markov, 2 s) noise that sd/√n would miss.
+TEST(RateTest, ReportedSigmaMatchesTheMonteCarloScatterWithWhiteAndColouredNoise) {
+  const Site site = PaperSite();
+  const TriadModel truth = PaperImu().gyro;
+  const int trials = 30;
+  for (double gm_degph : {0.0, 0.12}) {
+    Eigen::Vector3d ms_k = Eigen::Vector3d::Zero(), ms_b = Eigen::Vector3d::Zero();
+    Eigen::Vector3d sd_k = Eigen::Vector3d::Zero(), sd_b = Eigen::Vector3d::Zero();
+    double white_over_batch = 0.0;
+    for (int t = 0; t < trials; ++t) {
+      Normal rnd(500 + t);
+      const Synthetic s = Synthesize(SixRuns(), truth, site, rnd, 100.0, units::DegphToRadps(gm_degph), 2.0);
+      const RateTestResult r = RateTestCalibrate(s.rec, s.runs, site);
+      ms_k += (r.calibration.scale_factor - truth.scale_factor).cwiseAbs2() / trials;
+      ms_b += (r.calibration.bias - truth.bias).cwiseAbs2() / trials;
+      sd_k += r.calibration.scale_factor_sd.cwiseAbs2() / trials;
+      sd_b += r.calibration.bias_sd.cwiseAbs2() / trials;
+      const double white = truth.scale_factor.cwiseAbs()(2) * truth.white_noise_density(2) /
+                           std::sqrt(static_cast<double>(r.runs[0].n_samples) / 100.0);
+      white_over_batch += white / r.runs[0].sem(2) / trials;
+    }
+    const Eigen::Vector3d rk = ms_k.cwiseSqrt().cwiseQuotient(sd_k.cwiseSqrt());
+    const Eigen::Vector3d rb = ms_b.cwiseSqrt().cwiseQuotient(sd_b.cwiseSqrt());
+    std::printf("[ figures ] rate test, GM %.2f deg/h: rms error / rms reported sigma: K %.2f %.2f %.2f, B %.2f %.2f "
+                "%.2f; white-noise SEM / batch-means SEM %.2f\n",
+                gm_degph, rk(0), rk(1), rk(2), rb(0), rb(1), rb(2), white_over_batch);
+    for (int j = 0; j < 3; ++j) {
+      EXPECT_GT(rk(j), 0.65) << gm_degph;
+      EXPECT_LT(rk(j), 1.35) << gm_degph;
+      EXPECT_GT(rb(j), 0.65) << gm_degph;
+      EXPECT_LT(rb(j), 1.35) << gm_degph;
+    }
+    if (gm_degph > 0) EXPECT_LT(white_over_batch, 0.6);  // sd/√n would understate by ≥ 1.7×
   }
 }
 
