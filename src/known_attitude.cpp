@@ -7,6 +7,7 @@
 #include <cmath>
 
 #include "strapcal/error.hpp"
+#include "strapcal/orientation.hpp"
 #include "strapcal/units.hpp"
 #include "trad_stats.hpp"
 
@@ -80,6 +81,20 @@ std::vector<int> UnseenParameters(const Eigen::MatrixXd& Aw, double tol, double*
 }
 
 }  // namespace
+
+std::vector<Eigen::Matrix3d> ClassicSixPositionAttitudes() {
+  std::vector<Eigen::Matrix3d> out;
+  for (const char* l : {"UNW", "DNE", "WUN", "EDN", "ENU", "WND"}) out.push_back(OrientationFromLetters(l));
+  return out;
+}
+
+std::vector<Eigen::Matrix3d> Paper24PositionAttitudes() {
+  std::vector<Eigen::Matrix3d> out;
+  for (const char* start : {"UNW", "WUN", "NWU"})
+    for (int k = 0; k < 8; ++k)
+      out.push_back(RotateAboutNavAxis(OrientationFromLetters(start), Eigen::Vector3d::UnitY(), k * 45.0 * units::kDeg));
+  return out;
+}
 
 const char* ToString(KnownAttitudeModel m) {
   switch (m) {
@@ -312,6 +327,13 @@ KnownAttitudeResult KnownAttitudeCalibrate(const std::vector<PositionMean>& posi
           100.0 * cal.scale_factor_sd(i) / std::fabs(K),
           sensor == Sensor::kGyro ? " (static Earth-rate input is only 15 deg/h)" : ""));
   }
+  if (sig_theta > 0.0)
+    for (int i = 0; i < 3; ++i)
+      if (res.pointing_bias_sd(i) > cal.bias_sd(i))
+        cal.warnings.push_back(fmt::format(
+            "table pointing error {} arcsec: bias {} 1-sigma from pointing {:.3g} {} is {:.3g} x its noise 1-sigma",
+            options.table_pointing_error_arcsec, kAxisName[i], res.pointing_bias_sd(i) / std::fabs(M(i, i)),
+            InputUnit(sensor), res.pointing_bias_sd(i) / std::max(cal.bias_sd(i), 1e-300)));
   if (model != KnownAttitudeModel::kBiasScale) {
     cal.misalignment = E;
     cal.misalignment_sd = E_sd;

@@ -354,6 +354,29 @@ TEST(KnownAttitudeOptions, DefaultsAreValidAndANegativePointingErrorIsRejected) 
   EXPECT_THROW(KnownAttitudeCalibrate({}, PaperSite(), o), UsageError);
 }
 
+TEST(KnownAttitudeDesigns, AreTheTestsDesignsAndSeeEveryAxis) {
+  const auto six = ClassicSixPositionAttitudes();
+  const auto p24 = Paper24PositionAttitudes();
+  ASSERT_EQ(six.size(), 6u);
+  ASSERT_EQ(p24.size(), 24u);
+  for (int k = 0; k < 6; ++k) EXPECT_TRUE(six[k].isApprox(Classic6()[k], 1e-15));
+  for (int k = 0; k < 24; ++k) EXPECT_TRUE(p24[k].isApprox(Paper24()[k], 1e-15));
+  // Position 3 of the 24 is ENU (method.md §2.6).
+  EXPECT_TRUE(p24[2].isApprox(OrientationFromLetters("ENU"), 1e-12));
+}
+
+TEST(KnownAttitude, WarnsWhenTablePointingErrorDominatesTheBiasNoise) {
+  const Site site = PaperSite();
+  Normal rnd(2);
+  KnownAttitudeOptions o;
+  o.table_pointing_error_arcsec = 20;
+  const auto r = KnownAttitudeCalibrate(Synthesize(Paper24(), PaperImu().accel, Sensor::kAccel, site, rnd), site, o);
+  bool found = false;
+  for (const auto& w : r.calibration.warnings) found = found || w.rfind("table pointing error 20 arcsec: bias x", 0) == 0;
+  EXPECT_TRUE(found);
+  EXPECT_NEAR(r.input_error_per_arcsec / units::kMicroG, 4.85, 0.01);
+}
+
 TEST(KnownAttitudeModel, ToStringAndParseRoundTrip) {
   for (auto m : {KnownAttitudeModel::kBiasScale, KnownAttitudeModel::kMisalignment, KnownAttitudeModel::kSecondOrder})
     EXPECT_EQ(ParseKnownAttitudeModel(ToString(m)), m);

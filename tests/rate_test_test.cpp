@@ -259,6 +259,20 @@ TEST(RateTest, ThrowsWhenBothRunsOfAnAxisTurnTheSameWay) {
   }
 }
 
+TEST(RateTest, ThrowsWhenNoBodyAxisIsAlongTheRotationAxis) {
+  const Site site = PaperSite();
+  Normal rnd(1);
+  const Synthetic s = Synthesize(SixRuns(), PaperImu().gyro, site, rnd);
+  auto runs = s.runs;
+  runs[3].c_b_n_start = RotationAbout(Eigen::Vector3d::UnitX(), 5 * units::kDeg) * runs[3].c_b_n_start;
+  try {
+    RateTestCalibrate(s.rec, runs, site);
+    FAIL() << "no exception";
+  } catch (const Error& e) {
+    EXPECT_STREQ(e.what(), "rate test: run \"y-\": no body axis within 2 deg of the rotation axis (closest: y at 5.00 deg)");
+  }
+}
+
 TEST(RateTest, DownPointingAxisRunsGiveTheSameScaleFactor) {
   const Site site = PaperSite();
   const TriadModel truth = PaperImu().gyro;

@@ -69,6 +69,13 @@ struct KnownAttitudeResult {
   std::string BriefReport() const;
 };
 
+/// Commanded attitudes C_b^n of the classic six-position test: x up, x down,
+/// y up, y down, z up, z down ("UNW", "DNE", "WUN", "EDN", "ENU", "WND").
+std::vector<Eigen::Matrix3d> ClassicSixPositionAttitudes();
+/// The paper's 24-position test as reconstructed in method.md §2.6: "UNW",
+/// "WUN", "NWU", each turned about North in 45 deg steps (+ turns Up toward East).
+std::vector<Eigen::Matrix3d> Paper24PositionAttitudes();
+
 /// Known-attitude least squares. For every position p the commanded
 /// attitude C_b^n gives the body input u_p = C_n^b r with r = [0, 0, g]
 /// (accel, specific force, m/s^2) or r = ω_ie^n (gyro, rad/s). Per axis i,
