@@ -154,7 +154,7 @@ std::string RateTestResult::BriefReport() const {
 
 RateTestResult RateTestCalibrate(const Recording& rec, const std::vector<SessionRotation>& runs, const Site& site,
                                  const RateTestOptions& options) {
-  if (const std::string bad = options.Validate(); !bad.empty()) throw Error(bad, ExitCode::kBadUsage);
+  if (const std::string bad = options.Validate(); !bad.empty()) throw UsageError(bad);
   if (rec.gyro.size() != rec.t.size())
     throw Error(fmt::format("rate test: recording has {} times but {} gyro samples", rec.t.size(),
                             rec.gyro.size()));
