@@ -1,0 +1,150 @@
+#pragma once
+/// @file norm_calibration.hpp
+/// Norm ("modulus-square") calibration of one sensor triad from static
+/// positions, without knowing the attitudes (method.md §2.3–2.4, §4, §8.2).
+///
+/// At rest the input of a triad has a known magnitude R in every attitude:
+/// R = g (m/s^2) for accelerometers, R = Omega (rad/s) for gyros. With the
+/// calibration map (SI inside, counts outside)
+///
+///     u_hat = T diag(s) (y - b),  s = 1/K,
+///     T = [[1, -a_yz, a_zy], [0, 1, -a_zx], [0, 0, 1]]   (m9, m12q; T = I for m6)
+///
+/// (m12q also inverts a per-axis quadratic x + q∘x∘x = diag(s)(y - b) before T),
+/// the estimators fit ‖u_hat_p‖ = R over the positions p.
+///
+/// Reported convention: that of sensor_model.hpp, y - B = diag(K)(I + E) u,
+/// so K = 1/s, B = b and E = T^-1 - I (strictly upper triangular). Compare
+/// with TriangularEquivalent(truth): the rotational part of a misalignment is
+/// invisible to a norm method (method.md §4.1).
+///
+/// Sign rule: ‖u_hat‖ does not depend on the sign of s_i, so a norm method
+/// cannot see the sign of a scale factor (8 mirrored solutions). The sign of
+/// each estimated scale factor is the sign of the prior's; give a prior with
+/// the correct signs (factory values, or one coarsely known orientation).
+#include <Eigen/Core>
+#include <string>
+#include <vector>
+
+#include "strapcal/calibration_result.hpp"
+#include "strapcal/earth.hpp"
+#include "strapcal/position_mean.hpp"
+#include "strapcal/sensor_model.hpp"
+
+namespace strapcal {
+
+/// Parameter set fitted by a norm method.
+enum class NormModel {
+  kM6,    ///< K, B per axis (the paper's model): 6 parameters
+  kM9,    ///< + 3 non-orthogonalities (triangular E): 9 parameters
+  kM12q,  ///< + per-axis quadratic K2 (1/unit): 12 parameters
+};
+const char* ToString(NormModel m);  ///< "m6", "m9", "m12q"
+/// Parses "m6", "m9", "m12q"; throws UsageError naming the accepted words.
+NormModel ParseNormModel(const std::string& s);
+/// Number of parameters of a model (6, 9, 12).
+int ParameterCount(NormModel m);
+
+/// Options of the norm estimators.
+struct NormOptions {
+  NormModel model = NormModel::kM6;
+  /// Iteration limit; 0 = the method's default (50 for NormIterative, 300 for
+  /// NormLM and TiltAidedGyro). Each LM trial step, accepted or not, counts.
+  int max_iterations = 0;
+  /// NormIterative stops when max|lambda - 1| < tolerance and
+  /// max|mu_i/K_i|/R < tolerance (1). NormLM/TiltAidedGyro stop when the
+  /// largest step of a normalized parameter (kappa = dK/K, beta = dB/(K R),
+  /// misalignment in rad, q R) is < tolerance (1).
+  double tolerance = 1e-10;
+  /// LM also stops when an accepted step lowers the cost by <= cost_tolerance·cost (1).
+  double cost_tolerance = 1e-12;
+  /// Refuse a design with any normalized dilution above this (1); method.md §8.2.
+  double max_dilution = 10.0;
+  /// Refuse a design whose normalized Fisher condition number exceeds this (1).
+  double max_condition = 1e8;
+  /// Warn for gyros when sigma_eff/Omega exceeds this (1); method.md §5.4.
+  double max_gyro_noise_ratio = 0.1;
+  /// Solve anyway on a singular or weak design, or return an unconverged
+  /// result instead of throwing; a warning says so.
+  bool force = false;
+
+  /// Empty when valid, else e.g. "invalid option: tolerance = -1 (1); expected > 0".
+  std::string Validate() const;
+};
+
+/// Identifiability of a design, computed before solving (method.md §4.3).
+struct DesignAnalysis {
+  std::vector<std::string> parameter_names;  ///< normalized parameters, e.g. "kappa_x", "beta_x", "a_yz", "q_x"
+  Eigen::MatrixXd fisher;       ///< normalized Fisher information F~ = sum_p g_p g_p^T (1)
+  int n_parameters = 0;
+  int rank = 0;
+  double condition_number = 0;  ///< lambda_max/lambda_min of F~ (inf when singular)
+  /// sqrt(diag(F~^-1)): std = D·sigma/R for kappa and misalignment (1, rad),
+  /// D·sigma for the bias (input units); inf for a parameter the design cannot see.
+  Eigen::VectorXd dilution;
+  bool singular = false;        ///< rank < n_parameters or condition > max_condition
+  bool weak = false;            ///< some dilution > max_dilution
+  /// Empty when the design is fine; else what cannot be seen and what to add.
+  std::string message;
+};
+
+/// Normalized Fisher information of the norm-only problem, from the measured
+/// input directions d_p = u_hat_p/‖u_hat_p‖ calibrated by `prior`
+/// (m6: g_p = [d_x², d_y², d_z², -d_x, -d_y, -d_z]; m9/m12q: the same Jacobian
+/// of ‖u_hat‖/R extended to the other parameters).
+/// @param reference R: Omega (rad/s) for gyros, g (m/s^2) for accelerometers.
+/// Throws Error for bad input (non-finite means, zero prior scale factor).
+DesignAnalysis AnalyzeDesign(Sensor sensor, const std::vector<PositionMean>& positions,
+                             double reference, const TriadModel& prior,
+                             const NormOptions& options);
+
+/// The same for the tilt-aided gyro problem (two residuals per position,
+/// heading the only nuisance; method.md §4.3 rule 5).
+DesignAnalysis AnalyzeTiltAidedDesign(const std::vector<PositionMean>& positions,
+                                      const TriadCalibration& accel, const Site& site,
+                                      const TriadModel& gyro_prior, const NormOptions& options);
+
+/// The paper's iteration, method.md §8.2 A (m6 only): per iteration
+/// u_hat = (y - B)/K, least squares [u_hat², u_hat]·RES = R² (columns scaled by
+/// 1/R², 1/R, solved by QR), lambda = RES_1:3^(-1/2), mu = -RES_4:6∘K/(2 RES_1:3),
+/// K <- lambda∘K, B <- B + mu. lambda and mu of every iteration are in `trace`.
+/// Covariance: algebraic least squares s²(J^T J)^-1, J rows [-2u_i²/K_i, -2u_i/K_i],
+/// s² = ‖rho‖²/(P - 6) when P - 6 >= 3, else 4R²·mean(sigma_eff²).
+/// @param sensor which triad (chooses the position field: gyro or accel).
+/// @param reference R: Omega (rad/s) or g (m/s^2).
+/// @param prior starting K (counts per unit, non-zero, signs kept) and B (counts).
+/// Throws Error: fewer than 6 positions, bad prior, non-finite mean, singular
+/// or weak design (unless force), some RES_i <= 0 (no real lambda), no
+/// convergence within the limit (unless force).
+TriadCalibration NormIterative(Sensor sensor, const std::vector<PositionMean>& positions,
+                               double reference, const TriadModel& prior,
+                               const NormOptions& options);
+
+/// Levenberg–Marquardt on the weighted radial residual r_p = (‖u_hat_p‖ - R)/sigma_eff,p,
+/// method.md §8.2 B, for options.model m6, m9 or m12q.
+/// sigma_eff,p = (d_p^T diag(sem/|K|)² d_p)^½ (input units) from the per-axis
+/// standard errors of the means (PositionMean::*_sem) and the prior K.
+/// Covariance s²(J^T J)^-1 with s² = chi2/(P - n) when P - n >= 3, else the a-priori 1;
+/// chi2 = sum r_p² with P - n degrees of freedom, model_rejected above its 99 % quantile.
+/// Same errors as NormIterative (LM: damping above 1e12 is a non-convergence).
+TriadCalibration NormLM(Sensor sensor, const std::vector<PositionMean>& positions,
+                        double reference, const TriadModel& prior, const NormOptions& options);
+
+/// Tilt-aided gyro calibration, method.md §8.2 C: v_p = f_hat_p/‖f_hat_p‖ from the
+/// calibrated accelerometer means; per position r1 = v_p^T w_hat_p - Omega sin(lat)
+/// and r2 = ‖w_hat_p - (v_p^T w_hat_p) v_p‖ - Omega cos(lat), each divided by its
+/// sigma (radial projection of the gyro SEM on v_p and on the horizontal
+/// direction), fitted by the same LM. In `residuals`, norm_before/norm_after
+/// hold r1 and `extra` holds r2 after the fit (rad/s).
+/// @param accel a calibration of the accelerometers of the same IMU (e.g. NormLM).
+/// @param site latitude (deg) and Earth rate (rad/s).
+TriadCalibration TiltAidedGyro(const std::vector<PositionMean>& positions,
+                               const TriadCalibration& accel, const Site& site,
+                               const TriadModel& gyro_prior, const NormOptions& options);
+
+/// Upper regularized incomplete gamma Q(a, x) = Γ(a, x)/Γ(a) (1), a > 0, x >= 0.
+double RegularizedGammaQ(double a, double x);
+/// P(X > chi2) for a chi-square variable with `dof` degrees of freedom (1).
+double Chi2PValue(double chi2, int dof);
+
+}  // namespace strapcal

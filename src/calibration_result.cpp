@@ -1,0 +1,373 @@
+#include "strapcal/calibration_result.hpp"
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <limits>
+#include <nlohmann/json.hpp>
+
+#include "strapcal/atomic_file.hpp"
+#include "strapcal/error.hpp"
+#include "strapcal/units.hpp"
+
+namespace strapcal {
+
+namespace {
+
+using nlohmann::json;
+
+// Non-finite numbers are written as the strings "nan", "inf", "-inf".
+json Num(double v) {
+  if (std::isfinite(v)) return v;
+  if (std::isnan(v)) return "nan";
+  return v > 0 ? "inf" : "-inf";
+}
+
+json Vec(const Eigen::VectorXd& v) {
+  json a = json::array();
+  for (int i = 0; i < v.size(); ++i) a.push_back(Num(v(i)));
+  return a;
+}
+
+json Mat(const Eigen::MatrixXd& m) {
+  json a = json::array();
+  for (int i = 0; i < m.rows(); ++i) {
+    json row = json::array();
+    for (int j = 0; j < m.cols(); ++j) row.push_back(Num(m(i, j)));
+    a.push_back(row);
+  }
+  return a;
+}
+
+json TriadToJson(const TriadCalibration& t) {
+  json j;
+  j["sensor"] = ToString(t.sensor);
+  j["model"] = t.model;
+  j["scale_factor"] = Vec(t.scale_factor);
+  j["bias"] = Vec(t.bias);
+  j["scale_factor_sd"] = Vec(t.scale_factor_sd);
+  j["bias_sd"] = Vec(t.bias_sd);
+  if (t.misalignment) j["misalignment"] = Mat(*t.misalignment);
+  if (t.misalignment_sd) j["misalignment_sd"] = Mat(*t.misalignment_sd);
+  if (t.second_order) j["second_order"] = Vec(*t.second_order);
+  if (t.second_order_sd) j["second_order_sd"] = Vec(*t.second_order_sd);
+  j["converged"] = t.converged;
+  j["iterations"] = t.iterations;
+  j["termination"] = t.termination;
+  json tr = json::array();
+  for (const IterationTrace& it : t.trace)
+    tr.push_back({{"lambda", Vec(it.lambda)}, {"mu", Vec(it.mu)}, {"rms_norm_error", Num(it.rms_norm_error)}});
+  j["trace"] = tr;
+  json res = json::array();
+  for (const PositionResidual& r : t.residuals)
+    res.push_back({{"label", r.label},
+                   {"norm_before", Num(r.norm_before)},
+                   {"norm_after", Num(r.norm_after)},
+                   {"sigma", Num(r.sigma)},
+                   {"extra", Num(r.extra)}});
+  j["residuals"] = res;
+  j["chi2"] = {{"value", Num(t.chi2)}, {"dof", t.dof}, {"p_value", Num(t.chi2_p_value)}, {"rejected", t.model_rejected}};
+  j["dilution"] = Vec(t.dilution);
+  j["condition_number"] = Num(t.condition_number);
+  j["parameter_names"] = t.parameter_names;
+  j["covariance"] = Mat(t.covariance);
+  j["warnings"] = t.warnings;
+  return j;
+}
+
+// Reader with file + field in every message.
+struct Reader {
+  const std::string& file;
+
+  [[noreturn]] void Fail(const std::string& field, const std::string& what) const {
+    throw Error(fmt::format("{}: field \"{}\": {}", file.empty() ? "<calibration>" : file, field, what));
+  }
+  const json& Get(const json& j, const std::string& path, const char* key) const {
+    if (!j.is_object() || !j.contains(key)) Fail(path + key, "missing");
+    return j.at(key);
+  }
+  double Number(const json& v, const std::string& field) const {
+    if (v.is_number()) return v.get<double>();
+    if (v.is_string()) {
+      const std::string s = v.get<std::string>();
+      if (s == "nan") return std::numeric_limits<double>::quiet_NaN();
+      if (s == "inf") return std::numeric_limits<double>::infinity();
+      if (s == "-inf") return -std::numeric_limits<double>::infinity();
+    }
+    if (v.is_null()) return std::numeric_limits<double>::quiet_NaN();
+    Fail(field, "expected a number, got " + v.dump());
+  }
+  double Number(const json& j, const std::string& path, const char* key) const {
+    return Number(Get(j, path, key), path + key);
+  }
+  Eigen::VectorXd Vector(const json& v, const std::string& field, int size = -1) const {
+    if (!v.is_array()) Fail(field, "expected an array of numbers, got " + v.dump());
+    if (size >= 0 && static_cast<int>(v.size()) != size)
+      Fail(field, fmt::format("expected {} numbers, got {}", size, v.size()));
+    Eigen::VectorXd out(v.size());
+    for (std::size_t i = 0; i < v.size(); ++i) out(i) = Number(v[i], fmt::format("{}[{}]", field, i));
+    return out;
+  }
+  Eigen::Vector3d Vec3(const json& j, const std::string& path, const char* key) const {
+    return Vector(Get(j, path, key), path + key, 3);
+  }
+  Eigen::MatrixXd Matrix(const json& v, const std::string& field, int rows = -1, int cols = -1) const {
+    if (!v.is_array()) Fail(field, "expected an array of rows, got " + v.dump());
+    if (rows >= 0 && static_cast<int>(v.size()) != rows) Fail(field, fmt::format("expected {} rows, got {}", rows, v.size()));
+    const int n = static_cast<int>(v.size());
+    const int m = n == 0 ? 0 : (v[0].is_array() ? static_cast<int>(v[0].size()) : -1);
+    if (m < 0 || (cols >= 0 && m != cols)) Fail(field, fmt::format("expected rows of {} numbers", cols >= 0 ? cols : m));
+    Eigen::MatrixXd out(n, m);
+    for (int i = 0; i < n; ++i) {
+      const Eigen::VectorXd row = Vector(v[i], fmt::format("{}[{}]", field, i), m);
+      out.row(i) = row.transpose();
+    }
+    return out;
+  }
+  std::string String(const json& j, const std::string& path, const char* key) const {
+    const json& v = Get(j, path, key);
+    if (!v.is_string()) Fail(path + key, "expected a string, got " + v.dump());
+    return v.get<std::string>();
+  }
+  bool Bool(const json& j, const std::string& path, const char* key) const {
+    const json& v = Get(j, path, key);
+    if (!v.is_boolean()) Fail(path + key, "expected true or false, got " + v.dump());
+    return v.get<bool>();
+  }
+  int Int(const json& j, const std::string& path, const char* key) const {
+    const json& v = Get(j, path, key);
+    if (!v.is_number_integer()) Fail(path + key, "expected an integer, got " + v.dump());
+    return v.get<int>();
+  }
+  std::vector<std::string> Strings(const json& j, const std::string& path, const char* key) const {
+    std::vector<std::string> out;
+    if (!j.contains(key)) return out;
+    const json& v = j.at(key);
+    if (!v.is_array()) Fail(path + key, "expected an array of strings");
+    for (std::size_t i = 0; i < v.size(); ++i) {
+      if (!v[i].is_string()) Fail(fmt::format("{}{}[{}]", path, key, i), "expected a string, got " + v[i].dump());
+      out.push_back(v[i].get<std::string>());
+    }
+    return out;
+  }
+
+  TriadCalibration Triad(const json& j, const std::string& name) const {
+    const std::string p = name + ".";
+    if (!j.is_object()) Fail(name, "expected an object");
+    TriadCalibration t;
+    t.sensor = name == "gyro" ? Sensor::kGyro : Sensor::kAccel;
+    t.model = String(j, p, "model");
+    t.scale_factor = Vec3(j, p, "scale_factor");
+    t.bias = Vec3(j, p, "bias");
+    t.scale_factor_sd = Vec3(j, p, "scale_factor_sd");
+    t.bias_sd = Vec3(j, p, "bias_sd");
+    if (j.contains("misalignment")) t.misalignment = Eigen::Matrix3d(Matrix(j["misalignment"], p + "misalignment", 3, 3));
+    if (j.contains("misalignment_sd"))
+      t.misalignment_sd = Eigen::Matrix3d(Matrix(j["misalignment_sd"], p + "misalignment_sd", 3, 3));
+    if (j.contains("second_order")) t.second_order = Eigen::Vector3d(Vec3(j, p, "second_order"));
+    if (j.contains("second_order_sd")) t.second_order_sd = Eigen::Vector3d(Vec3(j, p, "second_order_sd"));
+    t.converged = Bool(j, p, "converged");
+    t.iterations = Int(j, p, "iterations");
+    t.termination = String(j, p, "termination");
+    if (j.contains("trace")) {
+      const json& tr = j["trace"];
+      if (!tr.is_array()) Fail(p + "trace", "expected an array");
+      for (std::size_t i = 0; i < tr.size(); ++i) {
+        const std::string q = fmt::format("{}trace[{}].", p, i);
+        IterationTrace it;
+        it.lambda = Vec3(tr[i], q, "lambda");
+        it.mu = Vec3(tr[i], q, "mu");
+        it.rms_norm_error = Number(tr[i], q, "rms_norm_error");
+        t.trace.push_back(it);
+      }
+    }
+    if (j.contains("residuals")) {
+      const json& rs = j["residuals"];
+      if (!rs.is_array()) Fail(p + "residuals", "expected an array");
+      for (std::size_t i = 0; i < rs.size(); ++i) {
+        const std::string q = fmt::format("{}residuals[{}].", p, i);
+        PositionResidual r;
+        r.label = String(rs[i], q, "label");
+        r.norm_before = Number(rs[i], q, "norm_before");
+        r.norm_after = Number(rs[i], q, "norm_after");
+        r.sigma = Number(rs[i], q, "sigma");
+        if (rs[i].contains("extra")) r.extra = Number(rs[i], q, "extra");
+        t.residuals.push_back(r);
+      }
+    }
+    const json& c = Get(j, p, "chi2");
+    t.chi2 = Number(c, p + "chi2.", "value");
+    t.dof = Int(c, p + "chi2.", "dof");
+    t.chi2_p_value = Number(c, p + "chi2.", "p_value");
+    t.model_rejected = Bool(c, p + "chi2.", "rejected");
+    if (j.contains("dilution")) t.dilution = Vector(j["dilution"], p + "dilution");
+    if (j.contains("condition_number")) t.condition_number = Number(j, p, "condition_number");
+    t.parameter_names = Strings(j, p, "parameter_names");
+    if (j.contains("covariance")) {
+      const json& cv = j["covariance"];
+      const int n = static_cast<int>(t.parameter_names.size());
+      t.covariance = cv.empty() ? Eigen::MatrixXd() : Matrix(cv, p + "covariance", n, n);
+    }
+    t.warnings = Strings(j, p, "warnings");
+    return t;
+  }
+};
+
+// ---------------------------------------------------------------------------
+// Reports
+// ---------------------------------------------------------------------------
+struct Eng {
+  const char* unit;     // engineering unit of the input
+  double per_si;        // engineering units per SI unit
+  const char* bias_unit;
+};
+
+Eng EngFor(Sensor s) {
+  if (s == Sensor::kGyro) return {"deg/h", 1.0 / units::kDegPerHour, "deg/h"};
+  return {"g", 1.0 / units::kStandardGravity, "ug"};
+}
+
+double BiasEng(Sensor s, double counts_over_k) {
+  return s == Sensor::kGyro ? units::RadpsToDegph(counts_over_k) : units::MpssToMicroG(counts_over_k);
+}
+
+double RmsAfter(const TriadCalibration& t) {
+  double s = 0;
+  for (const PositionResidual& r : t.residuals) s += r.norm_after * r.norm_after;
+  return t.residuals.empty() ? 0 : std::sqrt(s / t.residuals.size());
+}
+
+std::string BriefLine(const std::string& method, const TriadCalibration& t) {
+  return fmt::format("{} {} {}: {} positions, {} iterations, rms {:.3g} {}, {}", method, ToString(t.sensor), t.model,
+                     t.residuals.size(), t.iterations, RmsAfter(t), InputUnit(t.sensor), t.termination);
+}
+
+std::string TriadReport(const std::string& method, const TriadCalibration& t) {
+  const Eng e = EngFor(t.sensor);
+  const bool gyro = t.sensor == Sensor::kGyro;
+  std::string s;
+  s += fmt::format("== {} ({}, model {}) ==\n", ToString(t.sensor), method, t.model);
+  s += fmt::format("{}\n", t.termination);
+  s += fmt::format("converged: {}, iterations: {}\n", t.converged ? "yes" : "no", t.iterations);
+  s += fmt::format("{:<5} {:>18} {:>14} {:>18} {:>10} {:>16} {:>14} {:>14} {:>12}\n", "axis",
+                   fmt::format("K (counts/{})", InputUnit(t.sensor)), "sd (ppm)",
+                   fmt::format("K (counts/{})", e.unit), "B (counts)", "sd B (counts)",
+                   fmt::format("B ({})", e.bias_unit), fmt::format("sd B ({})", e.bias_unit), "");
+  const char ax[3] = {'x', 'y', 'z'};
+  for (int i = 0; i < 3; ++i) {
+    const double K = t.scale_factor(i);
+    const double ppm = K != 0 ? t.scale_factor_sd(i) / std::abs(K) * 1e6 : 0;
+    s += fmt::format("{:<5} {:>18.10g} {:>14.4g} {:>18.10g} {:>10.6g} {:>16.4g} {:>14.6g} {:>14.4g}\n", ax[i], K, ppm,
+                     K / e.per_si, t.bias(i), t.bias_sd(i), BiasEng(t.sensor, t.bias(i) / K),
+                     BiasEng(t.sensor, t.bias_sd(i) / std::abs(K)));
+  }
+  if (t.misalignment) {
+    s += "misalignment E (arcsec, row = sensor axis; sd in brackets):\n";
+    for (int i = 0; i < 3; ++i) {
+      s += "  ";
+      for (int j = 0; j < 3; ++j) {
+        const double sd = t.misalignment_sd ? (*t.misalignment_sd)(i, j) : 0;
+        s += fmt::format("{:>10.3f} [{:>7.3f}]", (*t.misalignment)(i, j) / units::kArcsec, sd / units::kArcsec);
+      }
+      s += "\n";
+    }
+  }
+  if (t.second_order) {
+    s += fmt::format("second order K2 (1/{}): ", InputUnit(t.sensor));
+    for (int i = 0; i < 3; ++i)
+      s += fmt::format("{:.4g} [{:.2g}] ", (*t.second_order)(i), t.second_order_sd ? (*t.second_order_sd)(i) : 0.0);
+    s += "\n";
+  }
+  s += fmt::format("chi2 = {:.4g} with {} dof, p = {:.3g}: {}\n", t.chi2, t.dof, t.chi2_p_value,
+                   t.model_rejected ? "MODEL REJECTED (p < 0.01)" : "model accepted");
+  if (t.dilution.size()) {
+    s += fmt::format("dilutions (normalized), condition number {:.3g}:", t.condition_number);
+    for (int i = 0; i < t.dilution.size(); ++i) {
+      const std::string name = i < static_cast<int>(t.parameter_names.size()) ? t.parameter_names[i] : std::to_string(i);
+      s += fmt::format(" {}={:.3g}", name, t.dilution(i));
+    }
+    s += "\n";
+  }
+  if (!t.residuals.empty()) {
+    const double f = gyro ? 1.0 / units::kDegPerHour : 1.0 / units::kMicroG;
+    const char* u = gyro ? "deg/h" : "ug";
+    s += fmt::format("{:<10} {:>14} {:>14} {:>12} {:>12}\n", "position", fmt::format("before ({})", u),
+                     fmt::format("after ({})", u), fmt::format("sigma ({})", u), "after/sigma");
+    for (const PositionResidual& r : t.residuals)
+      s += fmt::format("{:<10} {:>14.4g} {:>14.4g} {:>12.4g} {:>12.3g}\n", r.label, r.norm_before * f, r.norm_after * f,
+                       r.sigma * f, r.sigma > 0 ? r.norm_after / r.sigma : 0.0);
+  }
+  for (const std::string& w : t.warnings) s += "warning: " + w + "\n";
+  return s;
+}
+
+}  // namespace
+
+std::string CalibrationResult::BriefReport() const {
+  std::string s;
+  if (gyro) s += BriefLine(method, *gyro) + "\n";
+  if (accel) s += BriefLine(method, *accel) + "\n";
+  if (!gyro && !accel) s = method + ": no triad calibrated\n";
+  return s;
+}
+
+std::string CalibrationResult::FullReport() const {
+  std::string s = fmt::format("strapcal calibration, method {}\n", method);
+  if (!source.empty()) s += fmt::format("source: {}\n", source);
+  s += fmt::format("site: latitude {:.6f} deg, height {:.1f} m, g {:.7f} m/s^2{}, Earth rate {:.8g} rad/s\n",
+                   site.latitude_deg, site.height_m, site.gravity_mps2, site.gravity_measured ? " (measured)" : "",
+                   site.earth_rate_radps);
+  if (gyro) s += TriadReport(method, *gyro);
+  if (accel) s += TriadReport(method, *accel);
+  for (const std::string& w : warnings) s += "warning: " + w + "\n";
+  return s;
+}
+
+std::string ToJson(const CalibrationResult& r) {
+  json j;
+  j["format"] = "strapcal-calibration";
+  j["version"] = 1;
+  j["method"] = r.method;
+  j["source"] = r.source;
+  j["site"] = {{"latitude_deg", Num(r.site.latitude_deg)},
+               {"height_m", Num(r.site.height_m)},
+               {"gravity_mps2", Num(r.site.gravity_mps2)},
+               {"earth_rate_radps", Num(r.site.earth_rate_radps)},
+               {"gravity_measured", r.site.gravity_measured}};
+  if (r.gyro) j["gyro"] = TriadToJson(*r.gyro);
+  if (r.accel) j["accel"] = TriadToJson(*r.accel);
+  j["warnings"] = r.warnings;
+  return j.dump(2) + "\n";
+}
+
+CalibrationResult CalibrationFromJson(const std::string& text, const std::string& file) {
+  json j;
+  try {
+    j = json::parse(text);
+  } catch (const json::parse_error& e) {
+    throw Error(fmt::format("{}: not valid JSON: {}", file.empty() ? "<calibration>" : file, e.what()));
+  }
+  Reader rd{file};
+  if (!j.is_object()) rd.Fail("format", "expected a JSON object at the top level");
+  if (rd.String(j, "", "format") != "strapcal-calibration")
+    rd.Fail("format", "expected \"strapcal-calibration\", got " + j["format"].dump());
+  const int version = rd.Int(j, "", "version");
+  if (version != 1) rd.Fail("version", fmt::format("unsupported version {}; expected 1", version));
+  CalibrationResult r;
+  r.method = rd.String(j, "", "method");
+  if (j.contains("source") && j["source"].is_string()) r.source = j["source"].get<std::string>();
+  const json& site = rd.Get(j, "", "site");
+  r.site.latitude_deg = rd.Number(site, "site.", "latitude_deg");
+  r.site.height_m = rd.Number(site, "site.", "height_m");
+  r.site.gravity_mps2 = rd.Number(site, "site.", "gravity_mps2");
+  if (site.contains("earth_rate_radps")) r.site.earth_rate_radps = rd.Number(site, "site.", "earth_rate_radps");
+  if (site.contains("gravity_measured")) r.site.gravity_measured = rd.Bool(site, "site.", "gravity_measured");
+  if (j.contains("gyro")) r.gyro = rd.Triad(j["gyro"], "gyro");
+  if (j.contains("accel")) r.accel = rd.Triad(j["accel"], "accel");
+  r.warnings = rd.Strings(j, "", "warnings");
+  return r;
+}
+
+CalibrationResult LoadCalibration(const std::string& file) { return CalibrationFromJson(ReadFile(file), file); }
+
+}  // namespace strapcal

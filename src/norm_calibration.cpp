@@ -1,0 +1,918 @@
+#include "strapcal/norm_calibration.hpp"
+
+#include <fmt/format.h>
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "strapcal/error.hpp"
+#include "strapcal/units.hpp"
+
+namespace strapcal {
+
+// ---------------------------------------------------------------------------
+// Enum, options, chi-square
+// ---------------------------------------------------------------------------
+const char* ToString(NormModel m) {
+  switch (m) {
+    case NormModel::kM6: return "m6";
+    case NormModel::kM9: return "m9";
+    case NormModel::kM12q: return "m12q";
+  }
+  return "?";
+}
+
+NormModel ParseNormModel(const std::string& s) {
+  if (s == "m6") return NormModel::kM6;
+  if (s == "m9") return NormModel::kM9;
+  if (s == "m12q") return NormModel::kM12q;
+  throw UsageError(fmt::format("unknown norm model \"{}\"; expected m6, m9 or m12q", s));
+}
+
+int ParameterCount(NormModel m) {
+  switch (m) {
+    case NormModel::kM6: return 6;
+    case NormModel::kM9: return 9;
+    case NormModel::kM12q: return 12;
+  }
+  return 0;
+}
+
+std::string NormOptions::Validate() const {
+  if (max_iterations < 0)
+    return fmt::format("invalid option: max_iterations = {} (1); expected >= 0 (0 = method default)", max_iterations);
+  if (!(tolerance > 0) || !std::isfinite(tolerance))
+    return fmt::format("invalid option: tolerance = {} (1); expected > 0", tolerance);
+  if (!(cost_tolerance >= 0) || !std::isfinite(cost_tolerance))
+    return fmt::format("invalid option: cost_tolerance = {} (1); expected >= 0", cost_tolerance);
+  if (!(max_dilution > 0))
+    return fmt::format("invalid option: max_dilution = {} (1); expected > 0", max_dilution);
+  if (!(max_condition > 1))
+    return fmt::format("invalid option: max_condition = {} (1); expected > 1", max_condition);
+  if (!(max_gyro_noise_ratio > 0))
+    return fmt::format("invalid option: max_gyro_noise_ratio = {} (1); expected > 0", max_gyro_noise_ratio);
+  return "";
+}
+
+double RegularizedGammaQ(double a, double x) {
+  if (!(a > 0) || !(x >= 0)) return std::numeric_limits<double>::quiet_NaN();
+  if (x == 0) return 1.0;
+  if (std::isinf(x)) return 0.0;
+  const double gln = std::lgamma(a);
+  const double eps = 1e-16;
+  if (x < a + 1) {  // series for P(a, x)
+    double ap = a, sum = 1.0 / a, del = sum;
+    for (int n = 0; n < 100000; ++n) {
+      ap += 1;
+      del *= x / ap;
+      sum += del;
+      if (std::abs(del) < std::abs(sum) * eps) break;
+    }
+    return std::max(0.0, 1.0 - sum * std::exp(-x + a * std::log(x) - gln));
+  }
+  // Continued fraction for Q(a, x) (modified Lentz).
+  const double fpmin = 1e-300;
+  double b = x + 1 - a, c = 1 / fpmin, d = 1 / b, h = d;
+  for (int i = 1; i < 100000; ++i) {
+    const double an = -i * (i - a);
+    b += 2;
+    d = an * d + b;
+    if (std::abs(d) < fpmin) d = fpmin;
+    c = b + an / c;
+    if (std::abs(c) < fpmin) c = fpmin;
+    d = 1 / d;
+    const double del = d * c;
+    h *= del;
+    if (std::abs(del - 1) < eps) break;
+  }
+  return std::exp(-x + a * std::log(x) - gln) * h;
+}
+
+double Chi2PValue(double chi2, int dof) {
+  if (dof <= 0) return 1.0;
+  return RegularizedGammaQ(0.5 * dof, 0.5 * std::max(chi2, 0.0));
+}
+
+namespace {
+
+using Eigen::MatrixXd;
+using Eigen::Vector3d;
+using Eigen::VectorXd;
+using Mat3X = Eigen::Matrix<double, 3, Eigen::Dynamic>;
+
+const char kAxis[3] = {'x', 'y', 'z'};
+const double kNaN = std::numeric_limits<double>::quiet_NaN();
+const double kInf = std::numeric_limits<double>::infinity();
+
+// ---------------------------------------------------------------------------
+// The problem: data, base (prior) values, residual and Jacobian.
+// ---------------------------------------------------------------------------
+struct Problem {
+  std::string method;          // for messages: "norm-lm", "norm-iterative", "tilt-aided"
+  Sensor sensor = Sensor::kAccel;
+  NormModel model = NormModel::kM6;
+  int n = 6;
+  double R = 1;                // reference magnitude (unit)
+  std::vector<std::string> labels;
+  std::vector<Vector3d> y;     // counts
+  std::vector<Vector3d> sem;   // counts
+  // Base point (theta = 0).
+  Vector3d K0, B0, a0 = Vector3d::Zero(), q0 = Vector3d::Zero();
+  // Tilt-aided.
+  bool tilt = false;
+  std::vector<Vector3d> v;     // body vertical per position
+  double ref1 = 0, ref2 = 0;   // Omega sin(lat), Omega cos(lat)
+  // Residual sigmas (unit), one per residual; have_noise false when no SEM.
+  std::vector<double> sigma;
+  bool have_noise = false;
+
+  int residuals_per_position() const { return tilt ? 2 : 1; }
+  int m() const { return static_cast<int>(y.size()) * residuals_per_position(); }
+};
+
+struct Abs {
+  Vector3d s, b, a, q;
+};
+
+Abs Absolute(const Problem& pb, const VectorXd& th) {
+  Abs p;
+  p.s = pb.K0.cwiseInverse().cwiseProduct(Vector3d::Ones() + th.segment<3>(0));
+  p.b = pb.B0 + pb.R * pb.K0.cwiseProduct(th.segment<3>(3));
+  p.a = pb.a0;
+  p.q = pb.q0;
+  if (pb.n >= 9) p.a += th.segment<3>(6);
+  if (pb.n >= 12) p.q += th.segment<3>(9) / pb.R;
+  return p;
+}
+
+Eigen::Matrix3d TMatrix(const Vector3d& a) {
+  Eigen::Matrix3d T;
+  T << 1, -a(0), a(1), 0, 1, -a(2), 0, 0, 1;
+  return T;
+}
+
+// u_hat for output y, and (optionally) d u_hat / d theta (3 x n).
+Vector3d MapPoint(const Problem& pb, const Abs& p, const Vector3d& y, Mat3X* du) {
+  Vector3d x, dxdxl = Vector3d::Ones(), dxdq = Vector3d::Zero();
+  const Vector3d yc = y - p.b;
+  const Vector3d xl = p.s.cwiseProduct(yc);
+  for (int i = 0; i < 3; ++i) {
+    if (pb.n >= 12 && p.q(i) != 0) {
+      const double disc = 1 + 4 * p.q(i) * xl(i);
+      x(i) = disc > 0 ? 2 * xl(i) / (1 + std::sqrt(disc)) : kNaN;
+      dxdxl(i) = 1 / (1 + 2 * p.q(i) * x(i));
+      dxdq(i) = -x(i) * x(i) * dxdxl(i);
+    } else {
+      x(i) = xl(i);
+      dxdq(i) = -x(i) * x(i);
+    }
+  }
+  const Eigen::Matrix3d T = TMatrix(p.a);
+  const Vector3d u = T * x;
+  if (du) {
+    du->setZero(3, pb.n);
+    for (int i = 0; i < 3; ++i) {
+      const double dk = dxdxl(i) * yc(i) / pb.K0(i);       // dx_i/dkappa_i
+      const double db = -dxdxl(i) * p.s(i) * pb.R * pb.K0(i);  // dx_i/dbeta_i
+      du->col(i) = T.col(i) * dk;
+      du->col(3 + i) = T.col(i) * db;
+      if (pb.n >= 12) du->col(9 + i) = T.col(i) * (dxdq(i) / pb.R);
+    }
+    if (pb.n >= 9) {
+      (*du)(0, 6) = -x(1);  // a_yz
+      (*du)(0, 7) = x(2);   // a_zy
+      (*du)(1, 8) = -x(2);  // a_zx
+    }
+  }
+  return u;
+}
+
+// Unweighted residuals (unit) and Jacobian wrt the normalized parameters.
+void Residuals(const Problem& pb, const VectorXd& th, VectorXd* r, MatrixXd* J) {
+  const Abs p = Absolute(pb, th);
+  const int P = static_cast<int>(pb.y.size());
+  r->resize(pb.m());
+  if (J) J->resize(pb.m(), pb.n);
+  Mat3X du(3, pb.n);
+  for (int k = 0; k < P; ++k) {
+    const Vector3d u = MapPoint(pb, p, pb.y[k], J ? &du : nullptr);
+    if (!pb.tilt) {
+      const double nu = u.norm();
+      (*r)(k) = nu - pb.R;
+      if (J) J->row(k) = (u / nu).transpose() * du;
+    } else {
+      const Vector3d& v = pb.v[k];
+      const double vu = v.dot(u);
+      const Vector3d h = u - vu * v;
+      const double nh = h.norm();
+      (*r)(2 * k) = vu - pb.ref1;
+      (*r)(2 * k + 1) = nh - pb.ref2;
+      if (J) {
+        J->row(2 * k) = v.transpose() * du;
+        const Eigen::Matrix3d Ph = Eigen::Matrix3d::Identity() - v * v.transpose();
+        J->row(2 * k + 1) = (h / nh).transpose() * Ph * du;
+      }
+    }
+  }
+}
+
+VectorXd Weights(const Problem& pb) {
+  VectorXd w(pb.m());
+  for (int i = 0; i < pb.m(); ++i) w(i) = pb.have_noise ? 1.0 / pb.sigma[i] : 1.0;
+  return w;
+}
+
+std::vector<std::string> NormalizedNames(int n) {
+  std::vector<std::string> out;
+  for (int i = 0; i < 3; ++i) out.push_back(std::string("kappa_") + kAxis[i]);
+  for (int i = 0; i < 3; ++i) out.push_back(std::string("beta_") + kAxis[i]);
+  if (n >= 9) {
+    out.push_back("a_yz");
+    out.push_back("a_zy");
+    out.push_back("a_zx");
+  }
+  if (n >= 12)
+    for (int i = 0; i < 3; ++i) out.push_back(std::string("q_") + kAxis[i]);
+  return out;
+}
+
+std::string HumanName(int k) {
+  static const char* mis[3] = {"misalignment E_xy", "misalignment E_xz", "misalignment E_yz"};
+  if (k < 3) return std::string("scale factor ") + kAxis[k];
+  if (k < 6) return std::string("bias ") + kAxis[k - 3];
+  if (k < 9) return mis[k - 6];
+  return std::string("quadratic ") + kAxis[k - 9];
+}
+
+std::string JoinAnd(const std::vector<std::string>& v) {
+  std::string s;
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    if (i > 0) s += (i + 1 == v.size()) ? " and " : ", ";
+    s += v[i];
+  }
+  return s;
+}
+
+// ---------------------------------------------------------------------------
+// Input checks and problem set-up
+// ---------------------------------------------------------------------------
+void CheckOptions(const NormOptions& o) {
+  const std::string msg = o.Validate();
+  if (!msg.empty()) throw UsageError(msg);
+}
+
+void CheckPrior(const std::string& method, Sensor sensor, const TriadModel& prior) {
+  for (int i = 0; i < 3; ++i) {
+    const double k = prior.scale_factor(i);
+    if (!std::isfinite(k) || k == 0)
+      throw Error(fmt::format(
+          "{}: prior {} scale factor {} = {} (counts per {}); expected a finite non-zero value "
+          "whose sign is that of the sensor (the norm cannot see the sign)",
+          method, ToString(sensor), kAxis[i], k, InputUnit(sensor)));
+    if (!std::isfinite(prior.bias(i)))
+      throw Error(fmt::format("{}: prior {} bias {} = {} (counts); expected a finite value", method,
+                              ToString(sensor), kAxis[i], prior.bias(i)));
+  }
+  if (!prior.misalignment.allFinite() || !prior.second_order.allFinite())
+    throw Error(fmt::format("{}: prior {} misalignment or second-order term is not finite", method,
+                            ToString(sensor)));
+}
+
+void CheckReference(const std::string& method, Sensor sensor, double R) {
+  if (!std::isfinite(R) || !(R > 0))
+    throw Error(fmt::format(
+        "{}: reference = {} ({}); expected a finite value > 0 (g for accelerometers, Omega for gyros)",
+        method, R, InputUnit(sensor)));
+}
+
+void CheckMeans(const std::string& method, Sensor sensor, const std::vector<PositionMean>& positions) {
+  for (std::size_t k = 0; k < positions.size(); ++k) {
+    const PositionMean& pm = positions[k];
+    const Vector3d& y = sensor == Sensor::kGyro ? pm.gyro : pm.accel;
+    const Vector3d& sem = sensor == Sensor::kGyro ? pm.gyro_sem : pm.accel_sem;
+    for (int i = 0; i < 3; ++i) {
+      if (!std::isfinite(y(i)))
+        throw Error(fmt::format("{}: position {} \"{}\": {} mean {} = {} (counts); expected a finite number",
+                                method, k + 1, pm.label, ToString(sensor), kAxis[i], y(i)));
+      if (!std::isfinite(sem(i)) || sem(i) < 0)
+        throw Error(fmt::format(
+            "{}: position {} \"{}\": {} standard error {} = {} (counts); expected a finite value >= 0",
+            method, k + 1, pm.label, ToString(sensor), kAxis[i], sem(i)));
+    }
+  }
+}
+
+Problem MakeProblem(const std::string& method, Sensor sensor, const std::vector<PositionMean>& positions,
+                    double R, const TriadModel& prior, NormModel model) {
+  CheckReference(method, sensor, R);
+  CheckPrior(method, sensor, prior);
+  CheckMeans(method, sensor, positions);
+  Problem pb;
+  pb.method = method;
+  pb.sensor = sensor;
+  pb.model = model;
+  pb.n = ParameterCount(model);
+  pb.R = R;
+  for (const PositionMean& pm : positions) {
+    pb.labels.push_back(pm.label);
+    pb.y.push_back(sensor == Sensor::kGyro ? pm.gyro : pm.accel);
+    pb.sem.push_back(sensor == Sensor::kGyro ? pm.gyro_sem : pm.accel_sem);
+  }
+  if (model == NormModel::kM6) {
+    pb.K0 = prior.scale_factor;
+    pb.B0 = prior.bias;
+  } else {
+    const TriadModel tri = TriangularEquivalent(prior);
+    pb.K0 = tri.scale_factor;
+    pb.B0 = tri.bias;
+    const Eigen::Matrix3d T = (Eigen::Matrix3d::Identity() + tri.misalignment).inverse();
+    pb.a0 = Vector3d(-T(0, 1), T(0, 2), -T(1, 2));
+    if (model == NormModel::kM12q) pb.q0 = prior.second_order;
+  }
+  return pb;
+}
+
+// Sigma of each residual (unit) from the SEMs projected on the measured
+// directions at the base point.
+void SetSigmas(Problem* pb) {
+  const Abs p = Absolute(*pb, VectorXd::Zero(pb->n));
+  pb->have_noise = true;
+  pb->sigma.clear();
+  for (std::size_t k = 0; k < pb->y.size(); ++k) {
+    const Vector3d var = pb->sem[k].cwiseQuotient(pb->K0.cwiseAbs()).cwiseAbs2();
+    const Vector3d u = MapPoint(*pb, p, pb->y[k], nullptr);
+    auto proj = [&](const Vector3d& d) { return std::sqrt(d.cwiseAbs2().dot(var)); };
+    if (!pb->tilt) {
+      pb->sigma.push_back(proj(u.normalized()));
+    } else {
+      const Vector3d& v = pb->v[k];
+      pb->sigma.push_back(proj(v));
+      pb->sigma.push_back(proj((u - v.dot(u) * v).normalized()));
+    }
+  }
+  for (double s : pb->sigma)
+    if (!(s > 0) || !std::isfinite(s)) pb->have_noise = false;
+}
+
+void CheckCount(const Problem& pb) {
+  const int P = static_cast<int>(pb.y.size());
+  if (!pb.tilt && P < pb.n)
+    throw Error(fmt::format(
+        "{}: {} positions for the {} parameters of model {} ({}); need at least {} positions", pb.method, P,
+        pb.n, ToString(pb.model), ToString(pb.sensor), pb.n));
+  if (pb.tilt && 2 * P < pb.n)
+    throw Error(fmt::format(
+        "{}: {} positions give {} equations for the {} parameters of model {} (gyro); need at least {} positions",
+        pb.method, P, 2 * P, pb.n, ToString(pb.model), (pb.n + 1) / 2));
+}
+
+// ---------------------------------------------------------------------------
+// Design analysis
+// ---------------------------------------------------------------------------
+DesignAnalysis Analyze(const Problem& pb, const NormOptions& o) {
+  DesignAnalysis d;
+  d.n_parameters = pb.n;
+  d.parameter_names = NormalizedNames(pb.n);
+  VectorXd r;
+  MatrixXd J;
+  Residuals(pb, VectorXd::Zero(pb.n), &r, &J);
+  J /= pb.R;
+  d.fisher = J.transpose() * J;
+  Eigen::SelfAdjointEigenSolver<MatrixXd> es(d.fisher);
+  const VectorXd ev = es.eigenvalues();  // ascending
+  const MatrixXd V = es.eigenvectors();
+  const double emax = ev(pb.n - 1);
+  const double tiny = emax * 1e-14;
+  d.rank = 0;
+  for (int i = 0; i < pb.n; ++i)
+    if (ev(i) > emax / o.max_condition) ++d.rank;
+  d.condition_number = ev(0) > tiny ? emax / ev(0) : kInf;
+  d.dilution = VectorXd::Zero(pb.n);
+  for (int k = 0; k < pb.n; ++k) {
+    double s = 0;
+    for (int i = 0; i < pb.n; ++i) {
+      if (ev(i) > tiny) {
+        s += V(k, i) * V(k, i) / ev(i);
+      } else if (std::abs(V(k, i)) > 1e-6) {
+        s = kInf;
+        break;
+      }
+    }
+    d.dilution(k) = std::sqrt(s);
+  }
+  d.singular = d.rank < pb.n;
+  for (int k = 0; k < pb.n; ++k)
+    if (!(d.dilution(k) <= o.max_dilution)) d.weak = true;
+  if (!d.singular && !d.weak) return d;
+
+  // Name what cannot be seen: eigenvectors of the weak directions.
+  const double cut = d.singular ? emax / o.max_condition : 1.0 / (o.max_dilution * o.max_dilution);
+  std::vector<std::string> groups;
+  std::vector<int> involved(pb.n, 0);
+  for (int i = 0; i < pb.n; ++i) {
+    if (ev(i) > cut) continue;
+    const VectorXd vi = V.col(i);
+    const double vmax = vi.cwiseAbs().maxCoeff();
+    std::vector<std::string> names;
+    for (int k = 0; k < pb.n; ++k)
+      if (std::abs(vi(k)) >= 0.3 * vmax) {
+        names.push_back(HumanName(k));
+        involved[k] = 1;
+      }
+    std::string g = std::string(ToString(pb.sensor)) + " " + JoinAnd(names);
+    if (d.singular)
+      g += names.size() > 1 ? " cannot be separated" : " cannot be seen";
+    else
+      g += fmt::format(" {} poorly separated (dilution {:.3g})", names.size() > 1 ? "are" : "is",
+                       1.0 / std::sqrt(std::max(ev(i), 1e-300)));
+    groups.push_back(g);
+  }
+  // Advice: which axes lack positive or negative reference.
+  const Abs p = Absolute(pb, VectorXd::Zero(pb.n));
+  std::vector<std::string> advice;
+  static const char* up[3] = {"UNW", "NUE", "ENU"};
+  static const char* down[3] = {"DNE", "EDN", "NED"};
+  for (int i = 0; i < 3; ++i) {
+    if (!(involved[i] || involved[3 + i] || (pb.n >= 12 && involved[9 + i]))) continue;
+    double mx = -2, mn = 2;
+    for (const Vector3d& y : pb.y) {
+      const Vector3d u = MapPoint(pb, p, y, nullptr).normalized();
+      mx = std::max(mx, u(i));
+      mn = std::min(mn, u(i));
+    }
+    if (pb.sensor == Sensor::kAccel) {
+      if (mn > -0.5 && mx > 0.5)
+        advice.push_back(fmt::format("with the {} axis down (e.g. {}) as well as up", kAxis[i], down[i]));
+      else if (mx < 0.5 && mn < -0.5)
+        advice.push_back(fmt::format("with the {} axis up (e.g. {}) as well as down", kAxis[i], up[i]));
+      else
+        advice.push_back(fmt::format("with the {} axis up (e.g. {}) and down (e.g. {})", kAxis[i], up[i], down[i]));
+    } else {
+      advice.push_back(fmt::format("with the {} axis along the Earth's axis and opposite to it", kAxis[i]));
+    }
+  }
+  if (pb.n >= 9 && (involved[6] || involved[7] || involved[8]))
+    advice.push_back("tilted by 45 deg about a horizontal axis so that pairs of axes sense the reference together");
+  if (pb.n >= 12 && (involved[9] || involved[10] || involved[11]))
+    advice.push_back("at intermediate tilts, so that the quadratic term differs from a bias");
+  std::string head = fmt::format("{}: {} {} design ({} positions, model {}, rank {} of {}", pb.method,
+                                 d.singular ? "singular" : "weak", ToString(pb.sensor), pb.y.size(),
+                                 ToString(pb.model), d.rank, pb.n);
+  if (!d.singular) head += fmt::format(", max dilution {:.3g} > max_dilution {:.3g}", d.dilution.maxCoeff(), o.max_dilution);
+  head += "): ";
+  std::string msg = head;
+  for (std::size_t i = 0; i < groups.size(); ++i) msg += (i ? "; " : "") + groups[i];
+  msg += ". Add positions " + JoinAnd(advice) + ".";
+  if (pb.sensor == Sensor::kGyro && !pb.tilt) msg += " For gyros prefer the tilt-aided method.";
+  msg += " Set force to solve anyway.";
+  d.message = msg;
+  return d;
+}
+
+void ApplyDesign(const DesignAnalysis& d, const NormOptions& o, TriadCalibration* out) {
+  out->dilution = d.dilution;
+  out->condition_number = d.condition_number;
+  if (d.message.empty()) return;
+  if (!o.force) throw Error(d.message);
+  out->warnings.push_back("forced: " + d.message);
+}
+
+// ---------------------------------------------------------------------------
+// Result assembly
+// ---------------------------------------------------------------------------
+MatrixXd SafeInverse(const MatrixXd& H, bool* singular) {
+  Eigen::SelfAdjointEigenSolver<MatrixXd> es(H);
+  const VectorXd ev = es.eigenvalues();
+  const double emax = std::max(ev.maxCoeff(), 1e-300);
+  VectorXd inv(ev.size());
+  *singular = false;
+  for (int i = 0; i < ev.size(); ++i) {
+    if (ev(i) > emax * 1e-15) {
+      inv(i) = 1 / ev(i);
+    } else {
+      inv(i) = 0;
+      *singular = true;
+    }
+  }
+  return es.eigenvectors() * inv.asDiagonal() * es.eigenvectors().transpose();
+}
+
+std::vector<std::string> ReportedNames(int n) {
+  std::vector<std::string> out;
+  for (int i = 0; i < 3; ++i) out.push_back(std::string("K_") + kAxis[i]);
+  for (int i = 0; i < 3; ++i) out.push_back(std::string("B_") + kAxis[i]);
+  if (n >= 9) {
+    out.push_back("E_xy");
+    out.push_back("E_xz");
+    out.push_back("E_yz");
+  }
+  if (n >= 12)
+    for (int i = 0; i < 3; ++i) out.push_back(std::string("K2_") + kAxis[i]);
+  return out;
+}
+
+void ChiSquare(double chi2, int dof, bool have_noise, TriadCalibration* out) {
+  out->dof = dof;
+  if (!have_noise) {
+    out->chi2 = 0;
+    out->chi2_p_value = 1;
+    out->model_rejected = false;
+    out->warnings.push_back(
+        "no standard errors of the means were given: residuals are unweighted and the chi2 model check is not available");
+    return;
+  }
+  out->chi2 = chi2;
+  out->chi2_p_value = Chi2PValue(chi2, dof);
+  out->model_rejected = dof > 0 && out->chi2_p_value < 0.01;
+  if (out->model_rejected)
+    out->warnings.push_back(fmt::format(
+        "model {} rejected: chi2 = {:.4g} with {} degrees of freedom (p = {:.3g} < 0.01); unmodelled errors "
+        "(e.g. non-orthogonality: try m9) or noise larger than the standard errors say",
+        out->model, chi2, dof, out->chi2_p_value));
+}
+
+void NoiseWarning(const Problem& pb, const NormOptions& o, TriadCalibration* out) {
+  if (pb.sensor != Sensor::kGyro || !pb.have_noise) return;
+  double worst = 0;
+  std::size_t at = 0;
+  for (std::size_t i = 0; i < pb.sigma.size(); ++i)
+    if (pb.sigma[i] > worst) {
+      worst = pb.sigma[i];
+      at = i / pb.residuals_per_position();
+    }
+  const double ratio = worst / pb.R;
+  if (ratio > o.max_gyro_noise_ratio)
+    out->warnings.push_back(fmt::format(
+        "gyro noise sigma_eff/Omega = {:.3g} > {:.3g} (position {} \"{}\"): the norm method is biased or fails "
+        "at this noise level (method.md §5.4); calibrate these gyros on a rate table",
+        ratio, o.max_gyro_noise_ratio, at + 1, pb.labels[at]));
+}
+
+// Fills the estimate, its covariance and residuals from normalized theta.
+void Finish(const Problem& pb, const VectorXd& th, const MatrixXd& cov_th, TriadCalibration* out) {
+  const Abs p = Absolute(pb, th);
+  out->sensor = pb.sensor;
+  out->model = ToString(pb.model);
+  out->scale_factor = p.s.cwiseInverse();
+  out->bias = p.b;
+  out->parameter_names = ReportedNames(pb.n);
+  // d reported / d theta.
+  MatrixXd G = MatrixXd::Zero(pb.n, pb.n);
+  for (int i = 0; i < 3; ++i) {
+    G(i, i) = -out->scale_factor(i) / (1 + th(i));
+    G(3 + i, 3 + i) = pb.R * pb.K0(i);
+  }
+  if (pb.n >= 9) {
+    const double pp = p.a(0), rr = p.a(1), tt = p.a(2);
+    G(6, 6) = 1;               // E_xy = p
+    G(7, 6) = tt;              // E_xz = p t - r
+    G(7, 7) = -1;
+    G(7, 8) = pp;
+    G(8, 8) = 1;               // E_yz = t
+    Eigen::Matrix3d E = Eigen::Matrix3d::Zero();
+    E(0, 1) = pp;
+    E(0, 2) = pp * tt - rr;
+    E(1, 2) = tt;
+    out->misalignment = E;
+  }
+  if (pb.n >= 12) {
+    for (int i = 0; i < 3; ++i) G(9 + i, 9 + i) = 1 / pb.R;
+    out->second_order = p.q;
+  }
+  out->covariance = G * cov_th * G.transpose();
+  const VectorXd sd = out->covariance.diagonal().cwiseMax(0).cwiseSqrt();
+  out->scale_factor_sd = sd.segment<3>(0);
+  out->bias_sd = sd.segment<3>(3);
+  if (pb.n >= 9) {
+    Eigen::Matrix3d S = Eigen::Matrix3d::Zero();
+    S(0, 1) = sd(6);
+    S(0, 2) = sd(7);
+    S(1, 2) = sd(8);
+    out->misalignment_sd = S;
+  }
+  if (pb.n >= 12) out->second_order_sd = sd.segment<3>(9);
+
+  VectorXd r0, r1;
+  Residuals(pb, VectorXd::Zero(pb.n), &r0, nullptr);
+  Residuals(pb, th, &r1, nullptr);
+  out->residuals.clear();
+  const int rpp = pb.residuals_per_position();
+  for (std::size_t k = 0; k < pb.y.size(); ++k) {
+    PositionResidual pr;
+    pr.label = pb.labels[k];
+    pr.norm_before = r0(rpp * k);
+    pr.norm_after = r1(rpp * k);
+    pr.sigma = pb.have_noise ? pb.sigma[rpp * k] : 0;
+    if (pb.tilt) pr.extra = r1(rpp * k + 1);
+    out->residuals.push_back(pr);
+  }
+}
+
+double Rms(const VectorXd& r) { return r.size() ? std::sqrt(r.squaredNorm() / r.size()) : 0; }
+
+// Levenberg-Marquardt with Marquardt scaling, method.md §8.2 B.
+TriadCalibration SolveLM(Problem& pb, const NormOptions& o) {
+  TriadCalibration out;
+  out.sensor = pb.sensor;
+  out.model = ToString(pb.model);
+  const int max_it = o.max_iterations > 0 ? o.max_iterations : 300;
+  const VectorXd w = Weights(pb);
+  VectorXd th = VectorXd::Zero(pb.n);
+  VectorXd r, rn;
+  MatrixXd J, Jn;
+  Residuals(pb, th, &r, &J);
+  VectorXd rw = w.cwiseProduct(r);
+  MatrixXd Jw = w.asDiagonal() * J;
+  double cost = rw.squaredNorm();
+  double damping = 1e-3;
+  int it = 0;
+  bool converged = false;
+  std::string termination;
+  double last_step = kInf;
+  const double roundoff = 1e-14 * pb.R;
+  while (it < max_it) {
+    ++it;
+    const MatrixXd H = Jw.transpose() * Jw;
+    const VectorXd g = Jw.transpose() * rw;
+    VectorXd D = H.diagonal();
+    const double dmax = std::max(D.maxCoeff(), 1e-300);
+    for (int i = 0; i < D.size(); ++i) D(i) = std::max(D(i), 1e-12 * dmax);
+    const MatrixXd A = H + damping * MatrixXd(D.asDiagonal());
+    const VectorXd step = -A.ldlt().solve(g);
+    const VectorXd thn = th + step;
+    Residuals(pb, thn, &rn, &Jn);
+    const VectorXd rwn = w.cwiseProduct(rn);
+    const double cn = rwn.squaredNorm();
+    if (std::isfinite(cn) && step.allFinite() && cn <= cost) {
+      const double dec = cost - cn;
+      const Abs a0 = Absolute(pb, th), a1 = Absolute(pb, thn);
+      IterationTrace tr;
+      tr.lambda = a0.s.cwiseQuotient(a1.s);  // K_new/K_old
+      tr.mu = a1.b - a0.b;
+      tr.rms_norm_error = Rms(rn);
+      out.trace.push_back(tr);
+      th = thn;
+      r = rn;
+      rw = rwn;
+      Jw = w.asDiagonal() * Jn;
+      cost = cn;
+      damping = std::max(damping / 10, 1e-15);
+      last_step = step.cwiseAbs().maxCoeff();
+      if (last_step < o.tolerance) {
+        converged = true;
+        termination = fmt::format("CONVERGENCE (max relative step {:.2g} <= {:.2g})", last_step, o.tolerance);
+        break;
+      }
+      if (Rms(r) < roundoff) {
+        converged = true;
+        termination = fmt::format("CONVERGENCE (rms residual {:.2g} {} at round-off)", Rms(r), InputUnit(pb.sensor));
+        break;
+      }
+      if (dec <= o.cost_tolerance * cost) {
+        converged = true;
+        termination = fmt::format("CONVERGENCE (relative cost decrease {:.2g} <= {:.2g})",
+                                  cost > 0 ? dec / cost : 0.0, o.cost_tolerance);
+        break;
+      }
+    } else {
+      damping *= 10;
+      if (damping > 1e12) {
+        termination = fmt::format("NO_CONVERGENCE (LM damping {:.2g} > 1e12 after {} iterations, last step {:.2g})",
+                                  damping, it, last_step);
+        break;
+      }
+    }
+  }
+  if (!converged) {
+    if (termination.empty())
+      termination = fmt::format("NO_CONVERGENCE ({} iterations, max relative step {:.2g} > {:.2g})", it, last_step,
+                                o.tolerance);
+    const std::string msg = fmt::format("{}: no convergence: {}; set force to keep the unconverged estimate",
+                                        pb.method, termination);
+    if (!o.force) throw Error(msg);
+    out.warnings.push_back("forced: " + msg);
+  }
+  out.converged = converged;
+  out.iterations = it;
+  out.termination = termination;
+
+  // Covariance.
+  const int dof = pb.m() - pb.n;
+  bool sing = false;
+  const MatrixXd Hinv = SafeInverse(Jw.transpose() * Jw, &sing);
+  if (sing) out.warnings.push_back("J^T J is singular: the covariance of the unseen directions is not meaningful");
+  double s2 = 1.0;
+  if (pb.have_noise) {
+    if (dof >= 3) s2 = cost / dof;
+  } else if (dof >= 1) {
+    s2 = cost / dof;
+    if (dof < 3) out.warnings.push_back(fmt::format("covariance from only {} degrees of freedom", dof));
+  } else {
+    s2 = 0;
+    out.warnings.push_back("no standard errors and no redundancy: the covariance is not available (zeros)");
+  }
+  Finish(pb, th, s2 * Hinv, &out);
+  ChiSquare(cost, dof, pb.have_noise, &out);
+  NoiseWarning(pb, o, &out);
+  return out;
+}
+
+}  // namespace
+
+// ---------------------------------------------------------------------------
+// Public API
+// ---------------------------------------------------------------------------
+DesignAnalysis AnalyzeDesign(Sensor sensor, const std::vector<PositionMean>& positions, double reference,
+                             const TriadModel& prior, const NormOptions& options) {
+  CheckOptions(options);
+  Problem pb = MakeProblem("design", sensor, positions, reference, prior, options.model);
+  if (pb.y.empty()) throw Error("design: no positions");
+  return Analyze(pb, options);
+}
+
+namespace {
+Problem MakeTiltProblem(const std::vector<PositionMean>& positions, const TriadCalibration& accel, const Site& site,
+                        const TriadModel& gyro_prior, const NormOptions& options) {
+  CheckOptions(options);
+  const std::string method = "tilt-aided";
+  const double R = site.earth_rate_radps;
+  Problem pb = MakeProblem(method, Sensor::kGyro, positions, R, gyro_prior, options.model);
+  pb.tilt = true;
+  const double lat = site.latitude_deg * units::kDeg;
+  pb.ref1 = R * std::sin(lat);
+  pb.ref2 = R * std::cos(lat);
+  if (!(std::abs(pb.ref2) > 1e-3 * R))
+    throw Error(fmt::format("{}: latitude {} deg is too close to a pole: the horizontal Earth rate vanishes", method,
+                            site.latitude_deg));
+  TriadModel am;
+  am.scale_factor = accel.scale_factor;
+  am.bias = accel.bias;
+  if (accel.misalignment) am.misalignment = *accel.misalignment;
+  CheckPrior(method + " (accelerometer calibration)", Sensor::kAccel, am);
+  CheckMeans(method, Sensor::kAccel, positions);
+  for (const PositionMean& pm : positions) pb.v.push_back(am.Input(pm.accel).normalized());
+  return pb;
+}
+}  // namespace
+
+DesignAnalysis AnalyzeTiltAidedDesign(const std::vector<PositionMean>& positions, const TriadCalibration& accel,
+                                      const Site& site, const TriadModel& gyro_prior, const NormOptions& options) {
+  Problem pb = MakeTiltProblem(positions, accel, site, gyro_prior, options);
+  if (pb.y.empty()) throw Error("tilt-aided: no positions");
+  return Analyze(pb, options);
+}
+
+TriadCalibration NormLM(Sensor sensor, const std::vector<PositionMean>& positions, double reference,
+                        const TriadModel& prior, const NormOptions& options) {
+  CheckOptions(options);
+  Problem pb = MakeProblem("norm-lm", sensor, positions, reference, prior, options.model);
+  CheckCount(pb);
+  SetSigmas(&pb);
+  TriadCalibration pre;
+  ApplyDesign(Analyze(pb, options), options, &pre);
+  TriadCalibration out = SolveLM(pb, options);
+  out.dilution = pre.dilution;
+  out.condition_number = pre.condition_number;
+  out.warnings.insert(out.warnings.begin(), pre.warnings.begin(), pre.warnings.end());
+  return out;
+}
+
+TriadCalibration TiltAidedGyro(const std::vector<PositionMean>& positions, const TriadCalibration& accel,
+                               const Site& site, const TriadModel& gyro_prior, const NormOptions& options) {
+  Problem pb = MakeTiltProblem(positions, accel, site, gyro_prior, options);
+  CheckCount(pb);
+  SetSigmas(&pb);
+  TriadCalibration pre;
+  ApplyDesign(Analyze(pb, options), options, &pre);
+  TriadCalibration out = SolveLM(pb, options);
+  out.dilution = pre.dilution;
+  out.condition_number = pre.condition_number;
+  out.warnings.insert(out.warnings.begin(), pre.warnings.begin(), pre.warnings.end());
+  return out;
+}
+
+TriadCalibration NormIterative(Sensor sensor, const std::vector<PositionMean>& positions, double reference,
+                               const TriadModel& prior, const NormOptions& options) {
+  CheckOptions(options);
+  const std::string method = "norm-iterative";
+  if (options.model != NormModel::kM6)
+    throw UsageError(fmt::format("{}: model {} is not supported; the paper's iteration fits m6 only (use NormLM)",
+                                 method, ToString(options.model)));
+  Problem pb = MakeProblem(method, sensor, positions, reference, prior, NormModel::kM6);
+  CheckCount(pb);
+  SetSigmas(&pb);
+  TriadCalibration out;
+  out.sensor = sensor;
+  out.model = "m6";
+  ApplyDesign(Analyze(pb, options), options, &out);
+
+  const int P = static_cast<int>(pb.y.size());
+  const double R = pb.R;
+  const int max_it = options.max_iterations > 0 ? options.max_iterations : 50;
+  Vector3d K = pb.K0, B = pb.B0;
+  MatrixXd A(P, 6);
+  MatrixXd U(P, 3);
+  bool converged = false;
+  int it = 0;
+  double dl = kInf, dm = kInf;
+  while (it < max_it) {
+    ++it;
+    for (int p = 0; p < P; ++p) {
+      const Vector3d u = (pb.y[p] - B).cwiseQuotient(K);
+      U.row(p) = u.transpose();
+      for (int i = 0; i < 3; ++i) {
+        A(p, i) = u(i) * u(i) / (R * R);
+        A(p, 3 + i) = u(i) / R;
+      }
+    }
+    const VectorXd z = A.colPivHouseholderQr().solve(VectorXd::Ones(P));
+    const Vector3d a = z.segment<3>(0);
+    const Vector3d b = z.segment<3>(3) * R;
+    for (int i = 0; i < 3; ++i)
+      if (!(a(i) > 0))
+        throw Error(fmt::format(
+            "{}: no real lambda at iteration {}: RES_{} = {:.6g} <= 0; the prior is too far from the truth "
+            "or the design cannot separate the {} scale factors (see the dilutions)",
+            method, it, kAxis[i], a(i), ToString(sensor)));
+    const Vector3d lambda = a.cwiseSqrt().cwiseInverse();
+    const Vector3d mu = -b.cwiseProduct(K).cwiseQuotient(2 * a);
+    K = lambda.cwiseProduct(K);
+    B += mu;
+    IterationTrace tr;
+    tr.lambda = lambda;
+    tr.mu = mu;
+    double ss = 0;
+    for (int p = 0; p < P; ++p) {
+      const double e = (pb.y[p] - B).cwiseQuotient(K).norm() - R;
+      ss += e * e;
+    }
+    tr.rms_norm_error = std::sqrt(ss / P);
+    out.trace.push_back(tr);
+    dl = (lambda.array() - 1).abs().maxCoeff();
+    dm = mu.cwiseQuotient(K).cwiseAbs().maxCoeff() / R;
+    if (!std::isfinite(dl) || !std::isfinite(dm)) break;
+    if (dl < options.tolerance && dm < options.tolerance) {
+      converged = true;
+      break;
+    }
+  }
+  if (converged) {
+    out.termination = fmt::format("CONVERGENCE (max|lambda-1| {:.2g} < {:.2g}, max|mu/K|/R {:.2g} < {:.2g})", dl,
+                                  options.tolerance, dm, options.tolerance);
+  } else {
+    out.termination = fmt::format("NO_CONVERGENCE ({} iterations, max|lambda-1| {:.2g}, max|mu/K|/R {:.2g}, tolerance {:.2g})",
+                                  it, dl, dm, options.tolerance);
+    const std::string msg =
+        fmt::format("{}: no convergence: {}; set force to keep the unconverged estimate", method, out.termination);
+    if (!options.force) throw Error(msg);
+    out.warnings.push_back("forced: " + msg);
+  }
+  out.converged = converged;
+  out.iterations = it;
+
+  // Algebraic least-squares covariance in (K, B).
+  MatrixXd J(P, 6);
+  VectorXd rho(P), rad(P);
+  for (int p = 0; p < P; ++p) {
+    const Vector3d u = (pb.y[p] - B).cwiseQuotient(K);
+    rho(p) = u.squaredNorm() - R * R;
+    rad(p) = u.norm() - R;
+    for (int i = 0; i < 3; ++i) {
+      J(p, i) = -2 * u(i) * u(i) / K(i);
+      J(p, 3 + i) = -2 * u(i) / K(i);
+    }
+  }
+  double s2 = 0;
+  if (P - 6 >= 3) {
+    s2 = rho.squaredNorm() / (P - 6);
+  } else if (pb.have_noise) {
+    double m2 = 0;
+    for (double s : pb.sigma) m2 += s * s;
+    s2 = 4 * R * R * m2 / P;
+  } else {
+    out.warnings.push_back("no standard errors and fewer than 3 redundant positions: covariance not available (zeros)");
+  }
+  bool sing = false;
+  const MatrixXd cov_kb = s2 * SafeInverse(J.transpose() * J, &sing);
+  // Express through Finish (normalized theta) for residuals; covariance set directly.
+  VectorXd th(6);
+  th.segment<3>(0) = pb.K0.cwiseQuotient(K) - Vector3d::Ones();  // s = s0 (1 + kappa)
+  th.segment<3>(3) = (B - pb.B0).cwiseQuotient(R * pb.K0);
+  Finish(pb, th, MatrixXd::Zero(6, 6), &out);
+  out.scale_factor = K;
+  out.bias = B;
+  out.covariance = cov_kb;
+  const VectorXd sd = cov_kb.diagonal().cwiseMax(0).cwiseSqrt();
+  out.scale_factor_sd = sd.segment<3>(0);
+  out.bias_sd = sd.segment<3>(3);
+  double chi2 = 0;
+  if (pb.have_noise)
+    for (int p = 0; p < P; ++p) chi2 += (rad(p) / pb.sigma[p]) * (rad(p) / pb.sigma[p]);
+  ChiSquare(chi2, P - 6, pb.have_noise, &out);
+  NoiseWarning(pb, options, &out);
+  return out;
+}
+
+}  // namespace strapcal
