@@ -8,5 +8,8 @@ namespace strapcal::cli {
 int Main(int argc, char** argv);
 
 void AddSimulate(CLI::App& app);
+void AddCalibrate(CLI::App& app);
+void AddCompare(CLI::App& app);
+void AddDemo(CLI::App& app);
 
 }  // namespace strapcal::cli

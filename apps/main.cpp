@@ -21,6 +21,9 @@ int Main(int argc, char** argv) {
   app.require_subcommand(1);
   app.set_version_flag("--version", "strapcal 0.1.0");
   AddSimulate(app);
+  AddCalibrate(app);
+  AddCompare(app);
+  AddDemo(app);
   std::string sub = "strapcal";
   try {
     app.parse(argc, argv);

@@ -9,6 +9,9 @@
 #include <string>
 #include <vector>
 
+#include <sys/wait.h>
+#include <unistd.h>
+
 namespace strapcal::test {
 
 inline std::string TempDir(const std::string& name) {
@@ -24,9 +27,12 @@ struct CliResult {
 };
 
 /// Runs `strapcal <args>` and captures stdout, stderr and the exit code.
-inline CliResult RunCli(const std::string& args, const std::string& tag = "cli") {
+inline CliResult RunCli(const std::string& args) {
+  // Unique capture files: ctest runs tests in parallel processes.
+  static int counter = 0;
   const std::string dir = std::filesystem::temp_directory_path().string();
-  const std::string o = dir + "/strapcal_" + tag + ".out", e = dir + "/strapcal_" + tag + ".err";
+  const std::string tag = std::to_string(::getpid()) + "_" + std::to_string(counter++);
+  const std::string o = dir + "/strapcal_cli_" + tag + ".out", e = dir + "/strapcal_cli_" + tag + ".err";
   const std::string cmd = std::string(STRAPCAL_CLI) + " " + args + " >" + o + " 2>" + e;
   const int rc = std::system(cmd.c_str());
   CliResult r;
@@ -39,6 +45,8 @@ inline CliResult RunCli(const std::string& args, const std::string& tag = "cli")
   };
   r.out = slurp(o);
   r.err = slurp(e);
+  std::filesystem::remove(o);
+  std::filesystem::remove(e);
   return r;
 }
 

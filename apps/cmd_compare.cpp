@@ -1,0 +1,48 @@
+// strapcal compare: the paper's Table-4-versus-Tables-1/2 view of several results.
+#include <filesystem>
+#include <fmt/format.h>
+
+#include "commands.hpp"
+#include "strapcal/atomic_file.hpp"
+#include "strapcal/calibration_result.hpp"
+#include "strapcal/compare.hpp"
+#include "strapcal/error.hpp"
+#include "strapcal/imu_presets.hpp"
+
+namespace strapcal::cli {
+
+void AddCompare(CLI::App& app) {
+  auto* cmd = app.add_subcommand("compare", "Compare calibration results side by side (and against truth)");
+  struct Args {
+    std::vector<std::string> files, labels;
+    std::string truth, out_json, out_csv;
+    bool quiet = false;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("results", a->files, "Result files (strapcal-calibration JSON)")->required();
+  cmd->add_option("--label", a->labels, "A name per result, in order (default: its method)");
+  cmd->add_option("--truth", a->truth, "truth.json of the simulated IMU");
+  cmd->add_option("--json", a->out_json, "Write the comparison as JSON");
+  cmd->add_option("--csv", a->out_csv, "Write the comparison as CSV");
+  cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
+  cmd->callback([a] {
+    std::vector<CalibrationResult> rs;
+    for (const auto& f : a->files) rs.push_back(LoadCalibration(f));
+    std::vector<std::string> labels = a->labels;
+    if (labels.empty())
+      for (std::size_t i = 0; i < rs.size(); ++i) {
+        // Two results of one method: tell them apart by file stem.
+        int same = 0;
+        for (const auto& o : rs) same += o.method == rs[i].method;
+        labels.push_back(same > 1 ? std::filesystem::path(a->files[i]).stem().string() : rs[i].method);
+      }
+    std::optional<ImuModel> truth;
+    if (!a->truth.empty()) truth = LoadImuModel(a->truth);
+    const Comparison c = Compare(rs, labels, truth);
+    if (!a->out_json.empty()) WriteFileAtomic(a->out_json, c.ToJson());
+    if (!a->out_csv.empty()) WriteFileAtomic(a->out_csv, c.ToCsv());
+    if (!a->quiet) fmt::print("{}", c.Table());
+  });
+}
+
+}  // namespace strapcal::cli

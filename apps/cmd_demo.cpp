@@ -1,0 +1,115 @@
+// strapcal demo: the paper replayed on the embedded default. Simulates the
+// paper's FOG IMU at the paper's site through the traditional procedures (rate
+// test and 24 positions on a precise table) and a field session (six positions
+// set by hand, 1 deg placement error, no table), calibrates with the traditional
+// and the norm methods, and compares everything with truth.
+#include <chrono>
+#include <filesystem>
+#include <fmt/format.h>
+
+#include "calibrate_run.hpp"
+#include "commands.hpp"
+#include "strapcal/atomic_file.hpp"
+#include "strapcal/compare.hpp"
+#include "strapcal/error.hpp"
+#include "strapcal/simulator.hpp"
+#include "strapcal/units.hpp"
+
+namespace strapcal::cli {
+
+void AddDemo(CLI::App& app) {
+  auto* cmd = app.add_subcommand("demo", "Replay the paper: traditional vs field norm calibration on a simulated FOG IMU");
+  struct Args {
+    std::string out = "out/demo";
+    std::uint64_t seed = 2024;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("--out,-o", a->out, "Output directory")->capture_default_str();
+  cmd->add_option("--seed", a->seed, "Random seed")->capture_default_str();
+  cmd->callback([a] {
+    namespace fs = std::filesystem;
+    const auto t0 = std::chrono::steady_clock::now();
+    fs::create_directories(a->out);
+    const Site site = Site::At(43.88, 220.0);
+    const ImuPreset imu = MakeImuPreset("paper-fog", a->seed);
+    fmt::print("strapcal demo: the paper's FOG IMU (true K, B = its Tables 1 and 2) at {:.2f} N, {:.0f} m, g = {:.6f} m/s^2\n\n",
+               site.latitude_deg, site.height_m, site.gravity_mps2);
+
+    struct Run {
+      std::string name, procedure;
+      double placement_deg, dwell_s;
+      std::string what;
+    };
+    const std::vector<Run> runs = {
+        {"rate", "rate", 5.0 / 3600, 60, "rate test on a precise table: z, y, x up, +-10 deg/s, 5 whole turns each"},
+        {"paper24", "paper24", 5.0 / 3600, 300, "24 positions on a precise table (5 arcsec), 300 s each"},
+        {"field", "best6", 1.0, 300, "field: 6 positions set by hand (1 deg placement error), no table, 300 s each"}};
+    for (std::size_t i = 0; i < runs.size(); ++i) {
+      const Run& r = runs[i];
+      SimulationOptions o;
+      o.seed = a->seed + 1 + i;
+      o.rate_hz = 100;
+      o.dwell_s = r.dwell_s;
+      o.placement_error_deg = r.placement_deg;
+      const Procedure p = r.procedure == "rate" ? ProcedurePreset("rate", site.latitude_deg, units::DegToRad(10), 5)
+                                                : ProcedurePreset(r.procedure, site.latitude_deg);
+      SimulateToDirectory(imu, p, site, o, a->out + "/" + r.name);
+      fmt::print("  simulated {:<8} {}\n", r.name, r.what);
+    }
+    if (fs::exists(a->out + "/truth.json")) fs::remove(a->out + "/truth.json");
+    fs::copy_file(a->out + "/field/truth.json", a->out + "/truth.json");
+
+    struct Cal {
+      std::string dir, method, sensor, file, label;
+    };
+    const std::vector<Cal> cals = {{"rate", "rate", "gyro", "rate.json", "rate"},
+                                   {"paper24", "pos24", "accel", "pos24.json", "pos24"},
+                                   {"field", "norm-iterative", "both", "field-norm-iterative.json", "norm-iterative"},
+                                   {"field", "tilt-aided", "both", "field-tilt-aided.json", "tilt-aided"}};
+    std::vector<CalibrationResult> results;
+    fmt::print("\n");
+    for (const Cal& c : cals) {
+      CalibrateArgs ca;
+      ca.dir = a->out + "/" + c.dir;
+      ca.method = c.method;
+      ca.sensor = c.sensor;
+      CalibrationResult r = RunCalibration(ca);
+      WriteFileAtomic(a->out + "/" + c.file, ToJson(r));
+      fmt::print("{}", r.BriefReport());
+      results.push_back(std::move(r));
+    }
+    // The traditional calibration as the paper has it: gyros by rate, accelerometers by 24 positions.
+    CalibrationResult trad;
+    trad.method = "traditional";
+    trad.site = site;
+    trad.source = a->out + "/rate + " + a->out + "/paper24";
+    trad.gyro = results[0].gyro;
+    trad.accel = results[1].accel;
+    WriteFileAtomic(a->out + "/traditional.json", ToJson(trad));
+    const Comparison cmp =
+        Compare({trad, results[2], results[3]}, {"traditional", "norm-iterative", "tilt-aided"}, imu.truth);
+    WriteFileAtomic(a->out + "/comparison.json", cmp.ToJson());
+    WriteFileAtomic(a->out + "/comparison.csv", cmp.ToCsv());
+    fmt::print("\nTraditional (rate test + 24 positions) against the field norm methods, and each against truth:\n{}", cmp.Table());
+
+    // Verdict: do the field results agree with the traditional ones within their combined sigma?
+    int agree = 0, total = 0;
+    double worst = 0;
+    for (const auto& ch : cmp.channels)
+      for (const auto& d : ch.differences) {
+        for (double s : {d.scale_factor_sigma, d.bias_sigma}) {
+          ++total;
+          agree += std::abs(s) <= 3.0;
+          worst = std::max(worst, std::abs(s));
+        }
+      }
+    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    fmt::print("\nverdict: {} of {} field-vs-traditional differences within 3 combined sigma (largest {:.2f} sigma)\n",
+               agree, total, worst);
+    fmt::print("wrote {}/: rate/, paper24/, field/ (sessions), rate.json, pos24.json, traditional.json, "
+               "field-norm-iterative.json, field-tilt-aided.json, comparison.json, comparison.csv, truth.json ({:.1f} s)\n",
+               a->out, secs);
+  });
+}
+
+}  // namespace strapcal::cli
