@@ -8,5 +8,6 @@ namespace strapcal::cli {
 int Main(int argc, char** argv);
 
 void AddSimulate(CLI::App& app);
+void AddAllan(CLI::App& app);
 
 }  // namespace strapcal::cli

@@ -21,6 +21,7 @@ int Main(int argc, char** argv) {
   app.require_subcommand(1);
   app.set_version_flag("--version", "strapcal 0.1.0");
   AddSimulate(app);
+  AddAllan(app);
   std::string sub = "strapcal";
   try {
     app.parse(argc, argv);
