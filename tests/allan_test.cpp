@@ -275,7 +275,7 @@ TEST(Allan, ConfidenceIntervalsCoverTheTrueDeviationAboutTwoThirdsOfTheTime) {
   }
 }
 
-TEST(ChiSquareQuantile, MatchesTabulatedValues) {
+TEST(AllanChiSquareQuantile, MatchesTabulatedValues) {
   EXPECT_NEAR(strapcal::ChiSquareQuantile(0.975, 1), 5.023886187314888, 1e-10);
   EXPECT_NEAR(strapcal::ChiSquareQuantile(0.025, 10), 3.246972780236841, 1e-10);
   EXPECT_NEAR(strapcal::ChiSquareQuantile(0.5, 2), 2 * std::log(2.0), 1e-12);
@@ -339,7 +339,7 @@ TEST(Allan, RejectsAMissingSampleRate) {
   }
 }
 
-TEST(CheckUniformSampling, ReportsTheJitterOfNonUniformTimestamps) {
+TEST(AllanSampling, ReportsTheJitterOfNonUniformTimestamps) {
   std::vector<double> t(100);
   for (std::size_t k = 0; k < t.size(); ++k) t[k] = 0.01 * k;
   t[50] += 0.003;
@@ -360,7 +360,7 @@ TEST(CheckUniformSampling, ReportsTheJitterOfNonUniformTimestamps) {
   }
 }
 
-TEST(ResampleUniform, InterpolatesLinearlyOntoTheUniformGrid) {
+TEST(AllanResample, InterpolatesLinearlyOntoTheUniformGrid) {
   const std::vector<double> t = {0.0, 0.011, 0.019, 0.03, 0.04}, y = {0.0, 1.1, 1.9, 3.0, 4.0};
   const auto r = strapcal::ResampleUniform(t, y, 100.0);
   ASSERT_EQ(r.size(), 5u);
@@ -404,6 +404,7 @@ TEST(AllanCli, WritesJsonWithTheFixedNamesAndAKalibrYaml) {
                           "accelerometer_random_walk:", "update_rate: 100"})
     EXPECT_NE(yaml.find(key), std::string::npos) << key;
   EXPECT_NE(r.out.find("white_noise_density"), std::string::npos);
+  EXPECT_EQ(r.err, "");  // no progress bar when stderr is not a terminal
   std::filesystem::remove_all(dir);
 }
 
@@ -439,5 +440,20 @@ TEST(AllanCli, RejectsAnUnknownChannelAsBadUsage) {
   const CliRun r = RunCli("allan " + csv + " --channels gx,qq --out " + dir + "/a.json", dir);
   EXPECT_EQ(r.code, 2);
   EXPECT_EQ(r.err, "strapcal allan: unknown channel \"qq\"; the file has gx, gy, gz, ax, ay, az\n");
+  std::filesystem::remove_all(dir);
+}
+
+TEST(AllanCli, AcceptsNPerDecadeTausAndRejectsAnUnknownSelectionAsBadUsage) {
+  const std::string dir = TempDir("taus");
+  const std::string csv = WriteCsv(dir, 2000, 2);
+  const CliRun ok = RunCli("allan " + csv + " --channels gz --taus 4-per-decade --out " + dir + "/a.json", dir);
+  ASSERT_EQ(ok.code, 0) << ok.err;
+  const auto j = nlohmann::json::parse(Slurp(dir + "/a.json"));
+  EXPECT_EQ(j["channels"]["gz"]["tau_s"].size(), 12u);  // m = 1, 2, 3, 6, 10, … 562 (m_max = 999)
+  EXPECT_EQ(j["channels"].size(), 1u);
+  const CliRun bad = RunCli("allan " + csv + " --taus weekly --out " + dir + "/a.json", dir);
+  EXPECT_EQ(bad.code, 2);
+  EXPECT_EQ(bad.err, "strapcal allan: invalid tau selection \"weekly\"; expected octave, decade, all or "
+                     "<n>-per-decade (n = 1…1000)\n");
   std::filesystem::remove_all(dir);
 }
