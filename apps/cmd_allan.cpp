@@ -48,7 +48,10 @@ class Progress {
     std::fflush(stderr);
   }
   void Done() {
-    if (enabled_ && last_ >= 0) std::fprintf(stderr, "\n");
+    if (enabled_ && last_ >= 0) {
+      Show(what_, 1.0);
+      std::fprintf(stderr, "\n");
+    }
     last_ = -1;
   }
 
@@ -164,7 +167,9 @@ Loaded ReadRecording(const AllanArgs& a, Progress& progress) {
     scale[i] = gyro ? UnitFactor(a.gyro_unit, true) : accel ? UnitFactor(a.accel_unit, false) : 1.0;
     c.unit = gyro ? "rad/s" : accel ? "m/s^2" : "1";
   }
-  // Reserve from the length of the first data lines; untouched capacity costs no memory.
+  // Reserve from the length of the first data line (×1/0.7 for shorter lines later);
+  // capacity that is never touched costs no resident memory.
+  bool have_line = next_line(&b, &e);
   const std::size_t guess = static_cast<std::size_t>(
       std::max<long>(16, file_size / std::max<long>(8, static_cast<long>(e - b) * 7 / 10)));
   for (auto& c : out.channels) c.samples.reserve(guess);
@@ -175,7 +180,7 @@ Loaded ReadRecording(const AllanArgs& a, Progress& progress) {
   double t_first = 0, t_prev = 0, min_dt = INFINITY, max_dt = -INFINITY;
   std::size_t n = 0;
   std::vector<double> row(ncol);
-  while (next_line(&b, &e)) {
+  for (; have_line; have_line = next_line(&b, &e)) {
     if (b == e || (e - b == 1 && *b == '\r')) continue;  // blank line
     const char* p = b;
     for (std::size_t col = 0; col < ncol; ++col) {

@@ -5,6 +5,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <atomic>
+#include <cctype>
 #include <cmath>
 #include <exception>
 #include <fmt/format.h>
@@ -217,7 +218,7 @@ TauSelection ParseTauSelection(const std::string& text, int* per_decade) {
   if (text.size() > suffix.size() && text.ends_with(suffix)) {
     const std::string num = text.substr(0, text.size() - suffix.size());
     int n = 0;
-    bool ok = !num.empty() && num.size() <= 4 && std::all_of(num.begin(), num.end(), ::isdigit);
+    bool ok = !num.empty() && num.size() <= 4 && std::all_of(num.begin(), num.end(), [](unsigned char ch) { return std::isdigit(ch) != 0; });
     if (ok) n = std::stoi(num);
     if (ok && n >= 1 && n <= 1000) {
       if (per_decade) *per_decade = n;
@@ -282,6 +283,11 @@ std::vector<std::size_t> AllanAveragingFactors(std::size_t n, const AllanOptions
             if (d * f <= m_max) ms.push_back(d * f);
         break;
       case TauSelection::kAll:
+        // Σ_m (N − 2m) operations: refuse the hours-long runs users report from linear τ grids.
+        if (static_cast<double>(m_max) * static_cast<double>(n) > 1e11)
+          throw Error(fmt::format("tau selection all on {} samples needs about {:.2g} operations; use octave, "
+                                  "decade, <n>-per-decade or a smaller tau_max_s",
+                                  n, static_cast<double>(m_max) * static_cast<double>(n)));
         for (std::size_t m = 1; m <= m_max; ++m) ms.push_back(m);
         break;
       case TauSelection::kPerDecade: {

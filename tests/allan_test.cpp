@@ -330,6 +330,16 @@ TEST(Allan, RejectsATauLongerThanTheRecordCanGive) {
   }
 }
 
+TEST(Allan, RefusesEveryTauOnALongRecordInsteadOfRunningForHours) {
+  try {
+    strapcal::AllanAveragingFactors(10'000'000, Options(100.0, TauSelection::kAll));
+    FAIL() << "no error";
+  } catch (const strapcal::Error& e) {
+    EXPECT_STREQ(e.what(), "tau selection all on 10000000 samples needs about 5e+13 operations; use octave, decade, "
+                           "<n>-per-decade or a smaller tau_max_s");
+  }
+}
+
 TEST(Allan, RejectsAMissingSampleRate) {
   try {
     Allan(std::vector<double>(100, 1.0), AllanOptions{});
