@@ -11,5 +11,6 @@ void AddSimulate(CLI::App& app);
 void AddCalibrate(CLI::App& app);
 void AddCompare(CLI::App& app);
 void AddDemo(CLI::App& app);
+void AddAllan(CLI::App& app);
 
 }  // namespace strapcal::cli

@@ -24,6 +24,7 @@ int Main(int argc, char** argv) {
   AddCalibrate(app);
   AddCompare(app);
   AddDemo(app);
+  AddAllan(app);
   std::string sub = "strapcal";
   try {
     app.parse(argc, argv);
