@@ -425,13 +425,13 @@ DesignAnalysis Analyze(const Problem& pb, const NormOptions& o) {
     if (d.singular)
       g += names.size() > 1 ? " cannot be separated" : " cannot be seen";
     else
-      g += fmt::format(" {} poorly separated (dilution {:.3g})", names.size() > 1 ? "are" : "is",
+      g += fmt::format(" {} poorly separated (dilution of that combination {:.3g})", names.size() > 1 ? "are" : "is",
                        1.0 / std::sqrt(std::max(ev(i), 1e-300)));
     groups.push_back(g);
   }
   // Advice: which axes lack positive or negative reference.
   const Abs p = Absolute(pb, VectorXd::Zero(pb.n));
-  std::vector<std::string> advice;
+  std::vector<std::string> advice, gyro_axes;
   static const char* up[3] = {"UNW", "NUE", "ENU"};
   static const char* down[3] = {"DNE", "EDN", "NED"};
   for (int i = 0; i < 3; ++i) {
@@ -450,9 +450,13 @@ DesignAnalysis Analyze(const Problem& pb, const NormOptions& o) {
       else
         advice.push_back(fmt::format("with the {} axis up (e.g. {}) and down (e.g. {})", kAxis[i], up[i], down[i]));
     } else {
-      advice.push_back(fmt::format("with the {} axis along the Earth's axis and opposite to it", kAxis[i]));
+      gyro_axes.push_back(std::string(1, kAxis[i]));
     }
   }
+  if (!gyro_axes.empty())
+    advice.insert(advice.begin(),
+                  fmt::format("with the {} {} along the Earth's axis and opposite to it", JoinAnd(gyro_axes),
+                              gyro_axes.size() > 1 ? "axes" : "axis"));
   if (pb.n >= 9 && (involved[6] || involved[7] || involved[8]))
     advice.push_back("tilted by 45 deg about a horizontal axis so that pairs of axes sense the reference together");
   if (pb.n >= 12 && (involved[9] || involved[10] || involved[11]))
@@ -460,8 +464,14 @@ DesignAnalysis Analyze(const Problem& pb, const NormOptions& o) {
   std::string head = fmt::format("{}: {} {} design ({} positions, model {}, rank {} of {}", pb.method,
                                  d.singular ? "singular" : "weak", ToString(pb.sensor), pb.y.size(),
                                  ToString(pb.model), d.rank, pb.n);
-  if (!d.singular) head += fmt::format(", max dilution {:.3g} > max_dilution {:.3g}", d.dilution.maxCoeff(), o.max_dilution);
   head += "): ";
+  if (!d.singular) {
+    std::vector<std::string> over;
+    for (int k = 0; k < pb.n; ++k)
+      if (!(d.dilution(k) <= o.max_dilution)) over.push_back(fmt::format("{} {:.3g}", HumanName(k), d.dilution(k)));
+    head += fmt::format("dilution of {} {} max_dilution {:.3g}; ", JoinAnd(over), over.size() > 1 ? "exceed" : "exceeds",
+                        o.max_dilution);
+  }
   std::string msg = head;
   for (std::size_t i = 0; i < groups.size(); ++i) msg += (i ? "; " : "") + groups[i];
   msg += ". Add positions " + JoinAnd(advice) + ".";

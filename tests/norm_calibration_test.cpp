@@ -276,6 +276,36 @@ TEST(Design, DilutionsMatchTheMethodTable) {
   }
 }
 
+// Numbers printed by method_scripts/identifiability.py (normalized: kappa, beta/R, rad, q R).
+TEST(Design, M9AndM12qDilutionsMatchTheIdentifiabilityOracle) {
+  Gauss rnd(6);
+  const auto pos = Synthesize(Paper24(), Triad{PaperFog(), 0}, Triad{NavAccel(), 0}, rnd, 0);
+  NormOptions o;
+  o.max_dilution = 1e9;
+  o.model = NormModel::kM9;
+  const DesignAnalysis a9 = AnalyzeDesign(Sensor::kAccel, pos, G(), NavAccel(), o);
+  EXPECT_NEAR(a9.condition_number, 8.0, 0.05);
+  for (int k = 6; k < 9; ++k) EXPECT_NEAR(a9.dilution(k), 1.00, 0.005) << k;
+  const DesignAnalysis g9 = AnalyzeDesign(Sensor::kGyro, pos, Omega(), PaperFog(), o);
+  EXPECT_NEAR(g9.condition_number, 112, 1);
+  for (int k = 6; k < 9; ++k) EXPECT_NEAR(g9.dilution(k), 1.34, 0.005) << k;
+  o.model = NormModel::kM12q;
+  const DesignAnalysis a12 = AnalyzeDesign(Sensor::kAccel, pos, G(), NavAccel(), o);
+  EXPECT_NEAR(a12.condition_number, 40.2, 0.1);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_NEAR(a12.dilution(k), 0.42, 0.005);
+    EXPECT_NEAR(a12.dilution(3 + k), 1.12, 0.005);
+    EXPECT_NEAR(a12.dilution(9 + k), 1.41, 0.005);
+  }
+  const auto cube = Synthesize(Cube24(), Triad{PaperFog(), 0}, Triad{NavAccel(), 0}, rnd, 0);
+  const DesignAnalysis c12 = AnalyzeDesign(Sensor::kAccel, cube, G(), NavAccel(), o);
+  EXPECT_EQ(c12.rank, 6);
+  EXPECT_TRUE(c12.singular);
+  o.model = NormModel::kM9;
+  const DesignAnalysis cg9 = AnalyzeDesign(Sensor::kGyro, cube, Omega(), PaperFog(), o);
+  for (int k = 6; k < 9; ++k) EXPECT_NEAR(cg9.dilution(k), 0.71, 0.005) << k;
+}
+
 TEST(Design, TiltAidedDilutionsOfTableThreeMatchTheMethodTable) {
   Gauss rnd(2);
   const auto pos = Synthesize(Table3Plus(), Triad{PaperFog(), 0}, Triad{NavAccel(), 0}, rnd, 0);
@@ -314,12 +344,23 @@ TEST(Design, TableThreeAccelerometerDesignIsRefusedNamingTheUnseenParameters) {
   EXPECT_PRED2(Contains, msg, "accel scale factor z and bias z");
 }
 
+TEST(Design, TableThreeGyroDesignIsRefusedAsWeakWithItsDilutions) {
+  Gauss rnd(7);
+  const auto pos = Synthesize(Table3Plus(), Triad{PaperFog(), 0}, Triad{NavAccel(), 0}, rnd, 0);
+  EXPECT_EQ(ThrownMessage([&] { NormLM(Sensor::kGyro, pos, Omega(), PaperFog(), NormOptions{}); }),
+            "norm-lm: weak gyro design (6 positions, model m6, rank 6 of 6): dilution of scale factor x 35.8, scale "
+            "factor y 38, scale factor z 34.5, bias x 25.9, bias y 27.4 and bias z 23.9 exceed max_dilution 10; gyro "
+            "scale factor x, scale factor y, scale factor z, bias x, bias y and bias z are poorly separated (dilution "
+            "of that combination 76.9). Add positions with the x, y and z axes along the Earth's axis and opposite "
+            "to it. For gyros prefer the tilt-aided method. Set force to solve anyway.");
+}
+
 TEST(Design, ForcingAWeakGyroDesignSolvesWithAWarning) {
   Gauss rnd(5);
   const auto pos = Synthesize(Classic6(), Triad{PaperFog(), kFogSigma}, Triad{NavAccel(), kQuartzSigma}, rnd);
   const std::string msg =
       ThrownMessage([&] { NormLM(Sensor::kGyro, pos, Omega(), PriorOf(PaperFog(), Omega()), NormOptions{}); });
-  EXPECT_PRED2(Contains, msg, "norm-lm: weak gyro design (6 positions, model m6, rank 6 of 6, max dilution ");
+  EXPECT_PRED2(Contains, msg, "norm-lm: weak gyro design (6 positions, model m6, rank 6 of 6): dilution of scale factor x ");
   EXPECT_PRED2(Contains, msg, "For gyros prefer the tilt-aided method. Set force to solve anyway.");
   NormOptions o;
   o.force = true;
@@ -385,6 +426,20 @@ TEST(NormCalibration, IterativeAndLevenbergMarquardtAgreeOnSixPositions) {
     RecordProperty(std::string(ToString(s)) + "_iterative_iterations", it.iterations);
     RecordProperty(std::string(ToString(s)) + "_lm_iterations", lm.iterations);
   }
+}
+
+TEST(NormCalibration, ConvergesFromAPriorFivePercentOff) {
+  Gauss rnd(23);
+  const auto pos = Synthesize(Paper24(), Triad{PaperFog(), kFogSigma}, Triad{NavAccel(), kQuartzSigma}, rnd);
+  TriadModel prior = NavAccel();
+  prior.scale_factor = prior.scale_factor.cwiseProduct(Vector3d(1.05, 0.95, 1.03));
+  prior.bias += Vector3d(0.02, -0.03, 0.01).cwiseProduct(prior.scale_factor) * G();
+  const TriadCalibration lm = NormLM(Sensor::kAccel, pos, G(), prior, NormOptions{});
+  const TriadCalibration it = NormIterative(Sensor::kAccel, pos, G(), prior, NormOptions{});
+  ExpectWithinSigma(lm, NavAccel(), 3.5, "lm from 5 %");
+  ExpectWithinSigma(it, NavAccel(), 3.5, "iterative from 5 %");
+  std::cout << "[ iterations ] accel paper24 from a 5 % prior: norm-iterative " << it.iterations << ", norm-lm "
+            << lm.iterations << "\n";
 }
 
 TEST(NormCalibration, ScaleFactorSignComesFromThePrior) {
