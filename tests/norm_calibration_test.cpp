@@ -442,6 +442,22 @@ TEST(NormCalibration, ConvergesFromAPriorFivePercentOff) {
             << lm.iterations << "\n";
 }
 
+TEST(NormCalibration, WithoutStandardErrorsResidualsAreUnweightedAndTheModelCheckIsOff) {
+  Gauss rnd(24);
+  auto pos = Synthesize(Paper24(), Triad{PaperFog(), kFogSigma}, Triad{NavAccel(), kQuartzSigma}, rnd);
+  for (auto& p : pos) p.accel_sem.setZero();
+  const TriadCalibration c = NormLM(Sensor::kAccel, pos, G(), PriorOf(NavAccel(), G()), NormOptions{});
+  ExpectWithinSigma(c, NavAccel(), 3.5, "unweighted");
+  ASSERT_FALSE(c.warnings.empty());
+  EXPECT_EQ(c.warnings.back(),
+            "no standard errors of the means were given: residuals are unweighted and the chi2 model check is not "
+            "available");
+  EXPECT_FALSE(c.model_rejected);
+  // sigma from the residual scatter: about the true 3.4 ug over 18 degrees of freedom.
+  EXPECT_GT(c.bias_sd(0) / std::abs(c.scale_factor(0)), 0.5 * 0.35 * kQuartzSigma);
+  EXPECT_LT(c.bias_sd(0) / std::abs(c.scale_factor(0)), 2.0 * 0.35 * kQuartzSigma);
+}
+
 TEST(NormCalibration, ScaleFactorSignComesFromThePrior) {
   Gauss rnd(22);
   const auto pos = Synthesize(Best6(), Triad{PaperFog(), kFogSigma}, Triad{NavAccel(), kQuartzSigma}, rnd);
@@ -529,7 +545,7 @@ TEST(NormCalibration, UnmodelledNonOrthogonalityIsRejectedByChiSquareAndFittedBy
   // Non-orthogonality 20/-15/30 arcsec plus a rotation of 60 arcsec about z (invisible).
   truth.misalignment << 0, 20 * as + 60 * as, -15 * as, -60 * as, 0, 30 * as, 0, 0, 0;
   const TriadModel tri = TriangularEquivalent(truth);
-  for (std::uint64_t seed = 41; seed < 44; ++seed) {
+  for (std::uint64_t seed = 41; seed < 49; ++seed) {
     Gauss rnd(seed);
     const auto pos = Synthesize(Paper24(), Triad{PaperFog(), kFogSigma}, Triad{truth, kQuartzSigma}, rnd);
     const TriadCalibration m6 = NormLM(Sensor::kAccel, pos, G(), PriorOf(NavAccel(), G()), NormOptions{});
@@ -548,8 +564,7 @@ TEST(NormCalibration, UnmodelledNonOrthogonalityIsRejectedByChiSquareAndFittedBy
           << i << j << ": " << (*m9.misalignment)(i, j) / as << " vs " << tri.misalignment(i, j) / as << " arcsec";
       EXPECT_LT((*m9.misalignment_sd)(i, j), 2 * as);
     }
-    if (seed == 41)
-      std::cout << "[ model check ] m6 chi2/dof " << m6.chi2 / m6.dof << ", m9 chi2/dof " << m9.chi2 / m9.dof
+    std::cout << "[ model check ] m6 chi2/dof " << m6.chi2 / m6.dof << ", m9 chi2/dof " << m9.chi2 / m9.dof
                 << ", m9 E sd " << (*m9.misalignment_sd)(0, 1) / as << " arcsec\n";
   }
 }
