@@ -206,7 +206,7 @@ struct Reader {
     if (j.contains("covariance")) {
       const json& cv = j["covariance"];
       const int n = static_cast<int>(t.parameter_names.size());
-      t.covariance = cv.empty() ? Eigen::MatrixXd() : Matrix(cv, p + "covariance", n, n);
+      t.covariance = cv.empty() ? Eigen::MatrixXd() : Matrix(cv, p + "covariance", n > 0 ? n : -1, n > 0 ? n : -1);
     }
     t.warnings = Strings(j, p, "warnings");
     return t;

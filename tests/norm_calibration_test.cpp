@@ -11,6 +11,7 @@
 #include <iostream>
 #include <random>
 
+#include "strapcal/atomic_file.hpp"
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/orientation.hpp"
@@ -644,6 +645,29 @@ TEST(NormTiltAided, MonteCarloSpreadMatchesReportedSigma) {
   }
 }
 
+TEST(NormTiltAided, M9FitsATriangularGyroNonOrthogonalityOnCube24) {
+  // The gyro triad's triangular frame must coincide with the accelerometer
+  // (body) frame here: a rotation between the triads is not modelled.
+  TriadModel truth = PaperFog();
+  truth.misalignment(0, 1) = 300 * units::kArcsec;
+  truth.misalignment(0, 2) = -200 * units::kArcsec;
+  truth.misalignment(1, 2) = 250 * units::kArcsec;
+  const Triad fog{truth, kFogSigma}, quartz{NavAccel(), kQuartzSigma};
+  Gauss rnd(63);
+  const auto apos = Synthesize(Best6(), fog, quartz, rnd);
+  const TriadCalibration accel = NormLM(Sensor::kAccel, apos, G(), PriorOf(NavAccel(), G()), NormOptions{});
+  const auto pos = Synthesize(Cube24(), fog, quartz, rnd);
+  NormOptions o;
+  o.model = NormModel::kM9;
+  const TriadCalibration c = TiltAidedGyro(pos, accel, TestSite(), PriorOf(PaperFog(), Omega()), o);
+  ASSERT_TRUE(c.misalignment && c.misalignment_sd);
+  ExpectWithinSigma(c, truth, 3.5, "tilt-aided m9");
+  for (auto [i, j] : {std::pair{0, 1}, {0, 2}, {1, 2}})
+    EXPECT_LT(std::abs((*c.misalignment)(i, j) - truth.misalignment(i, j)), 3.5 * (*c.misalignment_sd)(i, j));
+  EXPECT_EQ(c.dof, 48 - 9);
+  EXPECT_FALSE(c.model_rejected);
+}
+
 TEST(NormTiltAided, MemsGyroNoiseAboveATenthOfEarthRateIsWarned) {
   TriadModel mems = PaperFog();
   const double sigma = 0.15 * Omega();
@@ -804,6 +828,24 @@ TEST(CalibrationResult, JsonRoundTripPreservesEveryNumber) {
   ExpectSame(*back.gyro, *r.gyro);
   ExpectSame(*back.accel, *r.accel);
   EXPECT_EQ(ToJson(back), text);
+}
+
+TEST(CalibrationResult, LoadCalibrationReadsWhatToJsonWrote) {
+  CalibrationResult r;
+  r.method = "norm-iterative";
+  r.site = TestSite();
+  TriadCalibration t;
+  t.scale_factor = NavAccel().scale_factor;
+  r.accel = t;
+  const std::string file = ::testing::TempDir() + "strapcal_norm_cal_test.json";
+  WriteFileAtomic(file, ToJson(r));
+  const CalibrationResult back = LoadCalibration(file);
+  EXPECT_EQ(back.method, "norm-iterative");
+  ASSERT_TRUE(back.accel);
+  EXPECT_FALSE(back.gyro);
+  EXPECT_EQ(back.accel->scale_factor, t.scale_factor);
+  EXPECT_EQ(back.accel->covariance.size(), 0);
+  std::remove(file.c_str());
 }
 
 TEST(CalibrationResult, ParserNamesTheFileAndTheField) {
