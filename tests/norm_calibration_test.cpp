@@ -11,6 +11,7 @@
 #include <iostream>
 #include <random>
 
+#include "strapcal/atomic_file.hpp"
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/orientation.hpp"
@@ -276,6 +277,36 @@ TEST(Design, DilutionsMatchTheMethodTable) {
   }
 }
 
+// Numbers printed by method_scripts/identifiability.py (normalized: kappa, beta/R, rad, q R).
+TEST(Design, M9AndM12qDilutionsMatchTheIdentifiabilityOracle) {
+  Gauss rnd(6);
+  const auto pos = Synthesize(Paper24(), Triad{PaperFog(), 0}, Triad{NavAccel(), 0}, rnd, 0);
+  NormOptions o;
+  o.max_dilution = 1e9;
+  o.model = NormModel::kM9;
+  const DesignAnalysis a9 = AnalyzeDesign(Sensor::kAccel, pos, G(), NavAccel(), o);
+  EXPECT_NEAR(a9.condition_number, 8.0, 0.05);
+  for (int k = 6; k < 9; ++k) EXPECT_NEAR(a9.dilution(k), 1.00, 0.005) << k;
+  const DesignAnalysis g9 = AnalyzeDesign(Sensor::kGyro, pos, Omega(), PaperFog(), o);
+  EXPECT_NEAR(g9.condition_number, 112, 1);
+  for (int k = 6; k < 9; ++k) EXPECT_NEAR(g9.dilution(k), 1.34, 0.005) << k;
+  o.model = NormModel::kM12q;
+  const DesignAnalysis a12 = AnalyzeDesign(Sensor::kAccel, pos, G(), NavAccel(), o);
+  EXPECT_NEAR(a12.condition_number, 40.2, 0.1);
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_NEAR(a12.dilution(k), 0.42, 0.005);
+    EXPECT_NEAR(a12.dilution(3 + k), 1.12, 0.005);
+    EXPECT_NEAR(a12.dilution(9 + k), 1.41, 0.005);
+  }
+  const auto cube = Synthesize(Cube24(), Triad{PaperFog(), 0}, Triad{NavAccel(), 0}, rnd, 0);
+  const DesignAnalysis c12 = AnalyzeDesign(Sensor::kAccel, cube, G(), NavAccel(), o);
+  EXPECT_EQ(c12.rank, 6);
+  EXPECT_TRUE(c12.singular);
+  o.model = NormModel::kM9;
+  const DesignAnalysis cg9 = AnalyzeDesign(Sensor::kGyro, cube, Omega(), PaperFog(), o);
+  for (int k = 6; k < 9; ++k) EXPECT_NEAR(cg9.dilution(k), 0.71, 0.005) << k;
+}
+
 TEST(Design, TiltAidedDilutionsOfTableThreeMatchTheMethodTable) {
   Gauss rnd(2);
   const auto pos = Synthesize(Table3Plus(), Triad{PaperFog(), 0}, Triad{NavAccel(), 0}, rnd, 0);
@@ -314,12 +345,23 @@ TEST(Design, TableThreeAccelerometerDesignIsRefusedNamingTheUnseenParameters) {
   EXPECT_PRED2(Contains, msg, "accel scale factor z and bias z");
 }
 
+TEST(Design, TableThreeGyroDesignIsRefusedAsWeakWithItsDilutions) {
+  Gauss rnd(7);
+  const auto pos = Synthesize(Table3Plus(), Triad{PaperFog(), 0}, Triad{NavAccel(), 0}, rnd, 0);
+  EXPECT_EQ(ThrownMessage([&] { NormLM(Sensor::kGyro, pos, Omega(), PaperFog(), NormOptions{}); }),
+            "norm-lm: weak gyro design (6 positions, model m6, rank 6 of 6): dilution of scale factor x 35.8, scale "
+            "factor y 38, scale factor z 34.5, bias x 25.9, bias y 27.4 and bias z 23.9 exceed max_dilution 10; gyro "
+            "scale factor x, scale factor y, scale factor z, bias x, bias y and bias z are poorly separated (dilution "
+            "of that combination 76.9). Add positions with the x, y and z axes along the Earth's axis and opposite "
+            "to it. For gyros prefer the tilt-aided method. Set force to solve anyway.");
+}
+
 TEST(Design, ForcingAWeakGyroDesignSolvesWithAWarning) {
   Gauss rnd(5);
   const auto pos = Synthesize(Classic6(), Triad{PaperFog(), kFogSigma}, Triad{NavAccel(), kQuartzSigma}, rnd);
   const std::string msg =
       ThrownMessage([&] { NormLM(Sensor::kGyro, pos, Omega(), PriorOf(PaperFog(), Omega()), NormOptions{}); });
-  EXPECT_PRED2(Contains, msg, "norm-lm: weak gyro design (6 positions, model m6, rank 6 of 6, max dilution ");
+  EXPECT_PRED2(Contains, msg, "norm-lm: weak gyro design (6 positions, model m6, rank 6 of 6): dilution of scale factor x ");
   EXPECT_PRED2(Contains, msg, "For gyros prefer the tilt-aided method. Set force to solve anyway.");
   NormOptions o;
   o.force = true;
@@ -385,6 +427,36 @@ TEST(NormCalibration, IterativeAndLevenbergMarquardtAgreeOnSixPositions) {
     RecordProperty(std::string(ToString(s)) + "_iterative_iterations", it.iterations);
     RecordProperty(std::string(ToString(s)) + "_lm_iterations", lm.iterations);
   }
+}
+
+TEST(NormCalibration, ConvergesFromAPriorFivePercentOff) {
+  Gauss rnd(23);
+  const auto pos = Synthesize(Paper24(), Triad{PaperFog(), kFogSigma}, Triad{NavAccel(), kQuartzSigma}, rnd);
+  TriadModel prior = NavAccel();
+  prior.scale_factor = prior.scale_factor.cwiseProduct(Vector3d(1.05, 0.95, 1.03));
+  prior.bias += Vector3d(0.02, -0.03, 0.01).cwiseProduct(prior.scale_factor) * G();
+  const TriadCalibration lm = NormLM(Sensor::kAccel, pos, G(), prior, NormOptions{});
+  const TriadCalibration it = NormIterative(Sensor::kAccel, pos, G(), prior, NormOptions{});
+  ExpectWithinSigma(lm, NavAccel(), 3.5, "lm from 5 %");
+  ExpectWithinSigma(it, NavAccel(), 3.5, "iterative from 5 %");
+  std::cout << "[ iterations ] accel paper24 from a 5 % prior: norm-iterative " << it.iterations << ", norm-lm "
+            << lm.iterations << "\n";
+}
+
+TEST(NormCalibration, WithoutStandardErrorsResidualsAreUnweightedAndTheModelCheckIsOff) {
+  Gauss rnd(24);
+  auto pos = Synthesize(Paper24(), Triad{PaperFog(), kFogSigma}, Triad{NavAccel(), kQuartzSigma}, rnd);
+  for (auto& p : pos) p.accel_sem.setZero();
+  const TriadCalibration c = NormLM(Sensor::kAccel, pos, G(), PriorOf(NavAccel(), G()), NormOptions{});
+  ExpectWithinSigma(c, NavAccel(), 3.5, "unweighted");
+  ASSERT_FALSE(c.warnings.empty());
+  EXPECT_EQ(c.warnings.back(),
+            "no standard errors of the means were given: residuals are unweighted and the chi2 model check is not "
+            "available");
+  EXPECT_FALSE(c.model_rejected);
+  // sigma from the residual scatter: about the true 3.4 ug over 18 degrees of freedom.
+  EXPECT_GT(c.bias_sd(0) / std::abs(c.scale_factor(0)), 0.5 * 0.35 * kQuartzSigma);
+  EXPECT_LT(c.bias_sd(0) / std::abs(c.scale_factor(0)), 2.0 * 0.35 * kQuartzSigma);
 }
 
 TEST(NormCalibration, ScaleFactorSignComesFromThePrior) {
@@ -474,7 +546,7 @@ TEST(NormCalibration, UnmodelledNonOrthogonalityIsRejectedByChiSquareAndFittedBy
   // Non-orthogonality 20/-15/30 arcsec plus a rotation of 60 arcsec about z (invisible).
   truth.misalignment << 0, 20 * as + 60 * as, -15 * as, -60 * as, 0, 30 * as, 0, 0, 0;
   const TriadModel tri = TriangularEquivalent(truth);
-  for (std::uint64_t seed = 41; seed < 44; ++seed) {
+  for (std::uint64_t seed = 41; seed < 49; ++seed) {
     Gauss rnd(seed);
     const auto pos = Synthesize(Paper24(), Triad{PaperFog(), kFogSigma}, Triad{truth, kQuartzSigma}, rnd);
     const TriadCalibration m6 = NormLM(Sensor::kAccel, pos, G(), PriorOf(NavAccel(), G()), NormOptions{});
@@ -493,8 +565,7 @@ TEST(NormCalibration, UnmodelledNonOrthogonalityIsRejectedByChiSquareAndFittedBy
           << i << j << ": " << (*m9.misalignment)(i, j) / as << " vs " << tri.misalignment(i, j) / as << " arcsec";
       EXPECT_LT((*m9.misalignment_sd)(i, j), 2 * as);
     }
-    if (seed == 41)
-      std::cout << "[ model check ] m6 chi2/dof " << m6.chi2 / m6.dof << ", m9 chi2/dof " << m9.chi2 / m9.dof
+    std::cout << "[ model check ] m6 chi2/dof " << m6.chi2 / m6.dof << ", m9 chi2/dof " << m9.chi2 / m9.dof
                 << ", m9 E sd " << (*m9.misalignment_sd)(0, 1) / as << " arcsec\n";
   }
 }
@@ -572,6 +643,29 @@ TEST(NormTiltAided, MonteCarloSpreadMatchesReportedSigma) {
     EXPECT_GT(sd / rep(i), 0.8);
     EXPECT_LT(sd / rep(i), 1.25);
   }
+}
+
+TEST(NormTiltAided, M9FitsATriangularGyroNonOrthogonalityOnCube24) {
+  // The gyro triad's triangular frame must coincide with the accelerometer
+  // (body) frame here: a rotation between the triads is not modelled.
+  TriadModel truth = PaperFog();
+  truth.misalignment(0, 1) = 300 * units::kArcsec;
+  truth.misalignment(0, 2) = -200 * units::kArcsec;
+  truth.misalignment(1, 2) = 250 * units::kArcsec;
+  const Triad fog{truth, kFogSigma}, quartz{NavAccel(), kQuartzSigma};
+  Gauss rnd(63);
+  const auto apos = Synthesize(Best6(), fog, quartz, rnd);
+  const TriadCalibration accel = NormLM(Sensor::kAccel, apos, G(), PriorOf(NavAccel(), G()), NormOptions{});
+  const auto pos = Synthesize(Cube24(), fog, quartz, rnd);
+  NormOptions o;
+  o.model = NormModel::kM9;
+  const TriadCalibration c = TiltAidedGyro(pos, accel, TestSite(), PriorOf(PaperFog(), Omega()), o);
+  ASSERT_TRUE(c.misalignment && c.misalignment_sd);
+  ExpectWithinSigma(c, truth, 3.5, "tilt-aided m9");
+  for (auto [i, j] : {std::pair{0, 1}, {0, 2}, {1, 2}})
+    EXPECT_LT(std::abs((*c.misalignment)(i, j) - truth.misalignment(i, j)), 3.5 * (*c.misalignment_sd)(i, j));
+  EXPECT_EQ(c.dof, 48 - 9);
+  EXPECT_FALSE(c.model_rejected);
 }
 
 TEST(NormTiltAided, MemsGyroNoiseAboveATenthOfEarthRateIsWarned) {
@@ -734,6 +828,24 @@ TEST(CalibrationResult, JsonRoundTripPreservesEveryNumber) {
   ExpectSame(*back.gyro, *r.gyro);
   ExpectSame(*back.accel, *r.accel);
   EXPECT_EQ(ToJson(back), text);
+}
+
+TEST(CalibrationResult, LoadCalibrationReadsWhatToJsonWrote) {
+  CalibrationResult r;
+  r.method = "norm-iterative";
+  r.site = TestSite();
+  TriadCalibration t;
+  t.scale_factor = NavAccel().scale_factor;
+  r.accel = t;
+  const std::string file = ::testing::TempDir() + "strapcal_norm_cal_test.json";
+  WriteFileAtomic(file, ToJson(r));
+  const CalibrationResult back = LoadCalibration(file);
+  EXPECT_EQ(back.method, "norm-iterative");
+  ASSERT_TRUE(back.accel);
+  EXPECT_FALSE(back.gyro);
+  EXPECT_EQ(back.accel->scale_factor, t.scale_factor);
+  EXPECT_EQ(back.accel->covariance.size(), 0);
+  std::remove(file.c_str());
 }
 
 TEST(CalibrationResult, ParserNamesTheFileAndTheField) {
