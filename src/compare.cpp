@@ -73,8 +73,9 @@ Comparison Compare(const std::vector<CalibrationResult>& results, const std::vec
         e.scale_factor_error_ppm = e.scale_factor_error_sigma = e.bias_error_eng = e.bias_error_sigma = kNaN;
         if (tm) {
           const double Kt = tm->scale_factor(a);
-          e.scale_factor_error_ppm = (K - Kt) / std::abs(Kt) * 1e6;
-          e.scale_factor_error_sigma = (K - Kt) / t.scale_factor_sd(a);
+          // Positive: a larger |K| than truth (the paper's sign convention).
+          e.scale_factor_error_ppm = (std::abs(K) - std::abs(Kt)) / std::abs(Kt) * 1e6;
+          e.scale_factor_error_sigma = (std::abs(K) - std::abs(Kt)) / t.scale_factor_sd(a);
           // Bias error compared as bias-equivalent input, with the true K.
           e.bias_error_eng = ToEng(s, t.bias(a) / K - tm->bias(a) / Kt);
           e.bias_error_sigma = e.bias_error_eng / e.bias_sd_eng;
@@ -87,7 +88,7 @@ Comparison Compare(const std::vector<CalibrationResult>& results, const std::vec
         ComparisonDifference d;
         d.a = A.method;
         d.b = B.method;
-        d.scale_factor_ppm = (B.scale_factor - A.scale_factor) / std::abs(A.scale_factor) * 1e6;
+        d.scale_factor_ppm = (std::abs(B.scale_factor) - std::abs(A.scale_factor)) / std::abs(A.scale_factor) * 1e6;
         d.scale_factor_sd_ppm = std::hypot(A.scale_factor_sd_ppm, B.scale_factor_sd_ppm);
         d.scale_factor_sigma = d.scale_factor_ppm / d.scale_factor_sd_ppm;
         d.bias_eng = B.bias_eng - A.bias_eng;

@@ -16,9 +16,9 @@
 namespace strapcal {
 namespace {
 
-constexpr int kGm = 8;  // Gauss-Markov processes for bias instability
+constexpr int kGm = 6;  // Gauss-Markov processes for bias instability (T_c 0.32 s to 680 s)
 
-double GmTau(int i) { return std::pow(10.0, -0.5 + i / 1.5); }  // 0.32 s ... 1.5e4 s
+double GmTau(int i) { return std::pow(10.0, -0.5 + i / 1.5); }  // 0.32 s ... 681 s
 
 // Allan variance of a first-order Gauss-Markov process of unit variance.
 double AvarGm(double tau, double T) {
@@ -132,21 +132,14 @@ class ChannelNoise {
   std::array<long, kGm> every_{};
 };
 
-nlohmann::json J(const Eigen::Vector3d& v) { return {v(0), v(1), v(2)}; }
-nlohmann::json J(const Eigen::Matrix3d& m) {
-  nlohmann::json r = nlohmann::json::array();
-  for (int i = 0; i < 3; ++i) r.push_back({m(i, 0), m(i, 1), m(i, 2)});
-  return r;
-}
-
 }  // namespace
 
 double GaussMarkovSumPlateau() {
-  // Geometric mean of the ADEV of the sum over 3 s ... 3000 s.
+  // Geometric mean of the ADEV of the sum over 3 s ... 300 s.
   static const double plateau = [] {
     double acc = 0;
     int n = 0;
-    for (double lt = std::log10(3.0); lt <= std::log10(3000.0) + 1e-12; lt += 0.05, ++n) {
+    for (double lt = std::log10(3.0); lt <= std::log10(300.0) + 1e-12; lt += 0.05, ++n) {
       double avar = 0;
       for (int i = 0; i < kGm; ++i) avar += AvarGm(std::pow(10.0, lt), GmTau(i));
       acc += 0.5 * std::log(avar);
@@ -218,10 +211,16 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
     t += T;
     cur = target;
   };
+  Eigen::Matrix3d prev_cmd = Eigen::Matrix3d::Zero();
+  Eigen::Vector3d dtheta = Eigen::Vector3d::Zero();
   for (std::size_t i = 0; i < proc.steps.size(); ++i) {
     const ProcedureStep& st = proc.steps[i];
-    Eigen::Vector3d dtheta(sd_place * place_rng.Gaussian(), sd_place * place_rng.Gaussian(),
-                           sd_place * place_rng.Gaussian());
+    // A step at the same commanded attitude as the one before (a rotation after
+    // its static dwell, the -w run after the +w run) keeps the mounting: same error.
+    Eigen::Vector3d draw(sd_place * place_rng.Gaussian(), sd_place * place_rng.Gaussian(),
+                         sd_place * place_rng.Gaussian());
+    if ((st.c_b_n - prev_cmd).norm() > 1e-9) dtheta = draw;
+    prev_cmd = st.c_b_n;
     const Eigen::Matrix3d c_true = SmallRotation(dtheta) * st.c_b_n;
     tr.labels.push_back(st.label);
     tr.c_b_n_true.push_back(c_true);
@@ -279,7 +278,7 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
   const long n_samples = static_cast<long>(std::floor(t_end * opt.rate_hz));
   std::size_t si = 0;
   Eigen::Matrix3d c;
-  Eigen::Vector3d w_table_b;
+  Eigen::Vector3d w_table_b = Eigen::Vector3d::Zero();
   for (long k = 0; k < n_samples; ++k) {
     const double tk = k * dt;
     while (si + 1 < segs.size() && tk >= segs[si].t1) ++si;

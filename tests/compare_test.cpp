@@ -48,7 +48,7 @@ TEST(Compare, ReportsDifferencesWithTheCombinedSigmaAndErrorsAgainstTruth) {
   EXPECT_NEAR(d.scale_factor_ppm, 1094.3, 1e-6);
   EXPECT_NEAR(d.scale_factor_sd_ppm, 100.0 * std::sqrt(2.0), 1e-9);
   EXPECT_NEAR(d.scale_factor_sigma, 1094.3 / (100.0 * std::sqrt(2.0)), 1e-6);
-  EXPECT_NEAR(c.channels[0].entries[1].scale_factor_error_sigma, 10.943, 1e-6);
+  EXPECT_NEAR(c.channels[0].entries[1].scale_factor_error_sigma, 1094.3 / (100.0 * (1.0 + 1094.3e-6)), 1e-6);
   EXPECT_NEAR(c.channels[0].entries[0].scale_factor_error_ppm, 0.0, 1e-9);
   EXPECT_NE(c.Table().find("norm-iterative - rate"), std::string::npos);
   EXPECT_NE(c.ToCsv().find("gyro,x,norm-iterative,"), std::string::npos);

@@ -14,7 +14,8 @@
 
 namespace strapcal {
 
-/// One method's estimate of one channel.
+/// One method's estimate of one channel. Scale-factor differences and errors
+/// compare |K|: positive means a larger magnitude (the paper's convention).
 struct ComparisonEntry {
   std::string method;      ///< label of the result (its method, or the file stem)
   double scale_factor = 0; ///< counts per rad/s | counts per m/s^2

@@ -58,7 +58,7 @@ std::string TruthToJson(const SimulationTruth& t, const std::string& procedure_n
 
 /// Allan deviation floor of strapcal's bias-instability process per unit
 /// sigma of each Gauss-Markov component; the simulator scales by
-/// 0.664 B / this so the ADEV plateau (3 s to 3000 s) sits at 0.664 B.
+/// 0.664 B / this so the ADEV plateau (3 s to 300 s) sits at 0.664 B.
 double GaussMarkovSumPlateau();
 
 /// 1-sigma error of a `window_s` average of the simulator's bias-instability
