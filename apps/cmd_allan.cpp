@@ -27,7 +27,7 @@ namespace {
 struct AllanArgs {
   std::string input, out, kalibr, channels, taus = "octave", gyro_unit = "rad/s", accel_unit = "m/s^2";
   double rate_hz = 0, jitter_tolerance = 0.01;
-  bool quiet = false, resample = false;
+  bool quiet = false, resample = false, force = false;
   int threads = 0;
 };
 
@@ -345,6 +345,8 @@ std::string KalibrYaml(const AllanResult& r) {
 }
 
 void Run(const AllanArgs& a) {
+  RefuseExisting(a.out, a.force);
+  RefuseExisting(a.kalibr, a.force);
   if (a.out.empty()) throw UsageError("--out is required");
   if (!(a.jitter_tolerance > 0)) throw UsageError("--jitter-tolerance must be > 0");
   AllanOptions o;
@@ -382,6 +384,7 @@ void AddAllan(CLI::App& app) {
       ->capture_default_str();
   s->add_option("--threads", args->threads, "worker threads (0: all cores)")->capture_default_str();
   s->add_flag("--quiet", args->quiet, "no progress bar");
+  s->add_flag("--force", args->force, "overwrite existing output files");
   s->callback([args] { Run(*args); });
 }
 

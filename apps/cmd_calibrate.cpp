@@ -120,12 +120,13 @@ void AddCalibrate(CLI::App& app) {
   cmd->add_option("--prior", a->prior, "Factory parameters (JSON like truth.json); default: the session's nominal values");
   cmd->add_option("--gravity", a->gravity, "Local gravity (m/s^2), instead of the session's");
   cmd->add_option("--trim", a->trim_s, "Time dropped at each end of a static window (s)")->capture_default_str();
-  cmd->add_flag("--force", a->force, "Solve on a singular or weak design anyway (with a warning)");
+  cmd->add_flag("--force", a->force, "Solve on a singular or weak design anyway (with a warning), and overwrite an existing result");
   cmd->add_flag("--brief", a->brief, "Print the one-line summary only");
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
   cmd->add_option("--out,-o", a->out, "Result file (strapcal-calibration JSON)")->required();
   cmd->callback([a] {
     if (!(a->trim_s >= 0)) throw UsageError(fmt::format("invalid option: trim = {} (s); expected >= 0", a->trim_s));
+    RefuseExisting(a->out, a->force);
     const CalibrationResult r = RunCalibration(*a);
     WriteFileAtomic(a->out, ToJson(r));
     for (const auto& t : {r.gyro, r.accel})

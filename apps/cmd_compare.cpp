@@ -16,7 +16,7 @@ void AddCompare(CLI::App& app) {
   struct Args {
     std::vector<std::string> files, labels;
     std::string truth, out_json, out_csv;
-    bool quiet = false;
+    bool quiet = false, force = false;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("results", a->files, "Result files (strapcal-calibration JSON)")->required();
@@ -25,7 +25,10 @@ void AddCompare(CLI::App& app) {
   cmd->add_option("--json", a->out_json, "Write the comparison as JSON");
   cmd->add_option("--csv", a->out_csv, "Write the comparison as CSV");
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
+  cmd->add_flag("--force", a->force, "Overwrite existing output files");
   cmd->callback([a] {
+    RefuseExisting(a->out_json, a->force);
+    RefuseExisting(a->out_csv, a->force);
     std::vector<CalibrationResult> rs;
     for (const auto& f : a->files) rs.push_back(LoadCalibration(f));
     std::vector<std::string> labels = a->labels;

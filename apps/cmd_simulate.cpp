@@ -18,7 +18,7 @@ void AddSimulate(CLI::App& app) {
     double latitude = 43.88, height = 220, dwell = 300, rate = 200, placement = 5.0 / 3600.0;
     double turn_rate = 10, turns = 5;
     std::optional<double> gravity;
-    bool temperature = false, quiet = false;
+    bool temperature = false, quiet = false, force = false;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("--procedure,-p", a->procedure,
@@ -38,9 +38,11 @@ void AddSimulate(CLI::App& app) {
   cmd->add_option("--turns", a->turns, "Whole turns per run of the rate procedure")->capture_default_str();
   cmd->add_flag("--temperature", a->temperature, "Add a temp_c column (deg C)");
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
+  cmd->add_flag("--force", a->force, "Overwrite an existing session in the output directory");
   cmd->add_option("--out,-o", a->out, "Output directory")->required();
   cmd->callback([a] {
     const auto t0 = std::chrono::steady_clock::now();
+    for (const char* f : {"/imu.csv", "/truth.json", "/session.json"}) RefuseExisting(a->out + f, a->force);
     const Site site = Site::At(a->latitude, a->height, a->gravity);
     Procedure proc;
     if (a->procedure == "rate")

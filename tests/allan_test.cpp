@@ -461,7 +461,7 @@ TEST(AllanCli, AcceptsNPerDecadeTausAndRejectsAnUnknownSelectionAsBadUsage) {
   const auto j = nlohmann::json::parse(Slurp(dir + "/a.json"));
   EXPECT_EQ(j["channels"]["gz"]["tau_s"].size(), 12u);  // m = 1, 2, 3, 6, 10, … 562 (m_max = 999)
   EXPECT_EQ(j["channels"].size(), 1u);
-  const CliRun bad = RunCli("allan " + csv + " --taus weekly --out " + dir + "/a.json", dir);
+  const CliRun bad = RunCli("allan " + csv + " --taus weekly --out " + dir + "/b.json", dir);
   EXPECT_EQ(bad.code, 2);
   EXPECT_EQ(bad.err, "strapcal allan: invalid tau selection \"weekly\"; expected octave, decade, all or "
                      "<n>-per-decade (n = 1…1000)\n");
