@@ -9,6 +9,7 @@ namespace strapcal::cli {
 
 struct CalibrateArgs {
   std::string dir, method, sensor = "auto", model, prior, out;
+  std::string accel_calibration;  ///< tilt-aided: accelerometers calibrated elsewhere
   std::optional<double> gravity;
   double trim_s = 2.0;
   bool force = false, quiet = false, brief = false;

@@ -55,7 +55,9 @@ CalibrationResult RunCalibration(const CalibrateArgs& a) {
   }
   if (session.positions.empty())
     throw Error(fmt::format("{}: the session lists no static positions; method {} needs them", a.dir, a.method));
-  const std::vector<PositionMean> pos = AveragePositions(rec, session, a.trim_s);
+  // The noise specification (datasheet bias instability) comes from the prior
+  // or the session's nominal values; without one, the SEM is the data's alone.
+  const std::vector<PositionMean> pos = AveragePositions(rec, session, a.trim_s, 20, &prior);
 
   if (a.method == "known-attitude" || a.method == "six-position" || a.method == "pos24") {
     if (a.method == "six-position" && pos.size() != 6)
@@ -95,7 +97,21 @@ CalibrationResult RunCalibration(const CalibrateArgs& a) {
       throw UsageError("method tilt-aided calibrates gyros (with the accelerometers first); use --sensor gyro or both");
     NormOptions oa = o;
     if (o.model == NormModel::kM12q) oa.model = NormModel::kM9;  // the gyro model stays m6 or m9
-    TriadCalibration acc = NormLM(Sensor::kAccel, pos, site.gravity_mps2, prior.accel, oa);
+    TriadCalibration acc;
+    if (!a.accel_calibration.empty()) {
+      const CalibrationResult prev = LoadCalibration(a.accel_calibration);
+      if (!prev.accel)
+        throw Error(a.accel_calibration + ": holds no accel calibration; tilt-aided needs one for the vertical");
+      acc = *prev.accel;
+    } else {
+      try {
+        acc = NormLM(Sensor::kAccel, pos, site.gravity_mps2, prior.accel, oa);
+      } catch (const Error& e) {
+        throw Error(std::string(e.what()) +
+                    "\ntilt-aided takes the vertical from the accelerometers: calibrate them on a design that sees "
+                    "them (e.g. best6 or paper24) and give that result with --accel-calibration FILE");
+      }
+    }
     NormOptions og = o;
     if (og.model == NormModel::kM12q) og.model = NormModel::kM9;
     r.gyro = TiltAidedGyro(pos, acc, site, prior.gyro, og);
@@ -119,6 +135,9 @@ void AddCalibrate(CLI::App& app) {
                   "Norm methods: m6, m9, m12q (default m6). Known attitude: bias-scale, misalignment, second-order");
   cmd->add_option("--prior", a->prior, "Factory parameters (JSON like truth.json); default: the session's nominal values");
   cmd->add_option("--gravity", a->gravity, "Local gravity (m/s^2), instead of the session's");
+  cmd->add_option("--accel-calibration", a->accel_calibration,
+                  "tilt-aided: an accelerometer calibration (result JSON) to take the vertical from, instead of "
+                  "calibrating the accelerometers on this session");
   cmd->add_option("--trim", a->trim_s, "Time dropped at each end of a static window (s)")->capture_default_str();
   cmd->add_flag("--force", a->force, "Solve on a singular or weak design anyway (with a warning), and overwrite an existing result");
   cmd->add_flag("--brief", a->brief, "Print the one-line summary only");

@@ -40,7 +40,7 @@ void AddCompare(CLI::App& app) {
         labels.push_back(same > 1 ? std::filesystem::path(a->files[i]).stem().string() : rs[i].method);
       }
     std::optional<ImuModel> truth;
-    if (!a->truth.empty()) truth = LoadImuModel(a->truth);
+    if (!a->truth.empty()) truth = LoadTruthForComparison(a->truth);
     const Comparison c = Compare(rs, labels, truth);
     if (!a->out_json.empty()) WriteFileAtomic(a->out_json, c.ToJson());
     if (!a->out_csv.empty()) WriteFileAtomic(a->out_csv, c.ToCsv());

@@ -44,6 +44,7 @@ void AddDemo(CLI::App& app) {
         {"rate", "rate", 5.0 / 3600, 60, "rate test on a precise table: z, y, x up, +-10 deg/s, 5 whole turns each"},
         {"paper24", "paper24", 5.0 / 3600, 300, "24 positions on a precise table (5 arcsec), 300 s each"},
         {"field", "best6", 1.0, 300, "field: 6 positions set by hand (1 deg placement error), no table, 300 s each"}};
+    ImuModel field_truth;
     for (std::size_t i = 0; i < runs.size(); ++i) {
       const Run& r = runs[i];
       SimulationOptions o;
@@ -53,7 +54,14 @@ void AddDemo(CLI::App& app) {
       o.placement_error_deg = r.placement_deg;
       const Procedure p = r.procedure == "rate" ? ProcedurePreset("rate", site.latitude_deg, units::DegToRad(10), 5)
                                                 : ProcedurePreset(r.procedure, site.latitude_deg);
-      SimulateToDirectory(imu, p, site, o, a->out + "/" + r.name);
+      SimulationTruth tr;
+      SimulateToDirectory(imu, p, site, o, a->out + "/" + r.name, &tr);
+      if (r.name == "field") {
+        // Truth for the comparison: the field session's bias (turn-on + its mean drift).
+        field_truth = tr.imu;
+        field_truth.gyro.bias = tr.gyro_session_bias;
+        field_truth.accel.bias = tr.accel_session_bias;
+      }
       fmt::print("  simulated {:<8} {}\n", r.name, r.what);
     }
     if (fs::exists(a->out + "/truth.json")) fs::remove(a->out + "/truth.json");
@@ -87,7 +95,7 @@ void AddDemo(CLI::App& app) {
     trad.accel = results[1].accel;
     WriteFileAtomic(a->out + "/traditional.json", ToJson(trad));
     const Comparison cmp =
-        Compare({trad, results[2], results[3]}, {"traditional", "norm-iterative", "tilt-aided"}, imu.truth);
+        Compare({trad, results[2], results[3]}, {"traditional", "norm-iterative", "tilt-aided"}, field_truth);
     WriteFileAtomic(a->out + "/comparison.json", cmp.ToJson());
     WriteFileAtomic(a->out + "/comparison.csv", cmp.ToCsv());
     fmt::print("\nTraditional (rate test + 24 positions) against the field norm methods, and each against truth:\n{}", cmp.Table());

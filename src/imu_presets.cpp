@@ -209,6 +209,16 @@ ImuModel ImuModelFromJsonText(const std::string& text, const std::string& file, 
   return m;
 }
 
+ImuModel LoadTruthForComparison(const std::string& file) {
+  const std::string text = ReadFile(file);
+  ImuModel m = ImuModelFromJsonText(text, file);
+  const nlohmann::json j = nlohmann::json::parse(text);
+  for (const char* key : {"gyro", "accel"})
+    if (j.contains(key) && j[key].contains("session_bias"))
+      (std::string(key) == "gyro" ? m.gyro : m.accel).bias = Vec(j[key]["session_bias"], file + ": " + key + ".session_bias");
+  return m;
+}
+
 ImuModel LoadImuModel(const std::string& file, const ImuModel& fallback) {
   return ImuModelFromJsonText(ReadFile(file), file, fallback);
 }

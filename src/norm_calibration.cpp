@@ -715,7 +715,8 @@ TriadCalibration SolveLM(Problem& pb, const NormOptions& o) {
   if (sing) out.warnings.push_back("J^T J is singular: the covariance of the unseen directions is not meaningful");
   double s2 = 1.0;
   if (pb.have_noise) {
-    if (dof >= 3) s2 = cost / dof;
+    // The measured noise is a floor: residual scatter may inflate sigma, not shrink it.
+    if (dof >= 3) s2 = std::max(1.0, cost / dof);
   } else if (dof >= 1) {
     s2 = cost / dof;
     if (dof < 3) out.warnings.push_back(fmt::format("covariance from only {} degrees of freedom", dof));

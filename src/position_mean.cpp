@@ -5,6 +5,7 @@
 
 #include "strapcal/error.hpp"
 #include "strapcal/recording.hpp"
+#include "strapcal/sensor_model.hpp"
 #include "strapcal/session.hpp"
 
 namespace strapcal {
@@ -56,7 +57,7 @@ PositionMean AverageWindow(const Recording& rec, std::size_t i0, std::size_t i1,
 }
 
 std::vector<PositionMean> AveragePositions(const Recording& rec, const Session& session, double trim_s,
-                                           std::size_t min_samples) {
+                                           std::size_t min_samples, const ImuModel* spec) {
   std::vector<PositionMean> out;
   for (const auto& sp : session.positions) {
     const std::size_t i0 = rec.LowerIndex(sp.start_s + trim_s);
@@ -69,6 +70,12 @@ std::vector<PositionMean> AveragePositions(const Recording& rec, const Session& 
     PositionMean p = AverageWindow(rec, i0, i1);
     p.label = sp.label;
     p.c_b_n = sp.c_b_n;
+    if (spec) {
+      const Eigen::Vector3d fg = kFlickerFactor * 0.664 * spec->gyro.bias_instability.cwiseProduct(spec->gyro.scale_factor.cwiseAbs());
+      const Eigen::Vector3d fa = kFlickerFactor * 0.664 * spec->accel.bias_instability.cwiseProduct(spec->accel.scale_factor.cwiseAbs());
+      p.gyro_sem = (p.gyro_sem.cwiseAbs2() + fg.cwiseAbs2()).cwiseSqrt();
+      p.accel_sem = (p.accel_sem.cwiseAbs2() + fa.cwiseAbs2()).cwiseSqrt();
+    }
     out.push_back(std::move(p));
   }
   return out;

@@ -110,7 +110,6 @@ class ChannelNoise {
   }
   double Next(long k) {
     double e = 0;
-    if (white_sd_ > 0) e += white_sd_ * rng_.Gaussian();
     if (gm_)
       for (int i = 0; i < kGm; ++i) {
         if (k % every_[i] == 0) x_[i] = phi_[i] * x_[i] + q_[i] * rng_.Gaussian();
@@ -120,13 +119,17 @@ class ChannelNoise {
       e += rw_;
       rw_ += rw_sd_ * rng_.Gaussian();
     }
+    slow_ = e;
+    if (white_sd_ > 0) e += white_sd_ * rng_.Gaussian();
     return e;
   }
+  /// The bias-instability and random-walk part of the last sample (unit).
+  double slow() const { return slow_; }
 
  private:
   Rng rng_;
   double dt_;
-  double white_sd_ = 0, rw_sd_ = 0, rw_ = 0;
+  double white_sd_ = 0, rw_sd_ = 0, rw_ = 0, slow_ = 0;
   bool gm_ = false;
   std::array<double, kGm> x_{}, phi_{}, q_{};
   std::array<long, kGm> every_{};
@@ -273,6 +276,8 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
   }
   Rng temp_rng = rng.Split(200);
   std::array<double, 6> carry{};
+  std::array<double, 6> drift_sum{};  // stochastic bias over static dwells (counts)
+  long drift_n = 0;
   const Eigen::Vector3d w_ie_n = site.EarthRateEnu();
   const Eigen::Vector3d f_n = site.SpecificForceEnu();
   const long n_samples = static_cast<long>(std::floor(t_end * opt.rate_hz));
@@ -286,10 +291,14 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
     const Eigen::Vector3d w_b = c.transpose() * w_ie_n + w_table_b;
     const Eigen::Vector3d f_b = c.transpose() * f_n;
     Eigen::Vector3d out[2] = {imu.truth.gyro.Output(w_b, f_b), imu.truth.accel.Output(f_b, Eigen::Vector3d::Zero())};
+    const bool in_dwell = segs[si].kind == Segment::Kind::kStatic && tk >= segs[si].t0 && tk < segs[si].t1;
+    drift_n += in_dwell;
     for (int ch = 0; ch < 6; ++ch) {
       const TriadModel& m = ch < 3 ? imu.truth.gyro : imu.truth.accel;
       const int i = ch % 3;
-      double y = out[ch / 3](i) + m.scale_factor(i) * noise[ch].Next(k);
+      const double e = m.scale_factor(i) * noise[ch].Next(k);
+      if (in_dwell) drift_sum[ch] += m.scale_factor(i) * noise[ch].slow();
+      double y = out[ch / 3](i) + e;
       const double q = m.quantization_counts(i);
       if (q > 0) {
         // Pulse output with remainder carry: the running sum stays exact.
@@ -303,6 +312,13 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
     const double temp = opt.temperature ? 25.0 + 2.0 * (1.0 - std::exp(-tk / 1800.0)) + 0.01 * temp_rng.Gaussian() : 0.0;
     sink(tk, out[0], out[1], temp);
   }
+  tr.gyro_session_bias = imu.truth.gyro.bias;
+  tr.accel_session_bias = imu.truth.accel.bias;
+  if (drift_n > 0)
+    for (int i = 0; i < 3; ++i) {
+      tr.gyro_session_bias(i) += drift_sum[i] / drift_n;
+      tr.accel_session_bias(i) += drift_sum[i + 3] / drift_n;
+    }
   if (truth) *truth = tr;
   return session;
 }
@@ -323,6 +339,9 @@ std::string TruthToJson(const SimulationTruth& t, const std::string& procedure_n
                 {"bias_instability", "rad/s; m/s^2"}, {"random_walk", "rad/s/sqrt(s); m/s^2/sqrt(s)"}};
   j["gyro"] = nlohmann::json::parse(TriadToJson(t.imu.gyro));
   j["accel"] = nlohmann::json::parse(TriadToJson(t.imu.accel));
+  // White noise averages out; what a static calibration of this session sees is this.
+  j["gyro"]["session_bias"] = {t.gyro_session_bias(0), t.gyro_session_bias(1), t.gyro_session_bias(2)};
+  j["accel"]["session_bias"] = {t.accel_session_bias(0), t.accel_session_bias(1), t.accel_session_bias(2)};
   nlohmann::json att = nlohmann::json::array();
   for (std::size_t i = 0; i < t.labels.size(); ++i) {
     const Eigen::Vector4d q = QuaternionFromOrientation(t.c_b_n_true[i]);

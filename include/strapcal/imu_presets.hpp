@@ -36,6 +36,10 @@ std::string TriadToJson(const TriadModel& m, int indent = 2);
 /// a triad, `scale_factor` and `bias` are required, other fields optional.
 /// Throws Error naming the file and the field.
 ImuModel LoadImuModel(const std::string& file, const ImuModel& fallback = {});
+/// A truth.json for comparisons: its parameters, with each triad's bias
+/// replaced by its `session_bias` when present (the turn-on bias plus the mean
+/// drift over the session's dwells, which is what a calibration can recover).
+ImuModel LoadTruthForComparison(const std::string& file);
 ImuModel ImuModelFromJsonText(const std::string& text, const std::string& file, const ImuModel& fallback = {});
 
 }  // namespace strapcal

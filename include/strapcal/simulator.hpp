@@ -37,6 +37,11 @@ struct SimulationTruth {
   std::uint64_t seed = 0;
   std::vector<std::string> labels;         ///< per procedure step
   std::vector<Eigen::Matrix3d> c_b_n_true; ///< true attitude per step (at its start)
+  /// Mean bias over the static dwells (counts): the turn-on bias plus the mean
+  /// of bias instability and random walk there. A calibration of this session
+  /// can recover this, not the turn-on bias alone.
+  Eigen::Vector3d gyro_session_bias = Eigen::Vector3d::Zero();
+  Eigen::Vector3d accel_session_bias = Eigen::Vector3d::Zero();
 };
 
 /// Receives each sample: time (s), gyro and accel outputs (counts), temperature (deg C).

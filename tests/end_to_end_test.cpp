@@ -1,0 +1,204 @@
+// End to end against truth: simulate a session with strapcal's simulator,
+// average its positions, calibrate, and compare with the simulated truth.
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <cmath>
+#include <filesystem>
+
+#include "strapcal/atomic_file.hpp"
+#include "strapcal/calibration_result.hpp"
+#include "strapcal/known_attitude.hpp"
+#include "strapcal/norm_calibration.hpp"
+#include "strapcal/position_mean.hpp"
+#include "strapcal/rate_test.hpp"
+#include "strapcal/recording.hpp"
+#include "strapcal/simulator.hpp"
+#include "strapcal/units.hpp"
+#include "test_util.hpp"
+
+using namespace strapcal;
+namespace fs = std::filesystem;
+
+namespace {
+
+struct Sim {
+  Session session;
+  SimulationTruth truth;
+  Recording rec;
+  ImuPreset imu;
+};
+
+Sim Simulate(const std::string& imu, const std::string& procedure, std::uint64_t seed, double placement_deg,
+             double rate_hz = 20, double dwell_s = 300) {
+  Sim s;
+  const Site site = Site::At(43.88, 220.0);
+  s.imu = MakeImuPreset(imu, seed);
+  SimulationOptions o;
+  o.seed = seed;
+  o.rate_hz = rate_hz;
+  o.dwell_s = dwell_s;
+  o.placement_error_deg = placement_deg;
+  const Procedure p = procedure == "rate" ? ProcedurePreset("rate", site.latitude_deg, units::DegToRad(10), 3)
+                                          : ProcedurePreset(procedure, site.latitude_deg);
+  s.session = strapcal::Simulate(s.imu, p, site, o,
+                                 [&](double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
+                                   s.rec.t.push_back(t);
+                                   s.rec.gyro.push_back(g);
+                                   s.rec.accel.push_back(a);
+                                 },
+                                 &s.truth);
+  return s;
+}
+
+// |estimate - truth| in reported sigma, for scale factor and bias of each axis.
+// The bias truth is the session's (turn-on bias plus the mean slow drift over its dwells).
+void ExpectWithin(const TriadCalibration& c, TriadModel truth, const Eigen::Vector3d& session_bias, double n_sigma,
+                  const std::string& what) {
+  truth.bias = session_bias;
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_LT(std::abs(c.scale_factor(i) - truth.scale_factor(i)), n_sigma * c.scale_factor_sd(i))
+        << what << " scale factor " << "xyz"[i] << ": " << c.scale_factor(i) << " vs " << truth.scale_factor(i)
+        << " sd " << c.scale_factor_sd(i);
+    EXPECT_LT(std::abs(c.bias(i) - truth.bias(i)), n_sigma * c.bias_sd(i))
+        << what << " bias " << "xyz"[i] << ": " << c.bias(i) << " vs " << truth.bias(i) << " sd " << c.bias_sd(i);
+  }
+}
+
+}  // namespace
+
+TEST(EndToEnd, NormMethodsRecoverTruthWithin3Point5SigmaOverSeedsDesignsAndGrades) {
+  int checked = 0;
+  for (const std::string imu : {"nav-fog", "paper-fog", "mems"})
+    for (const std::string design : {"best6", "cube24", "paper24", "polar6"})
+      for (std::uint64_t seed : {1u, 2u, 3u}) {
+        const Sim s = Simulate(imu, design, seed, 1.0);
+        const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &s.session.nominal);
+        const std::string what = imu + " " + design + " seed " + std::to_string(seed);
+        NormOptions o;
+        const TriadCalibration a = NormLM(Sensor::kAccel, pos, s.session.site.gravity_mps2, s.session.nominal.accel, o);
+        // mems accelerometers have misalignment and K2 the m6 model does not fit; compare what m6 estimates
+        // only where the truth is the m6 model's (FOG grades).
+        // polar6 is a gyro design: its tilted positions make the accelerometers'
+        // non-orthogonality a first-order error of m6. mems accelerometers carry
+        // misalignment and K2 that m6 does not model (see the m12q test).
+        if (imu != "mems" && design != "polar6")
+          ExpectWithin(a, s.truth.imu.accel, s.truth.accel_session_bias, 3.5, what + " accel");
+        else EXPECT_TRUE(a.converged) << what;
+        if (imu == "mems") continue;  // Earth rate is far below MEMS gyro noise (method.md §5.4)
+        const TriadCalibration g = NormIterative(Sensor::kGyro, pos, s.session.site.earth_rate_radps, s.session.nominal.gyro, o);
+        ExpectWithin(g, s.truth.imu.gyro, s.truth.gyro_session_bias, 3.5, what + " gyro");
+        checked += design == "polar6" ? 1 : 2;
+      }
+  EXPECT_EQ(checked, 42);
+}
+
+TEST(EndToEnd, MemsAccelerometersAreRecoveredByM9OnPaper24WithinTheReportedSigma) {
+  for (std::uint64_t seed : {1u, 2u, 3u}) {
+    const Sim s = Simulate("mems", "paper24", seed, 1.0, 20, 120);
+    const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &s.session.nominal);
+    NormOptions o;
+    o.model = NormModel::kM12q;
+    const TriadCalibration a = NormLM(Sensor::kAccel, pos, s.session.site.gravity_mps2, s.session.nominal.accel, o);
+    const TriadModel t = TriangularEquivalent(s.truth.imu.accel);
+    ASSERT_TRUE(a.misalignment.has_value());
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_LT(std::abs(a.scale_factor(i) - t.scale_factor(i)), 3.5 * a.scale_factor_sd(i)) << "seed " << seed;
+      EXPECT_LT(std::abs(a.bias(i) - s.truth.accel_session_bias(i)), 3.5 * a.bias_sd(i)) << "seed " << seed;
+    }
+    for (auto [i, j] : {std::pair{0, 1}, {0, 2}, {1, 2}})
+      EXPECT_LT(std::abs((*a.misalignment)(i, j) - t.misalignment(i, j)), 3.5 * (*a.misalignment_sd)(i, j))
+          << "seed " << seed << " E" << i << j;
+  }
+}
+
+TEST(EndToEnd, RateTestRecoversGyroScaleFactorsWithin3Point5SigmaOverSeeds) {
+  for (std::uint64_t seed : {1u, 2u, 3u, 4u}) {
+    const Sim s = Simulate("paper-fog", "rate", seed, 5.0 / 3600, 50, 60);
+    const RateTestResult r = RateTestCalibrate(s.rec, RateRunsFromSession(s.session), s.session.site);
+    for (int i = 0; i < 3; ++i) {
+      const double K = s.truth.imu.gyro.scale_factor(i);
+      EXPECT_LT(std::abs(r.calibration.scale_factor(i) - K), 3.5 * r.calibration.scale_factor_sd(i))
+          << "seed " << seed << " axis " << i;
+      EXPECT_LT(r.calibration.scale_factor_sd(i) / std::abs(K), 2e-6);  // sub-ppm, as a rate test should be
+    }
+  }
+}
+
+TEST(EndToEnd, Pos24RecoversAccelBiasScaleFactorAndMisalignmentWithin3Point5Sigma) {
+  for (std::uint64_t seed : {1u, 2u, 3u}) {
+    const Sim s = Simulate("paper-fog", "paper24", seed, 0.0, 20, 300);
+    const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &s.session.nominal);
+    KnownAttitudeOptions o;
+    o.model = KnownAttitudeModel::kMisalignment;
+    const KnownAttitudeResult k = KnownAttitudeCalibrate(pos, s.session.site, o);
+    ExpectWithin(k.calibration, s.truth.imu.accel, s.truth.accel_session_bias, 3.5, "pos24 seed " + std::to_string(seed));
+    ASSERT_TRUE(k.calibration.misalignment.has_value());
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j)
+        if (i != j)
+          EXPECT_LT(std::abs((*k.calibration.misalignment)(i, j) - s.truth.imu.accel.misalignment(i, j)),
+                    3.5 * (*k.calibration.misalignment_sd)(i, j))
+              << "seed " << seed << " E" << i << j;
+  }
+}
+
+// The paper's point (method.md §5.1): a known-attitude fit takes the table's
+// pointing error as accelerometer error (1 arcsec ~ 4.85 ug), a norm fit does not.
+TEST(EndToEnd, TablePointingErrorDegradesKnownAttitudeBiasButNotTheNormMethod) {
+  double ka2 = 0, norm2 = 0;
+  int n = 0;
+  for (std::uint64_t seed : {1u, 2u, 3u, 4u, 5u, 6u}) {
+    const Sim s = Simulate("paper-fog", "paper24", seed, 20.0 / 3600, 10, 300);
+    const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &s.session.nominal);
+    const KnownAttitudeResult k = KnownAttitudeCalibrate(pos, s.session.site, {});
+    const TriadCalibration m = NormLM(Sensor::kAccel, pos, s.session.site.gravity_mps2, s.session.nominal.accel, {});
+    for (int i = 0; i < 3; ++i) {
+      const double K = s.truth.imu.accel.scale_factor(i);
+      const double ek = units::MpssToMicroG((k.calibration.bias(i) - s.truth.accel_session_bias(i)) / K);
+      const double en = units::MpssToMicroG((m.bias(i) - s.truth.accel_session_bias(i)) / K);
+      ka2 += ek * ek;
+      norm2 += en * en;
+      ++n;
+    }
+  }
+  const double ka_rms = std::sqrt(ka2 / n), norm_rms = std::sqrt(norm2 / n);
+  std::printf("20 arcsec table pointing error, paper24, 6 seeds: accel bias rms known-attitude %.2f ug, norm %.2f ug\n",
+              ka_rms, norm_rms);
+  // 20" x 3 axes of pointing error ~ g * 20" / 6 on this design (16 ug): the norm stays at its noise level.
+  EXPECT_GT(ka_rms, 8.0);
+  EXPECT_LT(norm_rms, 0.5 * ka_rms);
+}
+
+TEST(EndToEnd, TiltAidedReachesHundredsOfPpmOnTheTableThreeDesignWherePlainNormGivesPercent) {
+  // The accelerometers cannot be calibrated on Table 3 (two positions put z up):
+  // calibrate them first on best6, then the gyros on Table 3 with that vertical.
+  const Sim b = Simulate("nav-fog", "best6", 7, 1.0, 20, 300);
+  NormOptions o;
+  const TriadCalibration a = NormLM(Sensor::kAccel, AveragePositions(b.rec, b.session, 2.0, 20, &b.session.nominal),
+                                    b.session.site.gravity_mps2, b.session.nominal.accel, o);
+  const Sim s = Simulate("nav-fog", "paper-table3", 7, 1.0, 20, 300);
+  const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &s.session.nominal);
+  const TriadCalibration t = TiltAidedGyro(pos, a, s.session.site, s.session.nominal.gyro, o);
+  o.force = true;  // the plain norm refuses this design; force it to show the number
+  const TriadCalibration p = NormLM(Sensor::kGyro, pos, s.session.site.earth_rate_radps, s.session.nominal.gyro, o);
+  for (int i = 0; i < 3; ++i) {
+    const double K = std::abs(s.truth.imu.gyro.scale_factor(i));
+    const double tilt_ppm = t.scale_factor_sd(i) / K * 1e6, plain_ppm = p.scale_factor_sd(i) / K * 1e6;
+    std::printf("paper-table3 gyro %c: tilt-aided %.0f ppm, plain norm %.0f ppm\n", "xyz"[i], tilt_ppm, plain_ppm);
+    EXPECT_LT(tilt_ppm, 1000.0);
+    EXPECT_GT(plain_ppm, 5000.0);
+    EXPECT_LT(std::abs(t.scale_factor(i) - s.truth.imu.gyro.scale_factor(i)), 3.5 * t.scale_factor_sd(i));
+  }
+}
+
+TEST(EndToEnd, NonOrthogonalityFittedWithM6IsFlaggedByChiSquareAndM9FitsIt) {
+  const Sim s = Simulate("tactical-fog", "paper24", 4, 1.0, 20, 300);  // 60" misalignments
+  const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &s.session.nominal);
+  NormOptions o;
+  const TriadCalibration m6 = NormLM(Sensor::kAccel, pos, s.session.site.gravity_mps2, s.session.nominal.accel, o);
+  o.model = NormModel::kM9;
+  const TriadCalibration m9 = NormLM(Sensor::kAccel, pos, s.session.site.gravity_mps2, s.session.nominal.accel, o);
+  EXPECT_TRUE(m6.model_rejected) << "chi2 " << m6.chi2 << " dof " << m6.dof;
+  EXPECT_FALSE(m9.model_rejected) << "chi2 " << m9.chi2 << " dof " << m9.dof;
+}
