@@ -12,6 +12,7 @@ struct CalibrateArgs {
   std::string accel_calibration;  ///< tilt-aided: accelerometers calibrated elsewhere
   std::optional<double> gravity;
   double trim_s = 2.0;
+  int max_iterations = 0;  ///< 0: the method's default
   bool force = false, quiet = false, brief = false;
 };
 

@@ -49,7 +49,10 @@ CalibrationResult RunCalibration(const CalibrateArgs& a) {
   if (a.method == "rate") {
     if (sensor != "gyro")
       throw UsageError("method rate calibrates gyros only; use --sensor gyro, or pos24/known-attitude for accelerometers");
-    RateTestResult rt = RateTestCalibrate(rec, RateRunsFromSession(session), site);
+    RateTestOptions ro;
+    ro.sem_floor_counts =
+        kFlickerFactor * 0.664 * prior.gyro.bias_instability.cwiseProduct(prior.gyro.scale_factor.cwiseAbs());
+    RateTestResult rt = RateTestCalibrate(rec, RateRunsFromSession(session), site, ro);
     r.gyro = rt.calibration;
     return r;
   }
@@ -78,6 +81,7 @@ CalibrationResult RunCalibration(const CalibrateArgs& a) {
 
   NormOptions o;
   o.force = a.force;
+  o.max_iterations = a.max_iterations;
   if (!a.model.empty()) o.model = ParseNormModel(a.model);
   if (const std::string e = o.Validate(); !e.empty()) throw UsageError(e);
   if (a.method == "norm-iterative" || a.method == "norm-lm") {
@@ -139,6 +143,8 @@ void AddCalibrate(CLI::App& app) {
                   "tilt-aided: an accelerometer calibration (result JSON) to take the vertical from, instead of "
                   "calibrating the accelerometers on this session");
   cmd->add_option("--trim", a->trim_s, "Time dropped at each end of a static window (s)")->capture_default_str();
+  cmd->add_option("--max-iterations", a->max_iterations, "Iteration limit of the norm methods (0: 50 iterative, 300 LM)")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--force", a->force, "Solve on a singular or weak design anyway (with a warning), and overwrite an existing result");
   cmd->add_flag("--brief", a->brief, "Print the one-line summary only");
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");

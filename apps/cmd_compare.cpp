@@ -8,6 +8,7 @@
 #include "strapcal/compare.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/imu_presets.hpp"
+#include "strapcal/units.hpp"
 
 namespace strapcal::cli {
 
@@ -17,6 +18,7 @@ void AddCompare(CLI::App& app) {
     std::vector<std::string> files, labels;
     std::string truth, out_json, out_csv;
     bool quiet = false, force = false;
+    double gyro_rep_degph = 0, accel_rep_ug = 0;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("results", a->files, "Result files (strapcal-calibration JSON)")->required();
@@ -24,6 +26,12 @@ void AddCompare(CLI::App& app) {
   cmd->add_option("--truth", a->truth, "truth.json of the simulated IMU");
   cmd->add_option("--json", a->out_json, "Write the comparison as JSON");
   cmd->add_option("--csv", a->out_csv, "Write the comparison as CSV");
+  cmd->add_option("--gyro-bias-repeatability-degph", a->gyro_rep_degph,
+                  "1-sigma gyro bias change between sessions (deg/h), added to differences between sessions")
+      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--accel-bias-repeatability-ug", a->accel_rep_ug,
+                  "1-sigma accelerometer bias change between sessions (ug), added likewise")
+      ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
   cmd->add_flag("--force", a->force, "Overwrite existing output files");
   cmd->callback([a] {
@@ -41,7 +49,10 @@ void AddCompare(CLI::App& app) {
       }
     std::optional<ImuModel> truth;
     if (!a->truth.empty()) truth = LoadTruthForComparison(a->truth);
-    const Comparison c = Compare(rs, labels, truth);
+    CompareOptions co;
+    co.gyro_bias_repeatability_radps = units::DegphToRadps(a->gyro_rep_degph);
+    co.accel_bias_repeatability_mps2 = a->accel_rep_ug * units::kMicroG;
+    const Comparison c = Compare(rs, labels, truth, co);
     if (!a->out_json.empty()) WriteFileAtomic(a->out_json, c.ToJson());
     if (!a->out_csv.empty()) WriteFileAtomic(a->out_csv, c.ToCsv());
     if (!a->quiet) fmt::print("{}", c.Table());

@@ -45,6 +45,7 @@ void AddDemo(CLI::App& app) {
         {"paper24", "paper24", 5.0 / 3600, 300, "24 positions on a precise table (5 arcsec), 300 s each"},
         {"field", "best6", 1.0, 300, "field: 6 positions set by hand (1 deg placement error), no table, 300 s each"}};
     ImuModel field_truth;
+    double session_s = 0;
     for (std::size_t i = 0; i < runs.size(); ++i) {
       const Run& r = runs[i];
       SimulationOptions o;
@@ -55,8 +56,9 @@ void AddDemo(CLI::App& app) {
       const Procedure p = r.procedure == "rate" ? ProcedurePreset("rate", site.latitude_deg, units::DegToRad(10), 5)
                                                 : ProcedurePreset(r.procedure, site.latitude_deg);
       SimulationTruth tr;
-      SimulateToDirectory(imu, p, site, o, a->out + "/" + r.name, &tr);
+      const Session ses = SimulateToDirectory(imu, p, site, o, a->out + "/" + r.name, &tr);
       if (r.name == "field") {
+        session_s = ses.positions.back().end_s - ses.positions.front().start_s;
         // Truth for the comparison: the field session's bias (turn-on + its mean drift).
         field_truth = tr.imu;
         field_truth.gyro.bias = tr.gyro_session_bias;
@@ -94,8 +96,13 @@ void AddDemo(CLI::App& app) {
     trad.gyro = results[0].gyro;
     trad.accel = results[1].accel;
     WriteFileAtomic(a->out + "/traditional.json", ToJson(trad));
+    // Sessions an hour apart see different bias: the bias instability's drift over a
+    // session (1-sigma, from the IMU's noise specification) enters the combined sigma.
+    CompareOptions co;
+    co.gyro_bias_repeatability_radps = BiasInstabilityWindowSd(imu.nominal.gyro.bias_instability(0), session_s);
+    co.accel_bias_repeatability_mps2 = BiasInstabilityWindowSd(imu.nominal.accel.bias_instability(0), session_s);
     const Comparison cmp =
-        Compare({trad, results[2], results[3]}, {"traditional", "norm-iterative", "tilt-aided"}, field_truth);
+        Compare({trad, results[2], results[3]}, {"traditional", "norm-iterative", "tilt-aided"}, field_truth, co);
     WriteFileAtomic(a->out + "/comparison.json", cmp.ToJson());
     WriteFileAtomic(a->out + "/comparison.csv", cmp.ToCsv());
     fmt::print("\nTraditional (rate test + 24 positions) against the field norm methods, and each against truth:\n{}", cmp.Table());

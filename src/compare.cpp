@@ -22,15 +22,15 @@ const char* PaperUnit(Sensor s) { return s == Sensor::kGyro ? "counts per deg/h"
 }  // namespace
 
 Comparison Compare(const std::vector<CalibrationResult>& results, const std::vector<std::string>& labels,
-                   const std::optional<ImuModel>& truth) {
-  if (results.empty()) throw UsageError("compare: give at least one result file");
+                   const std::optional<ImuModel>& truth, const CompareOptions& options) {
+  if (results.empty()) throw UsageError("give at least one result file");
   Comparison c;
   c.has_truth = truth.has_value();
   for (std::size_t i = 0; i < results.size(); ++i)
     c.methods.push_back(i < labels.size() && !labels[i].empty() ? labels[i] : results[i].method);
   for (std::size_t i = 1; i < results.size(); ++i)
     if (std::abs(results[i].site.latitude_deg - results[0].site.latitude_deg) > 0.01)
-      throw Error(fmt::format("compare: {} was taken at latitude {} deg and {} at {} deg; these are not the same site",
+      throw Error(fmt::format("{} was taken at latitude {} deg and {} at {} deg; these are not the same site",
                               c.methods[0], results[0].site.latitude_deg, c.methods[i], results[i].site.latitude_deg));
   for (Sensor s : {Sensor::kGyro, Sensor::kAccel}) {
     std::vector<std::size_t> have;
@@ -44,7 +44,7 @@ Comparison Compare(const std::vector<CalibrationResult>& results, const std::vec
         const double r = t.scale_factor(a) / ref.scale_factor(a);
         if (!(r > 0.9 && r < 1.1))
           throw Error(fmt::format(
-              "compare: {} {} scale factor {} is {:.4g} in {} but {:.4g} in {}; the results are not of the same IMU",
+              "{} {} scale factor {} is {:.4g} in {} but {:.4g} in {}; the results are not of the same IMU",
               ToString(s), "xyz"[a], PaperUnit(s), ToPaper(s, ref.scale_factor(a)), c.methods[have[0]],
               ToPaper(s, t.scale_factor(a)), c.methods[i]));
       }
@@ -86,6 +86,9 @@ Comparison Compare(const std::vector<CalibrationResult>& results, const std::vec
         const auto& A = ch.entries[0];
         const auto& B = ch.entries[j];
         ComparisonDifference d;
+        d.different_sessions = results[have[0]].source != results[have[j]].source;
+        const double rep = ToEng(s, s == Sensor::kGyro ? options.gyro_bias_repeatability_radps
+                                                       : options.accel_bias_repeatability_mps2);
         d.a = A.method;
         d.b = B.method;
         d.scale_factor_ppm = (std::abs(B.scale_factor) - std::abs(A.scale_factor)) / std::abs(A.scale_factor) * 1e6;
@@ -93,18 +96,26 @@ Comparison Compare(const std::vector<CalibrationResult>& results, const std::vec
         d.scale_factor_sigma = d.scale_factor_ppm / d.scale_factor_sd_ppm;
         d.bias_eng = B.bias_eng - A.bias_eng;
         d.bias_sd_eng = std::hypot(A.bias_sd_eng, B.bias_sd_eng);
+        if (d.different_sessions) d.bias_sd_eng = std::hypot(d.bias_sd_eng, std::sqrt(2.0) * rep);
         d.bias_sigma = d.bias_eng / d.bias_sd_eng;
         ch.differences.push_back(d);
       }
       c.channels.push_back(std::move(ch));
     }
   }
-  if (c.channels.empty()) throw Error("compare: none of the results holds a gyro or an accel calibration");
+  if (c.channels.empty()) throw Error("none of the results holds a gyro or an accel calibration");
+  if (options.gyro_bias_repeatability_radps > 0 || options.accel_bias_repeatability_mps2 > 0)
+    c.repeatability_note = fmt::format(
+        "Bias differences between sessions include a bias repeatability of {:.5f} deg/h (gyro) and {:.2f} ug (accel) "
+        "per session in their combined sigma.",
+        units::RadpsToDegph(options.gyro_bias_repeatability_radps),
+        units::MpssToMicroG(options.accel_bias_repeatability_mps2));
   return c;
 }
 
 std::string Comparison::Table() const {
   std::string out;
+  if (!repeatability_note.empty()) out += repeatability_note + "\n";
   Sensor last = Sensor::kAccel;
   bool first = true;
   for (const auto& ch : channels) {

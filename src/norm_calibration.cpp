@@ -331,6 +331,22 @@ Problem MakeProblem(const std::string& method, Sensor sensor, const std::vector<
     pb.a0 = Vector3d(-T(0, 1), T(0, 2), -T(1, 2));
     if (model == NormModel::kM12q) pb.q0 = prior.second_order;
   }
+  // A prior (or a sensor) that does not see the reference at all: say so plainly
+  // rather than as a singular design (e.g. a MEMS gyro whose bias is 100 Omega).
+  double lo = 1e300, hi = 0;
+  for (const Vector3d& y : pb.y) {
+    const double r = (y - pb.B0).cwiseQuotient(pb.K0).norm() / R;
+    lo = std::min(lo, r);
+    hi = std::max(hi, r);
+  }
+  if (!pb.y.empty() && (hi > 3.0 || lo < 1.0 / 3.0))
+    throw Error(fmt::format(
+        "{}: with the prior, the {} position norms are {:.3g} to {:.3g} times the reference {:.6g} {} (expected near 1): "
+        "the prior's bias or scale factor is far off, or the {} cannot sense {} (MEMS gyros and Earth rate: "
+        "method.md §5.4); give a better --prior{}",
+        method, ToString(sensor), lo, hi, R, InputUnit(sensor), ToString(sensor),
+        sensor == Sensor::kGyro ? "Earth rate" : "gravity",
+        sensor == Sensor::kGyro ? ", or calibrate the gyros by rotation (rate test)" : ""));
   return pb;
 }
 

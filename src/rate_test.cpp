@@ -103,7 +103,7 @@ RunData ReduceRun(const Recording& rec, const SessionRotation& run, const Site& 
       resid[k - i0] = y - coef(0, j) - coef(1, j) * std::cos(th) - coef(2, j) * std::sin(th);
     }
     d.s.mean_output(j) = sum / static_cast<double>(m);
-    d.s.sem(j) = trad_detail::BatchMeansSem(resid, o.batches);
+    d.s.sem(j) = std::hypot(trad_detail::BatchMeansSem(resid, o.batches), o.sem_floor_counts(j));
   }
 
   // Up axis and whole-turn mean input ū = C0ᵀ a (rate + aᵀ ω_ie).

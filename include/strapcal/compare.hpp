@@ -33,6 +33,7 @@ struct ComparisonDifference {
   std::string a, b;        ///< b - a
   double scale_factor_ppm = 0, scale_factor_sd_ppm = 0, scale_factor_sigma = 0;
   double bias_eng = 0, bias_sd_eng = 0, bias_sigma = 0;  ///< deg/h | ug
+  bool different_sessions = false;  ///< then bias_sd_eng includes the repeatability
 };
 
 struct ComparisonChannel {
@@ -47,9 +48,19 @@ struct Comparison {
   std::vector<std::string> methods;
   std::vector<ComparisonChannel> channels;
   bool has_truth = false;
+  std::string repeatability_note;  ///< shown above the tables when CompareOptions were given
   std::string Table() const;   ///< human-readable tables
   std::string ToJson() const;
   std::string ToCsv() const;   ///< one row per channel and method
+};
+
+/// Bias differences between two sessions include the drift of the bias
+/// between them, which no calibration of one session can see: give it here
+/// (1-sigma per session) and it enters the combined sigma of differences
+/// between results of different sources.
+struct CompareOptions {
+  double gyro_bias_repeatability_radps = 0;  ///< 1-sigma per session (rad/s)
+  double accel_bias_repeatability_mps2 = 0;  ///< 1-sigma per session (m/s^2)
 };
 
 /// Compares results; `labels` name them (defaults: their method). Throws Error
@@ -57,6 +68,6 @@ struct Comparison {
 /// by more than 10 %) or were taken at sites more than 0.01 deg apart, and
 /// when fewer than one result holds a given sensor.
 Comparison Compare(const std::vector<CalibrationResult>& results, const std::vector<std::string>& labels,
-                   const std::optional<ImuModel>& truth);
+                   const std::optional<ImuModel>& truth, const CompareOptions& options = {});
 
 }  // namespace strapcal

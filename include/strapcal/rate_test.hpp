@@ -25,6 +25,10 @@ struct RateTestOptions {
   double up_axis_tolerance_deg = 2.0;
   /// Warn when a rotation axis is further than this from the local vertical (deg).
   double vertical_tolerance_deg = 2.0;
+  /// Added in quadrature to each run mean's standard error (counts): the
+  /// flicker floor kFlickerFactor * 0.664 B of the noise specification, which
+  /// the batch means of one run cannot see (position_mean.hpp). 0: none.
+  Eigen::Vector3d sem_floor_counts = Eigen::Vector3d::Zero();
   /// Fewest samples in the whole-turn span of a run (1).
   std::size_t min_samples = 20;
   /// Empty when valid, else e.g. "invalid option: batches = 1 (1); expected >= 2".
