@@ -44,6 +44,39 @@ target_link_libraries(strapcal PUBLIC Eigen3::Eigen PRIVATE nlohmann_json::nlohm
 target_compile_options(strapcal PRIVATE -Wall -Wextra -Wpedantic)
 set_target_properties(strapcal PROPERTIES POSITION_INDEPENDENT_CODE ON)
 
+# The HTML report (src/report.cpp) inlines the uPlot charting library (MIT). It is not kept in
+# the repository: the build fetches it from the npm registry into ${build}/npm and generates
+# ${build}/generated/strapcal/uplot_assets.hpp from it. Without npm (or network) the build fails
+# with a message; -DSTRAPCAL_UPLOT_DIST=<dir> uses a local uPlot dist/ directory instead.
+set(STRAPCAL_UPLOT_VERSION 1.6.32 CACHE STRING "uPlot version fetched from npm for strapcal report")
+set(STRAPCAL_UPLOT_DIST "" CACHE PATH "Directory holding uPlot.iife.min.js and uPlot.min.css (skips npm)")
+find_program(STRAPCAL_NPM npm)
+if(STRAPCAL_UPLOT_DIST)
+  set(_uplot_dist ${STRAPCAL_UPLOT_DIST})
+  set(_uplot_fetch OFF)
+else()
+  set(_uplot_fetch ON)
+  set(_uplot_dist ${PROJECT_BINARY_DIR}/npm/node_modules/uplot/dist)
+  if(NOT STRAPCAL_NPM AND NOT EXISTS ${_uplot_dist}/uPlot.iife.min.js)
+    message(FATAL_ERROR "strapcal: npm not found. The HTML report (strapcal report) inlines the uPlot charting "
+            "library, fetched from the npm registry at build time. Install npm (scripts/setup.sh does) or "
+            "configure with -DSTRAPCAL_UPLOT_DIST=<directory holding uPlot.iife.min.js and uPlot.min.css>.")
+  endif()
+endif()
+set(_uplot_header ${PROJECT_BINARY_DIR}/generated/strapcal/uplot_assets.hpp)
+file(WRITE ${PROJECT_BINARY_DIR}/generated/uplot_source.txt.in "${STRAPCAL_UPLOT_VERSION} ${_uplot_dist}\n")
+configure_file(${PROJECT_BINARY_DIR}/generated/uplot_source.txt.in ${PROJECT_BINARY_DIR}/generated/uplot_source.txt
+               COPYONLY)
+add_custom_command(OUTPUT ${_uplot_header}
+  COMMAND ${CMAKE_COMMAND} -DFETCH=${_uplot_fetch} -DNPM=${STRAPCAL_NPM} -DPREFIX=${PROJECT_BINARY_DIR}/npm
+          -DVERSION=${STRAPCAL_UPLOT_VERSION} -DDIST=${_uplot_dist} -DOUT=${_uplot_header}
+          -P ${PROJECT_SOURCE_DIR}/cmake/EmbedUplot.cmake
+  DEPENDS ${PROJECT_SOURCE_DIR}/cmake/EmbedUplot.cmake ${PROJECT_BINARY_DIR}/generated/uplot_source.txt
+  COMMENT "Fetching uPlot ${STRAPCAL_UPLOT_VERSION} (npm) and embedding it for strapcal report"
+  VERBATIM)
+target_sources(strapcal PRIVATE ${_uplot_header})
+target_include_directories(strapcal PRIVATE ${PROJECT_BINARY_DIR}/generated)
+
 # The command-line tool: apps/strapcal.cpp dispatches to apps/cmd_*.cpp.
 file(GLOB STRAPCAL_APP_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/apps/*.cpp)
 add_executable(strapcal_cli ${STRAPCAL_APP_SOURCES})

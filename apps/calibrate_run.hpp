@@ -8,7 +8,7 @@
 namespace strapcal::cli {
 
 struct CalibrateArgs {
-  std::string dir, method, sensor = "auto", model, prior, out;
+  std::string dir, method, sensor = "auto", model, prior, out, failure_out;
   std::optional<double> gravity;
   double trim_s = 2.0;
   bool force = false, quiet = false, brief = false;

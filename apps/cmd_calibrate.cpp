@@ -13,6 +13,7 @@
 #include "strapcal/norm_calibration.hpp"
 #include "strapcal/position_mean.hpp"
 #include "strapcal/rate_test.hpp"
+#include "strapcal/report.hpp"
 #include "strapcal/session.hpp"
 
 namespace strapcal::cli {
@@ -107,6 +108,29 @@ CalibrationResult RunCalibration(const CalibrateArgs& a) {
   throw UsageError(fmt::format("unknown method \"{}\"; expected one of {}", a.method, known));
 }
 
+namespace {
+
+// The failure record of `calibrate --report-failure`: what was asked, the error, and the
+// session's positions when the session is readable at all.
+void WriteFailureRecord(const CalibrateArgs& a, const std::string& message) {
+  CalibrationFailure f;
+  f.message = message;
+  f.method = a.method;
+  f.sensor = a.sensor == "auto" ? (a.method == "rate" ? "gyro" : "both") : a.sensor;
+  f.source = a.dir;
+  try {
+    const Session s = LoadSession(a.dir);
+    for (const auto& p : s.positions) f.positions.push_back(p.label);
+    f.site = s.site;
+  } catch (const Error&) {
+    // The session itself is what failed: the message says so.
+  }
+  WriteFileAtomic(a.failure_out, ToJson(f));
+  fmt::print(stderr, "strapcal calibrate: failure record: {}\n", a.failure_out);
+}
+
+}  // namespace
+
 void AddCalibrate(CLI::App& app) {
   auto* cmd = app.add_subcommand("calibrate", "Calibrate gyros and accelerometers from a session");
   auto a = std::make_shared<CalibrateArgs>();
@@ -124,10 +148,21 @@ void AddCalibrate(CLI::App& app) {
   cmd->add_flag("--brief", a->brief, "Print the one-line summary only");
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
   cmd->add_option("--out,-o", a->out, "Result file (strapcal-calibration JSON)")->required();
+  cmd->add_option("--report-failure", a->failure_out,
+                  "When the calibration fails, write this failure record (JSON) for strapcal report; "
+                  "the exit code stays that of the error");
   cmd->callback([a] {
     if (!(a->trim_s >= 0)) throw UsageError(fmt::format("invalid option: trim = {} (s); expected >= 0", a->trim_s));
     RefuseExisting(a->out, a->force);
-    const CalibrationResult r = RunCalibration(*a);
+    RefuseExisting(a->failure_out, a->force);
+    CalibrationResult r;
+    try {
+      r = RunCalibration(*a);
+    } catch (const Error& e) {
+      if (a->failure_out.empty()) throw;
+      WriteFailureRecord(*a, e.what());
+      throw;
+    }
     WriteFileAtomic(a->out, ToJson(r));
     for (const auto& t : {r.gyro, r.accel})
       if (t)

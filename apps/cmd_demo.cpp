@@ -12,6 +12,7 @@
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/compare.hpp"
 #include "strapcal/error.hpp"
+#include "strapcal/report.hpp"
 #include "strapcal/simulator.hpp"
 #include "strapcal/units.hpp"
 
@@ -103,11 +104,26 @@ void AddDemo(CLI::App& app) {
           worst = std::max(worst, std::abs(s));
         }
       }
-    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     fmt::print("\nverdict: {} of {} field-vs-traditional differences within 3 combined sigma (largest {:.2f} sigma)\n",
                agree, total, worst);
+
+    // The HTML report of all of it (docs/report.md).
+    const auto tr0 = std::chrono::steady_clock::now();
+    ReportInput rin;
+    rin.title = "strapcal demo: traditional vs field norm calibration of the paper's FOG IMU";
+    rin.results = {trad, results[2], results[3]};
+    rin.labels = {"traditional", "norm-iterative", "tilt-aided"};
+    rin.truth = imu.truth;
+    for (const Run& r : runs) rin.sessions.push_back(a->out + "/" + r.name);
+    ReportStats rst;
+    WriteFileAtomic(a->out + "/report.html", ReportHtml(rin, {}, &rst));
+    const double rsecs = std::chrono::duration<double>(std::chrono::steady_clock::now() - tr0).count();
+    fmt::print("report: {}/report.html ({:.1f} kB, {} charts, {:.2f} s)\n", a->out, rst.bytes / 1e3, rst.charts, rsecs);
+
+    const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     fmt::print("wrote {}/: rate/, paper24/, field/ (sessions), rate.json, pos24.json, traditional.json, "
-               "field-norm-iterative.json, field-tilt-aided.json, comparison.json, comparison.csv, truth.json ({:.1f} s)\n",
+               "field-norm-iterative.json, field-tilt-aided.json, comparison.json, comparison.csv, truth.json, "
+               "report.html ({:.1f} s)\n",
                a->out, secs);
   });
 }

@@ -22,5 +22,6 @@ void AddCalibrate(CLI::App& app);
 void AddCompare(CLI::App& app);
 void AddDemo(CLI::App& app);
 void AddAllan(CLI::App& app);
+void AddReport(CLI::App& app);
 
 }  // namespace strapcal::cli

@@ -25,6 +25,7 @@ int Main(int argc, char** argv) {
   AddCompare(app);
   AddDemo(app);
   AddAllan(app);
+  AddReport(app);
   std::string sub = "strapcal";
   try {
     app.parse(argc, argv);

@@ -15,3 +15,9 @@ gtest_discover_tests(strapcal_tests DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
 add_test(NAME InstalledPackageIsFoundByADownstreamProject
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/run.sh ${PROJECT_BINARY_DIR})
 set_tests_properties(InstalledPackageIsFoundByADownstreamProject PROPERTIES TIMEOUT 300)
+
+# The HTML report in headless Chromium (tests/browser/run.sh): skipped (exit 77) without Chromium or node.
+add_test(NAME ReportOpensInHeadlessChromium
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/browser/run.sh $<TARGET_FILE:strapcal_cli>
+                 ${PROJECT_BINARY_DIR}/browser_test ${PROJECT_BINARY_DIR}/npm)
+set_tests_properties(ReportOpensInHeadlessChromium PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
