@@ -22,10 +22,18 @@ using test::TempDir;
 struct Fixture {
   std::string dir, session, result, allan;
 };
+// Removes the fixture's directory when the test process exits.
+struct RemoveAtExit {
+  std::string dir;
+  ~RemoveAtExit() {
+    std::error_code ec;
+    std::filesystem::remove_all(dir, ec);
+  }
+};
 const Fixture& Calibrated() {
   static const Fixture f = [] {
     Fixture x;
-    x.dir = TempDir("report");
+    x.dir = TempDir("report_" + std::to_string(::getpid()));  // ctest runs each TEST in its own process
     x.session = x.dir + "/s";
     x.result = x.dir + "/norm.json";
     x.allan = x.dir + "/allan.json";
@@ -37,6 +45,7 @@ const Fixture& Calibrated() {
     EXPECT_EQ(r.exit_code, 0) << r.err;
     return x;
   }();
+  static const RemoveAtExit cleanup{f.dir};
   return f;
 }
 

@@ -15,6 +15,10 @@ if [[ -z "$chromium" ]]; then
     if command -v "$c" >/dev/null; then chromium=$(command -v "$c"); break; fi
   done
 fi
+if [[ -n "$chromium" && ! -x "$chromium" ]]; then
+  echo "SKIPPED: STRAPCAL_CHROMIUM=$chromium is not an executable"
+  exit 77
+fi
 if [[ -z "$chromium" ]]; then
   echo "SKIPPED: no Chromium found (install it with scripts/setup.sh --ci, or set STRAPCAL_CHROMIUM)"
   exit 77
