@@ -71,7 +71,7 @@ void AddReport(CLI::App& app) {
     WriteFileAtomic(a->out, html);
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!a->quiet)
-      fmt::print("report: {} ({:.1f} kB, {} charts, {} recording samples drawn as {} points, {:.2f} s)\n", a->out,
+      fmt::print("report: {} ({:.1f} kB, {} charts, {} samples per channel drawn as {} points, {:.2f} s)\n", a->out,
                  st.bytes / 1e3, st.charts, st.recording_samples, st.recording_points, secs);
   });
 }

@@ -278,7 +278,7 @@ void RecordingCharts(const std::string& dir, const ReportOptions& o, std::vector
     for (int a = 0; a < 3; ++a)
       c.Series(std::string(1, s == Sensor::kGyro ? 'g' : 'a') + "xyz"[a], kAxisColor[a], "line", y[a]);
     c.j["shade"] = shade;
-    st->recording_points += t.size();
+    if (s == Sensor::kGyro) st->recording_points += t.size();  // per channel, like recording_samples
     charts->push_back(c);
   }
 }
@@ -586,9 +586,14 @@ std::string ReportHtml(const ReportInput& in, const ReportOptions& o, ReportStat
 
   // Verdict: failures first, then convergence, then agreement with truth or with the first result.
   std::vector<std::string> bad;
-  for (const auto& f : in.failures)
+  for (const auto& f : in.failures) {
+    // The library's messages start with the method's name already.
+    const std::string m = !f.method.empty() && f.message.rfind(f.method + ": ", 0) == 0
+                              ? f.message.substr(f.method.size() + 2)
+                              : f.message;
     bad.push_back(fmt::format("{}{} failed: {}", f.method.empty() ? "calibration" : f.method,
-                              f.sensor.empty() ? "" : " (" + f.sensor + ")", f.message));
+                              f.sensor.empty() ? "" : " (" + f.sensor + ")", m));
+  }
   for (std::size_t i = 0; i < in.results.size(); ++i)
     for (const auto& t : {in.results[i].gyro, in.results[i].accel})
       if (t && !t->converged && !t->termination.empty())

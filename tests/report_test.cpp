@@ -103,7 +103,7 @@ TEST(Report, DecimatesALongRecordingToAMinMaxEnvelope) {
   ReportStats st;
   const std::string h = ReportHtml(in, o, &st);
   EXPECT_GT(st.recording_samples, 6000u);
-  EXPECT_EQ(st.recording_points, 2 * 500u);  // gyro and accelerometer charts
+  EXPECT_EQ(st.recording_points, 500u);  // per channel
   EXPECT_NE(h.find("shown as a min/max envelope of 500 points"), std::string::npos);
   o.max_recording_points = 1;
   EXPECT_EQ(o.Validate(), "invalid option: max_recording_points = 1 (points); expected >= 2");

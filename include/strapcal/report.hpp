@@ -59,7 +59,7 @@ struct ReportOptions {
 struct ReportStats {
   std::size_t bytes = 0;          ///< size of the HTML (bytes)
   int charts = 0;                 ///< number of charts
-  std::size_t recording_samples = 0, recording_points = 0;  ///< samples read, points plotted
+  std::size_t recording_samples = 0, recording_points = 0;  ///< samples read, points plotted (per channel)
 };
 
 /// Renders the report as one HTML document. Loads the sessions in `in.sessions`.
