@@ -119,6 +119,21 @@ TEST(Report, EscapesTextSoLabelsCannotEndTheScript) {
   EXPECT_NE(h.find("&lt;/script&gt;"), std::string::npos);
 }
 
+TEST(Report, SaysFailedForAResultThatDidNotConverge) {
+  const Fixture& f = Calibrated();
+  CalibrationResult r = LoadCalibration(f.result);
+  ASSERT_TRUE(r.gyro);
+  r.gyro->converged = false;  // as calibrate --force leaves it
+  r.gyro->termination = "NO_CONVERGENCE (50 iterations, max|lambda-1| 1e-06, max|mu/K|/R 1e-07, tolerance 1e-10)";
+  ReportInput in;
+  in.results = {r};
+  const std::string h = ReportHtml(in);
+  EXPECT_NE(h.find("Verdict: FAILED.</b><br>norm-iterative gyro did not converge: NO_CONVERGENCE (50 iterations"),
+            std::string::npos);
+  EXPECT_NE(h.find("gyro m6: NOT CONVERGED"), std::string::npos);
+  EXPECT_NE(h.find("gyro scale-factor coefficient lambda"), std::string::npos);  // the trace shows why
+}
+
 TEST(CalibrationFailure, RoundTripsThroughJsonAndIsRecognized) {
   CalibrationFailure f;
   f.message = "norm-lm: singular accel design";
