@@ -87,6 +87,11 @@ std::string FailureHint(const std::string& m) {
            "positions too few or too alike, a prior far from the sensor, or motion during a dwell. Re-run "
            "calibrate with --force to keep the unconverged estimate (its iteration trace then shows here), "
            "or record more, better spread positions.";
+  if (m.find("position norms are") != std::string::npos)
+    return "With the prior, the outputs are nowhere near the reference magnitude (gravity or Earth rate): "
+           "either the prior's factory values are far off (check their units and signs), or the sensor cannot "
+           "sense the reference at all: a MEMS gyro does not see the 15 deg/h Earth rate (method.md §5.4). "
+           "Give a better --prior, or calibrate such gyros by rotation.";
   if (m.find("singular") != std::string::npos || m.find("weak") != std::string::npos)
     return "The static positions do not determine every parameter of the model (singular or weak design): "
            "the reference vector (gravity for accelerometers, Earth rate for gyros) must be seen along each "

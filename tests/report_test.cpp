@@ -164,14 +164,14 @@ TEST(CalibrateCli, WritesAFailureRecordThatTheReportExplains) {
   const std::string rec = f.dir + "/failure.json", html = f.dir + "/failure.html";
   std::filesystem::remove(rec);
   std::filesystem::remove(html);
-  // A MEMS gyro does not see the Earth rate: the norm method's gyro design is singular.
+  // A MEMS gyro does not see the Earth rate: the norm method refuses it.
   const std::string mems = f.dir + "/mems";
   auto r = RunCli("simulate --imu mems --procedure best6 --dwell 10 --rate 50 --quiet --out " + mems);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   r = RunCli("calibrate " + mems + " --method norm-iterative --quiet --out " + f.dir + "/never.json --report-failure " +
              rec);
   EXPECT_EQ(r.exit_code, 1) << r.err;
-  EXPECT_NE(r.err.find("singular"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("the gyro cannot sense Earth rate"), std::string::npos) << r.err;
   EXPECT_FALSE(std::filesystem::exists(f.dir + "/never.json"));
   ASSERT_TRUE(std::filesystem::exists(rec)) << r.err;
   const CalibrationFailure fail = CalibrationFailureFromJson(ReadFile(rec), rec);
@@ -183,7 +183,7 @@ TEST(CalibrateCli, WritesAFailureRecordThatTheReportExplains) {
   const std::string h = ReadFile(html);
   EXPECT_NE(h.find("Verdict: FAILED."), std::string::npos);
   EXPECT_NE(h.find("Calibration failed: norm-iterative (both)"), std::string::npos);
-  EXPECT_NE(h.find("singular or weak design"), std::string::npos);
+  EXPECT_NE(h.find("a MEMS gyro does not see the 15 deg/h Earth rate"), std::string::npos);
   EXPECT_NE(h.find("The session has 6 static positions: ENU, ESD, NUE, SDE, UEN, DES."), std::string::npos);
   EXPECT_EQ(h.find("norm residual per position"), std::string::npos);  // no empty estimate plots
   EXPECT_NE(h.find("outputs over time"), std::string::npos);           // the recording still shows
