@@ -102,6 +102,7 @@ void AddDemo(CLI::App& app) {
     CompareOptions co;
     co.gyro_bias_repeatability_radps = BiasInstabilityWindowSd(imu.nominal.gyro.bias_instability(0), session_s);
     co.accel_bias_repeatability_mps2 = BiasInstabilityWindowSd(imu.nominal.accel.bias_instability(0), session_s);
+    co.truth_source = a->out + "/field";
     const Comparison cmp =
         Compare({trad, results[2], results[3]}, {"traditional", "norm-iterative", "tilt-aided"}, field_truth, co);
     WriteFileAtomic(a->out + "/comparison.json", cmp.ToJson());
@@ -128,7 +129,8 @@ void AddDemo(CLI::App& app) {
     rin.title = "strapcal demo: traditional vs field norm calibration of the paper's FOG IMU";
     rin.results = {trad, results[2], results[3]};
     rin.labels = {"traditional", "norm-iterative", "tilt-aided"};
-    rin.truth = imu.truth;
+    rin.truth = field_truth;
+    rin.compare = co;
     for (const Run& r : runs) rin.sessions.push_back(a->out + "/" + r.name);
     ReportStats rst;
     WriteFileAtomic(a->out + "/report.html", ReportHtml(rin, {}, &rst));

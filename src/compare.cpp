@@ -78,7 +78,11 @@ Comparison Compare(const std::vector<CalibrationResult>& results, const std::vec
           e.scale_factor_error_sigma = (std::abs(K) - std::abs(Kt)) / t.scale_factor_sd(a);
           // Bias error compared as bias-equivalent input, with the true K.
           e.bias_error_eng = ToEng(s, t.bias(a) / K - tm->bias(a) / Kt);
-          e.bias_error_sigma = e.bias_error_eng / e.bias_sd_eng;
+          double sd = e.bias_sd_eng;
+          if (!options.truth_source.empty() && results[i].source != options.truth_source)
+            sd = std::hypot(sd, std::abs(ToEng(s, s == Sensor::kGyro ? options.gyro_bias_repeatability_radps
+                                                                     : options.accel_bias_repeatability_mps2)));
+          e.bias_error_sigma = e.bias_error_eng / sd;
         }
         ch.entries.push_back(e);
       }

@@ -581,7 +581,7 @@ std::string ReportHtml(const ReportInput& in, const ReportOptions& o, ReportStat
   std::string cmp_error;
   if (!in.results.empty()) {
     try {
-      cmp = Compare(in.results, labels, in.truth);
+      cmp = Compare(in.results, labels, in.truth, in.compare);
       EstimateCharts(*cmp, &charts);
     } catch (const Error& e) {
       cmp_error = e.what();

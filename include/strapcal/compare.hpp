@@ -61,6 +61,9 @@ struct Comparison {
 struct CompareOptions {
   double gyro_bias_repeatability_radps = 0;  ///< 1-sigma per session (rad/s)
   double accel_bias_repeatability_mps2 = 0;  ///< 1-sigma per session (m/s^2)
+  /// Source (session) of the truth: results of other sources get the
+  /// repeatability in the sigma of their bias error too. Empty: all are its.
+  std::string truth_source;
 };
 
 /// Compares results; `labels` name them (defaults: their method). Throws Error

@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "strapcal/calibration_result.hpp"
+#include "strapcal/compare.hpp"
 #include "strapcal/earth.hpp"
 #include "strapcal/sensor_model.hpp"
 
@@ -46,6 +47,7 @@ struct ReportInput {
   std::string allan_json;                     ///< text of a `strapcal allan` output; empty: none
   std::string allan_source;                   ///< its file name, for the page
   std::vector<std::string> sessions;          ///< session directories (session.json + imu.csv) to plot
+  CompareOptions compare;                     ///< bias repeatability between sessions (compare.hpp)
 };
 
 struct ReportOptions {
