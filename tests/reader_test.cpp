@@ -1,0 +1,186 @@
+// Tests of the general recording reader (reader.hpp).
+#include "strapcal/reader.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fmt/format.h>
+#include <fstream>
+
+#include "strapcal/error.hpp"
+#include "strapcal/units.hpp"
+#include "test_util.hpp"
+
+namespace strapcal {
+namespace {
+
+std::string Write(const std::string& dir, const std::string& name, const std::string& text) {
+  const std::string p = dir + "/" + name;
+  std::ofstream(p, std::ios::binary) << text;
+  return p;
+}
+
+std::string ErrorOf(const std::vector<std::string>& files, const ReaderOptions& o) {
+  try {
+    ReadRecording(files, o);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "";
+}
+
+const std::string kXsensAcc = std::string(STRAPCAL_SHARED_DIR) + "/data/imu_tk_xsens/xsens_acc.mat";
+const std::string kXsensGyro = std::string(STRAPCAL_SHARED_DIR) + "/data/imu_tk_xsens/xsens_gyro.mat";
+
+TEST(Reader, ReadsCsvWithHeaderByColumnName) {
+  const std::string d = test::TempDir("reader_header");
+  const std::string f = Write(d, "r.csv", "# comment\nax,ay,az,time,gx,gy,gz\n1,2,3,0.5,4,5,6\n7,8,9,0.6,10,11,12\n");
+  const Recording r = ReadRecording({f}, {});
+  ASSERT_EQ(r.size(), 2u);
+  EXPECT_DOUBLE_EQ(r.t[0], 0.5);
+  EXPECT_EQ(r.gyro[1], Eigen::Vector3d(10, 11, 12));
+  EXPECT_EQ(r.accel[0], Eigen::Vector3d(1, 2, 3));
+}
+
+TEST(Reader, ReadsWhitespaceWithoutHeaderInDefaultOrder) {
+  const std::string d = test::TempDir("reader_ws");
+  const std::string f = Write(d, "r.txt", "  1  2 3 4 5 6 7\n\t2 3 4 5 6 7 8\r\n3 4 5 6 7 8 9");
+  ReaderOptions o;
+  const Recording r = ReadRecording({f}, o);
+  ASSERT_EQ(r.size(), 3u);
+  EXPECT_EQ(r.accel[2], Eigen::Vector3d(7, 8, 9));
+}
+
+TEST(Reader, DetectsSemicolonAndConvertsUnits) {
+  const std::string d = test::TempDir("reader_units");
+  const std::string f = Write(d, "r.csv", "1000;90;0;0;1;0;0\n2000;0;-180;0;0;0;-1\n");
+  ReaderOptions o;
+  o.time_unit = TimeUnit::kMs;
+  o.gyro_unit = ValueUnit::kDegPerS;
+  o.accel_unit = ValueUnit::kG;
+  const Recording r = ReadRecording({f}, o);
+  ASSERT_EQ(r.size(), 2u);
+  EXPECT_DOUBLE_EQ(r.t[1], 2.0);
+  EXPECT_NEAR(r.gyro[0](0), units::kPi / 2, 1e-15);
+  EXPECT_NEAR(r.accel[1](2), -9.80665, 1e-12);
+}
+
+TEST(Reader, TimeInNanosecondsAndGyroInDegPerHour) {
+  const std::string d = test::TempDir("reader_ns");
+  const std::string f = Write(d, "r.csv", "t,gx,gy,gz,ax,ay,az\n5000000,3600,0,0,0,0,0\n10000000,0,0,0,0,0,0\n");
+  ReaderOptions o;
+  o.time_unit = TimeUnit::kNs;
+  o.gyro_unit = ValueUnit::kDegPerH;
+  const Recording r = ReadRecording({f}, o);
+  EXPECT_DOUBLE_EQ(r.t[0], 5e-3);
+  EXPECT_NEAR(r.gyro[0](0), units::kDeg, 1e-15);
+}
+
+TEST(Reader, MapsColumnsByIndex) {
+  const std::string d = test::TempDir("reader_map");
+  const std::string f = Write(d, "r.csv", "9,1,2,3,4,5,6,0.1\n9,1,2,3,4,5,6,0.2\n");
+  ReaderOptions o;
+  o.SetColumns("t=8,gx=2,gy=3,gz=4,ax=5,ay=6,az=7");
+  const Recording r = ReadRecording({f}, o);
+  EXPECT_DOUBLE_EQ(r.t[1], 0.2);
+  EXPECT_EQ(r.gyro[0], Eigen::Vector3d(1, 2, 3));
+}
+
+TEST(Reader, ReportsNonNumericFieldWithFileLineAndColumn) {
+  const std::string d = test::TempDir("reader_bad");
+  const std::string f = Write(d, "r.csv", "0,1,2,3,4,5,6\n1,1,2,n/a,4,5,6\n");
+  EXPECT_EQ(ErrorOf({f}, {}), f + ":2:7: field 4: expected a number, found \"n/a\"");
+}
+
+TEST(Reader, ReportsNanAsNotFinite) {
+  const std::string d = test::TempDir("reader_nan");
+  const std::string f = Write(d, "r.csv", "0,1,2,3,4,5,6\n1,1,2,3,nan,5,6\n");
+  EXPECT_EQ(ErrorOf({f}, {}), f + ":2:9: field 5: expected a finite number, found \"nan\"");
+}
+
+TEST(Reader, ReportsWrongFieldCount) {
+  const std::string d = test::TempDir("reader_count");
+  const std::string f = Write(d, "r.csv", "0,1,2,3,4,5,6\n1,1,2\n");
+  EXPECT_EQ(ErrorOf({f}, {}), f + ":2:6: expected 7 fields, found 3");
+}
+
+TEST(Reader, ReportsTimeThatDoesNotIncrease) {
+  const std::string d = test::TempDir("reader_time");
+  const std::string f = Write(d, "r.csv", "0,1,2,3,4,5,6\n0,1,2,3,4,5,6\n");
+  EXPECT_EQ(ErrorOf({f}, {}), f + ":2: time 0 s does not increase (previous sample at 0 s)");
+}
+
+TEST(Reader, SkipsAndCountsBadLinesWhenAsked) {
+  const std::string d = test::TempDir("reader_skip");
+  const std::string f = Write(d, "r.csv", "0,1,2,3,4,5,6\ngarbage\n1,1,2,3,4,5,6\n2,nan,2,3,4,5,6\n3,1,2,3,4,5,6\n");
+  ReaderOptions o;
+  o.skip_bad_lines = true;
+  ReadReport rep;
+  const Recording r = ReadRecording({f}, o, &rep);
+  EXPECT_EQ(r.size(), 3u);
+  EXPECT_EQ(rep.skipped, 2u);
+  EXPECT_EQ(rep.first_skipped[0], f + ":2:1: field 1: expected a number, found \"garbage\"");
+}
+
+TEST(Reader, EmptyAndMissingFilesAreErrors) {
+  const std::string d = test::TempDir("reader_empty");
+  const std::string f = Write(d, "e.csv", "");
+  EXPECT_EQ(ErrorOf({f}, {}), f + ": empty file; expected lines of numbers (t and 3 or 6 sensor columns)");
+  EXPECT_EQ(ErrorOf({d + "/missing.csv"}, {}), d + "/missing.csv: cannot open the file: No such file or directory");
+}
+
+TEST(Reader, StreamsWithASmallBufferAndLinesAcrossChunks) {
+  const std::string d = test::TempDir("reader_chunks");
+  std::string text;
+  for (int i = 0; i < 5000; ++i) text += fmt::format("{},{},{},{},{},{},{}\n", i * 0.01, i, -i, 2 * i, 1.5, 2.5, 3.5);
+  const std::string f = Write(d, "r.csv", text);
+  ReaderOptions o;
+  o.chunk_bytes = 4096;
+  const Recording r = ReadRecording({f}, o);
+  ASSERT_EQ(r.size(), 5000u);
+  EXPECT_EQ(r.gyro[4321], Eigen::Vector3d(4321, -4321, 8642));
+}
+
+TEST(Reader, ImuTkPairJoinsOnTimestamps) {
+  const std::string d = test::TempDir("reader_imutk");
+  const std::string a = Write(d, "acc.mat", "   1.0e-02   1   2   3\n   2.0e-02   4   5   6\n");
+  const std::string g = Write(d, "gyro.mat", "   1.0e-02   7   8   9\n   2.0e-02   10   11   12\n");
+  const Recording r = ReadRecording({a, g}, {});
+  ASSERT_EQ(r.size(), 2u);
+  EXPECT_EQ(r.accel[1], Eigen::Vector3d(4, 5, 6));
+  EXPECT_EQ(r.gyro[1], Eigen::Vector3d(10, 11, 12));
+}
+
+TEST(Reader, ImuTkShorterGyroFileIsAnError) {
+  const std::string d = test::TempDir("reader_short");
+  const std::string a = Write(d, "acc.mat", "1 1 2 3\n2 4 5 6\n3 4 5 6\n");
+  const std::string g = Write(d, "gyro.mat", "1 7 8 9\n2 10 11 12\n");
+  EXPECT_EQ(ErrorOf({a, g}, {}), g + ":2: the gyro file ends here (last sample at 2 s) but the accelerometer file "
+                                     "continues (" + a + ":3, t = 3 s); the two imu_tk files must hold the same timestamps");
+}
+
+TEST(Reader, ImuTkRejectsCommaSeparatedData) {
+  const std::string d = test::TempDir("reader_comma");
+  const std::string a = Write(d, "acc.mat", "1,1,2,3\n2,1,2,3\n");
+  const std::string g = Write(d, "gyro.mat", "1,7,8,9\n2,1,2,3\n");
+  ReaderOptions o;
+  o.format = RecordingFormat::kImuTk;
+  EXPECT_EQ(ErrorOf({a, g}, o), a + ":2: expected 4 whitespace-separated fields per line (t x y z) in the imu_tk "
+                                    "format, found 1 in \"2,1,2,3\" (comma-separated data: use --delimiter comma)");
+}
+
+TEST(Reader, ReadsTheXsensPair) {
+  ReadReport rep;
+  const Recording r = ReadRecording({kXsensAcc, kXsensGyro}, {}, &rep);
+  ASSERT_EQ(r.size(), 51175u);
+  EXPECT_EQ(rep.skipped, 0u);
+  EXPECT_NEAR(r.t.front(), 0.02984, 1e-9);
+  EXPECT_NEAR(r.t.back(), 511.718, 1e-3);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_GT(r.accel[0](i), 26000);
+    EXPECT_GT(r.gyro[0](i), 30000);
+  }
+}
+
+}  // namespace
+}  // namespace strapcal
