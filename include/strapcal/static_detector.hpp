@@ -1,0 +1,93 @@
+#pragma once
+/// @file static_detector.hpp
+/// Detection of static intervals in a recording made by hand-placed poses
+/// (Tedaldi et al. 2014, imu_tk's scheme), and the choice of the threshold.
+///
+/// Statistic: for each sample i, s(i) = ‖(var_x, var_y, var_z)‖ of the
+/// accelerometer outputs over the centred window [i - h, i + h] (n - 1
+/// divisor, window = 2h + 1 samples; unit²). Base level s_init is the same
+/// statistic over the initial rest period [t0, t0 + init_s]. For a multiplier
+/// k, sample i is static when s(i) < k·s_init; a run of static window centres
+/// is an interval, `trim_s` is dropped at each end, and an interval shorter
+/// than `min_duration_s` is dropped.
+///
+/// Choice of k: each multiplier gives a set of intervals; their means are fed
+/// to the norm fit NormLM (m9) and the multiplier with the lowest reduced
+/// chi-square chi2/dof is kept. chi2/dof compares like with like: every
+/// candidate's value estimates the same quantity (the residual variance in
+/// units of the measured noise of each mean), whatever its number of
+/// intervals. imu_tk instead compares raw sums of squares over different
+/// numbers of residuals, which favours fewer residuals. See docs/detect.md.
+#include <string>
+#include <vector>
+
+#include "strapcal/calibration_result.hpp"
+#include "strapcal/position_mean.hpp"
+#include "strapcal/recording.hpp"
+
+namespace strapcal {
+
+/// Options of DetectStatic.
+struct StaticDetectorOptions {
+  double init_s = 30.0;            ///< initial rest period that sets the base level (s)
+  int window_samples = 101;        ///< variance window (samples), odd, >= 11
+  std::vector<double> multipliers = {2, 3, 4, 5, 6, 7, 8, 9, 10};  ///< thresholds tried, times s_init (1)
+  double min_duration_s = 1.0;     ///< shortest interval kept, after trimming (s)
+  double trim_s = 0.25;            ///< dropped at each end of an interval (s)
+  std::size_t min_intervals = 12;  ///< fewer intervals than this: the candidate is refused (1)
+  /// Reference magnitude for the norm fit of the criterion (m/s^2 or the
+  /// data's unit); chi2/dof does not depend on it.
+  double reference = 9.80665;
+  std::string Validate() const;    ///< empty when valid
+};
+
+/// One static interval: samples [i0, i1) of the recording.
+struct StaticInterval {
+  std::size_t i0 = 0, i1 = 0;
+  PositionMean mean;               ///< means, sd and SEM over [i0, i1); label "s01", ...
+  double duration_s() const { return mean.end_s - mean.start_s; }
+};
+
+/// What one multiplier gave.
+struct ThresholdCandidate {
+  double multiplier = 0;           ///< k (1)
+  double threshold = 0;            ///< k·s_init (unit²)
+  std::size_t intervals = 0;
+  double chi2_per_dof = 0;         ///< criterion (1); +inf when refused
+  bool usable = false;
+  std::string note;                ///< why it was refused
+};
+
+/// Result of DetectStatic.
+struct StaticDetection {
+  double init_variance = 0;        ///< s_init (unit²)
+  double multiplier = 0;           ///< chosen k (1)
+  double threshold = 0;            ///< chosen k·s_init (unit²)
+  std::vector<StaticInterval> intervals;     ///< of the chosen k, in time order
+  std::vector<ThresholdCandidate> candidates;
+  TriadCalibration accel_fit;      ///< the norm fit (m9, reference `reference`) of the chosen k
+  std::string BriefReport() const; ///< "38 static intervals (multiplier 6, chi2/dof 1.3) ..."
+};
+
+/// Moving variance norm s(i) of the accelerometer outputs (unit²); entries
+/// closer than h to either end are +inf.
+std::vector<double> MovingVarianceNorm(const std::vector<Eigen::Vector3d>& x, int window_samples);
+
+/// Intervals where s < threshold, trimmed and filtered (no choice of k).
+std::vector<StaticInterval> IntervalsBelow(const Recording& rec, const std::vector<double>& s, double threshold,
+                                           const StaticDetectorOptions& options);
+
+/// Axis-aligned ellipsoid fit of the position means to ‖(y - B)/K‖ = R
+/// (linear least squares in [y², y, 1]): a starting point for the norm fit
+/// that needs no factory values. K > 0 (a norm cannot see signs).
+/// Throws Error when the means do not span an ellipsoid (too few or too
+/// coplanar positions).
+TriadModel EllipsoidPrior(Sensor sensor, const std::vector<PositionMean>& positions, double reference);
+
+/// Detects static intervals and chooses the multiplier (see the file comment).
+/// Throws Error for a recording shorter than the initial period, a non-finite
+/// or zero base level, or when no multiplier gives `min_intervals` intervals
+/// with a usable norm fit (the message gives the counts found).
+StaticDetection DetectStatic(const Recording& rec, const StaticDetectorOptions& options);
+
+}  // namespace strapcal

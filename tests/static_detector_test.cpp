@@ -1,0 +1,124 @@
+// Tests of static detection (static_detector.hpp) and `strapcal detect`.
+#include "strapcal/static_detector.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fmt/format.h>
+#include <fstream>
+#include <nlohmann/json.hpp>
+
+#include "strapcal/error.hpp"
+#include "strapcal/reader.hpp"
+#include "strapcal/rng.hpp"
+#include "test_util.hpp"
+
+namespace strapcal {
+namespace {
+
+const std::string kXsensAcc = std::string(STRAPCAL_SHARED_DIR) + "/data/imu_tk_xsens/xsens_acc.mat";
+const std::string kXsensGyro = std::string(STRAPCAL_SHARED_DIR) + "/data/imu_tk_xsens/xsens_gyro.mat";
+
+// A synthetic recording at 100 Hz (counts): rest of `init` s, then `poses`
+// rests of `dwell` s joined by 3 s of shaking; accel noise 3 counts.
+Recording Synthetic(int poses, double init, double dwell, std::vector<std::pair<double, double>>* truth) {
+  Recording r;
+  Rng rng(7);
+  auto n = [](Rng& g) { return 3 * g.Gaussian(); };
+  double t = 0;
+  auto add = [&](double dur, const Eigen::Vector3d& f, bool moving) {
+    const double t0 = t;
+    while (t < t0 + dur) {
+      Eigen::Vector3d a = 32768 * Eigen::Vector3d::Ones() + 400 * f + Eigen::Vector3d(n(rng), n(rng), n(rng));
+      if (moving) a += 300 * Eigen::Vector3d(std::sin(7 * t), std::cos(5 * t), std::sin(3 * t));
+      r.t.push_back(t);
+      r.accel.push_back(a);
+      r.gyro.push_back(Eigen::Vector3d::Constant(32768));
+      t += 0.01;
+    }
+    if (!moving && truth) truth->push_back({t0, t});
+  };
+  add(init, Eigen::Vector3d(0, 0, 9.8), false);
+  for (int p = 0; p < poses; ++p) {
+    add(3, Eigen::Vector3d::Zero(), true);
+    const double az = 0.7 * p, el = std::sin(1.3 * p);
+    add(dwell, 9.8 * Eigen::Vector3d(std::cos(el) * std::cos(az), std::cos(el) * std::sin(az), std::sin(el)), false);
+  }
+  add(3, Eigen::Vector3d::Zero(), true);
+  return r;
+}
+
+TEST(StaticDetector, FindsEveryRestOfASyntheticRecordingWithinTheWindow) {
+  std::vector<std::pair<double, double>> truth;
+  const Recording r = Synthetic(20, 30, 5, &truth);
+  const StaticDetection d = DetectStatic(r, {});
+  ASSERT_EQ(d.intervals.size(), truth.size());
+  for (std::size_t k = 0; k < truth.size(); ++k) {
+    // Inside the true rest, and missing at most half a window + trim + 0.2 s at each end.
+    EXPECT_GE(d.intervals[k].mean.start_s, truth[k].first - 1e-9);
+    EXPECT_LE(d.intervals[k].mean.end_s, truth[k].second + 1e-9);
+    EXPECT_LT(d.intervals[k].mean.start_s - truth[k].first, 0.5 + 0.25 + 0.2);
+    EXPECT_LT(truth[k].second - d.intervals[k].mean.end_s, 0.5 + 0.25 + 0.2);
+  }
+  EXPECT_EQ(d.candidates.size(), 9u);
+  EXPECT_TRUE(std::isfinite(d.accel_fit.chi2));
+}
+
+TEST(StaticDetector, RefusesTooFewIntervalsWithTheCountsFound) {
+  const Recording r = Synthetic(1, 30, 5, nullptr);
+  try {
+    DetectStatic(r, {});
+    FAIL() << "no error";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("static detection failed: at most 2 static intervals found"), std::string::npos)
+        << e.what();
+  }
+}
+
+TEST(StaticDetector, RefusesARecordingShorterThanTheInitialRest) {
+  const Recording r = Synthetic(0, 10, 5, nullptr);
+  EXPECT_THROW(DetectStatic(r, {}), Error);
+}
+
+TEST(StaticDetector, MovingVarianceMatchesDirectComputation) {
+  const Recording r = Synthetic(3, 30, 5, nullptr);
+  const std::vector<double> s = MovingVarianceNorm(r.accel, 11);
+  for (std::size_t i : {5ul, 100ul, 3005ul, 4100ul, r.size() - 6}) {
+    Eigen::Vector3d m = Eigen::Vector3d::Zero(), v = Eigen::Vector3d::Zero();
+    for (std::size_t k = i - 5; k <= i + 5; ++k) m += r.accel[k];
+    m /= 11;
+    for (std::size_t k = i - 5; k <= i + 5; ++k) v += (r.accel[k] - m).cwiseAbs2();
+    EXPECT_NEAR(s[i], (v / 10).norm(), 1e-6 * (v / 10).norm()) << i;
+  }
+  EXPECT_TRUE(std::isinf(s[4]));
+}
+
+TEST(StaticDetector, FindsAtLeast38IntervalsInTheXsensRecording) {
+  const Recording rec = ReadRecording({kXsensAcc, kXsensGyro}, {});
+  StaticDetectorOptions o;
+  o.init_s = 50;  // imu_tk's example setting; the recording starts with ~51 s of rest
+  const StaticDetection d = DetectStatic(rec, o);
+  std::printf("xsens: %s\n", d.BriefReport().c_str());
+  for (const auto& c : d.candidates)
+    std::printf("  k=%g intervals=%zu chi2/dof=%.4g %s\n", c.multiplier, c.intervals, c.chi2_per_dof, c.note.c_str());
+  EXPECT_GE(d.intervals.size(), 38u);
+  EXPECT_LE(d.intervals.size(), 42u);
+  for (const auto& iv : d.intervals) EXPECT_GE(iv.duration_s(), 1.0);
+}
+
+TEST(DetectCli, WritesIntervalsJsonForTheXsensPair) {
+  const std::string d = test::TempDir("detect_cli");
+  const auto r = test::RunCli(fmt::format("detect {} {} --init 50 --out {}/iv.json", kXsensAcc, kXsensGyro, d));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  std::ifstream in(d + "/iv.json");
+  const nlohmann::json j = nlohmann::json::parse(in);
+  EXPECT_EQ(j["format"], "strapcal-intervals");
+  ASSERT_GE(j["intervals"].size(), 38u);
+  const auto& first = j["intervals"][0];
+  for (const char* k : {"start_s", "end_s", "duration_s", "accel_mean", "accel_noise_sd", "gyro_mean", "gyro_noise_sd"})
+    EXPECT_TRUE(first.contains(k)) << k;
+  EXPECT_NEAR(first["accel_noise_sd"][0].get<double>(), 3.3, 0.5);  // README: ~3.3 counts in the initial rest
+}
+
+}  // namespace
+}  // namespace strapcal
