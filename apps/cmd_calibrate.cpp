@@ -4,6 +4,7 @@
 
 #include "calibrate_run.hpp"
 #include "commands.hpp"
+#include "recording_options.hpp"
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/error.hpp"
@@ -13,7 +14,11 @@
 #include "strapcal/norm_calibration.hpp"
 #include "strapcal/position_mean.hpp"
 #include "strapcal/rate_test.hpp"
+#include "strapcal/reader.hpp"
+#include "strapcal/rotation_integration.hpp"
 #include "strapcal/session.hpp"
+#include "strapcal/static_detector.hpp"
+#include "strapcal/units.hpp"
 
 namespace strapcal::cli {
 namespace {
@@ -24,6 +29,66 @@ const std::vector<std::string> kMethods = {"norm-iterative", "norm-lm", "tilt-ai
 
 bool Wants(const std::string& sensor, Sensor s) {
   return sensor == "both" || sensor == (s == Sensor::kGyro ? "gyro" : "accel");
+}
+
+// Options of `calibrate RECORDING...` beyond those of the session path.
+struct RecordingArgs {
+  std::vector<std::string> inputs;
+  ReaderArgs reader;
+  StaticDetectorOptions det;
+  std::optional<double> latitude, height;
+  std::string gyro_method = "rotation-integration";
+  std::string gyro_bias = "rest-interpolated";
+};
+
+bool IsSessionInput(const std::vector<std::string>& in) {
+  if (in.size() != 1) return false;
+  const std::filesystem::path p(in[0]);
+  return std::filesystem::is_directory(p) || p.filename() == "session.json";
+}
+
+// detect -> average intervals -> NormLM accel -> gyro method.
+CalibrationResult RunRecordingCalibration(const CalibrateArgs& a, const RecordingArgs& x) {
+  if (a.method != "norm-lm")
+    throw UsageError(fmt::format("calibrate RECORDING... supports --method norm-lm (accelerometers by the norm, gyros by "
+                                 "--gyro-method); \"{}\" needs a session directory with known positions", a.method));
+  if (!a.gravity && !x.latitude)
+    throw UsageError("calibrate RECORDING... needs the local gravity: give --gravity G (m/s^2) or --latitude DEG "
+                     "[--height M] for normal gravity");
+  if (x.gyro_method != "rotation-integration" && x.gyro_method != "none")
+    throw UsageError(fmt::format("unknown gyro method \"{}\"; expected rotation-integration or none", x.gyro_method));
+  NormOptions no;
+  no.force = a.force;
+  no.model = a.model.empty() ? NormModel::kM9 : ParseNormModel(a.model);
+  if (const std::string e = no.Validate(); !e.empty()) throw UsageError(e);
+  if (const std::string e = x.det.Validate(); !e.empty()) throw UsageError(e);
+  const ReaderOptions ro = x.reader.Resolve();
+  const Site site = Site::At(x.latitude.value_or(0.0), x.height.value_or(0.0), a.gravity);
+
+  ReadReport rep;
+  const Recording rec = ReadRecording(x.inputs, ro, &rep);
+  StaticDetectorOptions det = x.det;
+  det.reference = site.gravity_mps2;
+  const StaticDetection d = DetectStatic(rec, det);
+  std::vector<PositionMean> means;
+  for (const auto& iv : d.intervals) means.push_back(iv.mean);
+
+  CalibrationResult r;
+  r.method = a.method;
+  r.site = site;
+  r.source = x.inputs.size() == 2 ? x.inputs[0] + " + " + x.inputs[1] : x.inputs[0];
+  if (rep.skipped) r.warnings.push_back(rep.Summary());
+  ImuModel prior;
+  const bool have_prior = !a.prior.empty();
+  if (have_prior) prior = LoadImuModel(a.prior);
+  const TriadModel accel_prior = have_prior ? prior.accel : EllipsoidPrior(Sensor::kAccel, means, site.gravity_mps2);
+  r.accel = NormLM(Sensor::kAccel, means, site.gravity_mps2, accel_prior, no);
+  if (x.gyro_method == "rotation-integration") {
+    RotationIntegrationOptions go;
+    go.bias = ParseGyroBiasMode(x.gyro_bias);
+    r.gyro = RotationIntegrationGyro(rec, d.intervals, *r.accel, go, have_prior ? &prior.gyro : nullptr);
+  }
+  return r;
 }
 
 }  // namespace
@@ -110,7 +175,11 @@ CalibrationResult RunCalibration(const CalibrateArgs& a) {
 void AddCalibrate(CLI::App& app) {
   auto* cmd = app.add_subcommand("calibrate", "Calibrate gyros and accelerometers from a session");
   auto a = std::make_shared<CalibrateArgs>();
-  cmd->add_option("session", a->dir, "Session directory (holding session.json and imu.csv) or session.json")->required();
+  auto x = std::make_shared<RecordingArgs>();
+  cmd->add_option("input", x->inputs,
+                  "Session directory (holding session.json and imu.csv) or session.json; or recording file(s): one "
+                  "table, or the imu_tk pair (accel file, gyro file)")
+      ->required();
   cmd->add_option("--method,-m", a->method,
                   "norm-iterative, norm-lm, tilt-aided, rate, known-attitude, six-position, pos24")->required();
   cmd->add_option("--sensor,-s", a->sensor, "gyro, accel or both (default: both; rate: gyro)")
@@ -124,10 +193,23 @@ void AddCalibrate(CLI::App& app) {
   cmd->add_flag("--brief", a->brief, "Print the one-line summary only");
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
   cmd->add_option("--out,-o", a->out, "Result file (strapcal-calibration JSON)")->required();
-  cmd->callback([a] {
+  // Recordings (not sessions): reader, detector, site and gyro method.
+  AddReaderOptions(cmd, &x->reader);
+  AddDetectorOptions(cmd, &x->det);
+  cmd->add_option("--latitude", x->latitude, "Recordings: geodetic latitude for normal gravity (deg)");
+  cmd->add_option("--height", x->height, "Recordings: height above the ellipsoid (m)");
+  cmd->add_option("--gyro-method", x->gyro_method, "Recordings: rotation-integration (default) or none")
+      ->capture_default_str();
+  cmd->add_option("--gyro-bias", x->gyro_bias,
+                  "Recordings: gyro bias during each motion: rest-interpolated (between the rests before and after), "
+                  "rest-mean (all rests), fit (refined, 12 parameters)")
+      ->capture_default_str();
+  cmd->callback([a, x] {
     if (!(a->trim_s >= 0)) throw UsageError(fmt::format("invalid option: trim = {} (s); expected >= 0", a->trim_s));
     RefuseExisting(a->out, a->force);
-    const CalibrationResult r = RunCalibration(*a);
+    const bool session = IsSessionInput(x->inputs);
+    if (session) a->dir = x->inputs[0];
+    const CalibrationResult r = session ? RunCalibration(*a) : RunRecordingCalibration(*a, *x);
     WriteFileAtomic(a->out, ToJson(r));
     for (const auto& t : {r.gyro, r.accel})
       if (t)

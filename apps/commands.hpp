@@ -22,5 +22,7 @@ void AddCalibrate(CLI::App& app);
 void AddCompare(CLI::App& app);
 void AddDemo(CLI::App& app);
 void AddAllan(CLI::App& app);
+void AddDetect(CLI::App& app);
+void AddApply(CLI::App& app);
 
 }  // namespace strapcal::cli

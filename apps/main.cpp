@@ -25,6 +25,8 @@ int Main(int argc, char** argv) {
   AddCompare(app);
   AddDemo(app);
   AddAllan(app);
+  AddDetect(app);
+  AddApply(app);
   std::string sub = "strapcal";
   try {
     app.parse(argc, argv);

@@ -239,7 +239,8 @@ double RmsAfter(const TriadCalibration& t) {
 
 std::string BriefLine(const std::string& method, const TriadCalibration& t) {
   return fmt::format("{} {} {}: {} positions, {} iterations, rms {:.3g} {}, {}", method, ToString(t.sensor), t.model,
-                     t.residuals.size(), t.iterations, RmsAfter(t), InputUnit(t.sensor), t.termination);
+                     t.residuals.size(), t.iterations, RmsAfter(t),
+                     t.model == "rotation-integration" ? "rad" : InputUnit(t.sensor), t.termination);
 }
 
 std::string TriadReport(const std::string& method, const TriadCalibration& t) {
@@ -289,8 +290,10 @@ std::string TriadReport(const std::string& method, const TriadCalibration& t) {
     s += "\n";
   }
   if (!t.residuals.empty()) {
-    const double f = gyro ? 1.0 / units::kDegPerHour : 1.0 / units::kMicroG;
-    const char* u = gyro ? "deg/h" : "ug";
+    // Rotation integration: residuals are gravity-direction angles (rad), shown in deg.
+    const bool angle = t.model == "rotation-integration";
+    const double f = angle ? 1.0 / units::kDeg : gyro ? 1.0 / units::kDegPerHour : 1.0 / units::kMicroG;
+    const char* u = angle ? "deg" : gyro ? "deg/h" : "ug";
     s += fmt::format("{:<10} {:>14} {:>14} {:>12} {:>12}\n", "position", fmt::format("before ({})", u),
                      fmt::format("after ({})", u), fmt::format("sigma ({})", u), "after/sigma");
     for (const PositionResidual& r : t.residuals)

@@ -1,0 +1,63 @@
+// strapcal apply: writes the calibrated recording t,gx,gy,gz,ax,ay,az (s, rad/s, m/s^2), streaming.
+#include <fmt/format.h>
+
+#include "commands.hpp"
+#include "recording_options.hpp"
+#include "strapcal/atomic_file.hpp"
+#include "strapcal/calibration_result.hpp"
+#include "strapcal/error.hpp"
+#include "strapcal/reader.hpp"
+#include "strapcal/rotation_integration.hpp"
+
+namespace strapcal::cli {
+
+void AddApply(CLI::App& app) {
+  auto* cmd = app.add_subcommand("apply", "Apply a calibration to a recording: t,gx,gy,gz,ax,ay,az in s, rad/s, m/s^2");
+  struct Args {
+    std::string calibration, out;
+    std::vector<std::string> files;
+    ReaderArgs reader;
+    bool force = false, quiet = false;
+  };
+  auto a = std::make_shared<Args>();
+  cmd->add_option("--calibration,-c", a->calibration, "Calibration result (strapcal-calibration JSON)")->required();
+  cmd->add_option("recording", a->files, "Recording file(s): one table, or the imu_tk pair (accel file, gyro file)")
+      ->required();
+  AddReaderOptions(cmd, &a->reader);
+  cmd->add_option("--out,-o", a->out, "Calibrated CSV")->required();
+  cmd->add_flag("--force", a->force, "Overwrite an existing output");
+  cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
+  cmd->callback([a] {
+    const ReaderOptions ro = a->reader.Resolve();
+    RefuseExisting(a->out, a->force);
+    const CalibrationResult cal = LoadCalibration(a->calibration);
+    if (!cal.gyro || !cal.accel)
+      throw Error(fmt::format("{}: holds no {} calibration; apply needs both triads", a->calibration,
+                              !cal.gyro ? "gyro" : "accelerometer"));
+    RecordingReader reader(a->files, ro);
+    AtomicFile out(a->out, true);
+    std::string buf;
+    buf.reserve(1 << 20);
+    buf += "t,gx,gy,gz,ax,ay,az\n";
+    Sample s;
+    while (reader.Next(&s)) {
+      const Eigen::Vector3d w = CalibratedInput(*cal.gyro, s.gyro);
+      const Eigen::Vector3d f = CalibratedInput(*cal.accel, s.accel);
+      fmt::format_to(std::back_inserter(buf), "{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g}\n", s.t, w(0), w(1), w(2),
+                     f(0), f(1), f(2));
+      if (buf.size() > (1 << 20) - 256) {
+        out.Write(buf);
+        buf.clear();
+      }
+    }
+    if (reader.report().samples == 0)
+      throw Error(fmt::format("{}: no valid samples{}", reader.source(),
+                              reader.report().skipped ? "; " + reader.report().Summary() : ""));
+    out.Write(buf);
+    out.Commit();
+    if (reader.report().skipped) fmt::print(stderr, "warning: {}\n", reader.report().Summary());
+    if (!a->quiet) fmt::print("{} samples calibrated: {}\n", reader.report().samples, a->out);
+  });
+}
+
+}  // namespace strapcal::cli

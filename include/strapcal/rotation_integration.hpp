@@ -1,0 +1,87 @@
+#pragma once
+/// @file rotation_integration.hpp
+/// Gyro calibration for gyros too noisy to see Earth rate (MEMS), by
+/// integrating the calibrated rate between consecutive static intervals and
+/// matching the gravity direction the accelerometers measure after the motion
+/// (Tedaldi, Pretto, Menegatti, ICRA 2014; method.md §6). See
+/// docs/rotation_integration.md.
+///
+/// Model (strapcal convention, sensor_model.hpp): y - B = diag(K)(I + E) w,
+/// so the calibrated rate is w = M (y - B) with M = (I + E)^-1 diag(1/K)
+/// (rad/s per count). All 9 entries of M are fitted (3 scale factors and 6
+/// misalignments: with the accelerometer frame as reference, the rotational
+/// part of E is visible here, unlike in a norm method). B comes from the
+/// rest periods (GyroBiasMode): by default, for each motion, interpolated
+/// linearly in time between the gyro means of the rests before and after
+/// it; or the mean over all rests; or refined in the fit (12 parameters).
+///
+/// Residual of transition k -> k+1: r_k = R_k^T v_k - v_{k+1} (1), where
+/// v = f/‖f‖ is the unit specific force of an interval from the calibrated
+/// accelerometer means, and R_k = Π_j Exp(M(ȳ_j - B) dt_j) integrates the
+/// body rotation from the last sample of interval k to the first of k+1
+/// (ȳ_j the mean of samples j and j+1, dt_j = t_{j+1} - t_j; exact
+/// exponential per step, midpoint rate). Levenberg-Marquardt with the
+/// analytic Jacobian (right-perturbation of the product, right Jacobian of
+/// SO(3) per step). |r_k| is the angle (rad) between the predicted and the
+/// measured gravity direction.
+#include <string>
+#include <vector>
+
+#include "strapcal/calibration_result.hpp"
+#include "strapcal/recording.hpp"
+#include "strapcal/static_detector.hpp"
+
+namespace strapcal {
+
+/// Where the gyro bias used in the integration comes from.
+enum class GyroBiasMode {
+  /// Per motion, linear in time between the gyro means of the rest before
+  /// and the rest after (follows MEMS bias drift; 9 fitted parameters).
+  kRestInterpolated,
+  kRestMean,  ///< one bias, the sample-weighted mean over all rests (9 fitted parameters)
+  kFit,       ///< one bias, refined in the fit from the rest mean (12 parameters)
+};
+const char* ToString(GyroBiasMode m);                 ///< "rest-interpolated", "rest-mean", "fit"
+GyroBiasMode ParseGyroBiasMode(const std::string& s); ///< throws UsageError
+
+/// Options of RotationIntegrationGyro.
+struct RotationIntegrationOptions {
+  int max_iterations = 100;       ///< LM trial steps (1)
+  /// Stop when the largest step of a normalized parameter (ΔM_ij/max|M_ii|,
+  /// ΔB_i·max|M_ii| in rad/s) is below this (1), or when an accepted step lowers
+  /// the cost by <= cost_tolerance·cost.
+  double tolerance = 1e-10;
+  double cost_tolerance = 1e-14;
+  GyroBiasMode bias = GyroBiasMode::kRestInterpolated;
+  std::size_t min_transitions = 9;///< fewer transitions: Error (1)
+  /// Transitions whose gravity direction changes by less than this carry
+  /// little information about the scale; they are kept, but when fewer than
+  /// 3 transitions exceed it the design is refused (deg).
+  double min_rotation_deg = 20.0;
+  std::string Validate() const;   ///< empty when valid
+};
+
+/// Calibrates the gyros from the static intervals of `rec` and the
+/// accelerometer calibration `accel` of the same IMU.
+/// @param prior starting M and B: when null (the usual case), B is the rest
+///   mean and M an isotropic scale found by a search over the peak rate of
+///   the motions (0.1 to 100 rad/s), then the best of the 8 axis signs.
+/// Result: sensor kGyro, model "rotation-integration"; scale_factor K
+/// (counts per rad/s), misalignment E (rad, all 6 off-diagonal entries),
+/// bias B (counts) with 1-sigma from s²(J^T J)^-1, s² = Σ|r|²/(2T - n)
+/// (two independent components per unit-vector residual); the bias sd, when
+/// not fitted, from the scatter of the interval means. `residuals` hold one
+/// entry per transition: norm_before/norm_after = angle (rad) with the start
+/// and the estimate, sigma = s (rad), extra = the rotation angle (rad).
+/// Throws Error for fewer than min_transitions transitions, a missing
+/// accelerometer calibration, non-finite data, no convergence.
+TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector<StaticInterval>& intervals,
+                                         const TriadCalibration& accel, const RotationIntegrationOptions& options,
+                                         const TriadModel* prior = nullptr);
+
+/// The calibrated input of a triad calibration: for models with a
+/// second-order term (m12q) the per-axis quadratic x + K2∘x∘x = (y - B)/K is
+/// inverted first; then u = (I + E)^-1 x (unit: rad/s or m/s^2).
+Eigen::Vector3d CalibratedInput(const TriadCalibration& c, const Eigen::Vector3d& y);
+
+}  // namespace strapcal

@@ -1,0 +1,424 @@
+#include "strapcal/rotation_integration.hpp"
+
+#include <Eigen/Dense>
+#include <algorithm>
+#include <cmath>
+#include <fmt/format.h>
+#include <limits>
+
+#include "strapcal/error.hpp"
+#include "strapcal/norm_calibration.hpp"
+#include "strapcal/units.hpp"
+
+namespace strapcal {
+namespace {
+
+using Eigen::Matrix3d;
+using Eigen::MatrixXd;
+using Eigen::Vector3d;
+using Eigen::VectorXd;
+
+Matrix3d Hat(const Vector3d& v) {
+  Matrix3d m;
+  m << 0, -v(2), v(1), v(2), 0, -v(0), -v(1), v(0), 0;
+  return m;
+}
+
+// Exp(phi) and, when jr != nullptr, the right Jacobian Jr(phi) of SO(3).
+Matrix3d ExpSO3(const Vector3d& phi, Matrix3d* jr) {
+  const double th2 = phi.squaredNorm();
+  const Matrix3d K = Hat(phi);
+  const Matrix3d K2 = K * K;
+  double a, b, c, d;  // sin/th, (1-cos)/th², and for Jr: (1-cos)/th², (th-sin)/th³
+  if (th2 < 1e-12) {
+    a = 1 - th2 / 6;
+    b = 0.5 - th2 / 24;
+    d = 1.0 / 6 - th2 / 120;
+  } else {
+    const double th = std::sqrt(th2);
+    a = std::sin(th) / th;
+    b = (1 - std::cos(th)) / th2;
+    d = (th - std::sin(th)) / (th2 * th);
+  }
+  c = b;
+  if (jr) *jr = Matrix3d::Identity() - c * K + d * K2;
+  return Matrix3d::Identity() + a * K + b * K2;
+}
+
+struct Transition {
+  std::size_t from = 0, to = 0;  // integrate steps j in [from, to): samples j -> j+1
+  Vector3d v0, v1;               // unit specific force before and after (1)
+  Vector3d b0, b1;               // gyro rest means before and after (counts)
+  double sigma = 0;              // predicted 1-sigma of one residual component from white noise (rad)
+  std::string label;
+};
+
+struct Problem {
+  const Recording* rec = nullptr;
+  std::vector<Transition> tr;
+  bool fit_bias = false;
+  bool local_bias = false;       // bias interpolated between the rests around each motion
+  int n = 9;
+};
+
+void Unpack(const VectorXd& p, const Vector3d& b_fixed, bool fit_bias, Matrix3d* M, Vector3d* b) {
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) (*M)(i, j) = p(3 * i + j);
+  *b = fit_bias ? Vector3d(p.segment<3>(9)) : b_fixed;
+}
+
+// Residuals (3 per transition) and optionally the Jacobian (3T x n).
+void Evaluate(const Problem& pb, const Matrix3d& M, const Vector3d& b, const std::vector<std::size_t>& which,
+              VectorXd* r, MatrixXd* J) {
+  const auto& t = pb.rec->t;
+  const auto& y = pb.rec->gyro;
+  r->resize(3 * static_cast<Eigen::Index>(which.size()));
+  if (J) J->setZero(r->size(), pb.n);
+  for (std::size_t w = 0; w < which.size(); ++w) {
+    const Transition& T = pb.tr[which[w]];
+    Matrix3d R = Matrix3d::Identity();
+    Eigen::Matrix<double, 3, 12> S = Eigen::Matrix<double, 3, 12>::Zero();
+    Matrix3d jr;
+    const double t0 = t[T.from], span = t[T.to] - t[T.from];
+    for (std::size_t j = T.from; j < T.to; ++j) {
+      const double dt = t[j + 1] - t[j];
+      const Vector3d bj = pb.local_bias ? Vector3d(T.b0 + (0.5 * (t[j] + t[j + 1]) - t0) / span * (T.b1 - T.b0)) : b;
+      const Vector3d yb = 0.5 * (y[j] + y[j + 1]) - bj;
+      const Vector3d phi = M * yb * dt;
+      R = R * ExpSO3(phi, J ? &jr : nullptr);
+      if (J) {
+        const Matrix3d Q = R * jr * dt;
+        for (int a = 0; a < 3; ++a) S.block<3, 3>(0, 3 * a) += Q.col(a) * yb.transpose();
+        if (pb.fit_bias) S.block<3, 3>(0, 9) -= Q * M;
+      }
+    }
+    const Vector3d vh = R.transpose() * T.v0;
+    r->segment<3>(3 * static_cast<Eigen::Index>(w)) = vh - T.v1;
+    if (J) J->block(3 * static_cast<Eigen::Index>(w), 0, 3, pb.n) = Hat(vh) * R.transpose() * S.leftCols(pb.n);
+  }
+}
+
+double Cost(const Problem& pb, const Matrix3d& M, const Vector3d& b, const std::vector<std::size_t>& which) {
+  VectorXd r;
+  Evaluate(pb, M, b, which, &r, nullptr);
+  return r.squaredNorm();
+}
+
+// Reported parameters q = [K(3), B(3), E_xy, E_xz, E_yx, E_yz, E_zx, E_zy] from p.
+VectorXd Reported(const VectorXd& p, const Vector3d& b_fixed, bool fit_bias) {
+  Matrix3d M;
+  Vector3d b;
+  Unpack(p, b_fixed, fit_bias, &M, &b);
+  const Matrix3d Mi = M.inverse();
+  VectorXd q(12);
+  for (int i = 0; i < 3; ++i) q(i) = Mi(i, i);
+  q.segment<3>(3) = b;
+  int k = 6;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      if (i != j) q(k++) = Mi(i, j) / Mi(i, i);
+  return q;
+}
+
+}  // namespace
+
+const char* ToString(GyroBiasMode m) {
+  switch (m) {
+    case GyroBiasMode::kRestInterpolated: return "rest-interpolated";
+    case GyroBiasMode::kRestMean: return "rest-mean";
+    case GyroBiasMode::kFit: return "fit";
+  }
+  return "?";
+}
+GyroBiasMode ParseGyroBiasMode(const std::string& s) {
+  if (s == "rest-interpolated") return GyroBiasMode::kRestInterpolated;
+  if (s == "rest-mean") return GyroBiasMode::kRestMean;
+  if (s == "fit") return GyroBiasMode::kFit;
+  throw UsageError(fmt::format("unknown gyro bias mode \"{}\"; expected rest-interpolated, rest-mean or fit", s));
+}
+
+std::string RotationIntegrationOptions::Validate() const {
+  if (max_iterations < 1) return fmt::format("invalid option: max_iterations = {}; expected >= 1", max_iterations);
+  if (!(tolerance > 0)) return fmt::format("invalid option: tolerance = {} (1); expected > 0", tolerance);
+  if (!(cost_tolerance >= 0)) return fmt::format("invalid option: cost_tolerance = {} (1); expected >= 0", cost_tolerance);
+  if (min_transitions < 3) return fmt::format("invalid option: min_transitions = {}; expected >= 3", min_transitions);
+  if (!(min_rotation_deg >= 0)) return fmt::format("invalid option: min_rotation_deg = {} (deg); expected >= 0", min_rotation_deg);
+  return {};
+}
+
+Eigen::Vector3d CalibratedInput(const TriadCalibration& c, const Eigen::Vector3d& y) {
+  Vector3d x = (y - c.bias).cwiseQuotient(c.scale_factor);
+  if (c.second_order) {
+    for (int i = 0; i < 3; ++i) {
+      const double q = (*c.second_order)(i);
+      if (q != 0) {
+        const double disc = 1 + 4 * q * x(i);
+        if (disc >= 0) x(i) = 2 * x(i) / (1 + std::sqrt(disc));  // root of q x² + x - z = 0 near z
+      }
+    }
+  }
+  if (c.misalignment) return (Matrix3d::Identity() + *c.misalignment).partialPivLu().solve(x);
+  return x;
+}
+
+TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector<StaticInterval>& iv,
+                                         const TriadCalibration& accel, const RotationIntegrationOptions& o,
+                                         const TriadModel* prior) {
+  if (const std::string e = o.Validate(); !e.empty()) throw UsageError(e);
+  if (accel.sensor != Sensor::kAccel) throw Error("rotation integration needs an accelerometer calibration");
+  if (iv.size() < o.min_transitions + 1)
+    throw Error(fmt::format("gyro rotation integration: {} static intervals give {} transitions; need at least {} "
+                            "(option min_transitions)", iv.size(), iv.empty() ? 0 : iv.size() - 1, o.min_transitions));
+  Problem pb;
+  pb.rec = &rec;
+  pb.fit_bias = o.bias == GyroBiasMode::kFit;
+  pb.local_bias = o.bias == GyroBiasMode::kRestInterpolated;
+  pb.n = pb.fit_bias ? 12 : 9;
+  const bool fit_bias = pb.fit_bias;
+
+  // Bias from the rest periods: sample-weighted mean of the gyro outputs.
+  Vector3d b_rest = Vector3d::Zero();
+  double nsum = 0;
+  for (const auto& x : iv) {
+    b_rest += x.mean.gyro * static_cast<double>(x.mean.n_samples);
+    nsum += static_cast<double>(x.mean.n_samples);
+  }
+  b_rest /= nsum;
+  Vector3d b_scatter = Vector3d::Zero();
+  for (const auto& x : iv) b_scatter += (x.mean.gyro - b_rest).cwiseAbs2();
+  const Vector3d b_sd = (b_scatter / static_cast<double>(iv.size() - 1)).cwiseSqrt() / std::sqrt(static_cast<double>(iv.size()));
+  if (!b_rest.allFinite()) throw Error("gyro rotation integration: the gyro rest means are not finite");
+
+  // Gravity directions from the calibrated accelerometer means.
+  std::vector<Vector3d> v(iv.size());
+  std::vector<double> sv(iv.size());
+  for (std::size_t k = 0; k < iv.size(); ++k) {
+    const Vector3d f = CalibratedInput(accel, iv[k].mean.accel);
+    if (!f.allFinite() || !(f.norm() > 0))
+      throw Error(fmt::format("gyro rotation integration: interval {} has no finite specific force", iv[k].mean.label));
+    v[k] = f.normalized();
+    sv[k] = (iv[k].mean.accel_sem.cwiseQuotient(accel.scale_factor.cwiseAbs())).norm() / f.norm() / std::sqrt(3.0);
+  }
+  // Peak-rate scale of the motions (counts) for the start search, and per-transition white noise.
+  std::vector<double> mags;
+  double white = 0;  // gyro white-noise sd of one sample (counts), from the rests
+  for (const auto& x : iv) white += x.mean.gyro_sd.squaredNorm() / 3 * static_cast<double>(x.mean.n_samples);
+  white = std::sqrt(white / nsum);
+  std::size_t big = 0;
+  for (std::size_t k = 0; k + 1 < iv.size(); ++k) {
+    Transition T;
+    T.from = iv[k].i1 - 1;
+    T.to = iv[k + 1].i0;
+    if (T.to <= T.from) throw Error("gyro rotation integration: static intervals overlap or are out of order");
+    T.v0 = v[k];
+    T.v1 = v[k + 1];
+    T.b0 = iv[k].mean.gyro;
+    T.b1 = iv[k + 1].mean.gyro;
+    T.label = iv[k].mean.label + "-" + iv[k + 1].mean.label;
+    const double dur = rec.t[T.to] - rec.t[T.from];
+    const double dt = dur / static_cast<double>(T.to - T.from);
+    // angle noise of the integral: white * |M| * sqrt(dt * dur) (M filled in after the fit)
+    T.sigma = std::sqrt(sv[k] * sv[k] + sv[k + 1] * sv[k + 1]) + 0 * dt;
+    for (std::size_t j = T.from; j <= T.to; j += 4) mags.push_back((rec.gyro[j] - b_rest).norm());
+    if (std::acos(std::clamp(T.v0.dot(T.v1), -1.0, 1.0)) > o.min_rotation_deg * units::kDeg) ++big;
+    pb.tr.push_back(T);
+  }
+  if (big < 3)
+    throw Error(fmt::format("gyro rotation integration: only {} of {} transitions turn the gravity direction by more "
+                            "than {} deg; need at least 3 real rotations between the poses",
+                            big, pb.tr.size(), o.min_rotation_deg));
+  std::vector<std::size_t> all(pb.tr.size());
+  for (std::size_t k = 0; k < all.size(); ++k) all[k] = k;
+
+  Matrix3d M0;
+  Vector3d b0 = b_rest;
+  if (prior) {
+    TriadModel pm = *prior;
+    M0 = (Matrix3d::Identity() + pm.misalignment).inverse() * pm.scale_factor.cwiseInverse().asDiagonal();
+    if (fit_bias) b0 = pm.bias;
+  } else {
+    // Isotropic scale k by a search over the peak rate of the motions, on a subset of transitions.
+    std::nth_element(mags.begin(), mags.begin() + static_cast<long>(mags.size() * 0.99), mags.end());
+    const double peak = std::max(mags[static_cast<std::size_t>(mags.size() * 0.99)], 1e-300);
+    std::vector<std::size_t> sub;
+    const std::size_t stride = std::max<std::size_t>(1, pb.tr.size() / 10);
+    for (std::size_t k = 0; k < pb.tr.size(); k += stride) sub.push_back(k);
+    double best = std::numeric_limits<double>::infinity(), kbest = 1;
+    for (double rate = 0.1; rate <= 100.0 * 1.0001; rate *= 1.2) {
+      const double kk = peak / rate;  // counts per rad/s
+      const double c = Cost(pb, Matrix3d::Identity() / kk, b_rest, sub);
+      if (c < best) best = c, kbest = kk;
+    }
+    Matrix3d Mbest = Matrix3d::Identity() / kbest;
+    double cbest = std::numeric_limits<double>::infinity();
+    for (int s = 0; s < 8; ++s) {
+      const Vector3d sg((s & 1) ? -1 : 1, (s & 2) ? -1 : 1, (s & 4) ? -1 : 1);
+      const Matrix3d Ms = Matrix3d(sg.asDiagonal()) / kbest;
+      const double c = Cost(pb, Ms, b_rest, sub);
+      if (c < cbest) cbest = c, Mbest = Ms;
+    }
+    M0 = Mbest;
+  }
+
+  // Levenberg-Marquardt on p = [M row-major (9), B (3) if fitted].
+  VectorXd p(pb.n);
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) p(3 * i + j) = M0(i, j);
+  if (fit_bias) p.segment<3>(9) = b0;
+  Matrix3d M;
+  Vector3d b;
+  Unpack(p, b_rest, fit_bias, &M, &b);
+  VectorXd r;
+  MatrixXd J;
+  Evaluate(pb, M, b, all, &r, &J);
+  VectorXd r_start = r;
+  double cost = r.squaredNorm();
+  double lambda = 1e-3;
+  int it = 0;
+  bool converged = false;
+  std::string termination;
+  while (it < o.max_iterations) {
+    VectorXd D = J.colwise().norm().transpose();
+    for (int i = 0; i < pb.n; ++i) D(i) = D(i) > 0 ? 1.0 / D(i) : 1.0;
+    const MatrixXd Jn = J * D.asDiagonal();
+    const MatrixXd A = Jn.transpose() * Jn;
+    const VectorXd g = Jn.transpose() * r;
+    bool accepted = false;
+    while (it < o.max_iterations) {
+      ++it;
+      MatrixXd Al = A;
+      Al.diagonal().array() += lambda;
+      const VectorXd step = D.asDiagonal() * Al.ldlt().solve(-g);
+      const VectorXd pt = p + step;
+      Matrix3d Mt;
+      Vector3d bt;
+      Unpack(pt, b_rest, fit_bias, &Mt, &bt);
+      VectorXd rt;
+      Evaluate(pb, Mt, bt, all, &rt, nullptr);
+      const double ct = rt.squaredNorm();
+      if (std::isfinite(ct) && ct < cost) {
+        const double ms = Mt.diagonal().cwiseAbs().maxCoeff();
+        double big_step = step.head<9>().cwiseAbs().maxCoeff() / ms;
+        if (fit_bias) big_step = std::max(big_step, step.segment<3>(9).cwiseAbs().maxCoeff() * ms);
+        const double drop = cost - ct;
+        p = pt;
+        M = Mt;
+        b = bt;
+        cost = ct;
+        lambda = std::max(lambda / 10, 1e-12);
+        accepted = true;
+        if (big_step < o.tolerance) {
+          converged = true;
+          termination = fmt::format("CONVERGENCE (largest normalized step {:.2g} <= {:.2g})", big_step, o.tolerance);
+        } else if (drop <= o.cost_tolerance * ct) {
+          converged = true;
+          termination = fmt::format("CONVERGENCE (cost change {:.2g} <= {:.2g} * cost)", drop / std::max(ct, 1e-300),
+                                    o.cost_tolerance);
+        }
+        break;
+      }
+      lambda *= 10;
+      if (lambda > 1e12) {
+        converged = true;  // no step lowers the cost: at a minimum to working precision
+        termination = fmt::format("CONVERGENCE (no step lowers the cost; damping {:.2g})", lambda);
+        break;
+      }
+    }
+    Evaluate(pb, M, b, all, &r, &J);
+    if (converged || !accepted) break;
+  }
+  if (!converged) {
+    termination = fmt::format("NO_CONVERGENCE ({} iterations)", it);
+    throw Error(fmt::format("gyro rotation integration did not converge in {} iterations (cost {:.4g}); check the "
+                            "intervals and the accelerometer calibration", it, cost));
+  }
+  if (!M.allFinite() || std::abs(M.determinant()) < 1e-300)
+    throw Error("gyro rotation integration: the fitted gyro matrix is singular");
+
+  // Covariance s²(J^T J)^-1 (p), mapped to the reported parameters.
+  const int T = static_cast<int>(pb.tr.size());
+  const int dof = 2 * T - pb.n;
+  const double s2 = dof > 0 ? cost / dof : cost;
+  VectorXd D = J.colwise().norm().transpose();
+  for (int i = 0; i < pb.n; ++i) D(i) = D(i) > 0 ? 1.0 / D(i) : 1.0;
+  const MatrixXd Jn = J * D.asDiagonal();
+  const MatrixXd F = Jn.transpose() * Jn;
+  Eigen::SelfAdjointEigenSolver<MatrixXd> es(F);
+  const double cond = es.eigenvalues().minCoeff() > 0 ? es.eigenvalues().maxCoeff() / es.eigenvalues().minCoeff()
+                                                      : std::numeric_limits<double>::infinity();
+  const MatrixXd Finv = F.completeOrthogonalDecomposition().pseudoInverse();
+  const MatrixXd Cp = s2 * D.asDiagonal() * Finv * D.asDiagonal();
+  MatrixXd G(12, pb.n);
+  for (int i = 0; i < pb.n; ++i) {
+    const double h = 1e-6 * std::max(std::abs(p(i)), i < 9 ? M.diagonal().cwiseAbs().maxCoeff() * 1e-3 : 1e-3);
+    VectorXd pp = p, pm = p;
+    pp(i) += h;
+    pm(i) -= h;
+    G.col(i) = (Reported(pp, b_rest, fit_bias) - Reported(pm, b_rest, fit_bias)) / (2 * h);
+  }
+  MatrixXd Cq = G * Cp * G.transpose();
+  if (!fit_bias)
+    for (int i = 0; i < 3; ++i) Cq(3 + i, 3 + i) = b_sd(i) * b_sd(i);
+  const VectorXd q = Reported(p, b_rest, fit_bias);
+
+  TriadCalibration c;
+  c.sensor = Sensor::kGyro;
+  c.model = "rotation-integration";
+  c.scale_factor = q.head<3>();
+  c.bias = q.segment<3>(3);
+  Matrix3d E = Matrix3d::Zero(), Esd = Matrix3d::Zero();
+  int k = 6;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j)
+      if (i != j) {
+        E(i, j) = q(k);
+        Esd(i, j) = std::sqrt(std::max(0.0, Cq(k, k)));
+        ++k;
+      }
+  c.misalignment = E;
+  c.misalignment_sd = Esd;
+  for (int i = 0; i < 3; ++i) {
+    c.scale_factor_sd(i) = std::sqrt(std::max(0.0, Cq(i, i)));
+    c.bias_sd(i) = std::sqrt(std::max(0.0, Cq(3 + i, 3 + i)));
+  }
+  c.converged = converged;
+  c.iterations = it;
+  c.termination = termination;
+  c.parameter_names = {"K_x", "K_y", "K_z", "B_x", "B_y", "B_z", "E_xy", "E_xz", "E_yx", "E_yz", "E_zx", "E_zy"};
+  c.covariance = Cq;
+  c.dilution = (Finv.diagonal().cwiseMax(0.0)).cwiseSqrt();
+  c.condition_number = cond;
+  // Per-transition residuals, with the white-noise prediction of their size.
+  const double mnorm = M.diagonal().cwiseAbs().mean();
+  double chi2 = 0;
+  for (int w = 0; w < T; ++w) {
+    Transition& tr = pb.tr[w];
+    const double dur = rec.t[tr.to] - rec.t[tr.from];
+    const double dt = dur / static_cast<double>(tr.to - tr.from);
+    const double s_theta = white * mnorm * std::sqrt(dt * dur);
+    const double sig = std::sqrt(tr.sigma * tr.sigma + s_theta * s_theta);
+    PositionResidual pr;
+    pr.label = tr.label;
+    pr.norm_before = r_start.segment<3>(3 * w).norm();
+    pr.norm_after = r.segment<3>(3 * w).norm();
+    pr.sigma = sig * std::sqrt(2.0);
+    pr.extra = std::acos(std::clamp(tr.v0.dot(tr.v1), -1.0, 1.0));
+    chi2 += r.segment<3>(3 * w).squaredNorm() / (sig * sig);
+    c.residuals.push_back(pr);
+  }
+  c.chi2 = chi2;
+  c.dof = dof;
+  c.chi2_p_value = dof > 0 ? Chi2PValue(chi2, dof) : 1.0;
+  c.model_rejected = c.chi2_p_value < 0.01;
+  if (c.model_rejected)
+    c.warnings.push_back(fmt::format(
+        "gravity-direction residuals (rms {:.3g} deg per transition) exceed the white-noise prediction "
+        "(chi2 {:.4g} for {} dof): unmodelled errors (bias drift, g-sensitivity, scale nonlinearity, timing); the "
+        "covariance uses the observed scatter",
+        std::sqrt(cost / T) / units::kDeg, chi2, dof));
+  if (T < 2 * pb.n)
+    c.warnings.push_back(fmt::format("only {} transitions for {} parameters; add poses for a better-determined fit", T, pb.n));
+  return c;
+}
+
+}  // namespace strapcal

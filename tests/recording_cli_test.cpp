@@ -1,0 +1,303 @@
+// Tool-level tests of `strapcal calibrate RECORDING...` and `strapcal apply`,
+// including every bad-input row of peers-imu_tk.md §4 (exit code, one clear
+// message, no output file; or with --skip-bad-lines a correct result and a warning).
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <fmt/format.h>
+#include <filesystem>
+#include <fstream>
+#include <nlohmann/json.hpp>
+#include <sstream>
+
+#include "strapcal/calibration_result.hpp"
+#include "strapcal/rng.hpp"
+#include "strapcal/sensor_model.hpp"
+#include "test_util.hpp"
+
+namespace strapcal {
+namespace {
+
+const std::string kXsensAcc = std::string(STRAPCAL_SHARED_DIR) + "/data/imu_tk_xsens/xsens_acc.mat";
+const std::string kXsensGyro = std::string(STRAPCAL_SHARED_DIR) + "/data/imu_tk_xsens/xsens_gyro.mat";
+constexpr const char* kCalib = "calibrate {} {} --method norm-lm --model m9 --gravity 9.81744 --init 50 --out {}";
+
+std::vector<std::string> Lines(const std::string& f) {
+  std::ifstream in(f);
+  std::vector<std::string> out;
+  for (std::string l; std::getline(in, l);) out.push_back(l);
+  return out;
+}
+std::string Save(const std::string& path, const std::vector<std::string>& lines) {
+  std::ofstream out(path);
+  for (const auto& l : lines) out << l << '\n';
+  return path;
+}
+// Replaces field `field` (0-based) of 1-based line `line` by "nan".
+void PutNan(std::vector<std::string>* lines, std::size_t line, int field) {
+  std::istringstream in((*lines)[line - 1]);
+  std::vector<std::string> f;
+  for (std::string w; in >> w;) f.push_back(w);
+  f[static_cast<std::size_t>(field)] = "nan";
+  (*lines)[line - 1] = fmt::format("   {}", fmt::join(f, "   "));
+}
+
+struct Case {
+  test::CliResult r;
+  bool out_exists = false;
+};
+Case RunCal(const std::string& dir, const std::string& acc, const std::string& gyro, const std::string& extra = "") {
+  const std::string out = dir + "/result.json";
+  std::filesystem::remove(out);
+  Case c;
+  c.r = test::RunCli(fmt::format(fmt::runtime(kCalib), acc, gyro, out) + " " + extra);
+  c.out_exists = std::filesystem::exists(out);
+  return c;
+}
+// One line on stderr, "strapcal calibrate: " + message.
+void ExpectOneError(const Case& c, const std::string& needle) {
+  EXPECT_EQ(c.r.exit_code, 1) << c.r.err;
+  EXPECT_FALSE(c.out_exists);
+  EXPECT_EQ(std::count(c.r.err.begin(), c.r.err.end(), '\n'), 1) << c.r.err;
+  EXPECT_EQ(c.r.err.rfind("strapcal calibrate: ", 0), 0u) << c.r.err;
+  EXPECT_NE(c.r.err.find(needle), std::string::npos) << c.r.err;
+}
+
+double AccelBiasX(const std::string& json_file) {
+  const CalibrationResult r = LoadCalibration(json_file);
+  return r.accel->bias(0);
+}
+
+TEST(CalibrateRecording, CalibratesTheXsensPairEndToEnd) {
+  const std::string d = test::TempDir("calrec_ok");
+  const Case c = RunCal(d, kXsensAcc, kXsensGyro);
+  ASSERT_EQ(c.r.exit_code, 0) << c.r.err;
+  ASSERT_TRUE(c.out_exists);
+  const CalibrationResult r = LoadCalibration(d + "/result.json");
+  ASSERT_TRUE(r.accel && r.gyro);
+  EXPECT_EQ(r.gyro->model, "rotation-integration");
+  EXPECT_EQ(r.accel->model, "m9");
+  EXPECT_NEAR(r.accel->bias(0), 33124.2, 5);  // imu_tk: 33124.2 33275.2 32364.4
+  EXPECT_NEAR(r.accel->bias(2), 32364.4, 5);
+  // imu_tk: 32777.1 32459.8 32511.8 from the initial 50 s only; strapcal reports the mean over all
+  // rests, and the MEMS bias drifts by a few counts over the 8.5 min.
+  EXPECT_NEAR(r.gyro->bias(0), 32777.1, 10);
+  EXPECT_EQ(r.gyro->covariance.rows(), 12);
+}
+
+TEST(CalibrateRecording, NeedsGravityOrLatitude) {
+  const std::string d = test::TempDir("calrec_g");
+  const auto r = test::RunCli(fmt::format("calibrate {} {} --method norm-lm --out {}/r.json", kXsensAcc, kXsensGyro, d));
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_NE(r.err.find("needs the local gravity"), std::string::npos) << r.err;
+}
+
+// --- peers-imu_tk.md bad-input table ---------------------------------------
+
+TEST(BadInput, EmptyFileIsAClearError) {
+  const std::string d = test::TempDir("bad_empty");
+  Save(d + "/acc.mat", {});
+  ExpectOneError(RunCal(d, d + "/acc.mat", kXsensGyro), "acc.mat: empty file");
+}
+
+TEST(BadInput, MissingFileIsAClearError) {
+  const std::string d = test::TempDir("bad_missing");
+  ExpectOneError(RunCal(d, d + "/nope.mat", kXsensGyro), "nope.mat: cannot open the file: No such file or directory");
+}
+
+std::vector<std::string> Garbage(std::vector<std::string> l) {
+  for (std::size_t i = 5000; i < l.size(); i += 5000) l[i] = "this is not data";
+  l[20001] = "   1.2345e+02   3.3e+04";  // a 2-number line
+  l.insert(l.begin(), "timestamp ax ay az");
+  return l;
+}
+
+TEST(BadInput, GarbageLinesFailByDefaultAtTheirLine) {
+  const std::string d = test::TempDir("bad_garbage");
+  const std::string acc = Save(d + "/acc.mat", Garbage(Lines(kXsensAcc)));
+  ExpectOneError(RunCal(d, acc, kXsensGyro), "acc.mat:5002:1: field 1: expected a number, found \"this\"");
+}
+
+TEST(BadInput, GarbageLinesAreSkippedWithTheFlagAndGiveTheCleanResult) {
+  const std::string d = test::TempDir("bad_garbage_skip");
+  const std::string acc = Save(d + "/acc.mat", Garbage(Lines(kXsensAcc)));
+  const Case c = RunCal(d, acc, kXsensGyro, "--skip-bad-lines");
+  ASSERT_EQ(c.r.exit_code, 0) << c.r.err;
+  EXPECT_NE(c.r.err.find("warning: 51164 samples; 22 bad lines skipped"), std::string::npos) << c.r.err;
+  EXPECT_NE(c.r.err.find("bad lines skipped"), std::string::npos) << c.r.err;
+  const std::string clean = test::TempDir("bad_garbage_clean");
+  ASSERT_EQ(RunCal(clean, kXsensAcc, kXsensGyro).r.exit_code, 0);
+  // The dropped samples (one of 5000, in motion or at rest) move the bias by far less than its noise.
+  EXPECT_NEAR(AccelBiasX(d + "/result.json"), AccelBiasX(clean + "/result.json"), 0.5);
+}
+
+TEST(BadInput, CommaSeparatedDataGivenAsWhitespaceIsAClearError) {
+  const std::string d = test::TempDir("bad_comma");
+  std::vector<std::string> a = Lines(kXsensAcc), g = Lines(kXsensGyro);
+  for (auto* v : {&a, &g})
+    for (auto& l : *v) {
+      std::istringstream in(l);
+      std::vector<std::string> f;
+      for (std::string w; in >> w;) f.push_back(w);
+      l = fmt::format("{}", fmt::join(f, ","));
+    }
+  const Case c = RunCal(d, Save(d + "/acc.mat", a), Save(d + "/gyro.mat", g), "--format imu_tk");
+  ExpectOneError(c, "(comma-separated data: use --delimiter comma)");
+}
+
+struct NanCase {
+  const char* name;
+  bool gyro_file;
+  std::size_t line;
+  int field;
+};
+const NanCase kNans[] = {{"initial-interval", false, 1000, 1},
+                         {"first-100-of-interval", false, 11749, 1},
+                         {"later-in-interval", false, 12000, 2},
+                         {"gyro-during-motion", true, 5300, 3},
+                         {"interval-start-search", false, 11700, 1}};
+
+TEST(BadInput, NanAtEveryPlaceOfTheTableFailsByDefaultWithItsLine) {
+  for (const NanCase& n : kNans) {
+    const std::string d = test::TempDir(std::string("bad_nan_") + n.name);
+    std::vector<std::string> l = Lines(n.gyro_file ? kXsensGyro : kXsensAcc);
+    PutNan(&l, n.line, n.field);
+    const std::string f = Save(d + (n.gyro_file ? "/gyro.mat" : "/acc.mat"), l);
+    const Case c = n.gyro_file ? RunCal(d, kXsensAcc, f) : RunCal(d, f, kXsensGyro);
+    ExpectOneError(c, fmt::format("{}:{}:", f, n.line));
+    EXPECT_NE(c.r.err.find("expected a finite number, found \"nan\""), std::string::npos) << n.name << c.r.err;
+  }
+}
+
+TEST(BadInput, NanIsSkippedWithTheFlagAndTheResultStaysCorrect) {
+  const std::string clean = test::TempDir("bad_nan_clean");
+  ASSERT_EQ(RunCal(clean, kXsensAcc, kXsensGyro).r.exit_code, 0);
+  const CalibrationResult ref = LoadCalibration(clean + "/result.json");
+  for (const NanCase& n : kNans) {
+    const std::string d = test::TempDir(std::string("bad_nan_skip_") + n.name);
+    std::vector<std::string> l = Lines(n.gyro_file ? kXsensGyro : kXsensAcc);
+    PutNan(&l, n.line, n.field);
+    const std::string f = Save(d + (n.gyro_file ? "/gyro.mat" : "/acc.mat"), l);
+    const Case c = n.gyro_file ? RunCal(d, kXsensAcc, f, "--skip-bad-lines") : RunCal(d, f, kXsensGyro, "--skip-bad-lines");
+    ASSERT_EQ(c.r.exit_code, 0) << n.name << c.r.err;
+    EXPECT_NE(c.r.err.find("2 bad lines skipped"), std::string::npos) << n.name << c.r.err;  // the line and its partner
+    const CalibrationResult r = LoadCalibration(d + "/result.json");
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_NEAR(r.accel->bias(i), ref.accel->bias(i), 0.5) << n.name;
+      EXPECT_NEAR(r.gyro->scale_factor(i), ref.gyro->scale_factor(i), 0.005 * std::abs(ref.gyro->scale_factor(i))) << n.name;
+    }
+  }
+}
+
+TEST(BadInput, OnlyTwoStaticIntervalsIsAClearError) {
+  const std::string d = test::TempDir("bad_two");
+  std::vector<std::string> a = Lines(kXsensAcc), g = Lines(kXsensGyro);
+  a.resize(6600);  // first 66 s
+  g.resize(6600);
+  const Case c = RunCal(d, Save(d + "/acc.mat", a), Save(d + "/gyro.mat", g));
+  ExpectOneError(c, "static detection failed: at most 2 static intervals found");
+}
+
+TEST(BadInput, GyroFileShorterThanAccelFileIsAClearError) {
+  const std::string d = test::TempDir("bad_short");
+  std::vector<std::string> g = Lines(kXsensGyro);
+  g.resize(25000);  // cut at ~250 s
+  const std::string gf = Save(d + "/gyro.mat", g);
+  ExpectOneError(RunCal(d, kXsensAcc, gf), gf + ":25000: the gyro file ends here");
+}
+
+// --- apply -------------------------------------------------------------------
+
+TEST(Apply, InvertsTheErrorModelOnSimulatedData) {
+  const std::string d = test::TempDir("apply_invert");
+  TriadModel gt, at;
+  gt.scale_factor = Eigen::Vector3d(4770, -4760, 4780);
+  gt.bias = Eigen::Vector3d(32777, 32460, 32512);
+  gt.misalignment << 0, 0.006, 0.001, 0.008, 0, -0.05, 0.025, -0.0025, 0;
+  at.scale_factor = Eigen::Vector3d(414.5, 412.0, 414.6);
+  at.bias = Eigen::Vector3d(33124, 33275, 32364);
+  at.misalignment << 0, -0.0034, -0.0089, 0, 0, -0.021, 0, 0, 0;
+  Rng rng(3);
+  std::vector<Eigen::Matrix<double, 7, 1>> truth;
+  std::string csv = "t,gx,gy,gz,ax,ay,az\n";
+  const double noise_counts = 0.01;
+  for (int k = 0; k < 2000; ++k) {
+    const Eigen::Vector3d w(3 * rng.Gaussian(), 3 * rng.Gaussian(), 3 * rng.Gaussian());
+    const Eigen::Vector3d f(9 * rng.Gaussian(), 9 * rng.Gaussian(), 9 * rng.Gaussian());
+    Eigen::Vector3d yg = gt.Output(w, f), ya = at.Output(f, f);
+    for (int i = 0; i < 3; ++i) yg(i) += noise_counts * rng.Gaussian(), ya(i) += noise_counts * rng.Gaussian();
+    csv += fmt::format("{:.3f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f}\n", 0.01 * k, yg(0), yg(1), yg(2), ya(0), ya(1), ya(2));
+    Eigen::Matrix<double, 7, 1> row;
+    row << 0.01 * k, w, f;
+    truth.push_back(row);
+  }
+  std::ofstream(d + "/rec.csv") << csv;
+  CalibrationResult cal;
+  cal.method = "truth";
+  cal.site = Site::At(45, 0);
+  for (Sensor s : {Sensor::kGyro, Sensor::kAccel}) {
+    const TriadModel& m = s == Sensor::kGyro ? gt : at;
+    TriadCalibration c;
+    c.sensor = s;
+    c.model = "full";
+    c.scale_factor = m.scale_factor;
+    c.bias = m.bias;
+    c.misalignment = m.misalignment;
+    (s == Sensor::kGyro ? cal.gyro : cal.accel) = c;
+  }
+  std::ofstream(d + "/cal.json") << ToJson(cal);
+  const auto r = test::RunCli(fmt::format("apply --calibration {0}/cal.json {0}/rec.csv --out {0}/out.csv", d));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::vector<std::string> out = Lines(d + "/out.csv");
+  ASSERT_EQ(out.size(), truth.size() + 1);
+  EXPECT_EQ(out[0], "t,gx,gy,gz,ax,ay,az");
+  double worst_g = 0, worst_a = 0;
+  for (std::size_t k = 0; k < truth.size(); ++k) {
+    std::vector<double> v;
+    std::stringstream ss(out[k + 1]);
+    for (std::string x; std::getline(ss, x, ',');) v.push_back(std::stod(x));
+    ASSERT_EQ(v.size(), 7u);
+    EXPECT_NEAR(v[0], truth[k](0), 1e-9);
+    for (int i = 0; i < 3; ++i) {
+      worst_g = std::max(worst_g, std::abs(v[1 + i] - truth[k](1 + i)));
+      worst_a = std::max(worst_a, std::abs(v[4 + i] - truth[k](4 + i)));
+    }
+  }
+  // Noise 0.01 counts: 5 sigma is 1.1e-5 rad/s (gyro) and 1.3e-4 m/s^2 (accel); output rounding 1e-9 relative.
+  EXPECT_LT(worst_g, 5 * noise_counts / 4760 * 1.1 + 1e-7);
+  EXPECT_LT(worst_a, 5 * noise_counts / 412 * 1.1 + 1e-7);
+}
+
+TEST(Apply, WritesOneRowPerXsensSampleAndStaticNormsAreG) {
+  const std::string d = test::TempDir("apply_xsens");
+  ASSERT_EQ(RunCal(d, kXsensAcc, kXsensGyro).r.exit_code, 0);
+  const auto r = test::RunCli(fmt::format("apply -c {0}/result.json {1} {2} --out {0}/cal.csv", d, kXsensAcc, kXsensGyro));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::vector<std::string> out = Lines(d + "/cal.csv");
+  ASSERT_EQ(out.size(), 51176u);
+  // Sample 1000 is in the initial rest: |f| = g within the noise (0.008 m/s^2 per sample), |w| small.
+  std::vector<double> v;
+  std::stringstream ss(out[1001]);
+  for (std::string x; std::getline(ss, x, ',');) v.push_back(std::stod(x));
+  EXPECT_NEAR(std::hypot(v[4], v[5], v[6]), 9.81744, 0.05);
+  EXPECT_LT(std::hypot(v[1], v[2], v[3]), 0.03);
+}
+
+TEST(Apply, RefusesAnExistingOutputAndACalibrationWithoutGyro) {
+  const std::string d = test::TempDir("apply_refuse");
+  std::ofstream(d + "/out.csv") << "keep";
+  CalibrationResult cal;
+  cal.method = "x";
+  cal.site = Site::At(0, 0);
+  cal.accel = TriadCalibration{};
+  std::ofstream(d + "/cal.json") << ToJson(cal);
+  auto r = test::RunCli(fmt::format("apply -c {0}/cal.json {1} {2} --out {0}/out.csv", d, kXsensAcc, kXsensGyro));
+  EXPECT_EQ(r.exit_code, 2);
+  r = test::RunCli(fmt::format("apply -c {0}/cal.json {1} {2} --out {0}/new.csv", d, kXsensAcc, kXsensGyro));
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_NE(r.err.find("holds no gyro calibration"), std::string::npos) << r.err;
+  EXPECT_FALSE(std::filesystem::exists(d + "/new.csv"));
+}
+
+}  // namespace
+}  // namespace strapcal

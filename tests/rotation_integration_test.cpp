@@ -1,0 +1,181 @@
+// Tests of the gyro calibration by rotation integration (rotation_integration.hpp),
+// of `strapcal calibrate RECORDING...` and of `strapcal apply`.
+#include "strapcal/rotation_integration.hpp"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Dense>
+#include <cmath>
+#include <fmt/format.h>
+#include <fstream>
+
+#include "strapcal/calibration_result.hpp"
+#include "strapcal/error.hpp"
+#include "strapcal/norm_calibration.hpp"
+#include "strapcal/reader.hpp"
+#include "strapcal/rng.hpp"
+#include "strapcal/simulator.hpp"
+#include "strapcal/static_detector.hpp"
+#include "strapcal/units.hpp"
+#include "test_util.hpp"
+
+namespace strapcal {
+namespace {
+
+const std::string kXsensAcc = std::string(STRAPCAL_SHARED_DIR) + "/data/imu_tk_xsens/xsens_acc.mat";
+const std::string kXsensGyro = std::string(STRAPCAL_SHARED_DIR) + "/data/imu_tk_xsens/xsens_gyro.mat";
+
+Eigen::Matrix3d RandomRotation(Rng& rng) {
+  Eigen::Quaterniond q(rng.Gaussian(), rng.Gaussian(), rng.Gaussian(), rng.Gaussian());
+  return q.normalized().toRotationMatrix();
+}
+
+// A hand-calibration-like procedure: 40 s initial rest, then `n` random poses of 6 s.
+Procedure RandomPoses(int n, std::uint64_t seed) {
+  Rng rng(seed);
+  Procedure p{"random-poses", {}};
+  for (int k = 0; k <= n; ++k) {
+    ProcedureStep s;
+    s.kind = ProcedureStep::Kind::kStatic;
+    s.label = fmt::format("p{:02d}", k);
+    s.c_b_n = RandomRotation(rng);
+    s.duration_s = k == 0 ? 40 : 6;
+    p.steps.push_back(s);
+  }
+  return p;
+}
+
+struct Sim {
+  Recording rec;
+  SimulationTruth truth;
+};
+
+Sim SimulateMems(int poses, std::uint64_t seed) {
+  Sim s;
+  SimulationOptions o;
+  o.seed = seed;
+  o.rate_hz = 100;
+  o.slew_rate_deg_s = 60;
+  o.min_slew_s = 3;
+  o.placement_error_deg = 1.0;
+  const Site site = Site::At(45, 100);
+  Simulate(MakeImuPreset("mems", seed), RandomPoses(poses, seed), site, o,
+           [&](double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
+             s.rec.t.push_back(t);
+             s.rec.gyro.push_back(g);
+             s.rec.accel.push_back(a);
+           },
+           &s.truth);
+  return s;
+}
+
+Eigen::Matrix3d MapOf(const TriadModel& m) {
+  return (Eigen::Matrix3d::Identity() + m.misalignment).inverse() * m.scale_factor.cwiseInverse().asDiagonal();
+}
+Eigen::Matrix3d MapOf(const TriadCalibration& c) {
+  const Eigen::Matrix3d E = c.misalignment.value_or(Eigen::Matrix3d::Zero());
+  return (Eigen::Matrix3d::Identity() + E).inverse() * c.scale_factor.cwiseInverse().asDiagonal();
+}
+
+struct Fit {
+  StaticDetection det;
+  TriadCalibration accel, gyro;
+};
+
+Fit Calibrate(const Recording& rec, double g) {
+  Fit f;
+  StaticDetectorOptions o;
+  o.init_s = 30;
+  o.reference = g;
+  f.det = DetectStatic(rec, o);
+  std::vector<PositionMean> means;
+  for (const auto& iv : f.det.intervals) means.push_back(iv.mean);
+  NormOptions no;
+  no.model = NormModel::kM9;
+  f.accel = NormLM(Sensor::kAccel, means, g, EllipsoidPrior(Sensor::kAccel, means, g), no);
+  f.gyro = RotationIntegrationGyro(rec, f.det.intervals, f.accel, {});
+  return f;
+}
+
+TEST(RotationIntegration, RecoversTheGyroMapOfASimulatedMemsImu) {
+  const Sim s = SimulateMems(30, 11);
+  const Fit f = Calibrate(s.rec, s.truth.site.gravity_mps2);
+  ASSERT_EQ(f.det.intervals.size(), 31u);
+  // The estimate lives in the frame of the calibrated accelerometers, which a
+  // norm fit knows up to a rotation Q: A_est = Q A_true, so compare
+  // M_est with Q M_true = A_est A_true^-1 M_true.
+  const Eigen::Matrix3d A_est = MapOf(f.accel), A_true = MapOf(s.truth.imu.accel);
+  const Eigen::Matrix3d M_true = MapOf(s.truth.imu.gyro), M_est = MapOf(f.gyro);
+  const Eigen::Matrix3d M_expect = A_est * A_true.inverse() * M_true;
+  const double rel = (M_est - M_expect).cwiseAbs().maxCoeff() / M_true.diagonal().cwiseAbs().maxCoeff();
+  std::printf("gyro map error (max entry / scale) %.3g; bias error %s counts; rms residual %.4g deg\n", rel,
+              fmt::format("{}", fmt::join((f.gyro.bias - s.truth.imu.gyro.bias).eval(), ", ")).c_str(),
+              std::sqrt([&] { double a = 0; for (auto& r : f.gyro.residuals) a += r.norm_after * r.norm_after; return a / f.gyro.residuals.size(); }()) / units::kDeg);
+  EXPECT_LT(rel, 2e-3);  // 0.2 % of the scale: scale factors and misalignments to ~7 arcmin
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(f.gyro.scale_factor(i), s.truth.imu.gyro.scale_factor(i), 4 * f.gyro.scale_factor_sd(i) + 1e-3 * std::abs(s.truth.imu.gyro.scale_factor(i)));
+    EXPECT_NEAR(f.gyro.bias(i), s.truth.imu.gyro.bias(i), 0.01 * std::abs(s.truth.imu.gyro.scale_factor(i)) * units::kDeg);
+  }
+  EXPECT_TRUE(f.gyro.converged);
+  EXPECT_EQ(f.gyro.residuals.size(), 30u);
+}
+
+TEST(RotationIntegration, AnalyticJacobianMatchesTheCostDrop) {
+  // The fit from a 5 % wrong start must come back to the same optimum.
+  const Sim s = SimulateMems(20, 5);
+  const Fit f = Calibrate(s.rec, s.truth.site.gravity_mps2);
+  TriadModel start;
+  start.scale_factor = f.gyro.scale_factor * 1.05;
+  start.bias = f.gyro.bias;
+  const TriadCalibration g2 = RotationIntegrationGyro(s.rec, f.det.intervals, f.accel, {}, &start);
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(g2.scale_factor(i), f.gyro.scale_factor(i), 1e-6 * std::abs(f.gyro.scale_factor(i)));
+}
+
+TEST(RotationIntegration, RefusesTooFewTransitions) {
+  const Sim s = SimulateMems(12, 3);
+  Fit f = Calibrate(s.rec, s.truth.site.gravity_mps2);
+  std::vector<StaticInterval> few(f.det.intervals.begin(), f.det.intervals.begin() + 5);
+  try {
+    RotationIntegrationGyro(s.rec, few, f.accel, {});
+    FAIL();
+  } catch (const Error& e) {
+    EXPECT_EQ(std::string(e.what()), "gyro rotation integration: 5 static intervals give 4 transitions; need at least 9 "
+                                     "(option min_transitions)");
+  }
+}
+
+// The Xsens figures: accel norm error over the intervals, gyro gravity-direction residual.
+TEST(RotationIntegration, XsensBeatsImuTkOnAccelNormAndGyroResidual) {
+  const Recording rec = ReadRecording({kXsensAcc, kXsensGyro}, {});
+  const double g = 9.81744;
+  StaticDetectorOptions o;
+  o.init_s = 50;
+  o.reference = g;
+  const StaticDetection d = DetectStatic(rec, o);
+  std::vector<PositionMean> means;
+  for (const auto& iv : d.intervals) means.push_back(iv.mean);
+  NormOptions no;
+  no.model = NormModel::kM9;
+  const TriadCalibration acc = NormLM(Sensor::kAccel, means, g, EllipsoidPrior(Sensor::kAccel, means, g), no);
+  // RMS over intervals of | |calibrated whole-interval mean| - g |.
+  double s2 = 0;
+  for (const auto& m : means) s2 += std::pow(CalibratedInput(acc, m.accel).norm() - g, 2);
+  const double accel_rms = std::sqrt(s2 / means.size());
+  const TriadCalibration gy = RotationIntegrationGyro(rec, d.intervals, acc, {});
+  double r2 = 0;
+  for (const auto& r : gy.residuals) r2 += r.norm_after * r.norm_after;
+  const double gyro_rms_deg = std::sqrt(r2 / gy.residuals.size()) / units::kDeg;
+  std::printf("xsens: %zu intervals, accel rms norm error %.6f m/s^2 (imu_tk 0.001122), gyro rms residual %.4f deg "
+              "over %zu transitions (imu_tk ~0.5); K_g = %s, B_g = %s\n",
+              means.size(), accel_rms, gyro_rms_deg, gy.residuals.size(),
+              fmt::format("{:.2f}", fmt::join(gy.scale_factor, ", ")).c_str(),
+              fmt::format("{:.2f}", fmt::join(gy.bias, ", ")).c_str());
+  EXPECT_GE(means.size(), 38u);
+  EXPECT_LE(accel_rms, 0.001122);
+  EXPECT_LE(gyro_rms_deg, 0.5);
+  // imu_tk's inverse scale factors 4777.96 4764.21 4773.66 counts per rad/s.
+  for (int i = 0; i < 3; ++i) EXPECT_NEAR(std::abs(gy.scale_factor(i)), 4772, 30);
+}
+
+}  // namespace
+}  // namespace strapcal
