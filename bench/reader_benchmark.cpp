@@ -80,3 +80,23 @@ void BM_StreamImuTkPair(benchmark::State& state) {
 BENCHMARK(BM_StreamImuTkPair)->Arg(1000000)->Unit(benchmark::kMillisecond);
 
 }  // namespace
+
+namespace {
+
+// Streaming CSV: parse only, nothing kept.
+void BM_StreamCsv(benchmark::State& state) {
+  const std::string path = TempPath("stream.csv");
+  const std::size_t bytes = MakeCsv(path, state.range(0));
+  for (auto _ : state) {
+    strapcal::RecordingReader r({path}, {});
+    strapcal::Sample s;
+    double sum = 0;
+    while (r.Next(&s)) sum += s.accel(0);
+    benchmark::DoNotOptimize(sum);
+  }
+  state.SetBytesProcessed(static_cast<int64_t>(state.iterations() * bytes));
+  std::filesystem::remove(path);
+}
+BENCHMARK(BM_StreamCsv)->Arg(1000000)->Unit(benchmark::kMillisecond);
+
+}  // namespace
