@@ -43,7 +43,7 @@ void AddApply(CLI::App& app) {
     while (reader.Next(&s)) {
       const Eigen::Vector3d w = CalibratedInput(*cal.gyro, s.gyro);
       const Eigen::Vector3d f = CalibratedInput(*cal.accel, s.accel);
-      fmt::format_to(std::back_inserter(buf), "{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g}\n", s.t, w(0), w(1), w(2),
+      fmt::format_to(std::back_inserter(buf), "{},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g}\n", s.t, w(0), w(1), w(2),
                      f(0), f(1), f(2));
       if (buf.size() > (1 << 20) - 256) {
         out.Write(buf);

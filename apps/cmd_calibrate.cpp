@@ -173,7 +173,7 @@ CalibrationResult RunCalibration(const CalibrateArgs& a) {
 }
 
 void AddCalibrate(CLI::App& app) {
-  auto* cmd = app.add_subcommand("calibrate", "Calibrate gyros and accelerometers from a session");
+  auto* cmd = app.add_subcommand("calibrate", "Calibrate gyros and accelerometers from a session or from recording files");
   auto a = std::make_shared<CalibrateArgs>();
   auto x = std::make_shared<RecordingArgs>();
   cmd->add_option("input", x->inputs,
@@ -185,7 +185,7 @@ void AddCalibrate(CLI::App& app) {
   cmd->add_option("--sensor,-s", a->sensor, "gyro, accel or both (default: both; rate: gyro)")
       ->check(CLI::IsMember({"auto", "gyro", "accel", "both"}));
   cmd->add_option("--model", a->model,
-                  "Norm methods: m6, m9, m12q (default m6). Known attitude: bias-scale, misalignment, second-order");
+                  "Norm methods: m6, m9, m12q (default m6; recordings m9). Known attitude: bias-scale, misalignment, second-order");
   cmd->add_option("--prior", a->prior, "Factory parameters (JSON like truth.json); default: the session's nominal values");
   cmd->add_option("--gravity", a->gravity, "Local gravity (m/s^2), instead of the session's");
   cmd->add_option("--trim", a->trim_s, "Time dropped at each end of a static window (s)")->capture_default_str();

@@ -179,3 +179,33 @@ TEST(RotationIntegration, XsensBeatsImuTkOnAccelNormAndGyroResidual) {
 
 }  // namespace
 }  // namespace strapcal
+
+namespace strapcal {
+namespace {
+
+TEST(CalibrateRecording, CalibratesASimulatedMemsCsvWithLatitudeAndHeight) {
+  const std::string d = test::TempDir("calrec_sim_csv");
+  SimulationOptions o;
+  o.seed = 21;
+  o.rate_hz = 100;
+  o.slew_rate_deg_s = 60;
+  o.min_slew_s = 3;
+  o.placement_error_deg = 1.0;
+  SimulationTruth truth;
+  SimulateToDirectory(MakeImuPreset("mems", 21), RandomPoses(24, 21), Site::At(45, 100), o, d, &truth);
+  // imu.csv given as a recording file (not the session directory): detect + norm-lm + rotation integration.
+  const auto r = test::RunCli(fmt::format("calibrate {0}/imu.csv --method norm-lm --latitude 45 --height 100 --out "
+                                          "{0}/result.json --quiet", d));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const CalibrationResult c = LoadCalibration(d + "/result.json");
+  ASSERT_TRUE(c.gyro && c.accel);
+  EXPECT_NEAR(c.site.gravity_mps2, truth.site.gravity_mps2, 1e-9);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(c.gyro->scale_factor(i), truth.imu.gyro.scale_factor(i), 2e-3 * std::abs(truth.imu.gyro.scale_factor(i)));
+    EXPECT_NEAR(c.accel->scale_factor(i), TriangularEquivalent(truth.imu.accel).scale_factor(i),
+                1e-3 * std::abs(truth.imu.accel.scale_factor(i)));
+  }
+}
+
+}  // namespace
+}  // namespace strapcal
