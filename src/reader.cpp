@@ -516,8 +516,7 @@ bool RecordingReader::NextTable(Sample* s) {
   }
 }
 
-bool RecordingReader::ReadTriad(TableReader& r, std::size_t which, double* t, Eigen::Vector3d* v) {
-  (void)which;
+bool RecordingReader::ReadTriad(TableReader& r, std::size_t /*which*/, double* t, Eigen::Vector3d* v) {
   TableRow& row = row_;
   while (true) {
     try {

@@ -215,10 +215,8 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
     T.b0 = iv[k].mean.gyro;
     T.b1 = iv[k + 1].mean.gyro;
     T.label = iv[k].mean.label + "-" + iv[k + 1].mean.label;
-    const double dur = rec.t[T.to] - rec.t[T.from];
-    const double dt = dur / static_cast<double>(T.to - T.from);
-    // angle noise of the integral: white * |M| * sqrt(dt * dur) (M filled in after the fit)
-    T.sigma = std::sqrt(sv[k] * sv[k] + sv[k + 1] * sv[k + 1]) + 0 * dt;
+    // Direction noise of the two means; the angle random walk of the integral is added after the fit.
+    T.sigma = std::sqrt(sv[k] * sv[k] + sv[k + 1] * sv[k + 1]);
     for (std::size_t j = T.from; j <= T.to; j += 4) mags.push_back((rec.gyro[j] - b_rest).norm());
     if (std::acos(std::clamp(T.v0.dot(T.v1), -1.0, 1.0)) > o.min_rotation_deg * units::kDeg) ++big;
     pb.tr.push_back(T);
