@@ -23,5 +23,7 @@ void AddCompare(CLI::App& app);
 void AddDemo(CLI::App& app);
 void AddAllan(CLI::App& app);
 void AddReport(CLI::App& app);
+void AddDetect(CLI::App& app);
+void AddApply(CLI::App& app);
 
 }  // namespace strapcal::cli

@@ -26,6 +26,8 @@ int Main(int argc, char** argv) {
   AddDemo(app);
   AddAllan(app);
   AddReport(app);
+  AddDetect(app);
+  AddApply(app);
   std::string sub = "strapcal";
   try {
     app.parse(argc, argv);
