@@ -4,7 +4,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 CMAKE_FLAGS ?=
 
-.PHONY: all setup configure build demo test bench install clean sanitize
+.PHONY: all setup configure build demo test bench install clean sanitize tsan fuzz
 
 all: build
 
@@ -39,8 +39,39 @@ sanitize:
 	cd build-asan && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
 	  STRAPCAL_SANITIZED=1 ctest --output-on-failure -j $(JOBS)
 
+# ThreadSanitizer, clang-19: the multi-threaded code (Allan deviation, std::thread)
+# through its tests and the `strapcal allan` CLI they run.
+tsan:
+	@scripts/setup.sh --ci
+	CC=clang-19 CXX=clang++-19 cmake -S . -B build-tsan -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+	  -DSTRAPCAL_TSAN=ON -DSTRAPCAL_BUILD_BENCH=OFF
+	cmake --build build-tsan -j $(JOBS) --target strapcal_cli strapcal_allan_tests
+	TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1" STRAPCAL_SANITIZED=1 \
+	  build-tsan/tests/strapcal_allan_tests --gtest_filter='Allan*'
+
+# libFuzzer targets (fuzz/), clang-19 with ASan + UBSan, each run for FUZZ_SECONDS
+# from its committed seeds (fuzz/corpus/<target>/); new inputs go to build-fuzz/corpus/.
+# A crash leaves build-fuzz/artifacts/<target>-crash-* and fails the target.
+FUZZ_SECONDS ?= 60
+FUZZ_TARGETS ?= imu_csv session imu_model procedure calibration
+fuzz:
+	@scripts/setup.sh --ci
+	CC=clang-19 CXX=clang++-19 cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+	  -DSTRAPCAL_FUZZ=ON -DSTRAPCAL_BUILD_TESTS=OFF -DSTRAPCAL_BUILD_BENCH=OFF
+	cmake --build build-fuzz -j $(JOBS) $(foreach t,$(FUZZ_TARGETS),--target fuzz_$(t))
+	@mkdir -p build-fuzz/artifacts
+	@for t in $(FUZZ_TARGETS); do \
+	  mkdir -p build-fuzz/corpus/$$t; \
+	  echo "== fuzz_$$t for $(FUZZ_SECONDS) s"; \
+	  UBSAN_OPTIONS=print_stacktrace=1 build-fuzz/fuzz/fuzz_$$t -max_total_time=$(FUZZ_SECONDS) -timeout=10 \
+	    -max_len=16384 -print_final_stats=1 -artifact_prefix=build-fuzz/artifacts/$$t- \
+	    build-fuzz/corpus/$$t fuzz/corpus/$$t >build-fuzz/fuzz_$$t.log 2>&1 \
+	    || { tail -n 60 build-fuzz/fuzz_$$t.log; echo "fuzz_$$t: FAILED, see build-fuzz/artifacts/"; exit 1; }; \
+	  grep -E '^(Done|stat::number_of_executed_units)' build-fuzz/fuzz_$$t.log | sed "s/^/fuzz_$$t: /"; \
+	done
+
 install: build
 	cmake --install $(BUILD)
 
 clean:
-	rm -rf $(BUILD) build-asan
+	rm -rf $(BUILD) build-asan build-tsan build-fuzz

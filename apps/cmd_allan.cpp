@@ -19,6 +19,7 @@
 #include "strapcal/allan.hpp"
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
+#include "strapcal/printable.hpp"
 #include "strapcal/units.hpp"
 
 namespace strapcal::cli {
@@ -140,7 +141,7 @@ Loaded ReadRecording(const AllanArgs& a, Progress& progress) {
   if (!next_line(&b, &e)) throw Error(a.input, 0, 0, "empty file; expected a header line t,gx,gy,gz,ax,ay,az");
   const std::vector<std::string> header = Split(std::string(b, e), ',');
   if (header.empty() || header[0] != "t")
-    throw Error(a.input, 1, 1, fmt::format("expected the first column to be \"t\" (s), got \"{}\"", header[0]));
+    throw Error(a.input, 1, 1, fmt::format("expected the first column to be \"t\" (s), got \"{}\"", Printable(header[0], 80)));
   std::vector<std::string> wanted;
   if (a.channels.empty()) wanted.assign(header.begin() + 1, header.end());
   else wanted = Split(a.channels, ',');
@@ -150,7 +151,7 @@ Loaded ReadRecording(const AllanArgs& a, Progress& progress) {
     if (it == header.end()) {
       std::string list;
       for (std::size_t i = 1; i < header.size(); ++i) list += (i > 1 ? ", " : "") + header[i];
-      throw UsageError(fmt::format("unknown channel \"{}\"; the file has {}", w, list));
+      throw UsageError(fmt::format("unknown channel \"{}\"; the file has {}", w, Printable(list, 200)));
     }
     column_of.push_back(static_cast<int>(it - header.begin()));
   }
@@ -200,7 +201,7 @@ Loaded ReadRecording(const AllanArgs& a, Progress& progress) {
           throw Error(a.input, line_no, 0, fmt::format("expected {} columns, got more", ncol));
         throw Error(a.input, line_no, static_cast<long>(col + 1),
                     fmt::format("column \"{}\": expected a number{}, got \"{}\"", header[col],
-                                col == 0 ? " (s)" : "", field));
+                                col == 0 ? " (s)" : "", Printable(field)));
       }
       if (!std::isfinite(v))
         throw Error(a.input, line_no, static_cast<long>(col + 1),

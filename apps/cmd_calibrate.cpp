@@ -26,6 +26,51 @@ bool Wants(const std::string& sensor, Sensor s) {
   return sensor == "both" || sensor == (s == Sensor::kGyro ? "gyro" : "accel");
 }
 
+// Wrong units (or a prior for another unit): a norm method starts from the
+// prior, and with it the static accelerometer means must read about g. A factor 2 leaves room for any
+// factory prior; a column in mg or in the wrong counts is far outside it.
+void CheckAccelMagnitude(const std::vector<PositionMean>& pos, const TriadModel& prior, double g) {
+  double sum = 0;
+  for (const auto& p : pos) sum += prior.Input(p.accel).norm();
+  const double mean = sum / static_cast<double>(pos.size());
+  if (!(mean > 0.5 * g && mean < 2 * g))
+    throw Error(fmt::format("accel: with the prior's scale factors and biases the static positions read |a| = {:.6g} m/s^2 "
+                            "on average, {:.3g} times g = {:.6g} m/s^2; the accelerometer columns are in other units "
+                            "than the prior's counts, or the prior (--prior, or the session's nominal values) is wrong",
+                            mean, mean / g, g));
+}
+
+// Sign rule of the norm methods: a scale factor's sign comes from the prior.
+// Where the session knows the commanded attitudes, a calibrated axis must read
+// with them, not against them (slope of calibrated on commanded input ~ +1);
+// a mirrored axis (slope ~ -1) means the prior's sign is wrong. Refused.
+void CheckSigns(const TriadCalibration& c, const std::vector<PositionMean>& pos, const Site& site) {
+  for (const auto& p : pos)
+    if (!p.c_b_n) return;
+  TriadModel m;
+  m.scale_factor = c.scale_factor;
+  m.bias = c.bias;
+  if (c.misalignment) m.misalignment = *c.misalignment;
+  const bool gyro = c.sensor == Sensor::kGyro;
+  const Eigen::Vector3d ref = gyro ? site.EarthRateEnu() : site.SpecificForceEnu();
+  Eigen::Vector3d num = Eigen::Vector3d::Zero(), den = Eigen::Vector3d::Zero();
+  for (const auto& p : pos) {
+    const Eigen::Vector3d cmd = p.c_b_n->transpose() * ref;
+    const Eigen::Vector3d u = m.Input(gyro ? p.gyro : p.accel);
+    num += u.cwiseProduct(cmd);
+    den += cmd.cwiseAbs2();
+  }
+  std::string axes;
+  for (int i = 0; i < 3; ++i)
+    if (den(i) > 0.1 * ref.squaredNorm() && num(i) / den(i) < -0.5)
+      axes += fmt::format("{}{} (slope {:.3g})", axes.empty() ? "" : ", ", "xyz"[i], num(i) / den(i));
+  if (!axes.empty())
+    throw Error(fmt::format("{} scale factor sign: axis {} reads against the session's commanded attitudes; a norm "
+                            "method takes each sign from the prior, so the prior's sign is wrong (or the session's "
+                            "attitudes are); flip it in --prior or in the session's nominal values",
+                            ToString(c.sensor), axes));
+}
+
 }  // namespace
 
 CalibrationResult RunCalibration(const CalibrateArgs& a) {
@@ -56,6 +101,9 @@ CalibrationResult RunCalibration(const CalibrateArgs& a) {
   if (session.positions.empty())
     throw Error(fmt::format("{}: the session lists no static positions; method {} needs them", a.dir, a.method));
   const std::vector<PositionMean> pos = AveragePositions(rec, session, a.trim_s);
+  const bool norm_method = a.method == "norm-iterative" || a.method == "norm-lm" || a.method == "tilt-aided";
+  if (norm_method && (Wants(sensor, Sensor::kAccel) || a.method == "tilt-aided"))
+    CheckAccelMagnitude(pos, prior.accel, site.gravity_mps2);
 
   if (a.method == "known-attitude" || a.method == "six-position" || a.method == "pos24") {
     if (a.method == "six-position" && pos.size() != 6)
@@ -86,6 +134,7 @@ CalibrationResult RunCalibration(const CalibrateArgs& a) {
       const double R = s == Sensor::kGyro ? site.earth_rate_radps : site.gravity_mps2;
       TriadCalibration c = a.method == "norm-iterative" ? NormIterative(s, pos, R, prior.triad(s), o)
                                                         : NormLM(s, pos, R, prior.triad(s), o);
+      CheckSigns(c, pos, site);
       (s == Sensor::kGyro ? r.gyro : r.accel) = c;
     }
     return r;
@@ -98,7 +147,9 @@ CalibrationResult RunCalibration(const CalibrateArgs& a) {
     TriadCalibration acc = NormLM(Sensor::kAccel, pos, site.gravity_mps2, prior.accel, oa);
     NormOptions og = o;
     if (og.model == NormModel::kM12q) og.model = NormModel::kM9;
+    CheckSigns(acc, pos, site);
     r.gyro = TiltAidedGyro(pos, acc, site, prior.gyro, og);
+    CheckSigns(*r.gyro, pos, site);
     r.accel = acc;
     return r;
   }

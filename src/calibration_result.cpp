@@ -344,7 +344,7 @@ CalibrationResult CalibrationFromJson(const std::string& text, const std::string
   json j;
   try {
     j = json::parse(text);
-  } catch (const json::parse_error& e) {
+  } catch (const json::exception& e) {  // parse_error, or out_of_range.406 for 1e999
     throw Error(fmt::format("{}: not valid JSON: {}", file.empty() ? "<calibration>" : file, e.what()));
   }
   Reader rd{file};

@@ -8,11 +8,13 @@
 
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
+#include "strapcal/printable.hpp"
 
 namespace strapcal {
 
-Recording ReadImuCsv(const std::string& file) {
-  const std::string text = ReadFile(file);
+Recording ReadImuCsv(const std::string& file) { return ParseImuCsv(ReadFile(file), file); }
+
+Recording ParseImuCsv(std::string_view text, const std::string& file) {
   Recording rec;
   const char* p = text.data();
   const char* end = p + text.size();
@@ -24,7 +26,7 @@ Recording ReadImuCsv(const std::string& file) {
   if (header == "t,gx,gy,gz,ax,ay,az") ncol = 7;
   else if (header == "t,gx,gy,gz,ax,ay,az,temp_c") ncol = 8;
   else
-    throw Error(file, 1, 1, fmt::format("expected the header t,gx,gy,gz,ax,ay,az, found \"{}\"", header.substr(0, 80)));
+    throw Error(file, 1, 1, fmt::format("expected the header t,gx,gy,gz,ax,ay,az, found \"{}\"", Printable(header, 80)));
   static const char* kNames[8] = {"t (s)", "gx (counts)", "gy (counts)", "gz (counts)",
                                   "ax (counts)", "ay (counts)", "az (counts)", "temp_c (deg C)"};
   const std::size_t guess = text.size() / 50;
@@ -49,7 +51,7 @@ Recording ReadImuCsv(const std::string& file) {
         while (q < end && *q != ',' && *q != '\n' && *q != '\r') ++q;
         throw Error(file, line, col,
                     fmt::format("column {} \"{}\": expected a number, found \"{}\"", c + 1, kNames[c],
-                                std::string_view(p, static_cast<std::size_t>(std::min<long>(q - p, 40)))));
+                                Printable(std::string_view(p, static_cast<std::size_t>(q - p)))));
       }
       if (!std::isfinite(v[c]))
         throw Error(file, line, col, fmt::format("column {} \"{}\": expected a finite number, found {}", c + 1, kNames[c], v[c]));

@@ -172,7 +172,7 @@ ImuModel ImuModelFromJsonText(const std::string& text, const std::string& file, 
   nlohmann::json j;
   try {
     j = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {  // parse_error, or out_of_range.406 for 1e999
     throw Error(fmt::format("{}: not valid JSON: {}", file, e.what()));
   }
   if (!j.is_object()) throw Error(file + ": expected a JSON object with \"gyro\" and/or \"accel\"");

@@ -153,15 +153,18 @@ Procedure ProcedurePreset(const std::string& name, double latitude_deg, double r
   throw UsageError(fmt::format("unknown procedure \"{}\"; expected one of {} or a JSON file", name, known));
 }
 
-Procedure LoadProcedure(const std::string& file) {
-  const std::string text = ReadFile(file);
+Procedure LoadProcedure(const std::string& file) { return ProcedureFromJsonText(ReadFile(file), file); }
+
+Procedure ProcedureFromJsonText(const std::string& text, const std::string& file) {
   nlohmann::json j;
   try {
     j = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {  // parse_error, or out_of_range.406 for 1e999
     throw Error(fmt::format("{}: not valid JSON: {}", file, e.what()));
   }
+  if (!j.is_object()) throw Error(file + ": expected a JSON object {\"name\": ..., \"steps\": [...]}");
   Procedure p;
+  if (j.contains("name") && !j["name"].is_string()) throw Error(file + ": \"name\" must be a string");
   p.name = j.value("name", std::filesystem::path(file).stem().string());
   if (!j.contains("steps") || !j["steps"].is_array() || j["steps"].empty())
     throw Error(file + ": expected a non-empty \"steps\" list");

@@ -84,11 +84,14 @@ Session LoadSession(const std::string& path) {
   namespace fs = std::filesystem;
   const std::string file = fs::is_directory(path) ? (fs::path(path) / "session.json").string() : path;
   if (!fs::exists(file)) throw Error(file + ": no such session file (expected a directory holding session.json)");
-  const std::string text = ReadFile(file);
+  return SessionFromJsonText(ReadFile(file), file);
+}
+
+Session SessionFromJsonText(const std::string& text, const std::string& file) {
   nlohmann::json j;
   try {
     j = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::parse_error& e) {
+  } catch (const nlohmann::json::exception& e) {  // parse_error, or out_of_range.406 for 1e999
     throw Error(fmt::format("{}: not valid JSON: {}", file, e.what()));
   }
   Session s;

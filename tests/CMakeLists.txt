@@ -1,9 +1,10 @@
 find_package(GTest REQUIRED)
+find_package(rapidcheck REQUIRED)  # property_test.cpp
 include(GoogleTest)
 # One gtest executable from every tests/*_test.cpp; each TEST is a ctest case.
 file(GLOB STRAPCAL_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 add_executable(strapcal_tests ${STRAPCAL_TEST_SOURCES})
-target_link_libraries(strapcal_tests PRIVATE strapcal nlohmann_json::nlohmann_json fmt::fmt GTest::gtest_main)
+target_link_libraries(strapcal_tests PRIVATE strapcal nlohmann_json::nlohmann_json fmt::fmt rapidcheck GTest::gtest_main)
 target_compile_definitions(strapcal_tests PRIVATE
   STRAPCAL_CLI="$<TARGET_FILE:strapcal_cli>"
   STRAPCAL_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
@@ -15,3 +16,12 @@ gtest_discover_tests(strapcal_tests DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
 add_test(NAME InstalledPackageIsFoundByADownstreamProject
          COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/run.sh ${PROJECT_BINARY_DIR})
 set_tests_properties(InstalledPackageIsFoundByADownstreamProject PROPERTIES TIMEOUT 300)
+
+# ThreadSanitizer (make tsan): only the multi-threaded tests, in their own executable.
+if(STRAPCAL_TSAN)
+  add_executable(strapcal_allan_tests ${CMAKE_CURRENT_SOURCE_DIR}/allan_test.cpp)
+  target_link_libraries(strapcal_allan_tests PRIVATE strapcal nlohmann_json::nlohmann_json fmt::fmt GTest::gtest_main)
+  target_compile_definitions(strapcal_allan_tests PRIVATE
+    STRAPCAL_CLI="$<TARGET_FILE:strapcal_cli>" STRAPCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+  add_dependencies(strapcal_allan_tests strapcal_cli)
+endif()

@@ -4,6 +4,7 @@
 /// header `t,gx,gy,gz,ax,ay,az[,temp_c]`, time in s, outputs in counts.
 /// (The general readers of other formats live in their own files.)
 #include <string>
+#include <string_view>
 
 #include "strapcal/recording.hpp"
 
@@ -13,5 +14,7 @@ namespace strapcal {
 /// what was found, for a bad header, a bad number, NaN/Inf, a wrong column
 /// count, or time that does not increase.
 Recording ReadImuCsv(const std::string& file);
+/// The same on text already in memory; `name` stands for the file in messages.
+Recording ParseImuCsv(std::string_view text, const std::string& name);
 
 }  // namespace strapcal

@@ -41,6 +41,8 @@ Procedure ProcedurePreset(const std::string& name, double latitude_deg, double r
 ///   {"static": {"quaternion": [w,x,y,z]}}, {"rotate": {"start": "ENU", "axis": "U", "frame": "nav",
 ///   "rate_deg_s": 10, "turns": 5}}]}
 Procedure LoadProcedure(const std::string& file);
+/// Parses the text of a procedure file; `file` names it in messages (and gives the default name).
+Procedure ProcedureFromJsonText(const std::string& text, const std::string& file);
 /// A preset name, or a path to a JSON file.
 Procedure ResolveProcedure(const std::string& name_or_file, double latitude_deg);
 

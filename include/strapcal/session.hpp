@@ -48,6 +48,8 @@ struct Session {
 /// Reads `session.json` (a path to the file or to its directory).
 /// Throws Error naming the file and the field on bad content.
 Session LoadSession(const std::string& path);
+/// Parses the text of a session.json; `file` names it in messages.
+Session SessionFromJsonText(const std::string& text, const std::string& file);
 /// Writes `session.json` atomically.
 void SaveSession(const Session& s, const std::string& file);
 
