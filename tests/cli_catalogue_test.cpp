@@ -114,7 +114,11 @@ TEST_P(CliCatalogue, ExitsWithTheListedCodeAndFirstStderrLineAndLeavesNoOutput) 
                 Replace(r.err.substr(0, r.err.find('\n')), dir, "{dir}").c_str());
   EXPECT_EQ(r.exit_code, c.at("exit").get<int>()) << r.err;
   const std::string first = r.err.substr(0, r.err.find('\n'));
-  EXPECT_EQ(first, expand(c.at("stderr").get<std::string>()));
+  if (c.contains("stderr_prefix"))  // for messages with numbers that differ in the last digit between compilers
+    EXPECT_EQ(first.substr(0, expand(c["stderr_prefix"].get<std::string>()).size()),
+              expand(c["stderr_prefix"].get<std::string>()));
+  else
+    EXPECT_EQ(first, expand(c.at("stderr").get<std::string>()));
   const json absent = c.value("absent", json::array());
   for (const auto& a : absent) {
     EXPECT_FALSE(fs::exists(fs::path(dir) / a.get<std::string>())) << a << " exists after the command";
