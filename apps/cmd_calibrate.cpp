@@ -311,6 +311,8 @@ void AddCalibrate(CLI::App& app) {
     if (!(a->trim_s >= 0)) throw UsageError(fmt::format("invalid option: trim = {} (s); expected >= 0", a->trim_s));
     RefuseExisting(a->out, a->force);
     RefuseExisting(a->failure_out, a->force);
+    for (const auto& in : x->inputs)
+      if (!std::filesystem::exists(in)) throw Error(in + ": cannot open the file: No such file or directory (expected a session directory or a recording file)");
     const bool session = IsSessionInput(x->inputs);
     if (session) a->dir = x->inputs[0];
     else a->dir = x->inputs.empty() ? "" : x->inputs[0];
