@@ -555,8 +555,11 @@ void ChiSquare(double chi2, int dof, bool have_noise, TriadCalibration* out) {
   if (out->model_rejected)
     out->warnings.push_back(fmt::format(
         "model {} rejected: chi2 = {:.4g} with {} degrees of freedom (p = {:.3g} < 0.01); unmodelled errors "
-        "(e.g. non-orthogonality: try m9) or noise larger than the standard errors say",
-        out->model, chi2, dof, out->chi2_p_value));
+        "({}) or noise larger than the standard errors say",
+        out->model, chi2, dof, out->chi2_p_value,
+        out->model == "m6"   ? "e.g. non-orthogonality: try m9"
+        : out->model == "m9" ? "e.g. a second-order term: try m12q, or drift between positions"
+                             : "e.g. drift between positions, or misalignment between gyro and accelerometer triads"));
 }
 
 void NoiseWarning(const Problem& pb, const NormOptions& o, TriadCalibration* out) {
