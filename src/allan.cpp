@@ -1,6 +1,7 @@
 // Overlapping Allan deviation, EDF confidence intervals and IEEE 952 term fits.
 // See include/strapcal/allan.hpp and docs/allan.md.
 #include "strapcal/allan.hpp"
+#include "strapcal/statistics.hpp"
 
 #include <Eigen/Dense>
 #include <algorithm>
@@ -27,36 +28,6 @@ constexpr int kPowers[5] = {-2, -1, 0, 1, 2};
 constexpr double kScale[5] = {3.0, 1.0, kFlickerFloor * kFlickerFloor, 1.0 / 3.0, 0.5};
 
 // ---------------------------------------------------------------- χ² quantile
-// Regularized lower incomplete gamma P(a, x) (series / Lentz continued fraction).
-double GammaP(double a, double x) {
-  if (x <= 0) return 0.0;
-  const double log_pref = -x + a * std::log(x) - std::lgamma(a);
-  if (x < a + 1) {
-    double term = 1.0 / a, sum = term;
-    for (int n = 1; n < 1000000; ++n) {
-      term *= x / (a + n);
-      sum += term;
-      if (std::fabs(term) < std::fabs(sum) * 1e-17) break;
-    }
-    return std::exp(log_pref) * sum;
-  }
-  const double tiny = 1e-300;
-  double b = x + 1 - a, c = 1 / tiny, d = 1 / b, h = d;
-  for (int i = 1; i < 1000000; ++i) {
-    const double an = -i * (i - a);
-    b += 2;
-    d = an * d + b;
-    if (std::fabs(d) < tiny) d = tiny;
-    c = b + an / c;
-    if (std::fabs(c) < tiny) c = tiny;
-    d = 1 / d;
-    const double del = d * c;
-    h *= del;
-    if (std::fabs(del - 1) < 1e-17) break;
-  }
-  return 1.0 - std::exp(log_pref) * h;
-}
-
 double NormalQuantile(double p) {
   double lo = -40, hi = 40;
   for (int i = 0; i < 200 && hi - lo > 1e-15; ++i) {
@@ -329,9 +300,9 @@ double ChiSquareQuantile(double p, double dof) {
   const double z = NormalQuantile(p), h = 2.0 / (9.0 * dof);
   double x = dof * std::pow(std::max(1e-3, 1 - h + z * std::sqrt(h)), 3);
   double lo = 0, hi = std::max(2 * x, dof + 40 * std::sqrt(2 * dof) + 100);
-  while (GammaP(a, 0.5 * hi) < p) hi *= 2;
+  while (RegularizedGammaP(a, 0.5 * hi) < p) hi *= 2;
   for (int it = 0; it < 200; ++it) {
-    const double f = GammaP(a, 0.5 * x) - p;
+    const double f = RegularizedGammaP(a, 0.5 * x) - p;
     (f < 0 ? lo : hi) = x;
     const double log_pdf = (a - 1) * std::log(0.5 * x) - 0.5 * x - std::lgamma(a) - std::log(2.0);
     double next = x - f / std::exp(log_pdf);

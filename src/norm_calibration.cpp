@@ -56,44 +56,6 @@ std::string NormOptions::Validate() const {
   return "";
 }
 
-double RegularizedGammaQ(double a, double x) {
-  if (!(a > 0) || !(x >= 0)) return std::numeric_limits<double>::quiet_NaN();
-  if (x == 0) return 1.0;
-  if (std::isinf(x)) return 0.0;
-  const double gln = std::lgamma(a);
-  const double eps = 1e-16;
-  if (x < a + 1) {  // series for P(a, x)
-    double ap = a, sum = 1.0 / a, del = sum;
-    for (int n = 0; n < 100000; ++n) {
-      ap += 1;
-      del *= x / ap;
-      sum += del;
-      if (std::abs(del) < std::abs(sum) * eps) break;
-    }
-    return std::max(0.0, 1.0 - sum * std::exp(-x + a * std::log(x) - gln));
-  }
-  // Continued fraction for Q(a, x) (modified Lentz).
-  const double fpmin = 1e-300;
-  double b = x + 1 - a, c = 1 / fpmin, d = 1 / b, h = d;
-  for (int i = 1; i < 100000; ++i) {
-    const double an = -i * (i - a);
-    b += 2;
-    d = an * d + b;
-    if (std::abs(d) < fpmin) d = fpmin;
-    c = b + an / c;
-    if (std::abs(c) < fpmin) c = fpmin;
-    d = 1 / d;
-    const double del = d * c;
-    h *= del;
-    if (std::abs(del - 1) < eps) break;
-  }
-  return std::exp(-x + a * std::log(x) - gln) * h;
-}
-
-double Chi2PValue(double chi2, int dof) {
-  if (dof <= 0) return 1.0;
-  return RegularizedGammaQ(0.5 * dof, 0.5 * std::max(chi2, 0.0));
-}
 
 namespace {
 

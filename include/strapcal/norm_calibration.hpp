@@ -30,6 +30,7 @@
 #include "strapcal/earth.hpp"
 #include "strapcal/position_mean.hpp"
 #include "strapcal/sensor_model.hpp"
+#include "strapcal/statistics.hpp"  // Chi2PValue, RegularizedGammaQ
 
 namespace strapcal {
 
@@ -142,9 +143,5 @@ TriadCalibration TiltAidedGyro(const std::vector<PositionMean>& positions,
                                const TriadCalibration& accel, const Site& site,
                                const TriadModel& gyro_prior, const NormOptions& options);
 
-/// Upper regularized incomplete gamma Q(a, x) = Γ(a, x)/Γ(a) (1), a > 0, x >= 0.
-double RegularizedGammaQ(double a, double x);
-/// P(X > chi2) for a chi-square variable with `dof` degrees of freedom (1).
-double Chi2PValue(double chi2, int dof);
 
 }  // namespace strapcal
