@@ -1,12 +1,23 @@
-// Overlapping ADEV (octave τ) on long records: one channel and six channels.
+// Overlapping ADEV (octave τ) on long records, record already in memory: the
+// library (one cache-blocked pass), and in the same run its baselines from
+// bench/allan_reference.hpp: the one-pass-per-τ algorithm it replaced (same
+// threads) and the straightforward O(N) loop per τ (one thread, what
+// allantools' oadev computes; allantools itself is not in Debian).
+//
+//   build/bench/allan_benchmark --benchmark_repetitions=5 --benchmark_min_time=1
+//
+// Args: samples, channels. Every case uses 2 worker threads except the naive loop.
 #include <benchmark/benchmark.h>
 
 #include <random>
 #include <vector>
 
+#include "allan_reference.hpp"
 #include "strapcal/allan.hpp"
 
 namespace {
+constexpr int kThreads = 2;
+
 std::vector<double> Noise(std::size_t n, std::uint64_t seed) {
   std::mt19937_64 g(seed);
   std::normal_distribution<double> d;
@@ -15,12 +26,18 @@ std::vector<double> Noise(std::size_t n, std::uint64_t seed) {
   return y;
 }
 
+strapcal::AllanOptions Options() {
+  strapcal::AllanOptions o;
+  o.sample_rate_hz = 100.0;
+  o.num_threads = kThreads;
+  return o;
+}
+
+// strapcal::Allan(): prefix sums, all τ, confidence intervals and the IEEE 952 fit.
 void BM_AllanOctave(benchmark::State& state) {
   const std::size_t n = static_cast<std::size_t>(state.range(0));
   const int channels = static_cast<int>(state.range(1));
   const std::vector<double> base = Noise(n, 12345);
-  strapcal::AllanOptions o;
-  o.sample_rate_hz = 100.0;
   for (auto _ : state) {
     state.PauseTiming();
     std::vector<strapcal::AllanInput> in(channels);
@@ -29,10 +46,43 @@ void BM_AllanOctave(benchmark::State& state) {
       in[c].samples = base;
     }
     state.ResumeTiming();
-    auto r = strapcal::Allan(std::move(in), o);
+    auto r = strapcal::Allan(std::move(in), Options());
     benchmark::DoNotOptimize(r);
   }
   state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(n) * channels);
 }
+
+// Baseline: one pass over the record per τ (strapcal before the blocked pass), same threads.
+void BM_OnePassPerTau(benchmark::State& state) {
+  const std::size_t n = static_cast<std::size_t>(state.range(0));
+  const int channels = static_cast<int>(state.range(1));
+  const std::vector<double> base = Noise(n, 12345);
+  const std::vector<std::size_t> ms = strapcal::AllanAveragingFactors(n, Options());
+  for (auto _ : state) {
+    state.PauseTiming();
+    std::vector<std::vector<double>> in(channels, base);
+    state.ResumeTiming();
+    auto r = strapcal_reference::OldAllanAdev(std::move(in), ms, kThreads);
+    benchmark::DoNotOptimize(r);
+  }
+  state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(n) * channels);
+}
+
+// Baseline: the straightforward loop, one thread.
+void BM_NaiveLoop(benchmark::State& state) {
+  const std::size_t n = static_cast<std::size_t>(state.range(0));
+  const int channels = static_cast<int>(state.range(1));
+  const std::vector<double> base = Noise(n, 12345);
+  const std::vector<std::size_t> ms = strapcal::AllanAveragingFactors(n, Options());
+  for (auto _ : state)
+    for (int c = 0; c < channels; ++c) {
+      auto r = strapcal_reference::NaiveAllanAdev(base, ms);
+      benchmark::DoNotOptimize(r);
+    }
+  state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(n) * channels);
+}
+
 BENCHMARK(BM_AllanOctave)->Args({10'000'000, 1})->Args({10'000'000, 6})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_OnePassPerTau)->Args({10'000'000, 1})->Args({10'000'000, 6})->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_NaiveLoop)->Args({10'000'000, 1})->Unit(benchmark::kMillisecond)->UseRealTime();
 }  // namespace

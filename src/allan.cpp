@@ -69,56 +69,239 @@ void ParallelFor(std::size_t n, unsigned threads, Job job) {
   if (err) std::rethrow_exception(err);
 }
 
-// Turns samples y_0..y_{N-1} into θ_1..θ_N (in sample units: Σ (y_i − ȳ)), θ_0 = 0
-// implied. The mean is removed first (it does not change σ) so that θ stays
-// small; the running sum is kept in long double and rounded once per element.
-void PrefixInPlace(const std::string& name, std::vector<double>& y) {
-  long double sum = 0;
-  for (std::size_t i = 0; i < y.size(); ++i) {
-    if (!std::isfinite(y[i]))
-      throw Error(fmt::format("channel {}: sample {} is not finite ({})", name, i, y[i]));
-    sum += y[i];
+// ---------------------------------------------------------------- prefix sums
+// Samples y_0..y_{N−1} become θ_1..θ_N in place (in sample units: θ_k = Σ_{i<k} (y_i − ȳ)),
+// θ_0 = 0 implied. The mean is removed first (it does not change σ) so that θ
+// stays small; running sums are kept in long double and rounded to double once
+// per element. The record is cut into segments of kSegment samples, fixed so
+// that the bits do not depend on the thread count. Pass 1 sums each segment's
+// y − c about a pilot c (the mean of the first segment, so these sums stay
+// small), which gives the mean and θ where each segment starts; pass 2 carries
+// θ through each segment from there. kChains segments run interleaved in one
+// loop: independent long double chains, not one chain waiting on each addition.
+constexpr std::size_t kSegment = std::size_t{1} << 16;  // samples
+constexpr std::size_t kChains = 4;                      // segments per job
+
+std::size_t SegmentCount(std::size_t n) { return (n + kSegment - 1) / kSegment; }
+
+// Σ (y_i − c) over each segment s0 … s0 + count − 1 (long double, in sample order).
+void SegmentSums(const double* y, std::size_t n, std::size_t s0, std::size_t count, long double c,
+                 long double* out) {
+  if (count == kChains && (s0 + kChains) * kSegment <= n) {
+    const double* p = y + s0 * kSegment;
+    long double a0 = 0, a1 = 0, a2 = 0, a3 = 0;
+    for (std::size_t i = 0; i < kSegment; ++i) {
+      a0 += p[i] - c;
+      a1 += p[i + kSegment] - c;
+      a2 += p[i + 2 * kSegment] - c;
+      a3 += p[i + 3 * kSegment] - c;
+    }
+    out[0] = a0, out[1] = a1, out[2] = a2, out[3] = a3;
+    return;
   }
-  const long double mean = sum / static_cast<long double>(y.size());
-  long double s = 0;
-  for (double& v : y) {
-    s += static_cast<long double>(v) - mean;
-    v = static_cast<double>(s);
+  for (std::size_t q = 0; q < count; ++q) {
+    long double a = 0;
+    for (std::size_t i = (s0 + q) * kSegment, end = std::min(n, i + kSegment); i < end; ++i) a += y[i] - c;
+    out[q] = a;
   }
 }
 
-// Σ_{k=0}^{N−2m} (θ_{k+2m} − 2θ_{k+m} + θ_k)² with p[k−1] = θ_k (k ≥ 1).
-// Blocks of 2048 terms are summed in double with four accumulators and the
-// block sums in long double.
-long double SecondDifferenceSumSq(const double* p, std::size_t n, std::size_t m) {
-  const double d0 = p[2 * m - 1] - 2.0 * p[m - 1];  // k = 0 (θ_0 = 0)
-  long double total = static_cast<long double>(d0) * d0;
-  const std::size_t count = n - 2 * m;  // k = 1 … N − 2m
+// θ through segments s0 … s0 + count − 1 from their start values.
+void SegmentPrefix(double* y, std::size_t n, std::size_t s0, std::size_t count, long double mean,
+                   const long double* start) {
+  if (count == kChains && (s0 + kChains) * kSegment <= n) {
+    double* p = y + s0 * kSegment;
+    long double t0 = start[0], t1 = start[1], t2 = start[2], t3 = start[3];
+    for (std::size_t i = 0; i < kSegment; ++i) {
+      t0 += p[i] - mean;
+      p[i] = static_cast<double>(t0);
+      t1 += p[i + kSegment] - mean;
+      p[i + kSegment] = static_cast<double>(t1);
+      t2 += p[i + 2 * kSegment] - mean;
+      p[i + 2 * kSegment] = static_cast<double>(t2);
+      t3 += p[i + 3 * kSegment] - mean;
+      p[i + 3 * kSegment] = static_cast<double>(t3);
+    }
+    return;
+  }
+  for (std::size_t q = 0; q < count; ++q) {
+    long double t = start[q];
+    for (std::size_t i = (s0 + q) * kSegment, end = std::min(n, i + kSegment); i < end; ++i) {
+      t += y[i] - mean;
+      y[i] = static_cast<double>(t);
+    }
+  }
+}
+
+// Prefix sums of every channel with (channel, kChains segments) jobs.
+// Throws Error naming the channel and index of the first non-finite sample.
+template <class Report>
+void PrefixSums(std::vector<AllanInput>& channels, std::size_t n, int threads, Report report) {
+  const std::size_t nc = channels.size(), segments = SegmentCount(n), groups = (segments + kChains - 1) / kChains;
+  std::vector<long double> pilot(nc), mean(nc), sums(nc * segments);
+  for (std::size_t c = 0; c < nc; ++c) {
+    long double a = 0;
+    for (std::size_t i = 0; i < std::min(n, kSegment); ++i) a += channels[c].samples[i];
+    pilot[c] = std::isfinite(a) ? a / static_cast<long double>(std::min(n, kSegment)) : 0.0L;
+  }
+  ParallelFor(nc * groups, ThreadCount(threads, nc * groups), [&](std::size_t job) {
+    const std::size_t c = job / groups, s0 = job % groups * kChains, count = std::min(kChains, segments - s0);
+    const std::vector<double>& y = channels[c].samples;
+    long double* out = sums.data() + c * segments + s0;
+    SegmentSums(y.data(), n, s0, count, pilot[c], out);
+    for (std::size_t q = 0; q < count; ++q) {
+      if (std::isfinite(out[q])) continue;  // a long double sum of doubles cannot overflow
+      for (std::size_t i = (s0 + q) * kSegment; i < n; ++i)
+        if (!std::isfinite(y[i]))
+          throw Error(fmt::format("channel {}: sample {} is not finite ({})", channels[c].name, i, y[i]));
+    }
+  });
+  // θ at each segment start: Σ over the earlier segments of (sum − length·(ȳ − c)).
+  std::vector<long double> start(nc * segments);
+  for (std::size_t c = 0; c < nc; ++c) {
+    long double total = 0;
+    for (std::size_t s = 0; s < segments; ++s) total += sums[c * segments + s];
+    const long double shift = total / static_cast<long double>(n);  // ȳ − c
+    mean[c] = pilot[c] + shift;
+    long double theta = 0;
+    for (std::size_t s = 0; s < segments; ++s) {
+      start[c * segments + s] = theta;
+      const std::size_t length = std::min(n, (s + 1) * kSegment) - s * kSegment;
+      theta += sums[c * segments + s] - static_cast<long double>(length) * shift;
+    }
+  }
+  ParallelFor(nc * groups, ThreadCount(threads, nc * groups), [&](std::size_t job) {
+    const std::size_t c = job / groups, s0 = job % groups * kChains, count = std::min(kChains, segments - s0);
+    SegmentPrefix(channels[c].samples.data(), n, s0, count, mean[c], start.data() + c * segments + s0);
+    report(std::min(n, (s0 + count) * kSegment) - s0 * kSegment);
+  });
+}
+
+// ---------------------------------------------------------------- second differences
+// S(m) = Σ_{k=0}^{N−2m} (θ_{k+2m} − 2θ_{k+m} + θ_k)² with p[k−1] = θ_k (k ≥ 1).
+//
+// Summation order (fixed, so that the result depends neither on how the work is
+// cut into tiles, τ groups or threads nor on the machine's vector width): the
+// term k = 0 first, then terms j = k − 1 = 0 … N − 2m − 1 in blocks of
+// kSumBlock; within a block term j goes to double accumulator j mod 8 and the
+// block's sum is ((s0 + s1) + (s2 + s3)) + ((s4 + s5) + (s6 + s7)); the block
+// sums are added in long double in block order. Rounding error: about 2048/8
+// additions in double, then long double, per τ.
+//
+// Speed: one pass over the record serves every τ. A work item is a tile of
+// kTileBlocks blocks; for each block all τ of the sweep are summed while θ of
+// the block is in cache (L1/L2 for θ_k and the short strides; only the long
+// strides θ_{k+m}, θ_{k+2m} of the largest τ come from further out). Four τ
+// share each load of θ_k and give four independent accumulator chains, so the
+// loop is bound by the arithmetic, not by the latency of the additions.
+constexpr std::size_t kSumBlock = 2048;   // terms per double block sum (precision)
+constexpr std::size_t kTileBlocks = 32;   // blocks per work item: 64 Ki terms, 512 KiB of θ
+constexpr std::size_t kSweepTaus = 32;    // τ per sweep: the block sums kept are N/8 bytes a channel
+
+// Eight doubles as one value; element-wise IEEE operations (the GCC/Clang
+// vector extension compiles them to SSE2 pairs, AVX2 or AVX-512 registers: the
+// same roundings on every machine, so the same bits).
+typedef double Double8 __attribute__((vector_size(64)));
+
+// Block [start, end) of one τ in the reference order, one term at a time
+// (used for the last, partial block of each τ).
+double BlockSumScalar(const double* p, std::size_t m, std::size_t start, std::size_t end) {
   const double* a = p;
   const double* b = p + m;
   const double* c = p + 2 * m;
-  constexpr std::size_t kBlock = 2048;
-  for (std::size_t start = 0; start < count; start += kBlock) {
-    const std::size_t end = std::min(count, start + kBlock);
-    double s0 = 0, s1 = 0, s2 = 0, s3 = 0;
-    std::size_t j = start;
-    for (; j + 4 <= end; j += 4) {
-      const double e0 = c[j] - 2.0 * b[j] + a[j];
-      const double e1 = c[j + 1] - 2.0 * b[j + 1] + a[j + 1];
-      const double e2 = c[j + 2] - 2.0 * b[j + 2] + a[j + 2];
-      const double e3 = c[j + 3] - 2.0 * b[j + 3] + a[j + 3];
-      s0 += e0 * e0;
-      s1 += e1 * e1;
-      s2 += e2 * e2;
-      s3 += e3 * e3;
+  double s[8] = {0, 0, 0, 0, 0, 0, 0, 0};
+  std::size_t j = start;
+  for (; j + 8 <= end; j += 8)
+    for (int l = 0; l < 8; ++l) {
+      const double e = c[j + l] - 2.0 * b[j + l] + a[j + l];
+      s[l] += e * e;
     }
-    for (; j < end; ++j) {
-      const double e = c[j] - 2.0 * b[j] + a[j];
-      s0 += e * e;
-    }
-    total += static_cast<long double>((s0 + s1) + (s2 + s3));
+  for (; j < end; ++j) {
+    const double e = c[j] - 2.0 * b[j] + a[j];
+    s[0] += e * e;
   }
-  return total;
+  return ((s[0] + s[1]) + (s[2] + s[3])) + ((s[4] + s[5]) + (s[6] + s[7]));
+}
+
+// The full block starting at term `start` of G τ at once: out[g] = its block sum
+// for stride m[g]. Lane l of acc[g] is accumulator l of the reference order.
+template <int G>
+[[gnu::always_inline]] inline void BlockSumsFull(const double* p, const std::size_t* m, std::size_t start,
+                                                 double* out) {
+  Double8 acc[G];
+  const double* b[G];
+  const double* c[G];
+  const double* a = p + start;
+  for (int g = 0; g < G; ++g) {
+    acc[g] = Double8{0, 0, 0, 0, 0, 0, 0, 0};
+    b[g] = a + m[g];
+    c[g] = a + 2 * m[g];
+  }
+  for (std::size_t j = 0; j < kSumBlock; j += 8) {
+    Double8 av;
+    __builtin_memcpy(&av, a + j, sizeof av);
+    for (int g = 0; g < G; ++g) {
+      Double8 bv, cv;
+      __builtin_memcpy(&bv, b[g] + j, sizeof bv);
+      __builtin_memcpy(&cv, c[g] + j, sizeof cv);
+      const Double8 e = (cv - 2.0 * bv) + av;
+      acc[g] += e * e;
+    }
+  }
+  for (int g = 0; g < G; ++g)
+    out[g] = ((acc[g][0] + acc[g][1]) + (acc[g][2] + acc[g][3])) + ((acc[g][4] + acc[g][5]) + (acc[g][6] + acc[g][7]));
+}
+
+// Block sums of blocks [b0, b1) for the τ of one sweep: m ascending (so their
+// term counts N − 2m descend), block b of τ i written to sums[i * stride + b].
+struct Tile {
+  const double* p;
+  std::size_t n;
+  const std::size_t* m;
+  std::size_t taus;
+  std::size_t b0, b1;
+  double* sums;
+  std::size_t stride;
+};
+
+[[gnu::always_inline]] inline void TileSums(const Tile& t) {
+  double out[4];
+  for (std::size_t blk = t.b0; blk < t.b1; ++blk) {
+    const std::size_t start = blk * kSumBlock, end = start + kSumBlock;
+    std::size_t full = 0;  // τ 0 … full − 1 have the whole block
+    while (full < t.taus && t.n - 2 * t.m[full] >= end) ++full;
+    std::size_t i = 0;
+    for (; i + 4 <= full; i += 4) {
+      BlockSumsFull<4>(t.p, t.m + i, start, out);
+      for (int g = 0; g < 4; ++g) t.sums[(i + g) * t.stride + blk] = out[g];
+    }
+    switch (full - i) {
+      case 3: BlockSumsFull<3>(t.p, t.m + i, start, out); break;
+      case 2: BlockSumsFull<2>(t.p, t.m + i, start, out); break;
+      case 1: BlockSumsFull<1>(t.p, t.m + i, start, out); break;
+      default: break;
+    }
+    for (std::size_t g = 0; i + g < full; ++g) t.sums[(i + g) * t.stride + blk] = out[g];
+    for (i = full; i < t.taus; ++i) {  // a partial last block, or none
+      const std::size_t count = t.n - 2 * t.m[i];
+      if (count <= start) break;
+      t.sums[i * t.stride + blk] = BlockSumScalar(t.p, t.m[i], start, count);
+    }
+  }
+}
+
+// The same code for wider registers; no FMA, so every operation rounds as in the baseline.
+void TileSumsBaseline(const Tile& t) { TileSums(t); }
+[[gnu::target("avx2")]] void TileSumsAvx2(const Tile& t) { TileSums(t); }
+[[gnu::target("avx512f")]] void TileSumsAvx512(const Tile& t) { TileSums(t); }
+
+void RunTile(const Tile& t) {
+  static const int isa = __builtin_cpu_supports("avx512f") ? 2 : __builtin_cpu_supports("avx2") ? 1 : 0;
+  switch (isa) {
+    case 2: TileSumsAvx512(t); break;
+    case 1: TileSumsAvx2(t); break;
+    default: TileSumsBaseline(t); break;
+  }
 }
 
 int AlphaFromSlope(double slope) {  // slope of log σ vs log τ
@@ -467,10 +650,7 @@ AllanResult Allan(std::vector<AllanInput> channels, const AllanOptions& o) {
     }
   };
 
-  ParallelFor(nc, ThreadCount(o.num_threads, nc), [&](std::size_t c) {
-    PrefixInPlace(channels[c].name, channels[c].samples);
-    report(n);
-  });
+  PrefixSums(channels, n, o.num_threads, report);
 
   AllanResult res;
   res.sample_rate_hz = o.sample_rate_hz;
@@ -484,17 +664,38 @@ AllanResult Allan(std::vector<AllanInput> channels, const AllanOptions& o) {
     cv.adev.resize(nt);
     cv.n_clusters.resize(nt);
   }
-  // Jobs: (channel, τ), largest m first is irrelevant (each is one pass of N − 2m).
-  ParallelFor(nc * nt, ThreadCount(o.num_threads, nc * nt), [&](std::size_t job) {
-    const std::size_t c = job / nt, i = job % nt, m = ms[i];
-    const long double s = SecondDifferenceSumSq(channels[c].samples.data(), n, m);
-    const std::size_t terms = n + 1 - 2 * m;
-    AllanCurve& cv = res.channels[c];
-    cv.tau_s[i] = m * tau0;
-    cv.adev[i] = static_cast<double>(std::sqrt(s / (2.0L * m * m * terms)));
-    cv.n_clusters[i] = terms;
-    report(n - 2 * m);
-  });
+  // Sweeps of up to kSweepTaus τ; in each, (channel, tile) jobs write block sums
+  // that are then added in block order (see TileSums).
+  std::vector<double> sums;
+  for (std::size_t first = 0; first < nt; first += kSweepTaus) {
+    const std::size_t taus = std::min(kSweepTaus, nt - first);
+    const std::size_t* m = ms.data() + first;
+    const std::size_t blocks = (n - 2 * m[0] + kSumBlock - 1) / kSumBlock;  // of the smallest m
+    const std::size_t tiles = (blocks + kTileBlocks - 1) / kTileBlocks;
+    sums.assign(nc * taus * blocks, 0.0);
+    ParallelFor(nc * tiles, ThreadCount(o.num_threads, nc * tiles), [&](std::size_t job) {
+      const std::size_t c = job / tiles, b0 = job % tiles * kTileBlocks;
+      const std::size_t b1 = std::min(blocks, b0 + kTileBlocks);
+      RunTile({channels[c].samples.data(), n, m, taus, b0, b1, sums.data() + c * taus * blocks, blocks});
+      std::size_t terms = 0;
+      for (std::size_t i = 0; i < taus; ++i)
+        terms += std::min(n - 2 * m[i], b1 * kSumBlock) - std::min(n - 2 * m[i], b0 * kSumBlock);
+      report(terms);
+    });
+    for (std::size_t c = 0; c < nc; ++c)
+      for (std::size_t i = 0; i < taus; ++i) {
+        const double* p = channels[c].samples.data();
+        const double d0 = p[2 * m[i] - 1] - 2.0 * p[m[i] - 1];  // k = 0 (θ_0 = 0)
+        long double s = static_cast<long double>(d0) * d0;
+        const double* block = sums.data() + (c * taus + i) * blocks;
+        for (std::size_t b = 0, nb = (n - 2 * m[i] + kSumBlock - 1) / kSumBlock; b < nb; ++b) s += block[b];
+        const std::size_t terms = n + 1 - 2 * m[i];
+        AllanCurve& cv = res.channels[c];
+        cv.tau_s[first + i] = m[i] * tau0;
+        cv.adev[first + i] = static_cast<double>(std::sqrt(s / (2.0L * m[i] * m[i] * terms)));
+        cv.n_clusters[first + i] = terms;
+      }
+  }
 
   for (AllanCurve& cv : res.channels) {
     cv.noise_alpha = AlphaFromCurve(cv);

@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "../bench/allan_reference.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/units.hpp"
 
@@ -194,6 +195,79 @@ TEST(Allan, OctaveAndDecadeSelectionsMatchAllantools) {
   o.taus_per_decade = per;
   const auto pd = strapcal::AllanAveragingFactors(2001, o);
   EXPECT_EQ(pd, (std::vector<std::size_t>{1, 2, 3, 4, 6, 10, 16, 25, 40, 63, 100, 158, 251, 398, 631, 1000}));
+}
+
+TEST(Allan, MatchesOnePassPerTauToOnePartIn1e12WhateverTheLengthTauListOrThreadCount) {
+  // The algorithm before the cache-blocked pass (bench/allan_reference.hpp) as
+  // the reference; the thread count does not change a bit.
+  struct Case {
+    std::size_t n;
+    TauSelection taus;
+    std::size_t channels;
+  };
+  const Case cases[] = {{3, TauSelection::kOctave, 1},       {5, TauSelection::kAll, 2},
+                        {2047, TauSelection::kOctave, 1},    {2048, TauSelection::kOctave, 2},
+                        {2049, TauSelection::kAll, 1},       {4099, TauSelection::kDecade, 3},
+                        {65536 * 9 + 2048 * 3 + 7, TauSelection::kOctave, 2},
+                        {300001, TauSelection::kPerDecade, 1}, {1 << 20, TauSelection::kOctave, 1}};
+  Normal g(21);
+  double worst = 0;
+  for (const Case& cs : cases) {
+    std::vector<AllanInput> in(cs.channels);
+    std::vector<std::vector<double>> raw;
+    for (std::size_t c = 0; c < cs.channels; ++c) {
+      in[c].name = "c" + std::to_string(c);
+      in[c].samples.resize(cs.n);
+      for (std::size_t k = 0; k < cs.n; ++k) in[c].samples[k] = 3.0 + 1e-2 * g() + 1e-7 * double(k) * (c + 1);
+      raw.push_back(in[c].samples);
+    }
+    AllanOptions o = Options(100.0, cs.taus);
+    o.fit_terms = false;
+    const std::vector<std::size_t> ms = strapcal::AllanAveragingFactors(cs.n, o);
+    const auto ref = strapcal_reference::OldAllanAdev(raw, ms, 1);
+    o.num_threads = 1;
+    const auto one = Allan(in, o);
+    for (std::size_t c = 0; c < cs.channels; ++c)
+      for (std::size_t i = 0; i < ms.size(); ++i) {
+        EXPECT_NEAR(one.channels[c].adev[i], ref[c][i], 1e-12 * ref[c][i])
+            << "n = " << cs.n << ", m = " << ms[i] << ", channel " << c;
+        worst = std::max(worst, std::fabs(one.channels[c].adev[i] / ref[c][i] - 1));
+      }
+    for (int threads : {2, 3}) {
+      o.num_threads = threads;
+      const auto res = Allan(in, o);
+      for (std::size_t c = 0; c < cs.channels; ++c)
+        EXPECT_EQ(res.channels[c].adev, one.channels[c].adev) << "n = " << cs.n << ", " << threads << " threads";
+    }
+  }
+  std::printf("largest relative difference from one pass per tau: %.3g\n", worst);
+}
+
+TEST(Allan, MatchesOnePassPerTauOverManySweepsOfTaus) {
+  Normal g(22);
+  std::vector<double> y(5000);
+  for (double& v : y) v = g();
+  AllanOptions o = Options(10.0, TauSelection::kAll);  // 2499 τ: 79 sweeps
+  o.fit_terms = false;
+  const auto ms = strapcal::AllanAveragingFactors(y.size(), o);
+  const auto ref = strapcal_reference::OldAllanAdev({y}, ms, 1);
+  const AllanCurve c = Allan(y, o);
+  for (std::size_t i = 0; i < ms.size(); ++i) EXPECT_NEAR(c.adev[i], ref[0][i], 1e-12 * ref[0][i]) << "m = " << ms[i];
+}
+
+TEST(Allan, MatchesDirectSummationAcrossSeveralTilesToOnePartIn1e12) {
+  Normal g(23);
+  std::vector<double> y(200003);  // 98 blocks of 2048 terms in 4 tiles, partial last blocks
+  for (std::size_t k = 0; k < y.size(); ++k) y[k] = -1.5 + 1e-3 * g() + 1e-9 * k;
+  AllanOptions o = Options(100.0);
+  o.tau_max_s = 0.64;  // m = 1 … 64
+  const AllanCurve c = Allan(y, o);
+  ASSERT_EQ(c.adev.size(), 7u);
+  for (std::size_t i = 0; i < c.adev.size(); ++i) {
+    const std::size_t m = std::size_t{1} << i;
+    const double ref = ReferenceAdev(y, m);
+    EXPECT_NEAR(c.adev[i], ref, 1e-12 * ref) << "m = " << m;
+  }
 }
 
 TEST(Allan, GivesTheSameNumbersOnOneThreadAndOnFour) {

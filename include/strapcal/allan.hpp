@@ -107,8 +107,10 @@ struct AllanResult {
 };
 
 /// Overlapping ADEV, confidence intervals and noise terms of every channel,
-/// multi-threaded across channels and τ. Memory: the inputs themselves
-/// (overwritten) plus O(#τ).
+/// in one cache-blocked pass over each record for all τ, multi-threaded across
+/// channels and pieces of the record; the numbers do not depend on the thread
+/// count. Memory: the inputs themselves (overwritten) plus partial sums of at
+/// most N/8 bytes a channel.
 /// Throws Error for invalid options, channels of unequal length, records too
 /// short for the requested τ and non-finite samples (naming the channel and
 /// the sample index).
