@@ -44,7 +44,7 @@ AtomicFile::~AtomicFile() {
   }
 }
 
-void AtomicFile::Write(const std::string& s) {
+void AtomicFile::Write(std::string_view s) {
   if (std::fwrite(s.data(), 1, s.size(), f_) != s.size())
     throw Error(path_ + ": write failed: " + std::strerror(errno));
 }

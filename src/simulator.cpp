@@ -9,6 +9,7 @@
 
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
+#include "strapcal/fixed_text.hpp"
 #include "strapcal/orientation.hpp"
 #include "strapcal/rng.hpp"
 #include "strapcal/units.hpp"
@@ -19,6 +20,15 @@ namespace {
 constexpr int kGm = 6;  // Gauss-Markov processes for bias instability (T_c 0.32 s to 680 s)
 
 double GmTau(int i) { return std::pow(10.0, -0.5 + i / 1.5); }  // 0.32 s ... 681 s
+
+// std::floor(x) exactly, without the long instruction sequence g++ emits for it
+// on baseline x86-64 (no SSE4.1 rounding instruction): truncation, then one step
+// down for negative non-integers; the sign is x's (floor(−0) = −0, floor(−0.5) = −1).
+double Floor(double x) {
+  if (!(std::fabs(x) < 0x1p52)) return std::floor(x);  // already an integer, inf or nan
+  const double t = static_cast<double>(static_cast<long long>(x));
+  return std::copysign(t - static_cast<double>(t > x), x);
+}
 
 // Allan variance of a first-order Gauss-Markov process of unit variance.
 double AvarGm(double tau, double T) {
@@ -103,36 +113,51 @@ class ChannelNoise {
         const double h = every_[i] * dt;
         phi_[i] = std::exp(-h / T);
         q_[i] = sigma * std::sqrt(1.0 - phi_[i] * phi_[i]);
-        x_[i] = sigma * rng_.Gaussian();  // stationary start
+        x_[i] = sigma * Gaussian();  // stationary start
       }
       gm_ = true;
     }
   }
-  double Next(long k) {
+  /// Sample k's error; called for k = 0, 1, 2, … in turn.
+  double Next() {
     double e = 0;
     if (gm_)
       for (int i = 0; i < kGm; ++i) {
-        if (k % every_[i] == 0) x_[i] = phi_[i] * x_[i] + q_[i] * rng_.Gaussian();
+        if (wait_[i]-- == 0) {  // k % every_[i] == 0, without a division per process and sample
+          x_[i] = phi_[i] * x_[i] + q_[i] * Gaussian();
+          wait_[i] = every_[i] - 1;
+        }
         e += x_[i];
       }
     if (rw_sd_ > 0) {
       e += rw_;
-      rw_ += rw_sd_ * rng_.Gaussian();
+      rw_ += rw_sd_ * Gaussian();
     }
     slow_ = e;
-    if (white_sd_ > 0) e += white_sd_ * rng_.Gaussian();
+    if (white_sd_ > 0) e += white_sd_ * Gaussian();
     return e;
   }
   /// The bias-instability and random-walk part of the last sample (unit).
   double slow() const { return slow_; }
 
  private:
+  // The channel's stream of rng_.Gaussian() values, drawn kBuffer at a time.
+  double Gaussian() {
+    if (next_ == kBuffer) {
+      rng_.Gaussians(buffer_.data(), kBuffer);
+      next_ = 0;
+    }
+    return buffer_[next_++];
+  }
+  static constexpr std::size_t kBuffer = 256;
+  std::array<double, kBuffer> buffer_{};
+  std::size_t next_ = kBuffer;
   Rng rng_;
   double dt_;
   double white_sd_ = 0, rw_sd_ = 0, rw_ = 0, slow_ = 0;
   bool gm_ = false;
   std::array<double, kGm> x_{}, phi_{}, q_{};
-  std::array<long, kGm> every_{};
+  std::array<long, kGm> every_{}, wait_{};  // update every every_ samples; wait_ samples to the next
 };
 
 }  // namespace
@@ -284,26 +309,38 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
   std::size_t si = 0;
   Eigen::Matrix3d c;
   Eigen::Vector3d w_table_b = Eigen::Vector3d::Zero();
+  Eigen::Vector3d exact[2];                  // outputs without noise (counts)
+  std::size_t exact_si = segs.size();        // static segment whose outputs `exact` holds
   for (long k = 0; k < n_samples; ++k) {
     const double tk = k * dt;
     while (si + 1 < segs.size() && tk >= segs[si].t1) ++si;
-    Evaluate(segs[si], tk, &c, &w_table_b);
-    const Eigen::Vector3d w_b = c.transpose() * w_ie_n + w_table_b;
-    const Eigen::Vector3d f_b = c.transpose() * f_n;
-    Eigen::Vector3d out[2] = {imu.truth.gyro.Output(w_b, f_b), imu.truth.accel.Output(f_b, Eigen::Vector3d::Zero())};
+    if (segs[si].kind != Segment::Kind::kStatic || si != exact_si) {  // constant over a static dwell
+      Evaluate(segs[si], tk, &c, &w_table_b);
+      const Eigen::Vector3d w_b = c.transpose() * w_ie_n + w_table_b;
+      const Eigen::Vector3d f_b = c.transpose() * f_n;
+      exact[0] = imu.truth.gyro.Output(w_b, f_b);
+      exact[1] = imu.truth.accel.Output(f_b, Eigen::Vector3d::Zero());
+      exact_si = segs[si].kind == Segment::Kind::kStatic ? si : segs.size();
+    }
+    Eigen::Vector3d out[2] = {exact[0], exact[1]};
     const bool in_dwell = segs[si].kind == Segment::Kind::kStatic && tk >= segs[si].t0 && tk < segs[si].t1;
     drift_n += in_dwell;
     for (int ch = 0; ch < 6; ++ch) {
       const TriadModel& m = ch < 3 ? imu.truth.gyro : imu.truth.accel;
       const int i = ch % 3;
-      const double e = m.scale_factor(i) * noise[ch].Next(k);
+      const double e = m.scale_factor(i) * noise[ch].Next();
       if (in_dwell) drift_sum[ch] += m.scale_factor(i) * noise[ch].slow();
       double y = out[ch / 3](i) + e;
       const double q = m.quantization_counts(i);
-      if (q > 0) {
+      if (q == 1.0) {  // the same as below: y / 1 and c_out * 1 are exact
+        const double s = y + carry[ch];
+        const double c_out = Floor(s + 0.5);
+        carry[ch] = s - c_out;
+        y = c_out;
+      } else if (q > 0) {
         // Pulse output with remainder carry: the running sum stays exact.
         const double s = y / q + carry[ch];
-        const double c_out = std::floor(s + 0.5);
+        const double c_out = Floor(s + 0.5);
         carry[ch] = s - c_out;
         y = c_out * q;
       }
@@ -359,34 +396,39 @@ Session SimulateToDirectory(const ImuPreset& imu, const Procedure& procedure, co
   fs::create_directories(dir, ec);
   if (ec || !fs::is_directory(dir)) throw Error(fmt::format("{}: cannot create the output directory: {}", dir, ec.message()));
   AtomicFile csv(dir + "/imu.csv");
-  fmt::memory_buffer buf;
-  fmt::format_to(std::back_inserter(buf), "t,gx,gy,gz,ax,ay,az{}\n", options.temperature ? ",temp_c" : "");
+  // Lines go into a buffer written in 2 MiB pieces; numbers by fixed_text.hpp
+  // (the characters of fmt's {:.6f}, {} and {:.4f}, at a fraction of the cost).
+  std::vector<char> buf(std::size_t{1} << 21);
+  std::size_t used = 0;
+  const std::string header = fmt::format("t,gx,gy,gz,ax,ay,az{}\n", options.temperature ? ",temp_c" : "");
+  csv.Write(header);
   const bool qg = (imu.truth.gyro.quantization_counts.array() == 1.0).all();
   const bool qa = (imu.truth.accel.quantization_counts.array() == 1.0).all();
-  auto put = [&](const Eigen::Vector3d& v, bool integer) {
-    for (int i = 0; i < 3; ++i) {
-      if (integer)
-        fmt::format_to(std::back_inserter(buf), ",{}", static_cast<long long>(v(i)));
-      else
-        fmt::format_to(std::back_inserter(buf), ",{:.4f}", v(i));
-    }
-  };
+  constexpr std::size_t kLineRoom = 8 * 400;  // 8 numbers, each within AppendFixed's worst case
   SimulationTruth truth;
   Session s = Simulate(
       imu, procedure, site, options,
       [&](double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double temp) {
-        fmt::format_to(std::back_inserter(buf), "{:.6f}", t);
-        put(g, qg);
-        put(a, qa);
-        if (options.temperature) fmt::format_to(std::back_inserter(buf), ",{:.3f}", temp);
-        buf.push_back('\n');
-        if (buf.size() > (1 << 20)) {
-          csv.Write(std::string(buf.data(), buf.size()));
-          buf.clear();
+        if (buf.size() - used < kLineRoom) {
+          csv.Write(std::string_view(buf.data(), used));
+          used = 0;
         }
+        char* p = buf.data() + used;
+        p = AppendFixed(p, t, 6);
+        for (const Eigen::Vector3d* v : {&g, &a})
+          for (int i = 0; i < 3; ++i) {
+            *p++ = ',';
+            p = (v == &g ? qg : qa) ? AppendInteger(p, static_cast<long long>((*v)(i))) : AppendFixed(p, (*v)(i), 4);
+          }
+        if (options.temperature) {
+          *p++ = ',';
+          p = AppendFixed(p, temp, 3);
+        }
+        *p++ = '\n';
+        used = static_cast<std::size_t>(p - buf.data());
       },
       &truth);
-  csv.Write(std::string(buf.data(), buf.size()));
+  csv.Write(std::string_view(buf.data(), used));
   WriteFileAtomic(dir + "/truth.json", TruthToJson(truth, procedure.name));
   SaveSession(s, dir + "/session.json");
   csv.Commit();

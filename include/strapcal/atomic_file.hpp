@@ -5,6 +5,7 @@
 /// is never committed (error, exception, SIGINT) is removed.
 #include <cstdio>
 #include <string>
+#include <string_view>
 
 namespace strapcal {
 
@@ -18,7 +19,7 @@ class AtomicFile {
   AtomicFile& operator=(const AtomicFile&) = delete;
 
   std::FILE* stream() { return f_; }
-  void Write(const std::string& s);
+  void Write(std::string_view s);
   /// Flushes, closes and renames onto the target path. Throws Error on failure.
   void Commit();
   const std::string& path() const { return path_; }
