@@ -4,11 +4,12 @@
 // threads) and the straightforward O(N) loop per τ (one thread, what
 // allantools' oadev computes; allantools itself is not in Debian).
 //
-//   build/bench/allan_benchmark --benchmark_repetitions=5 --benchmark_min_time=1
+//   build/bench/allan_benchmark --benchmark_repetitions=10 --benchmark_report_aggregates_only=true
 //
 // Args: samples, channels. Every case uses 2 worker threads except the naive loop.
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <random>
 #include <vector>
 
@@ -82,7 +83,13 @@ void BM_NaiveLoop(benchmark::State& state) {
   state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(n) * channels);
 }
 
-BENCHMARK(BM_AllanOctave)->Args({10'000'000, 1})->Args({10'000'000, 6})->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_OnePassPerTau)->Args({10'000'000, 1})->Args({10'000'000, 6})->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_NaiveLoop)->Args({10'000'000, 1})->Unit(benchmark::kMillisecond)->UseRealTime();
+// Best and worst of the repetitions too: the machine is shared, the best is the figure.
+double Min(const std::vector<double>& v) { return *std::min_element(v.begin(), v.end()); }
+double Max(const std::vector<double>& v) { return *std::max_element(v.begin(), v.end()); }
+#define STRAPCAL_ALLAN_BENCH(fn) \
+  BENCHMARK(fn)->Unit(benchmark::kMillisecond)->UseRealTime()->ComputeStatistics("min", Min)->ComputeStatistics("max", Max)
+
+STRAPCAL_ALLAN_BENCH(BM_AllanOctave)->Args({10'000'000, 1})->Args({10'000'000, 6});
+STRAPCAL_ALLAN_BENCH(BM_OnePassPerTau)->Args({10'000'000, 1})->Args({10'000'000, 6});
+STRAPCAL_ALLAN_BENCH(BM_NaiveLoop)->Args({10'000'000, 1});
 }  // namespace

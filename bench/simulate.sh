@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Times `strapcal simulate --procedure cube24` (300 s dwells at 200 Hz: 1.49 M
 # samples of 6 channels, a 61 MB CSV) for the nav-fog, paper-fog and mems IMUs:
-# best, median and worst wall time of REPS runs, user time and peak memory.
+# best, median and worst wall time of REPS runs, best user and system time, peak memory.
 #
 #   bash bench/simulate.sh [BUILD] [REPS]            (default: build 5)
 #   BASELINE=/path/to/older/strapcal bash bench/simulate.sh build 5
@@ -16,16 +16,17 @@ out=$(mktemp -d)
 trap 'rm -rf "$out"' EXIT
 echo "load average: $(cut -d' ' -f1-3 /proc/loadavg), $(nproc) cores"
 
-# run BIN IMU DIR: appends "wall user peak_kib" to DIR/times
+# run BIN IMU DIR: appends "wall user peak_kib sys" to DIR/times
 run() {
-  /usr/bin/time -f "%e %U %M" -o "$3/t1" "$1" simulate --procedure cube24 --imu "$2" --dwell 300 --rate 200 \
+  /usr/bin/time -f "%e %U %M %S" -o "$3/t1" "$1" simulate --procedure cube24 --imu "$2" --dwell 300 --rate 200 \
     --seed 1 --quiet --force --out "$3/o"
   cat "$3/t1" >> "$3/times"
 }
 summary() {  # summary NAME DIR
-  sort -n "$2/times" | awk -v name="$1" '{w[NR] = $1; u[NR] = $2; if ($3 > m) m = $3}
-    END {printf "%s: wall best %.2f s, median %.2f s, worst %.2f s; user best %.2f s; peak %d KiB (%d runs)\n",
-         name, w[1], w[int((NR + 1) / 2)], w[NR], u[1], m, NR}'
+  sort -n "$2/times" | awk -v name="$1" '{w[NR] = $1; if (NR == 1 || $2 < u) u = $2; if (NR == 1 || $4 < s) s = $4
+      if ($3 > m) m = $3}
+    END {printf "%s: wall best %.2f s, median %.2f s, worst %.2f s; user best %.2f s, sys best %.2f s; peak %d KiB (%d runs)\n",
+         name, w[1], w[int((NR + 1) / 2)], w[NR], u, s, m, NR}'
 }
 
 for imu in nav-fog paper-fog mems; do
