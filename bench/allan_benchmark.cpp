@@ -7,7 +7,11 @@
 //   build/bench/allan_benchmark --benchmark_repetitions=10 --benchmark_report_aggregates_only=true
 //
 // Args: samples, channels. Every case uses 2 worker threads except the naive loop.
+// cpu_ms: CPU time of all threads per iteration (the load of other processes on a
+// shared machine stretches the wall time, much less this).
 #include <benchmark/benchmark.h>
+
+#include <sys/resource.h>
 
 #include <algorithm>
 #include <random>
@@ -27,6 +31,28 @@ std::vector<double> Noise(std::size_t n, std::uint64_t seed) {
   return y;
 }
 
+// CPU time of the whole process, every thread (s): with the machine shared, a
+// figure the other processes' load does not stretch as it does the wall time.
+double ProcessCpuSeconds() {
+  rusage r{};
+  getrusage(RUSAGE_SELF, &r);
+  return static_cast<double>(r.ru_utime.tv_sec + r.ru_stime.tv_sec) +
+         1e-6 * static_cast<double>(r.ru_utime.tv_usec + r.ru_stime.tv_usec);
+}
+
+// Reports the CPU time of all threads per iteration as counter "cpu_ms".
+class CpuClock {
+ public:
+  void Start() { t0_ = ProcessCpuSeconds(); }
+  void Stop() { total_ += ProcessCpuSeconds() - t0_; }
+  void Report(benchmark::State& state) const {
+    state.counters["cpu_ms"] = 1e3 * total_ / static_cast<double>(state.iterations());
+  }
+
+ private:
+  double t0_ = 0, total_ = 0;
+};
+
 strapcal::AllanOptions Options() {
   strapcal::AllanOptions o;
   o.sample_rate_hz = 100.0;
@@ -39,6 +65,7 @@ void BM_AllanOctave(benchmark::State& state) {
   const std::size_t n = static_cast<std::size_t>(state.range(0));
   const int channels = static_cast<int>(state.range(1));
   const std::vector<double> base = Noise(n, 12345);
+  CpuClock cpu;
   for (auto _ : state) {
     state.PauseTiming();
     std::vector<strapcal::AllanInput> in(channels);
@@ -47,9 +74,12 @@ void BM_AllanOctave(benchmark::State& state) {
       in[c].samples = base;
     }
     state.ResumeTiming();
+    cpu.Start();
     auto r = strapcal::Allan(std::move(in), Options());
+    cpu.Stop();
     benchmark::DoNotOptimize(r);
   }
+  cpu.Report(state);
   state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(n) * channels);
 }
 
@@ -59,13 +89,17 @@ void BM_OnePassPerTau(benchmark::State& state) {
   const int channels = static_cast<int>(state.range(1));
   const std::vector<double> base = Noise(n, 12345);
   const std::vector<std::size_t> ms = strapcal::AllanAveragingFactors(n, Options());
+  CpuClock cpu;
   for (auto _ : state) {
     state.PauseTiming();
     std::vector<std::vector<double>> in(channels, base);
     state.ResumeTiming();
+    cpu.Start();
     auto r = strapcal_reference::OldAllanAdev(std::move(in), ms, kThreads);
+    cpu.Stop();
     benchmark::DoNotOptimize(r);
   }
+  cpu.Report(state);
   state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(n) * channels);
 }
 
@@ -75,11 +109,16 @@ void BM_NaiveLoop(benchmark::State& state) {
   const int channels = static_cast<int>(state.range(1));
   const std::vector<double> base = Noise(n, 12345);
   const std::vector<std::size_t> ms = strapcal::AllanAveragingFactors(n, Options());
-  for (auto _ : state)
+  CpuClock cpu;
+  for (auto _ : state) {
+    cpu.Start();
     for (int c = 0; c < channels; ++c) {
       auto r = strapcal_reference::NaiveAllanAdev(base, ms);
       benchmark::DoNotOptimize(r);
     }
+    cpu.Stop();
+  }
+  cpu.Report(state);
   state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(n) * channels);
 }
 
