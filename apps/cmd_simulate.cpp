@@ -13,7 +13,7 @@ namespace strapcal::cli {
 void AddSimulate(CLI::App& app) {
   auto* cmd = app.add_subcommand("simulate", "Simulate an IMU recording with known truth");
   struct Args {
-    std::string procedure = "best6", imu = "paper-fog", out;
+    std::string procedure = "best6", imu = "paper-fog", out, output = "rates";
     std::uint64_t seed = 1;
     double latitude = 43.88, height = 220, dwell = 300, rate = 200, placement = 5.0 / 3600.0;
     double turn_rate = 10, turns = 5;
@@ -22,7 +22,8 @@ void AddSimulate(CLI::App& app) {
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("--procedure,-p", a->procedure,
-                  "Preset (classic6, best6, paper-table3, cube24, paper24, tilted12, polar6, rate) or a JSON file")
+                  "Preset (classic6, best6, paper-table3, cube24, paper24, tilted12, polar6, rate, sys19, "
+                  "hand-sequence) or a JSON file")
       ->capture_default_str();
   cmd->add_option("--imu,-i", a->imu, "IMU preset (paper-fog, nav-fog, tactical-fog, mems) or a JSON parameter file")
       ->capture_default_str();
@@ -36,6 +37,11 @@ void AddSimulate(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--turn-rate-deg-s", a->turn_rate, "Table rate of the rate procedure (deg/s)")->capture_default_str();
   cmd->add_option("--turns", a->turns, "Whole turns per run of the rate procedure")->capture_default_str();
+  cmd->add_option("--output", a->output,
+                  "rates: instantaneous outputs t,gx..az (counts); increments: their integral over each sample "
+                  "interval t,dtheta_x..dv_z (counts*s), as a pulse-output FOG gives")
+      ->check(CLI::IsMember({"rates", "increments"}))
+      ->capture_default_str();
   cmd->add_flag("--temperature", a->temperature, "Add a temp_c column (deg C)");
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
   cmd->add_flag("--force", a->force, "Overwrite an existing session in the output directory");
@@ -63,6 +69,7 @@ void AddSimulate(CLI::App& app) {
     opt.rate_hz = a->rate;
     opt.placement_error_deg = a->placement;
     opt.temperature = a->temperature;
+    opt.output = ParseSampleOutput(a->output);
     if (const std::string err = opt.Validate(); !err.empty()) throw UsageError(err);
     const Session s = SimulateToDirectory(imu, proc, site, opt, a->out);
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -72,9 +79,9 @@ void AddSimulate(CLI::App& app) {
                                   : std::max(s.positions.empty() ? 0.0 : s.positions.back().end_s,
                                              s.rotations.empty() ? 0.0 : s.rotations.back().end_s);
       fmt::print("simulate: {} on {} at {:.4f} deg, {:.0f} m (g {:.6f} m/s^2), {} positions, {} rotations, "
-                 "{:.0f} s at {:g} Hz, seed {} -> {}/{{imu.csv,truth.json,session.json}} in {:.2f} s\n",
+                 "{:.0f} s at {:g} Hz ({}), seed {} -> {}/{{imu.csv,truth.json,session.json}} in {:.2f} s\n",
                  imu.truth.name, proc.name, site.latitude_deg, site.height_m, site.gravity_mps2, s.positions.size(),
-                 s.rotations.size(), duration, s.sample_rate_hz, a->seed, a->out, secs);
+                 s.rotations.size(), duration, s.sample_rate_hz, a->output, a->seed, a->out, secs);
     }
   });
 }

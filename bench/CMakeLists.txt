@@ -5,3 +5,12 @@ foreach(src ${STRAPCAL_BENCH_SOURCES})
   target_link_libraries(${name} PRIVATE strapcal benchmark::benchmark benchmark::benchmark_main)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
 endforeach()
+
+# Study programs (plain main): larger runs that print the figures docs quote.
+file(GLOB STRAPCAL_STUDY_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_study.cpp)
+foreach(src ${STRAPCAL_STUDY_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE strapcal)
+  set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
+endforeach()

@@ -97,6 +97,112 @@ Procedure RateTest(double rate, double turns) {
   return p;
 }
 
+// The attitude a turn leads to from `c` (commanded, no imperfection).
+Eigen::Matrix3d Turned(const Eigen::Matrix3d& c, const ProcedureTurn& t) {
+  return t.frame == "body" ? RotateAboutBodyAxis(c, t.axis, t.angle_rad) : RotateAboutNavAxis(c, t.axis, t.angle_rad);
+}
+
+// The 18 turns of the 19-position systematic calibration scheme (body axis,
+// deg), from x Up, y East, z North: each axis in turn is the rotation axis of
+// three +90 and three -90 turns (z split 1 + 2 / 3), every rotation axis
+// horizontal (East or North) when it turns. After PSINS imupos19.m (Yan
+// Gongmin, after Xie Bo, JCIT 2011); see docs/simulator.md.
+struct SysTurn {
+  int axis;
+  double deg;
+};
+constexpr SysTurn kSys19Turns[18] = {{1, 90},  {1, 90},  {1, 90},  {1, -90}, {1, -90}, {1, -90},
+                                     {2, 90},  {0, 90},  {0, 90},  {0, 90},  {0, -90}, {0, -90},
+                                     {0, -90}, {2, 90},  {2, 90},  {2, -90}, {2, -90}, {2, -90}};
+
+Procedure Sys19() {
+  Procedure p{"sys19", {}};
+  ProcedureStep s = Static("UEN");
+  s.label = "p01-UEN";
+  s.duration_s = 70;  // alignment rest
+  p.steps.push_back(s);
+  for (int i = 0; i < 18; ++i) {
+    ProcedureTurn t;
+    t.frame = "body";
+    t.axis = Eigen::Vector3d::Unit(kSys19Turns[i].axis);
+    t.angle_rad = units::DegToRad(kSys19Turns[i].deg);
+    t.duration_s = 9;  // 10 deg/s
+    t.profile = "trapezoid";
+    t.ramp_s = 0.5;
+    ProcedureStep st;
+    st.c_b_n = Turned(p.steps.back().c_b_n, t);
+    st.turn = t;
+    st.duration_s = 20;
+    st.label = fmt::format("p{:02d}-{}", i + 2, LettersFromOrientation(st.c_b_n, 1e-6).value_or("?"));
+    p.steps.push_back(st);
+  }
+  return p;
+}
+
+// The same turns by hand: bell-shaped rate, 2.5-4 s per turn, rests of 10-30 s,
+// turns that miss by about 1.5 deg, a wobble and a lift of a few cm.
+Procedure HandSequence() {
+  Procedure p{"hand-sequence", {}};
+  constexpr double kRest[18] = {15, 22, 12, 27, 18, 10, 25, 14, 30, 20, 11, 24, 16, 28, 13, 21, 19, 26};
+  constexpr double kTurn[18] = {3, 2.5, 3.5, 3, 4, 2.5, 3, 3.5, 2.5, 4, 3, 3, 2.5, 3.5, 3, 4, 2.5, 3};
+  ProcedureStep s = Static("UEN");
+  s.label = "p01-UEN";
+  s.duration_s = 30;
+  p.steps.push_back(s);
+  for (int i = 0; i < 18; ++i) {
+    ProcedureTurn t;
+    t.frame = "body";
+    t.axis = Eigen::Vector3d::Unit(kSys19Turns[i].axis);
+    t.angle_rad = units::DegToRad(kSys19Turns[i].deg);
+    t.duration_s = kTurn[i];
+    t.profile = "bell";
+    t.angle_error_deg = 1.5;
+    t.wobble_deg = 0.5;
+    t.rate_irregularity = 0.3;
+    t.lift_m = 0.05;
+    ProcedureStep st;
+    st.c_b_n = Turned(p.steps.back().c_b_n, t);
+    st.turn = t;
+    st.duration_s = kRest[i];
+    st.label = fmt::format("p{:02d}-{}", i + 2, LettersFromOrientation(st.c_b_n, 1e-6).value_or("?"));
+    p.steps.push_back(st);
+  }
+  return p;
+}
+
+ProcedureTurn ParseTurn(const nlohmann::json& r, const std::string& where) {
+  ProcedureTurn t;
+  t.frame = r.value("frame", "body");
+  if (t.frame != "nav" && t.frame != "body") throw Error(where + ": turn \"frame\" must be \"nav\" or \"body\"");
+  const auto& ax = r.at("axis");
+  if (ax.is_string()) {
+    const std::string a = ax.get<std::string>();
+    if (t.frame == "nav") {
+      if (a.size() != 1) throw Error(where + ": turn \"axis\" must be one ENU letter or [x, y, z]");
+      t.axis = EnuAxis(a[0]);
+    } else {
+      const std::string names = "xyz";
+      if (a.size() != 1 || names.find(a[0]) == std::string::npos)
+        throw Error(where + ": body turn \"axis\" must be x, y, z or [x, y, z]");
+      t.axis = Eigen::Vector3d::Unit(static_cast<int>(names.find(a[0])));
+    }
+  } else {
+    t.axis = Eigen::Vector3d(ax.at(0).get<double>(), ax.at(1).get<double>(), ax.at(2).get<double>());
+    if (!(t.axis.norm() > 0) || !t.axis.allFinite()) throw Error(where + ": turn \"axis\" is zero");
+    t.axis.normalize();
+  }
+  t.angle_rad = units::DegToRad(r.at("angle_deg").get<double>());
+  t.duration_s = r.at("duration_s").get<double>();
+  t.profile = r.value("profile", "trapezoid");
+  t.ramp_s = r.value("ramp_s", 0.5);
+  t.angle_error_deg = r.value("angle_error_deg", 0.0);
+  t.wobble_deg = r.value("wobble_deg", 0.0);
+  t.rate_irregularity = r.value("rate_irregularity", 0.0);
+  t.lift_m = r.value("lift_m", 0.0);
+  if (const std::string bad = ValidateTurn(t); !bad.empty()) throw Error(where + ": " + bad);
+  return t;
+}
+
 Eigen::Matrix3d ParseAttitude(const nlohmann::json& j, const std::string& where) {
   if (j.is_string()) return OrientationFromLetters(j.get<std::string>());
   if (j.is_object() && j.contains("quaternion")) {
@@ -116,8 +222,31 @@ Eigen::Matrix3d ParseAttitude(const nlohmann::json& j, const std::string& where)
 
 }  // namespace
 
+std::string ValidateTurn(const ProcedureTurn& t) {
+  if (t.frame != "nav" && t.frame != "body")
+    return fmt::format("turn frame \"{}\"; expected \"nav\" or \"body\"", t.frame);
+  if (!t.axis.allFinite() || std::abs(t.axis.norm() - 1.0) > 1e-9) return "turn axis must be a unit vector";
+  if (!std::isfinite(t.angle_rad) || t.angle_rad == 0.0)
+    return fmt::format("turn angle = {} (deg); expected a non-zero angle", units::RadToDeg(t.angle_rad));
+  if (!(t.duration_s > 0) || !std::isfinite(t.duration_s))
+    return fmt::format("turn duration_s = {} (s); expected > 0", t.duration_s);
+  if (t.profile != "trapezoid" && t.profile != "bell")
+    return fmt::format("turn profile \"{}\"; expected \"trapezoid\" or \"bell\"", t.profile);
+  if (t.profile == "trapezoid" && (!(t.ramp_s > 0) || 2.0 * t.ramp_s > t.duration_s))
+    return fmt::format("turn ramp_s = {} (s); expected 0 < ramp_s <= duration_s / 2 = {}", t.ramp_s, t.duration_s / 2);
+  if (!(t.angle_error_deg >= 0) || t.angle_error_deg > 30)
+    return fmt::format("turn angle_error_deg = {} (deg); expected 0 to 30", t.angle_error_deg);
+  if (!(t.wobble_deg >= 0) || t.wobble_deg > 10)
+    return fmt::format("turn wobble_deg = {} (deg); expected 0 to 10", t.wobble_deg);
+  if (!(t.rate_irregularity >= 0) || t.rate_irregularity > 0.9)
+    return fmt::format("turn rate_irregularity = {} (1); expected 0 to 0.9", t.rate_irregularity);
+  if (!(t.lift_m >= 0) || t.lift_m > 2) return fmt::format("turn lift_m = {} (m); expected 0 to 2", t.lift_m);
+  return "";
+}
+
 std::vector<std::string> ProcedurePresetNames() {
-  return {"classic6", "best6", "paper-table3", "cube24", "paper24", "tilted12", "polar6", "rate"};
+  return {"classic6", "best6", "paper-table3", "cube24", "paper24", "tilted12", "polar6", "rate", "sys19",
+          "hand-sequence"};
 }
 
 Procedure ProcedurePreset(const std::string& name, double latitude_deg, double rate_radps, double turns) {
@@ -143,6 +272,8 @@ Procedure ProcedurePreset(const std::string& name, double latitude_deg, double r
   if (name == "paper24") return Paper24();
   if (name == "tilted12") return Tilted12();
   if (name == "polar6") return Polar6(latitude_deg);
+  if (name == "sys19") return Sys19();
+  if (name == "hand-sequence") return HandSequence();
   if (name == "rate") {
     if (!(rate_radps > 0) || !(turns >= 1))
       throw Error(fmt::format("rate procedure: rate {} rad/s and turns {} must be positive, turns >= 1", rate_radps, turns));
@@ -204,8 +335,15 @@ Procedure ProcedureFromJsonText(const std::string& text, const std::string& file
         if (!(std::abs(st.rate_radps) > 0) || !(st.turns > 0))
           throw Error(where + ": \"rate_deg_s\" must be non-zero and \"turns\" positive");
         st.label = s.value("label", fmt::format("r{:02d}", i));
+      } else if (s.contains("turn")) {
+        if (p.steps.empty() || p.steps.back().kind != ProcedureStep::Kind::kStatic)
+          throw Error(where + ": a \"turn\" step must follow a static (or turn) step, whose attitude it turns");
+        const ProcedureTurn t = ParseTurn(s["turn"], where);
+        st.c_b_n = Turned(p.steps.back().c_b_n, t);
+        st.turn = t;
+        st.label = s.value("label", LettersFromOrientation(st.c_b_n, 1e-6).value_or(fmt::format("p{:02d}", i)));
       } else {
-        throw Error(where + ": expected a \"static\" or a \"rotate\" step");
+        throw Error(where + ": expected a \"static\", \"rotate\" or \"turn\" step");
       }
       st.duration_s = s.value("duration_s", 0.0);
       if (!(st.duration_s >= 0)) throw Error(fmt::format("{}: duration_s = {} (s); expected >= 0", where, st.duration_s));

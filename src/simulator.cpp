@@ -26,9 +26,22 @@ double AvarGm(double tau, double T) {
   return 2.0 * T / tau * (1.0 - T / (2.0 * tau) * (3.0 - 4.0 * std::exp(-q) + std::exp(-2.0 * q)));
 }
 
+// A turn of a procedure step (ProcedureTurn) with its imperfections drawn.
+struct TurnMotion {
+  bool bell = false;               // minimum-jerk angle, else trapezoidal rate
+  double ramp_frac = 0;            // trapezoid: ramp / duration
+  double rho = 0, warp_phase = 0;  // rate ripple: time warp u = x + rho/(2 pi m)(sin(2 pi m x + ph) - sin ph)
+  int warp_m = 1;
+  Eigen::Vector3d wob_amp = Eigen::Vector3d::Zero();    // rad
+  Eigen::Vector3d wob_freq = Eigen::Vector3d::Zero();   // Hz
+  Eigen::Vector3d wob_phase = Eigen::Vector3d::Zero();  // rad
+  Eigen::Vector3d end_error = Eigen::Vector3d::Zero();  // small rotation at the end, body (rad)
+  double lift = 0;                 // m
+};
+
 // A piece of the timeline: attitude and table rate as functions of time.
 struct Segment {
-  enum class Kind { kStatic, kSlew, kRotate } kind;
+  enum class Kind { kStatic, kSlew, kRotate, kTurn } kind;
   double t0, t1;
   Eigen::Matrix3d c0;          // attitude at t0
   Eigen::Vector3d axis;        // slew: nav axis; rotate: nav or body axis
@@ -37,6 +50,7 @@ struct Segment {
   double rate = 0;             // rotate: constant rate (rad/s)
   double ramp = 0;             // rotate: spin-up time (s)
   int step = -1;               // procedure step
+  TurnMotion turn;             // turn: axis is a body axis, angle the commanded angle (rad)
 };
 
 // Rotation angle at time tau into a rotate segment with ramps.
@@ -53,6 +67,74 @@ double RotateAngle(const Segment& s, double tau, double* rate) {
   }
   *rate = s.rate;
   return s.rate * (tau - 0.5 * r);
+}
+
+// Minimum-jerk profile s(u) = 10u^3 - 15u^4 + 6u^5 and its derivative.
+double Bell(double u, double* ds) {
+  *ds = 30 * u * u * (1 - u) * (1 - u);
+  return u * u * u * (10 - 15 * u + 6 * u * u);
+}
+
+// exp([w x])^T d/dt exp([w x]) = [J_r(w) wdot x]: the right Jacobian of SO(3).
+Eigen::Matrix3d RightJacobian(const Eigen::Vector3d& w) {
+  const double a = w.norm();
+  Eigen::Matrix3d k;
+  k << 0, -w.z(), w.y(), w.z(), 0, -w.x(), -w.y(), w.x(), 0;
+  double c1, c2;  // (1 - cos a)/a^2, (a - sin a)/a^3
+  if (a < 1e-4) {
+    c1 = 0.5 - a * a / 24;
+    c2 = 1.0 / 6 - a * a / 120;
+  } else {
+    c1 = (1 - std::cos(a)) / (a * a);
+    c2 = (a - std::sin(a)) / (a * a * a);
+  }
+  return Eigen::Matrix3d::Identity() - c1 * k + c2 * k * k;
+}
+
+// A turn: C(t) = C0 R(axis, angle s(u(x))) exp([w(x) x]), x = (t - t0)/T, with
+// w the wobble (zero with zero rate at both ends) plus the end error brought
+// in smoothly; the body may be lifted by `lift` and put down (a_n, v_n in ENU).
+void EvaluateTurn(const Segment& s, double t, Eigen::Matrix3d* c, Eigen::Vector3d* w_table_b, Eigen::Vector3d* a_n,
+                  Eigen::Vector3d* v_n) {
+  const TurnMotion& m = s.turn;
+  const double T = s.t1 - s.t0;
+  const double x = std::clamp((t - s.t0) / T, 0.0, 1.0);
+  const double tau = x * T;
+  constexpr double k2pi = 2 * units::kPi;
+  const double u = x + m.rho / (k2pi * m.warp_m) * (std::sin(k2pi * m.warp_m * x + m.warp_phase) - std::sin(m.warp_phase));
+  const double du = 1 + m.rho * std::cos(k2pi * m.warp_m * x + m.warp_phase);
+  double prof, dprof;
+  if (m.bell) {
+    prof = Bell(u, &dprof);
+  } else {
+    const double r = m.ramp_frac, vp = 1.0 / (1.0 - r);
+    if (u < r) {
+      prof = vp * u * u / (2 * r);
+      dprof = vp * u / r;
+    } else if (u > 1 - r) {
+      prof = 1 - vp * (1 - u) * (1 - u) / (2 * r);
+      dprof = vp * (1 - u) / r;
+    } else {
+      prof = vp * (u - r / 2);
+      dprof = vp;
+    }
+  }
+  const double a = s.angle * prof, a_dot = s.angle * dprof * du / T;
+  const double env = std::pow(std::sin(units::kPi * x), 2), denv = units::kPi * std::sin(k2pi * x) / T;
+  double db;
+  const double b = Bell(x, &db);
+  Eigen::Vector3d w = m.end_error * b, w_dot = m.end_error * (db / T);
+  for (int j = 0; j < 3; ++j) {
+    if (m.wob_amp(j) == 0) continue;
+    const double ph = k2pi * m.wob_freq(j) * tau + m.wob_phase(j);
+    w(j) += m.wob_amp(j) * env * std::sin(ph);
+    w_dot(j) += m.wob_amp(j) * (denv * std::sin(ph) + env * k2pi * m.wob_freq(j) * std::cos(ph));
+  }
+  const Eigen::Matrix3d W = SmallRotation(w);
+  *c = s.c0 * RotationAbout(s.axis, a) * W;
+  *w_table_b = W.transpose() * (s.axis * a_dot) + RightJacobian(w) * w_dot;
+  *v_n = Eigen::Vector3d(0, 0, m.lift * units::kPi * std::sin(k2pi * x) / T);
+  *a_n = Eigen::Vector3d(0, 0, m.lift * 2 * units::kPi * units::kPi * std::cos(k2pi * x) / (T * T));
 }
 
 // Attitude C_b^n and table rate in the body frame at time t in segment s.
@@ -84,6 +166,55 @@ void Evaluate(const Segment& s, double t, Eigen::Matrix3d* c, Eigen::Vector3d* w
       }
       return;
     }
+    case Segment::Kind::kTurn: {
+      Eigen::Vector3d a_n, v_n;
+      EvaluateTurn(s, t, c, w_table_b, &a_n, &v_n);
+      return;
+    }
+  }
+}
+
+// True inputs at time t: body rate (rad/s) and specific force (m/s^2), with the
+// acceleration and Coriolis terms of a lifted turn.
+void TrueInputs(const Segment& s, double t, const Eigen::Vector3d& w_ie_n, const Eigen::Vector3d& f_n,
+                Eigen::Vector3d* w_b, Eigen::Vector3d* f_b) {
+  Eigen::Matrix3d c;
+  Eigen::Vector3d w_table_b;
+  if (s.kind == Segment::Kind::kTurn) {
+    Eigen::Vector3d a_n, v_n;
+    EvaluateTurn(s, t, &c, &w_table_b, &a_n, &v_n);
+    *f_b = c.transpose() * (f_n + a_n + 2.0 * w_ie_n.cross(v_n));
+  } else {
+    Evaluate(s, t, &c, &w_table_b);
+    *f_b = c.transpose() * f_n;
+  }
+  *w_b = c.transpose() * w_ie_n + w_table_b;
+}
+
+// Mean ideal outputs (counts) over [t0, t1]: 3-point Gauss-Legendre on each
+// piece between segment boundaries, exact for the smooth motion within a
+// segment to the order that matters (the K2 term is not linear in u). `si`
+// is the segment holding t0 (advanced as t0 moves on).
+void MeanOutputs(const std::vector<Segment>& segs, std::size_t si, double t0, double t1, const ImuModel& m,
+                 const Eigen::Vector3d& w_ie_n, const Eigen::Vector3d& f_n, Eigen::Vector3d out[2]) {
+  static const double kX[3] = {-std::sqrt(0.6), 0.0, std::sqrt(0.6)};
+  static const double kW[3] = {5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0};
+  out[0].setZero();
+  out[1].setZero();
+  double a = t0;
+  while (a < t1) {
+    while (si + 1 < segs.size() && a >= segs[si].t1) ++si;
+    const double b = si + 1 < segs.size() ? std::min(t1, segs[si].t1) : t1;
+    const double h = b - a;
+    if (h <= 0) break;
+    for (int q = 0; q < 3; ++q) {
+      Eigen::Vector3d w_b, f_b;
+      TrueInputs(segs[si], a + 0.5 * h * (1.0 + kX[q]), w_ie_n, f_n, &w_b, &f_b);
+      const double wq = 0.5 * kW[q] * h / (t1 - t0);
+      out[0] += wq * m.gyro.Output(w_b, f_b);
+      out[1] += wq * m.accel.Output(f_b, Eigen::Vector3d::Zero());
+    }
+    a = b;
   }
 }
 
@@ -137,6 +268,22 @@ class ChannelNoise {
 
 }  // namespace
 
+const char* ToString(SampleOutput o) { return o == SampleOutput::kIncrements ? "increments" : "rates"; }
+
+SampleOutput ParseSampleOutput(const std::string& word) {
+  if (word == "rates") return SampleOutput::kRates;
+  if (word == "increments") return SampleOutput::kIncrements;
+  throw UsageError(fmt::format("unknown sample output \"{}\"; expected rates or increments", word));
+}
+
+std::vector<GaussMarkovComponent> BiasInstabilityComponents(double B) {
+  std::vector<GaussMarkovComponent> out;
+  if (!(B > 0)) return out;
+  const double sigma = 0.664 * B / GaussMarkovSumPlateau();
+  for (int i = 0; i < kGm; ++i) out.push_back({GmTau(i), sigma});
+  return out;
+}
+
 double GaussMarkovSumPlateau() {
   // Geometric mean of the ADEV of the sum over 3 s ... 300 s.
   static const double plateau = [] {
@@ -162,6 +309,32 @@ double BiasInstabilityWindowSd(double B, double T) {
   return std::sqrt(var);
 }
 
+namespace {
+
+// A turn segment from the current true attitude, with its imperfections drawn.
+Segment TurnSegment(const ProcedureTurn& pt, double t, const Eigen::Matrix3d& cur, double placement_error_deg,
+                    Rng& rng) {
+  Segment s{Segment::Kind::kTurn, t, t + pt.duration_s, cur, Eigen::Vector3d::UnitZ(), true, pt.angle_rad, 0, 0, -1, {}};
+  s.axis = pt.frame == "body" ? pt.axis : Eigen::Vector3d(cur.transpose() * pt.axis);
+  TurnMotion& m = s.turn;
+  m.bell = pt.profile == "bell";
+  m.ramp_frac = m.bell ? 0.0 : pt.ramp_s / pt.duration_s;
+  const double miss = units::DegToRad(pt.angle_error_deg > 0 ? pt.angle_error_deg : placement_error_deg);
+  for (int j = 0; j < 3; ++j) m.end_error(j) = miss * rng.Gaussian();
+  m.rho = pt.rate_irregularity;
+  m.warp_m = 1 + static_cast<int>(rng.Uniform() * 2.0);
+  m.warp_phase = 2 * units::kPi * rng.Uniform();
+  for (int j = 0; j < 3; ++j) {
+    m.wob_amp(j) = units::DegToRad(pt.wobble_deg);
+    m.wob_freq(j) = 0.7 + 1.3 * rng.Uniform();  // 0.7 to 2 Hz: a hand's tremor and corrections
+    m.wob_phase(j) = 2 * units::kPi * rng.Uniform();
+  }
+  m.lift = pt.lift_m;
+  return s;
+}
+
+}  // namespace
+
 std::string SimulationOptions::Validate() const {
   if (!(dwell_s > 0)) return fmt::format("invalid option: dwell = {} (s); expected > 0", dwell_s);
   if (!(rate_hz > 0) || rate_hz > 100000) return fmt::format("invalid option: rate = {} (Hz); expected 0 < rate <= 100000", rate_hz);
@@ -182,6 +355,7 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
 
   Rng rng(opt.seed);
   Rng place_rng = rng.Split(100);
+  Rng turn_rng(opt.seed ^ 0x7475726e5eedULL);  // own stream: procedures without turns keep their bytes
   const double sd_place = units::DegToRad(opt.placement_error_deg);
 
   Session session;
@@ -194,6 +368,7 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
   tr.imu = imu.truth;
   tr.site = site;
   tr.seed = opt.seed;
+  tr.output = opt.output;
 
   // Build the timeline.
   std::vector<Segment> segs;
@@ -210,7 +385,7 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
     const double angle = aa.angle();
     if (angle < 1e-12) return;
     const double T = std::max(opt.min_slew_s, 1.5 * units::RadToDeg(angle) / opt.slew_rate_deg_s);
-    segs.push_back({Segment::Kind::kSlew, t, t + T, cur, aa.axis(), false, angle, 0, 0, -1});
+    segs.push_back({Segment::Kind::kSlew, t, t + T, cur, aa.axis(), false, angle, 0, 0, -1, {}});
     t += T;
     cur = target;
   };
@@ -224,14 +399,30 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
                          sd_place * place_rng.Gaussian());
     if ((st.c_b_n - prev_cmd).norm() > 1e-9) dtheta = draw;
     prev_cmd = st.c_b_n;
-    const Eigen::Matrix3d c_true = SmallRotation(dtheta) * st.c_b_n;
+    Eigen::Matrix3d c_true = SmallRotation(dtheta) * st.c_b_n;
+    if (st.kind == ProcedureStep::Kind::kStatic && st.turn) {
+      if (!have_cur || i == 0 || proc.steps[i - 1].kind != ProcedureStep::Kind::kStatic)
+        throw Error(fmt::format("step \"{}\": a turn must follow a static step", st.label));
+      if (const std::string bad = ValidateTurn(*st.turn); !bad.empty())
+        throw UsageError(fmt::format("step \"{}\": {}", st.label, bad));
+      segs.push_back(TurnSegment(*st.turn, t, cur, opt.placement_error_deg, turn_rng));
+      t = segs.back().t1;
+      Eigen::Matrix3d c_end;
+      Eigen::Vector3d w_dummy;
+      Evaluate(segs.back(), segs.back().t1, &c_end, &w_dummy);
+      cur = c_end;
+      // The mounting of a later step at this commanded attitude is where the turn left it.
+      const Eigen::AngleAxisd miss(Eigen::Matrix3d(c_end * st.c_b_n.transpose()));
+      dtheta = miss.angle() * miss.axis();
+      c_true = c_end;
+    }
     tr.labels.push_back(st.label);
     tr.c_b_n_true.push_back(c_true);
     slew_to(c_true);
     if (st.kind == ProcedureStep::Kind::kStatic) {
       const double d = st.duration_s > 0 ? st.duration_s : opt.dwell_s;
       segs.push_back({Segment::Kind::kStatic, t, t + d, cur, Eigen::Vector3d::UnitZ(), false, 0, 0, 0,
-                      static_cast<int>(i)});
+                      static_cast<int>(i), {}});
       SessionPosition p;
       p.label = st.label;
       p.c_b_n = st.c_b_n;
@@ -244,7 +435,7 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
       const double ramp = opt.spin_up_s;
       const double T_const = st.turns * 2.0 * units::kPi / std::abs(st.rate_radps);
       Segment s{Segment::Kind::kRotate, t, t + T_const + 2 * ramp, cur, st.axis.normalized(), st.frame == "body",
-                0, st.rate_radps, ramp, static_cast<int>(i)};
+                0, st.rate_radps, ramp, static_cast<int>(i), {}};
       segs.push_back(s);
       SessionRotation r;
       r.label = st.label;
@@ -282,16 +473,23 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
   const Eigen::Vector3d f_n = site.SpecificForceEnu();
   const long n_samples = static_cast<long>(std::floor(t_end * opt.rate_hz));
   std::size_t si = 0;
-  Eigen::Matrix3d c;
-  Eigen::Vector3d w_table_b = Eigen::Vector3d::Zero();
+  const bool increments = opt.output == SampleOutput::kIncrements;
   for (long k = 0; k < n_samples; ++k) {
     const double tk = k * dt;
     while (si + 1 < segs.size() && tk >= segs[si].t1) ++si;
-    Evaluate(segs[si], tk, &c, &w_table_b);
-    const Eigen::Vector3d w_b = c.transpose() * w_ie_n + w_table_b;
-    const Eigen::Vector3d f_b = c.transpose() * f_n;
-    Eigen::Vector3d out[2] = {imu.truth.gyro.Output(w_b, f_b), imu.truth.accel.Output(f_b, Eigen::Vector3d::Zero())};
-    const bool in_dwell = segs[si].kind == Segment::Kind::kStatic && tk >= segs[si].t0 && tk < segs[si].t1;
+    Eigen::Vector3d out[2];
+    bool in_dwell;
+    if (increments) {
+      // Interval (tk, tk + dt]: the mean output over it, later times dt.
+      MeanOutputs(segs, si, tk, tk + dt, imu.truth, w_ie_n, f_n, out);
+      in_dwell = segs[si].kind == Segment::Kind::kStatic && tk >= segs[si].t0 && tk + dt <= segs[si].t1 + 1e-9 * dt;
+    } else {
+      Eigen::Vector3d w_b, f_b;
+      TrueInputs(segs[si], tk, w_ie_n, f_n, &w_b, &f_b);
+      out[0] = imu.truth.gyro.Output(w_b, f_b);
+      out[1] = imu.truth.accel.Output(f_b, Eigen::Vector3d::Zero());
+      in_dwell = segs[si].kind == Segment::Kind::kStatic && tk >= segs[si].t0 && tk < segs[si].t1;
+    }
     drift_n += in_dwell;
     for (int ch = 0; ch < 6; ++ch) {
       const TriadModel& m = ch < 3 ? imu.truth.gyro : imu.truth.accel;
@@ -299,6 +497,7 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
       const double e = m.scale_factor(i) * noise[ch].Next(k);
       if (in_dwell) drift_sum[ch] += m.scale_factor(i) * noise[ch].slow();
       double y = out[ch / 3](i) + e;
+      if (increments) y *= dt;  // counts·s over the interval
       const double q = m.quantization_counts(i);
       if (q > 0) {
         // Pulse output with remainder carry: the running sum stays exact.
@@ -310,7 +509,7 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
       out[ch / 3](i) = y;
     }
     const double temp = opt.temperature ? 25.0 + 2.0 * (1.0 - std::exp(-tk / 1800.0)) + 0.01 * temp_rng.Gaussian() : 0.0;
-    sink(tk, out[0], out[1], temp);
+    sink(increments ? tk + dt : tk, out[0], out[1], temp);
   }
   tr.gyro_session_bias = imu.truth.gyro.bias;
   tr.accel_session_bias = imu.truth.accel.bias;
@@ -330,6 +529,7 @@ std::string TruthToJson(const SimulationTruth& t, const std::string& procedure_n
   j["imu"] = t.imu.name;
   j["procedure"] = procedure_name;
   j["seed"] = t.seed;
+  if (t.output == SampleOutput::kIncrements) j["samples"] = ToString(t.output);
   j["site"] = {{"latitude_deg", t.site.latitude_deg},
                {"height_m", t.site.height_m},
                {"gravity_mps2", t.site.gravity_mps2},
@@ -360,13 +560,18 @@ Session SimulateToDirectory(const ImuPreset& imu, const Procedure& procedure, co
   if (ec || !fs::is_directory(dir)) throw Error(fmt::format("{}: cannot create the output directory: {}", dir, ec.message()));
   AtomicFile csv(dir + "/imu.csv");
   fmt::memory_buffer buf;
-  fmt::format_to(std::back_inserter(buf), "t,gx,gy,gz,ax,ay,az{}\n", options.temperature ? ",temp_c" : "");
+  const bool increments = options.output == SampleOutput::kIncrements;
+  fmt::format_to(std::back_inserter(buf), "{}{}\n",
+                 increments ? "t,dtheta_x,dtheta_y,dtheta_z,dv_x,dv_y,dv_z" : "t,gx,gy,gz,ax,ay,az",
+                 options.temperature ? ",temp_c" : "");
   const bool qg = (imu.truth.gyro.quantization_counts.array() == 1.0).all();
   const bool qa = (imu.truth.accel.quantization_counts.array() == 1.0).all();
   auto put = [&](const Eigen::Vector3d& v, bool integer) {
     for (int i = 0; i < 3; ++i) {
       if (integer)
         fmt::format_to(std::back_inserter(buf), ",{}", static_cast<long long>(v(i)));
+      else if (increments)
+        fmt::format_to(std::back_inserter(buf), ",{:.10g}", v(i));
       else
         fmt::format_to(std::back_inserter(buf), ",{:.4f}", v(i));
     }

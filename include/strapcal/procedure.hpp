@@ -4,10 +4,30 @@
 /// Presets reproduce the designs of method.md (§2.5, §2.6, §4.3); a user file
 /// (JSON) can list its own.
 #include <Eigen/Core>
+#include <optional>
 #include <string>
 #include <vector>
 
 namespace strapcal {
+
+/// How a static step is reached from the step before: a turn about one axis
+/// through a given angle in a given time, as a two-axis table or a hand would
+/// turn it. Without one, the simulator slews along the shortest rotation.
+struct ProcedureTurn {
+  std::string frame = "body";  ///< "body": axis fixed in the body; "nav": axis in ENU
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();  ///< unit axis
+  double angle_rad = 0;        ///< signed turn angle (rad), right hand about `axis`
+  double duration_s = 0;       ///< time of the turn (s), > 0
+  /// Rate profile: "trapezoid" (table: ramps of `ramp_s`, constant rate between)
+  /// or "bell" (hand: minimum-jerk angle, rate zero at both ends).
+  std::string profile = "trapezoid";
+  double ramp_s = 0.5;         ///< trapezoid: rate ramp at each end (s)
+  // Imperfections, drawn by the simulator from its seed (0 = a perfect turn).
+  double angle_error_deg = 0;  ///< 1-sigma per axis of the small rotation by which the turn misses (deg); 0: --placement-error-deg
+  double wobble_deg = 0;       ///< amplitude of the wobble about the body axes during the turn (deg)
+  double rate_irregularity = 0;  ///< relative ripple of the rate during the turn (1), in [0, 0.9]
+  double lift_m = 0;           ///< height by which the body is lifted and put down during the turn (m)
+};
 
 /// One step of a procedure.
 struct ProcedureStep {
@@ -22,6 +42,9 @@ struct ProcedureStep {
   Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();
   double rate_radps = 0;      ///< signed rate (rad/s)
   double turns = 0;           ///< turns at constant rate (1)
+  /// Static steps: how the simulator reaches this position from the step
+  /// before (which must be static); c_b_n is then that attitude turned.
+  std::optional<ProcedureTurn> turn;
 };
 
 struct Procedure {
@@ -29,17 +52,24 @@ struct Procedure {
   std::vector<ProcedureStep> steps;
 };
 
+/// Empty when the turn is valid, else what is wrong with its unit.
+std::string ValidateTurn(const ProcedureTurn& t);
+
 /// Names of the built-in presets, for messages and --help.
 std::vector<std::string> ProcedurePresetNames();
 /// A preset by name: classic6, best6, paper-table3, cube24, paper24,
-/// tilted12, polar6, rate. `latitude_deg` is needed by polar6 (Earth's axis);
+/// tilted12, polar6, rate, sys19, hand-sequence. `latitude_deg` is needed by polar6 (Earth's axis);
 /// `rate_radps` and `turns` by rate. Throws Error naming the known presets.
 Procedure ProcedurePreset(const std::string& name, double latitude_deg, double rate_radps = 0.17453292519943295,
                           double turns = 5);
 /// Reads a procedure from a JSON file:
 /// {"name": "...", "steps": [{"static": "ENU", "duration_s": 300},
 ///   {"static": {"quaternion": [w,x,y,z]}}, {"rotate": {"start": "ENU", "axis": "U", "frame": "nav",
-///   "rate_deg_s": 10, "turns": 5}}]}
+///   "rate_deg_s": 10, "turns": 5}},
+///   {"turn": {"axis": "y", "frame": "body", "angle_deg": 90, "duration_s": 9}, "duration_s": 20}]}
+/// A "turn" step is a static position reached from the static step before it
+/// by that turn (optional "profile", "ramp_s", "angle_error_deg", "wobble_deg",
+/// "rate_irregularity", "lift_m" as in ProcedureTurn).
 Procedure LoadProcedure(const std::string& file);
 /// Parses the text of a procedure file; `file` names it in messages (and gives the default name).
 Procedure ProcedureFromJsonText(const std::string& text, const std::string& file);

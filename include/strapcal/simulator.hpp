@@ -16,6 +16,16 @@
 
 namespace strapcal {
 
+/// What each sample holds.
+enum class SampleOutput {
+  kRates,       ///< the outputs at the sample time t (counts): gx..az
+  kIncrements,  ///< the integral of the outputs over the sample interval (t - 1/rate, t] (counts·s):
+                ///< dtheta_x..dv_z; the exact integrals of the true motion through the error model
+};
+const char* ToString(SampleOutput o);  ///< "rates", "increments"
+/// Parses "rates" or "increments"; throws UsageError naming both.
+SampleOutput ParseSampleOutput(const std::string& word);
+
 struct SimulationOptions {
   std::uint64_t seed = 1;
   double dwell_s = 300;             ///< default static dwell (s), for steps without their own
@@ -27,6 +37,10 @@ struct SimulationOptions {
   /// for a precision table, 0.5-2 for positions set by hand.
   double placement_error_deg = 5.0 / 3600.0;
   bool temperature = false;         ///< add a temp_c column (deg C); the model has no temperature terms
+  /// Rates (instantaneous outputs) or increments (their integral over each
+  /// sample interval, as a pulse-output FOG gives; quantization then applies
+  /// to the increment, in counts·s).
+  SampleOutput output = SampleOutput::kRates;
   std::string Validate() const;     ///< empty when valid
 };
 
@@ -42,9 +56,11 @@ struct SimulationTruth {
   /// can recover this, not the turn-on bias alone.
   Eigen::Vector3d gyro_session_bias = Eigen::Vector3d::Zero();
   Eigen::Vector3d accel_session_bias = Eigen::Vector3d::Zero();
+  SampleOutput output = SampleOutput::kRates;  ///< what imu.csv holds ("samples" in truth.json when increments)
 };
 
-/// Receives each sample: time (s), gyro and accel outputs (counts), temperature (deg C).
+/// Receives each sample: time (s), gyro and accel outputs (counts; increments:
+/// counts·s over the interval ending at t), temperature (deg C).
 using SampleSink = std::function<void(double t_s, const Eigen::Vector3d& gyro, const Eigen::Vector3d& accel,
                                       double temp_c)>;
 
@@ -65,6 +81,17 @@ std::string TruthToJson(const SimulationTruth& t, const std::string& procedure_n
 /// sigma of each Gauss-Markov component; the simulator scales by
 /// 0.664 B / this so the ADEV plateau (3 s to 300 s) sits at 0.664 B.
 double GaussMarkovSumPlateau();
+
+/// One first-order Gauss-Markov component of the bias-instability process.
+struct GaussMarkovComponent {
+  double tau_s = 0;   ///< correlation time (s)
+  double sigma = 0;   ///< stationary 1-sigma (unit of the floor)
+};
+/// strapcal's model of bias instability with floor B (unit): the components
+/// whose sum the simulator draws (T_c 0.32 s to 681 s, flat Allan deviation
+/// 0.664 B from 3 s to 300 s). Estimators that carry the drift as states use
+/// the same model of a noise specification.
+std::vector<GaussMarkovComponent> BiasInstabilityComponents(double bias_instability);
 
 /// 1-sigma error of a `window_s` average of the simulator's bias-instability
 /// process with floor B (unit): larger than 0.664 B, since flicker noise
