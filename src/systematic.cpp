@@ -855,14 +855,50 @@ Eng EngOf(const std::string& name) {
   return {1.0, "?"};
 }
 
-// What motion a term needs, for the observability message.
-std::string MotionFor(const std::string& name) {
-  const char axis = name.back();  // the input axis a term needs motion about or along
-  if (name.find("gyro_scale_factor") == 0 || name.find("gyro_misalignment") == 0)
-    return fmt::format("a rotation about body {}", axis);
-  if (name.find("gyro_bias") == 0) return fmt::format("rests with body {} in different directions", axis);
-  if (name.find("accel_second_order") == 0) return fmt::format("rests with body {} vertical and horizontal", axis);
-  return fmt::format("rests with body {} up and with body {} down", axis, axis);
+// What the sequence did: turn angle about each body axis (rad) and the
+// gravity directions of the rests (body frame), for the observability message.
+struct MotionSummary {
+  Eigen::Vector3d turned = Eigen::Vector3d::Zero();
+  std::vector<Eigen::Vector3d> up;  // unit specific force at each rest
+  bool Turned(int j) const { return turned(j) > units::DegToRad(45); }
+  bool UpAndDown(int j) const {
+    bool u = false, d = false;
+    for (const auto& v : up) {
+      u = u || v(j) > 0.7;
+      d = d || v(j) < -0.7;
+    }
+    return u && d;
+  }
+  bool VerticalAndLevel(int j) const {
+    bool v = false, l = false;
+    for (const auto& x : up) {
+      v = v || std::abs(x(j)) > 0.7;
+      l = l || std::abs(x(j)) < 0.3;
+    }
+    return v && l;
+  }
+};
+
+// The motion a term needs, and whether the sequence has it.
+std::string MotionFor(const std::string& name, const MotionSummary& m) {
+  const int j = static_cast<int>(std::string("xyz").find(name.back()));  // the input axis the term acts on
+  std::string need;
+  bool have = true;
+  if (name.find("gyro_scale_factor") == 0 || name.find("gyro_misalignment") == 0) {
+    need = fmt::format("a rotation about body {}", name.back());
+    have = m.Turned(j);
+  } else if (name.find("gyro_bias") == 0) {
+    need = fmt::format("rests with body {} vertical and level", name.back());
+    have = m.VerticalAndLevel(j);
+  } else if (name.find("accel_second_order") == 0) {
+    need = fmt::format("rests with body {} vertical and level", name.back());
+    have = m.VerticalAndLevel(j);
+  } else {
+    need = fmt::format("rests with body {} up and with body {} down", name.back(), name.back());
+    have = m.UpAndDown(j);
+  }
+  if (have) return "the sequence has " + need + ", but the term is not separated from the others listed";
+  return "it needs " + need;
 }
 
 // Means over a rest's update window with a calibration: rate (rad/s), force (m/s^2), duration (s).
@@ -1035,6 +1071,7 @@ SystematicResult SystematicCalibrate(const Recording& rec, const std::vector<Res
                             used.front().label));
 
   // Every rest must be at rest (prior calibration, 1-s means).
+  MotionSummary motion;
   {
     const Calib c(prior);
     const double Om = site.earth_rate_radps, g = site.gravity_mps2;
@@ -1049,10 +1086,15 @@ SystematicResult SystematicCalibrate(const Recording& rec, const std::vector<Res
                               5.0 * g * (o.accel_scale_factor_sd_ppm * units::kPpm +
                                          o.accel_misalignment_sd_arcsec * units::kArcsec);
     Increment inc;
+    for (std::size_t k = used.front().a + 1; k <= used.back().b; ++k) {
+      MakeIncrement(rec, o.samples, c, k, &inc);
+      if (inc.dth.norm() > units::DegToRad(1.0) * inc.dt) motion.turned += inc.dth.cwiseAbs();
+    }
     for (const UsedRest& r : used) {
       Eigen::Vector3d wm, fm;
       double T;
       RestMeans(rec, o.samples, c, r, &wm, &fm, &T);
+      motion.up.push_back(fm.normalized());
       double dw = 0, df = 0;
       Eigen::Vector3d bw = Eigen::Vector3d::Zero(), bf = Eigen::Vector3d::Zero();
       double bt = 0;
@@ -1123,13 +1165,14 @@ SystematicResult SystematicCalibrate(const Recording& rec, const std::vector<Res
         const double ratio = sd(i) / eng.prior_sd()(i);
         if (ratio <= o.max_sigma_ratio) continue;
         const Eng e = EngOf(eng.names()[i]);
-        list += fmt::format("{}{} (1-sigma {:.3g} {} after the sequence, {:.3g} {} before; it needs {})",
+        list += fmt::format("{}{} (1-sigma {:.3g} {} after the sequence, {:.3g} {} before; {})",
                             count++ ? "; " : "", eng.names()[i], sd(i) * e.scale, e.unit,
-                            eng.prior_sd()(i) * e.scale, e.unit, MotionFor(eng.names()[i]));
+                            eng.prior_sd()(i) * e.scale, e.unit, MotionFor(eng.names()[i], motion));
       }
       if (count > 0)
         throw Error(fmt::format("systematic: the sequence does not determine {} term{}: {}. Add that motion to the "
-                                "sequence (max_sigma_ratio {:g})",
+                                "sequence (or accept estimates that stay at the prior with max_sigma_ratio = 1; it "
+                                "is {:g})",
                                 count, count > 1 ? "s" : "", list, o.max_sigma_ratio));
       if (po.heading_unseen)
         res.warnings.push_back("the gyros cannot see the horizontal Earth rate at the alignment rest: the initial "

@@ -246,3 +246,186 @@ TEST(SimulateCli, RejectsAnUnwritableOutputDirectory) {
   EXPECT_NE(r.err.find("cannot create the output directory"), std::string::npos) << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1);
 }
+
+namespace {
+
+// An ideal IMU (unit scale factor, no bias, no noise, no quantization): outputs in rad/s and m/s^2.
+ImuPreset Ideal() {
+  ImuPreset p;
+  p.truth.name = p.nominal.name = "ideal";
+  return p;
+}
+
+}  // namespace
+
+TEST(Simulator, IncrementsAreTheExactIntegralsOfTheOutputsOverEachInterval) {
+  // An increment at 50 Hz equals the sum of the 16 increments at 800 Hz that
+  // tile its interval, and the integral of the rates sampled at 3200 Hz.
+  const Site site = Site::At(43.88, 220.0);
+  const Procedure p = ProcedurePreset("hand-sequence", site.latitude_deg);
+  ImuPreset imu = MakeImuPreset("nav-fog", 3);
+  for (TriadModel* t : {&imu.truth.gyro, &imu.truth.accel}) {
+    t->white_noise_density.setZero();
+    t->bias_instability.setZero();
+    t->quantization_counts.setZero();
+  }
+  imu.truth.accel.second_order = Eigen::Vector3d(1e-5, -2e-5, 3e-5);  // not linear in the input
+  SimulationOptions o;
+  o.output = SampleOutput::kIncrements;
+  o.rate_hz = 50;
+  Session s;
+  SimulationTruth t;
+  const Recording coarse = RunSim(imu, p, site, o, &s, &t);
+  o.rate_hz = 800;
+  const Recording fine = RunSim(imu, p, site, o, &s, &t);
+  o.output = SampleOutput::kRates;
+  o.rate_hz = 3200;
+  const Recording rates = RunSim(imu, p, site, o, &s, &t);
+  ASSERT_EQ(fine.size(), 16 * coarse.size());
+  double worst_fine = 0, worst_rates = 0, scale_g = 0, scale_a = 0;
+  for (std::size_t k = 0; k < coarse.size(); ++k) {
+    Eigen::Vector3d g = Eigen::Vector3d::Zero(), a = Eigen::Vector3d::Zero();
+    for (std::size_t j = 16 * k; j < 16 * k + 16; ++j) {
+      g += fine.gyro[j];
+      a += fine.accel[j];
+    }
+    // Trapezoid over the 64 rate samples of the interval [t - 1/50, t].
+    Eigen::Vector3d gr = Eigen::Vector3d::Zero();
+    for (std::size_t j = 64 * k; j < 64 * k + 64 && j + 1 < rates.size(); ++j)
+      gr += 0.5 * (rates.gyro[j] + rates.gyro[j + 1]) / 3200.0;
+    worst_fine = std::max({worst_fine, (g - coarse.gyro[k]).norm(), (a - coarse.accel[k]).norm() * 1e-3});
+    if (64 * k + 64 < rates.size()) worst_rates = std::max(worst_rates, (gr - coarse.gyro[k]).norm());
+    scale_g = std::max(scale_g, coarse.gyro[k].norm());
+    scale_a = std::max(scale_a, coarse.accel[k].norm());
+  }
+  EXPECT_NEAR(coarse.t[0], 0.02, 1e-12);  // the interval ending at t
+  EXPECT_LT(worst_fine, 1e-9 * scale_g);
+  EXPECT_LT(worst_rates, 1e-5 * scale_g);  // the trapezoid's own error at 3200 Hz
+  std::printf("[ figures ] increments vs their sub-intervals: %.2g (relative %.2g); vs rates at 3200 Hz: %.2g\n",
+              worst_fine, worst_fine / scale_g, worst_rates / scale_g);
+}
+
+TEST(Simulator, Sys19TurnsNinetyDegreesAboutHorizontalBodyAxesAndComesBack) {
+  const Site site = Site::At(43.88, 220.0);
+  const Procedure p = ProcedurePreset("sys19", site.latitude_deg);
+  ASSERT_EQ(p.steps.size(), 19u);
+  EXPECT_EQ(p.steps[0].label, "p01-UEN");
+  EXPECT_FALSE(p.steps[0].turn);
+  EXPECT_EQ(p.steps[0].duration_s, 70);
+  int per_axis[3] = {0, 0, 0};
+  for (std::size_t i = 1; i < p.steps.size(); ++i) {
+    const ProcedureStep& st = p.steps[i];
+    ASSERT_TRUE(st.turn);
+    EXPECT_EQ(st.turn->frame, "body");
+    EXPECT_NEAR(std::abs(st.turn->angle_rad), units::kPi / 2, 1e-12);
+    EXPECT_EQ(st.turn->duration_s, 9);
+    EXPECT_EQ(st.duration_s, 20);
+    // A two-axis table turns about a horizontal axis: the body axis is East or North.
+    const Eigen::Vector3d axis_n = p.steps[i - 1].c_b_n * st.turn->axis;
+    EXPECT_NEAR(axis_n.z(), 0.0, 1e-12) << st.label;
+    ++per_axis[(st.turn->axis.array().abs() > 0.5).cast<int>().matrix().dot(Eigen::Vector3i(0, 1, 2))];
+    EXPECT_LT((st.c_b_n - RotateAboutBodyAxis(p.steps[i - 1].c_b_n, st.turn->axis, st.turn->angle_rad)).norm(), 1e-12);
+  }
+  EXPECT_EQ(per_axis[0], 6);
+  EXPECT_EQ(per_axis[1], 6);
+  EXPECT_EQ(per_axis[2], 6);
+  EXPECT_LT((p.steps.back().c_b_n - p.steps.front().c_b_n).norm(), 1e-12);
+  // Simulated: 70 s, then 18 x (9 s turn + 20 s rest); the table turns exactly (5 arcsec misses).
+  SimulationOptions o;
+  o.rate_hz = 20;
+  Session s;
+  SimulationTruth t;
+  RunSim(Ideal(), p, site, o, &s, &t);
+  ASSERT_EQ(s.positions.size(), 19u);
+  EXPECT_NEAR(s.positions.back().end_s, 70 + 18 * 29.0, 1e-9);
+  for (std::size_t i = 0; i < 19; ++i) {
+    const Eigen::AngleAxisd miss(Eigen::Matrix3d(t.c_b_n_true[i] * p.steps[i].c_b_n.transpose()));
+    EXPECT_LT(miss.angle(), 60 * units::kArcsec) << i;
+  }
+}
+
+TEST(Simulator, HandSequenceTurnsMissByDegreesWobbleAndComeToRest) {
+  const Site site = Site::At(43.88, 220.0);
+  const Procedure p = ProcedurePreset("hand-sequence", site.latitude_deg);
+  ASSERT_EQ(p.steps.size(), 19u);
+  SimulationOptions o;
+  o.rate_hz = 100;
+  Session s;
+  SimulationTruth t;
+  const Recording rec = RunSim(Ideal(), p, site, o, &s, &t);
+  double miss_max = 0;
+  for (std::size_t i = 1; i < 19; ++i) {
+    EXPECT_GE(p.steps[i].duration_s, 10);
+    EXPECT_LE(p.steps[i].duration_s, 30);
+    // Each turn is 90 deg give or take its miss; the misses add up.
+    const Eigen::AngleAxisd turn(Eigen::Matrix3d(t.c_b_n_true[i - 1].transpose() * t.c_b_n_true[i]));
+    EXPECT_NEAR(turn.angle(), units::kPi / 2, units::DegToRad(8)) << i;
+    const Eigen::AngleAxisd miss(Eigen::Matrix3d(t.c_b_n_true[i] * p.steps[i].c_b_n.transpose()));
+    miss_max = std::max(miss_max, miss.angle());
+  }
+  EXPECT_GT(miss_max, units::DegToRad(1));
+  // At rest: Earth rate and gravity only; in a turn: rate about the other axes too (wobble), and the lift.
+  for (std::size_t i = 1; i < 19; ++i) {
+    const SessionPosition& r = s.positions[i];
+    const std::size_t k = rec.LowerIndex(0.5 * (r.start_s + r.end_s));
+    EXPECT_NEAR(rec.gyro[k].norm(), site.earth_rate_radps, 1e-12);
+    EXPECT_NEAR(rec.accel[k].norm(), site.gravity_mps2, 1e-9);
+    const SessionPosition& before = s.positions[i - 1];
+    double off_axis = 0, force = 0;
+    const int axis = (p.steps[i].turn->axis.array().abs() > 0.5).cast<int>().matrix().dot(Eigen::Vector3i(0, 1, 2));
+    for (std::size_t j = rec.LowerIndex(before.end_s); j < rec.LowerIndex(r.start_s); ++j) {
+      for (int a = 0; a < 3; ++a)
+        if (a != axis) off_axis = std::max(off_axis, std::abs(rec.gyro[j](a)));
+      force = std::max(force, std::abs(rec.accel[j].norm() - site.gravity_mps2));
+    }
+    EXPECT_GT(off_axis, units::DegToRad(0.5)) << i;  // deg/s of wobble
+    EXPECT_GT(force, 0.01) << i;                      // m/s^2 of lifting
+  }
+}
+
+TEST(ProcedureFile, ATurnStepReachesTheTurnedAttitudeAndBadTurnsAreNamed) {
+  const Procedure p = ProcedureFromJsonText(
+      R"({"name": "two", "steps": [{"static": "ENU", "duration_s": 30},
+          {"turn": {"axis": "x", "angle_deg": 90, "duration_s": 4, "profile": "bell", "wobble_deg": 0.2}, "duration_s": 15},
+          {"turn": {"axis": "U", "frame": "nav", "angle_deg": -90, "duration_s": 9}, "label": "last"}]})",
+      "two.json");
+  ASSERT_EQ(p.steps.size(), 3u);
+  ASSERT_TRUE(p.steps[1].turn);
+  EXPECT_EQ(p.steps[1].label, "EUS");  // ENU turned +90 about body x
+  EXPECT_EQ(p.steps[1].turn->profile, "bell");
+  EXPECT_DOUBLE_EQ(p.steps[1].duration_s, 15);
+  EXPECT_EQ(p.steps[2].label, "last");
+  EXPECT_LT((p.steps[2].c_b_n - RotateAboutNavAxis(p.steps[1].c_b_n, Eigen::Vector3d::UnitZ(), -units::kPi / 2)).norm(),
+            1e-12);
+  auto msg = [](const std::string& text) {
+    try {
+      ProcedureFromJsonText(text, "p.json");
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_EQ(msg(R"({"steps": [{"turn": {"axis": "x", "angle_deg": 90, "duration_s": 4}}]})"),
+            "p.json: steps[0]: a \"turn\" step must follow a static (or turn) step, whose attitude it turns");
+  EXPECT_EQ(msg(R"({"steps": [{"static": "ENU"}, {"turn": {"axis": "x", "angle_deg": 90, "duration_s": 0}}]})"),
+            "p.json: steps[1]: turn duration_s = 0 (s); expected > 0");
+  EXPECT_EQ(msg(R"({"steps": [{"static": "ENU"}, {"turn": {"axis": "q", "angle_deg": 90, "duration_s": 3}}]})"),
+            "p.json: steps[1]: body turn \"axis\" must be x, y, z or [x, y, z]");
+  EXPECT_EQ(
+      msg(R"({"steps": [{"static": "ENU"}, {"turn": {"axis": "x", "angle_deg": 90, "duration_s": 3, "ramp_s": 2}}]})"),
+      "p.json: steps[1]: turn ramp_s = 2 (s); expected 0 < ramp_s <= duration_s / 2 = 1.5");
+}
+
+TEST(SimulateCli, WritesIncrementsWithTheirOwnColumnNames) {
+  const std::string d = test::TempDir("increments");
+  const auto r = test::RunCli("simulate --procedure sys19 --imu nav-fog --rate 50 --output increments -q --out " + d);
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const std::string csv = ReadFile(d + "/imu.csv");
+  EXPECT_EQ(csv.substr(0, csv.find('\n')), "t,dtheta_x,dtheta_y,dtheta_z,dv_x,dv_y,dv_z");
+  EXPECT_EQ(csv.substr(csv.find('\n') + 1, 9), "0.020000,");  // the first interval ends at 1/rate
+  EXPECT_NE(ReadFile(d + "/truth.json").find("\"samples\": \"increments\""), std::string::npos);
+  const auto bad = test::RunCli("simulate --output pulses --out " + d + "/x");
+  EXPECT_EQ(bad.exit_code, 2);
+  EXPECT_NE(bad.err.find("--output"), std::string::npos) << bad.err;
+  EXPECT_FALSE(fs::exists(d + "/x"));
+}
