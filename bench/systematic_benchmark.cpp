@@ -7,6 +7,7 @@
 
 #include "strapcal/simulator.hpp"
 #include "strapcal/systematic.hpp"
+#include "systematic_support.hpp"
 
 using namespace strapcal;
 
@@ -21,6 +22,7 @@ double PeakRssMb() {
 struct Data {
   Recording rec;
   Session session;
+  SimulationTruth truth;
 };
 
 Procedure Stretched(double rest_s) {
@@ -42,7 +44,7 @@ Data Make(const Procedure& p, SampleOutput output = SampleOutput::kIncrements) {
                          d.rec.gyro.push_back(g);
                          d.rec.accel.push_back(a);
                        },
-                       nullptr);
+                       &d.truth);
   return d;
 }
 
@@ -62,12 +64,16 @@ void Calibrate(benchmark::State& st, const Data& d) {
   const double rss_before = PeakRssMb();
   int passes = 0;
   std::size_t samples = 0;
+  double max_z = 0;
   for (auto _ : st) {
     const SystematicResult r = SystematicCalibrate(d.rec, rests, d.session.site, d.session.nominal, o);
     passes = r.passes;
     samples = r.samples;
+    const auto truth = sys_study::TruthTerms(r, d.truth);  // the result is right, not only fast
+    for (const auto& t : r.terms) max_z = std::max(max_z, std::abs(t.value - truth.at(t.name)) / t.sd);
     benchmark::DoNotOptimize(r.terms.data());
   }
+  st.counters["max_abs_z"] = max_z;
   st.counters["samples"] = static_cast<double>(samples);
   st.counters["passes"] = passes;
   st.counters["samples_per_s"] =

@@ -726,7 +726,7 @@ PassOutput Engine::Run(const ImuModel& cur, int pass) const {
       P(j, j) += vE / (sc(j) * sc(j));
     }
 
-    // Zero velocity: z = v_nav = dv + noise; three scalar updates, then feedback.
+    // Zero velocity: z = v_nav = dv + noise; three scalar updates.
     if (iv.zupt) {
       const Eigen::Vector3d z = nav.velocity();
       for (int i = 0; i < 3; ++i) {

@@ -26,9 +26,10 @@
 /// vector with the two-sample coning correction, velocity with the rotation
 /// and sculling corrections), propagate the covariance every update interval
 /// with the transition accumulated over the samples, update with zero
-/// velocity every `zupt_interval_s` at the rests, feed the attitude and
-/// velocity errors back at each update, and the calibration terms after each
-/// pass over the whole sequence; passes repeat (Gauss-Newton on the whole
+/// velocity every `zupt_interval_s` at the rests. Nothing is fed back within
+/// a pass (estimates the data have not yet separated would move the
+/// navigation off the truth); the calibration takes the correction after each
+/// pass over the whole sequence, and passes repeat (Gauss-Newton on the whole
 /// sequence) until the last correction is a small fraction of its 1-sigma.
 /// The final filtered estimate of a constant term uses the whole sequence.
 #include <Eigen/Core>
