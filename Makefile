@@ -1,5 +1,6 @@
-# strapcal: the two commands that matter are `make demo` and `make test`.
-# Both install what is missing (Debian packages, via scripts/setup.sh), configure and build.
+# strapcal: the two commands that matter are `make demo` and `make test` (`./make.sh demo` and
+# `./make.sh test` on a machine without make). Both install what is missing (Debian packages, via
+# scripts/setup.sh), configure and build.
 BUILD ?= build
 JOBS ?= $(shell nproc)
 CMAKE_FLAGS ?=
@@ -23,8 +24,12 @@ build: configure
 demo: build
 	$(BUILD)/strapcal demo --out out/demo
 
+# Every test (ctest), then a summary: how many passed, failed and were skipped, and why each
+# skipped test was skipped (a test whose tool is missing, e.g. Chromium, skips itself).
 test: build
-	cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
+	@rm -f $(abspath $(BUILD))/ctest-junit.xml
+	@rc=0; cd $(BUILD) && ctest --output-on-failure -j $(JOBS) --output-junit $(abspath $(BUILD))/ctest-junit.xml \
+	  || rc=$$?; sh $(CURDIR)/scripts/test-summary.sh $(abspath $(BUILD))/ctest-junit.xml; exit $$rc
 
 bench: build
 	@for b in $(BUILD)/bench/*_benchmark; do echo "== $$b"; $$b; done

@@ -5,12 +5,21 @@ include(GoogleTest)
 file(GLOB STRAPCAL_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 add_executable(strapcal_tests ${STRAPCAL_TEST_SOURCES})
 target_link_libraries(strapcal_tests PRIVATE strapcal nlohmann_json::nlohmann_json fmt::fmt rapidcheck GTest::gtest_main)
+# The recordings of tests/data/ (tests/data/README.md), unpacked and checked at configure time.
+include(${PROJECT_SOURCE_DIR}/cmake/TestData.cmake)
+set(STRAPCAL_TEST_DATA_DIR ${PROJECT_BINARY_DIR}/test_data)
+strapcal_unpack_test_data(${CMAKE_CURRENT_SOURCE_DIR}/data/imu_tk_xsens.tar.xz
+                          ${CMAKE_CURRENT_SOURCE_DIR}/data/imu_tk_xsens.sha256 ${STRAPCAL_TEST_DATA_DIR}/imu_tk_xsens)
+# Tests keep their temporary files in the build folder too (TMPDIR), away from other builds.
+set(STRAPCAL_TEST_TMPDIR ${PROJECT_BINARY_DIR}/test_tmp)
+file(MAKE_DIRECTORY ${STRAPCAL_TEST_TMPDIR})
 target_compile_definitions(strapcal_tests PRIVATE
   STRAPCAL_CLI="$<TARGET_FILE:strapcal_cli>"
-  STRAPCAL_SHARED_DIR="${PROJECT_SOURCE_DIR}/../shared"
+  STRAPCAL_TEST_DATA_DIR="${STRAPCAL_TEST_DATA_DIR}"
   STRAPCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 add_dependencies(strapcal_tests strapcal_cli)
-gtest_discover_tests(strapcal_tests DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+gtest_discover_tests(strapcal_tests DISCOVERY_MODE PRE_TEST DISCOVERY_TIMEOUT 60
+                     PROPERTIES TIMEOUT 900 ENVIRONMENT "TMPDIR=${STRAPCAL_TEST_TMPDIR}")
 
 # Whole-program tests run in the main build only: a downstream project is not
 # built with the sanitizers, and the browser test needs no second run.
@@ -18,13 +27,15 @@ if(NOT STRAPCAL_SANITIZE AND NOT STRAPCAL_TSAN)
   # find_package(strapcal) works after cmake --install.
   add_test(NAME InstalledPackageIsFoundByADownstreamProject
            COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/install/run.sh ${PROJECT_BINARY_DIR})
-  set_tests_properties(InstalledPackageIsFoundByADownstreamProject PROPERTIES TIMEOUT 300)
+  set_tests_properties(InstalledPackageIsFoundByADownstreamProject PROPERTIES TIMEOUT 300
+                       ENVIRONMENT "TMPDIR=${STRAPCAL_TEST_TMPDIR}")
 
   # The HTML report in headless Chromium (tests/browser/run.sh): skipped (exit 77) without Chromium or node.
   add_test(NAME ReportOpensInHeadlessChromium
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/browser/run.sh $<TARGET_FILE:strapcal_cli>
                    ${PROJECT_BINARY_DIR}/browser_test ${PROJECT_BINARY_DIR}/npm)
-  set_tests_properties(ReportOpensInHeadlessChromium PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900)
+  set_tests_properties(ReportOpensInHeadlessChromium PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900
+                       ENVIRONMENT "TMPDIR=${STRAPCAL_TEST_TMPDIR}")
 endif()
 
 # ThreadSanitizer (make tsan): only the multi-threaded tests, in their own executable.

@@ -29,8 +29,8 @@ std::string ErrorOf(const std::vector<std::string>& files, const ReaderOptions& 
   return "";
 }
 
-const std::string kXsensAcc = std::string(STRAPCAL_SHARED_DIR) + "/data/imu_tk_xsens/xsens_acc.mat";
-const std::string kXsensGyro = std::string(STRAPCAL_SHARED_DIR) + "/data/imu_tk_xsens/xsens_gyro.mat";
+const std::string kXsensAcc = std::string(STRAPCAL_TEST_DATA_DIR) + "/imu_tk_xsens/xsens_acc.mat";
+const std::string kXsensGyro = std::string(STRAPCAL_TEST_DATA_DIR) + "/imu_tk_xsens/xsens_gyro.mat";
 
 TEST(Reader, ReadsCsvWithHeaderByColumnName) {
   const std::string d = test::TempDir("reader_header");

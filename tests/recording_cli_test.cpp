@@ -18,8 +18,8 @@
 namespace strapcal {
 namespace {
 
-const std::string kXsensAcc = std::string(STRAPCAL_SHARED_DIR) + "/data/imu_tk_xsens/xsens_acc.mat";
-const std::string kXsensGyro = std::string(STRAPCAL_SHARED_DIR) + "/data/imu_tk_xsens/xsens_gyro.mat";
+const std::string kXsensAcc = std::string(STRAPCAL_TEST_DATA_DIR) + "/imu_tk_xsens/xsens_acc.mat";
+const std::string kXsensGyro = std::string(STRAPCAL_TEST_DATA_DIR) + "/imu_tk_xsens/xsens_gyro.mat";
 constexpr const char* kCalib = "calibrate {} {} --method norm-lm --model m9 --gravity 9.81744 --init 50 --out {}";
 
 std::vector<std::string> Lines(const std::string& f) {

@@ -22,8 +22,8 @@
 namespace strapcal {
 namespace {
 
-const std::string kXsensAcc = std::string(STRAPCAL_SHARED_DIR) + "/data/imu_tk_xsens/xsens_acc.mat";
-const std::string kXsensGyro = std::string(STRAPCAL_SHARED_DIR) + "/data/imu_tk_xsens/xsens_gyro.mat";
+const std::string kXsensAcc = std::string(STRAPCAL_TEST_DATA_DIR) + "/imu_tk_xsens/xsens_acc.mat";
+const std::string kXsensGyro = std::string(STRAPCAL_TEST_DATA_DIR) + "/imu_tk_xsens/xsens_gyro.mat";
 
 Eigen::Matrix3d RandomRotation(Rng& rng) {
   Eigen::Quaterniond q(rng.Gaussian(), rng.Gaussian(), rng.Gaussian(), rng.Gaussian());

@@ -16,8 +16,8 @@
 namespace strapcal {
 namespace {
 
-const std::string kXsensAcc = std::string(STRAPCAL_SHARED_DIR) + "/data/imu_tk_xsens/xsens_acc.mat";
-const std::string kXsensGyro = std::string(STRAPCAL_SHARED_DIR) + "/data/imu_tk_xsens/xsens_gyro.mat";
+const std::string kXsensAcc = std::string(STRAPCAL_TEST_DATA_DIR) + "/imu_tk_xsens/xsens_acc.mat";
+const std::string kXsensGyro = std::string(STRAPCAL_TEST_DATA_DIR) + "/imu_tk_xsens/xsens_gyro.mat";
 
 // A synthetic recording at 100 Hz (counts): rest of `init` s, then `poses`
 // rests of `dwell` s joined by 3 s of shaking; accel noise 3 counts.
