@@ -9,7 +9,7 @@
 namespace strapcal {
 
 double NormalGravity(double latitude_deg, double height_m) {
-  // WGS-84 defining constants and the Somigliana closed form (method.md §8.1).
+  // WGS-84 defining constants and the Somigliana closed form (docs/theory.md §1.3).
   constexpr double a = 6378137.0;              // semi-major axis (m)
   constexpr double f = 1.0 / 298.257223563;    // flattening
   constexpr double m = 0.00344978650684;       // omega^2 a^2 b / GM

@@ -305,7 +305,7 @@ Problem MakeProblem(const std::string& method, Sensor sensor, const std::vector<
     throw Error(fmt::format(
         "{}: with the prior, the {} position norms are {:.3g} to {:.3g} times the reference {:.6g} {} (expected near 1): "
         "the prior's bias or scale factor is far off, or the {} cannot sense {} (MEMS gyros and Earth rate: "
-        "method.md §5.4); give a better --prior{}",
+        "docs/theory.md §6.5); give a better --prior{}",
         method, ToString(sensor), lo, hi, R, InputUnit(sensor), ToString(sensor),
         sensor == Sensor::kGyro ? "Earth rate" : "gravity",
         sensor == Sensor::kGyro ? ", or calibrate the gyros by rotation (rate test)" : ""));
@@ -537,7 +537,7 @@ void NoiseWarning(const Problem& pb, const NormOptions& o, TriadCalibration* out
   if (ratio > o.max_gyro_noise_ratio)
     out->warnings.push_back(fmt::format(
         "gyro noise sigma_eff/Omega = {:.3g} > {:.3g} (position {} \"{}\"): the norm method is biased or fails "
-        "at this noise level (method.md §5.4); calibrate these gyros on a rate table",
+        "at this noise level (docs/theory.md §6.5); calibrate these gyros on a rate table",
         ratio, o.max_gyro_noise_ratio, at + 1, pb.labels[at]));
 }
 
@@ -603,7 +603,7 @@ void Finish(const Problem& pb, const VectorXd& th, const MatrixXd& cov_th, Triad
 
 double Rms(const VectorXd& r) { return r.size() ? std::sqrt(r.squaredNorm() / r.size()) : 0; }
 
-// Levenberg-Marquardt with Marquardt scaling, method.md §8.2 B.
+// Levenberg-Marquardt with Marquardt scaling, docs/theory.md §4.3.
 TriadCalibration SolveLM(Problem& pb, const NormOptions& o) {
   TriadCalibration out;
   out.sensor = pb.sensor;

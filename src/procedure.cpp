@@ -33,7 +33,7 @@ Procedure FromLetters(const std::string& name, const std::vector<std::string>& l
   return p;
 }
 
-// Rotations about North in 45-degree steps from three starts (method.md §2.6).
+// Rotations about North in 45-degree steps from three starts (docs/theory.md §8.2).
 Procedure Paper24() {
   Procedure p{"paper24", {}};
   const char* starts[3] = {"UNW", "WUN", "NWU"};
@@ -123,7 +123,7 @@ std::vector<std::string> ProcedurePresetNames() {
 Procedure ProcedurePreset(const std::string& name, double latitude_deg, double rate_radps, double turns) {
   if (name == "classic6") return FromLetters(name, {"UNW", "DNE", "NUE", "EDN", "ENU", "NED"});
   if (name == "best6") return FromLetters(name, {"ENU", "ESD", "NUE", "SDE", "UEN", "DES"});
-  // Table 3 rows 1, 2, 5, 6 are legible; rows 3-4 were lost. method.md §4.3 completes
+  // Table 3 rows 1, 2, 5, 6 are legible; rows 3-4 were lost. docs/theory.md §5.4 completes
   // them with SDE and DES (the best level completion found there).
   if (name == "paper-table3") return FromLetters(name, {"ENU", "UNW", "SDE", "DES", "NWU", "NUE"});
   if (name == "cube24") {

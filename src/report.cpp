@@ -90,7 +90,7 @@ std::string FailureHint(const std::string& m) {
   if (m.find("position norms are") != std::string::npos)
     return "With the prior, the outputs are nowhere near the reference magnitude (gravity or Earth rate): "
            "either the prior's factory values are far off (check their units and signs), or the sensor cannot "
-           "sense the reference at all: a MEMS gyro does not see the 15 deg/h Earth rate (method.md §5.4). "
+           "sense the reference at all: a MEMS gyro does not see the 15 deg/h Earth rate (docs/theory.md §6.5). "
            "Give a better --prior, or calibrate such gyros by rotation.";
   if (m.find("singular") != std::string::npos || m.find("weak") != std::string::npos)
     return "The static positions do not determine every parameter of the model (singular or weak design): "

@@ -32,7 +32,7 @@ TEST(Compare, ShowsTheScaleFactorInCountsPerDegreePerHourAndTheBiasInDegreesPerH
   const Comparison c = Compare({Result("rate", kK, kB)}, {}, std::nullopt);
   ASSERT_EQ(c.channels.size(), 3u);
   EXPECT_NEAR(c.channels[0].entries[0].scale_factor_paper, -652.03979492, 1e-9);
-  // The paper's x gyro bias B/K = -0.13490 deg/h (method.md §3).
+  // The paper's x gyro bias B/K = -0.13490 deg/h (docs/theory.md §2.3).
   EXPECT_NEAR(c.channels[0].entries[0].bias_eng, -0.13490, 5e-5);
   EXPECT_NEAR(c.channels[0].entries[0].scale_factor_sd_ppm, 100.0, 1e-9);
 }

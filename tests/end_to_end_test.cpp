@@ -85,7 +85,7 @@ TEST(EndToEnd, NormMethodsRecoverTruthWithin3Point5SigmaOverSeedsDesignsAndGrade
         if (imu != "mems" && design != "polar6")
           ExpectWithin(a, s.truth.imu.accel, s.truth.accel_session_bias, 3.5, what + " accel");
         else EXPECT_TRUE(a.converged) << what;
-        if (imu == "mems") continue;  // Earth rate is far below MEMS gyro noise (method.md §5.4)
+        if (imu == "mems") continue;  // Earth rate is far below MEMS gyro noise (docs/theory.md §6.5)
         const TriadCalibration g = NormIterative(Sensor::kGyro, pos, s.session.site.earth_rate_radps, s.session.nominal.gyro, o);
         ExpectWithin(g, s.truth.imu.gyro, s.truth.gyro_session_bias, 3.5, what + " gyro");
         checked += design == "polar6" ? 1 : 2;
@@ -143,7 +143,7 @@ TEST(EndToEnd, Pos24RecoversAccelBiasScaleFactorAndMisalignmentWithin3Point5Sigm
   }
 }
 
-// The paper's point (method.md §5.1): a known-attitude fit takes the table's
+// The paper's point (docs/theory.md §6.3): a known-attitude fit takes the table's
 // pointing error as accelerometer error (1 arcsec ~ 4.85 ug), a norm fit does not.
 TEST(EndToEnd, TablePointingErrorDegradesKnownAttitudeBiasButNotTheNormMethod) {
   double ka2 = 0, norm2 = 0;

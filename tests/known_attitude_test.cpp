@@ -19,7 +19,7 @@ namespace {
 
 constexpr double kDwell = 300.0;  // s per position
 
-// The paper's 24-position design (method.md §2.6): UNW, WUN, NWU each turned
+// The paper's 24-position design (docs/theory.md §8.2): UNW, WUN, NWU each turned
 // about North in 45 deg steps.
 std::vector<Eigen::Matrix3d> Paper24() {
   std::vector<Eigen::Matrix3d> out;
@@ -162,7 +162,7 @@ TEST(KnownAttitude, ClassicSixPositionEqualsTheClosedFormMeanAndHalfDifference) 
   Normal rnd(7);
   const auto pos = Synthesize(Classic6(), truth, Sensor::kAccel, site, rnd);
   const KnownAttitudeResult r = KnownAttitudeCalibrate(pos, site, {});
-  // b = mean of the six; column i of M = (y_{+i} - y_{-i}) / (2g)  (method.md §6).
+  // b = mean of the six; column i of M = (y_{+i} - y_{-i}) / (2g)  (docs/theory.md §8.1).
   Eigen::Vector3d b = Eigen::Vector3d::Zero();
   for (const auto& p : pos) b += p.accel / 6.0;
   const double g = site.gravity_mps2;
@@ -361,7 +361,7 @@ TEST(KnownAttitudeDesigns, AreTheTestsDesignsAndSeeEveryAxis) {
   ASSERT_EQ(p24.size(), 24u);
   for (int k = 0; k < 6; ++k) EXPECT_TRUE(six[k].isApprox(Classic6()[k], 1e-15));
   for (int k = 0; k < 24; ++k) EXPECT_TRUE(p24[k].isApprox(Paper24()[k], 1e-15));
-  // Position 3 of the 24 is ENU (method.md §2.6).
+  // Position 3 of the 24 is ENU (docs/theory.md §8.2).
   EXPECT_TRUE(p24[2].isApprox(OrientationFromLetters("ENU"), 1e-12));
 }
 

@@ -1,4 +1,4 @@
-// Tests of the norm calibration (method.md §2.4, §4, §5, §8.2) against known
+// Tests of the norm calibration (docs/theory.md §3–§7) against known
 // truth: position means are synthesized here from a TriadModel, never from
 // the estimator itself.
 #include "strapcal/norm_calibration.hpp"
@@ -168,7 +168,7 @@ std::vector<PositionMean> Synthesize(const std::vector<Matrix3d>& design, const 
 double G() { return TestSite().gravity_mps2; }
 double Omega() { return TestSite().earth_rate_radps; }
 
-// Closed-form CRLB of (kappa, beta) for the norm-only m6 problem (method.md §4.3):
+// Closed-form CRLB of (kappa, beta) for the norm-only m6 problem (docs/theory.md §6.2, eq. 26):
 // F = sigma^-2 sum h h^T, h = [R d², R d]; returns sd(K_i)/|K_i| and sd(B_i) in counts.
 std::pair<Vector3d, Vector3d> Crlb(const std::vector<Matrix3d>& attitudes, const Vector3d& ref_n, double sigma,
                                    const Vector3d& K) {
@@ -241,7 +241,7 @@ TEST(NormChi2, PValuesMatchTabulatedQuantiles) {
   EXPECT_DOUBLE_EQ(Chi2PValue(1.0, 0), 1.0);
 }
 
-// ---- Identifiability: dilution table of method.md §4.3 -----------------------
+// ---- Identifiability: dilution table of docs/theory.md §5.5 ------------------
 TEST(Design, DilutionsMatchTheMethodTable) {
   Gauss rnd(1);
   const Triad gyro{PaperFog(), 0}, accel{NavAccel(), 0};

@@ -131,7 +131,7 @@ TEST(RateTest, RecoversGyroScaleFactorCrossCouplingAndBiasWithin3Point5Sigma) {
                   units::RadpsToDegph(c.bias_sd(0) / std::fabs(c.scale_factor(0))),
                   units::RadpsToDegph((c.bias(0) - truth.bias(0)) / std::fabs(c.scale_factor(0))),
                   r.BriefReport().c_str());
-      // Noise-only prediction ARW/(ω_r √(2T)) per run pair, method.md §5.2 / known_att.py.
+      // Noise-only prediction ARW/(ω_r √(2T)) per run pair, docs/theory.md §8.3 eq. (37).
       const double T = 3 * 36.0;  // z runs: 3 whole turns each way
       const double pred = 0.002 * units::kDegPerSqrtHour / (10 * units::kDeg * std::sqrt(2 * T));
       EXPECT_NEAR(c.scale_factor_sd(2) / std::fabs(c.scale_factor(2)), pred, 0.4 * pred);

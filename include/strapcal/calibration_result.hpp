@@ -53,7 +53,7 @@ struct TriadCalibration {
   bool model_rejected = false;          ///< chi2 above the 99 % quantile
   std::vector<std::string> parameter_names;
   Eigen::MatrixXd covariance;           ///< of parameters in parameter_names order (their units)
-  Eigen::VectorXd dilution;             ///< sqrt(diag(F~^-1)), normalized (method.md §4.3)
+  Eigen::VectorXd dilution;             ///< sqrt(diag(F~^-1)), normalized (docs/theory.md §6.2)
   double condition_number = 0;          ///< of the normalized Fisher matrix
   std::vector<std::string> warnings;
 };

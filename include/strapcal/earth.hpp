@@ -10,7 +10,7 @@ namespace strapcal {
 inline constexpr double kEarthRate = 7.2921150e-5;
 
 /// WGS-84 normal gravity (Somigliana closed form with the second-order
-/// height term, method.md §8.1), accurate to ~1e-6 m/s^2 below 10 km.
+/// height term, docs/theory.md §1.3), accurate to ~1e-6 m/s^2 below 10 km.
 /// @param latitude_deg geodetic latitude (degrees, in [-90, 90]).
 /// @param height_m height above the ellipsoid (m).
 /// @return magnitude of normal gravity (m/s^2).

@@ -20,7 +20,7 @@ struct ImuPreset {
 
 /// Names: paper-fog, nav-fog, tactical-fog, mems.
 std::vector<std::string> ImuPresetNames();
-/// paper-fog: true K and B are the paper's Tables 1 and 2 (method.md §3),
+/// paper-fog: true K and B are the paper's Tables 1 and 2 (docs/theory.md §2.3),
 /// navigation-grade noise. The others draw K, B and E around the nominal
 /// values from `seed`. Throws UsageError for an unknown name.
 ImuPreset MakeImuPreset(const std::string& name, std::uint64_t seed);

@@ -2,7 +2,7 @@
 /// @file known_attitude.hpp
 /// Known-attitude (turntable) least squares of one triad from static
 /// positions with commanded orientations: classic six-position, 12, cube24,
-/// the paper's 24-position test or any other set (method.md §2.6, §5.1, §6).
+/// the paper's 24-position test or any other set (docs/theory.md §8.1, §8.2, §6.3).
 #include <Eigen/Core>
 #include <optional>
 #include <string>
@@ -72,7 +72,7 @@ struct KnownAttitudeResult {
 /// Commanded attitudes C_b^n of the classic six-position test: x up, x down,
 /// y up, y down, z up, z down ("UNW", "DNE", "WUN", "EDN", "ENU", "WND").
 std::vector<Eigen::Matrix3d> ClassicSixPositionAttitudes();
-/// The paper's 24-position test as reconstructed in method.md §2.6: "UNW",
+/// The paper's 24-position test as reconstructed in docs/theory.md §8.2: "UNW",
 /// "WUN", "NWU", each turned about North in 45 deg steps (+ turns Up toward East).
 std::vector<Eigen::Matrix3d> Paper24PositionAttitudes();
 

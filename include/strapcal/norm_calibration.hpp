@@ -1,7 +1,7 @@
 #pragma once
 /// @file norm_calibration.hpp
 /// Norm ("modulus-square") calibration of one sensor triad from static
-/// positions, without knowing the attitudes (method.md §2.3–2.4, §4, §8.2).
+/// positions, without knowing the attitudes (docs/theory.md §3–§5).
 ///
 /// At rest the input of a triad has a known magnitude R in every attitude:
 /// R = g (m/s^2) for accelerometers, R = Omega (rad/s) for gyros. With the
@@ -16,7 +16,7 @@
 /// Reported convention: that of sensor_model.hpp, y - B = diag(K)(I + E) u,
 /// so K = 1/s, B = b and E = T^-1 - I (strictly upper triangular). Compare
 /// with TriangularEquivalent(truth): the rotational part of a misalignment is
-/// invisible to a norm method (method.md §4.1).
+/// invisible to a norm method (docs/theory.md §5.2).
 ///
 /// Sign rule: ‖u_hat‖ does not depend on the sign of s_i, so a norm method
 /// cannot see the sign of a scale factor (8 mirrored solutions). The sign of
@@ -59,11 +59,11 @@ struct NormOptions {
   double tolerance = 1e-10;
   /// LM also stops when an accepted step lowers the cost by <= cost_tolerance·cost (1).
   double cost_tolerance = 1e-12;
-  /// Refuse a design with any normalized dilution above this (1); method.md §8.2.
+  /// Refuse a design with any normalized dilution above this (1); docs/theory.md §5.4.
   double max_dilution = 10.0;
   /// Refuse a design whose normalized Fisher condition number exceeds this (1).
   double max_condition = 1e8;
-  /// Warn for gyros when sigma_eff/Omega exceeds this (1); method.md §5.4.
+  /// Warn for gyros when sigma_eff/Omega exceeds this (1); docs/theory.md §6.5.
   double max_gyro_noise_ratio = 0.1;
   /// Solve anyway on a singular or weak design, or return an unconverged
   /// result instead of throwing; a warning says so.
@@ -73,7 +73,7 @@ struct NormOptions {
   std::string Validate() const;
 };
 
-/// Identifiability of a design, computed before solving (method.md §4.3).
+/// Identifiability of a design, computed before solving (docs/theory.md §5.4, §6.2).
 struct DesignAnalysis {
   std::vector<std::string> parameter_names;  ///< normalized parameters, e.g. "kappa_x", "beta_x", "a_yz", "q_x"
   Eigen::MatrixXd fisher;       ///< normalized Fisher information F~ = sum_p g_p g_p^T (1)
@@ -100,12 +100,12 @@ DesignAnalysis AnalyzeDesign(Sensor sensor, const std::vector<PositionMean>& pos
                              const NormOptions& options);
 
 /// The same for the tilt-aided gyro problem (two residuals per position,
-/// heading the only nuisance; method.md §4.3 rule 5).
+/// heading the only nuisance; docs/theory.md §7.2).
 DesignAnalysis AnalyzeTiltAidedDesign(const std::vector<PositionMean>& positions,
                                       const TriadCalibration& accel, const Site& site,
                                       const TriadModel& gyro_prior, const NormOptions& options);
 
-/// The paper's iteration, method.md §8.2 A (m6 only): per iteration
+/// The paper's iteration, docs/theory.md §3.3 (m6 only): per iteration
 /// u_hat = (y - B)/K, least squares [u_hat², u_hat]·RES = R² (columns scaled by
 /// 1/R², 1/R, solved by QR), lambda = RES_1:3^(-1/2), mu = -RES_4:6∘K/(2 RES_1:3),
 /// K <- lambda∘K, B <- B + mu. lambda and mu of every iteration are in `trace`.
@@ -122,7 +122,7 @@ TriadCalibration NormIterative(Sensor sensor, const std::vector<PositionMean>& p
                                const NormOptions& options);
 
 /// Levenberg–Marquardt on the weighted radial residual r_p = (‖u_hat_p‖ - R)/sigma_eff,p,
-/// method.md §8.2 B, for options.model m6, m9 or m12q.
+/// docs/theory.md §4, for options.model m6, m9 or m12q.
 /// sigma_eff,p = (d_p^T diag(sem/|K|)² d_p)^½ (input units) from the per-axis
 /// standard errors of the means (PositionMean::*_sem) and the prior K.
 /// Covariance s²(J^T J)^-1 with s² = chi2/(P - n) when P - n >= 3, else the a-priori 1;
@@ -131,7 +131,7 @@ TriadCalibration NormIterative(Sensor sensor, const std::vector<PositionMean>& p
 TriadCalibration NormLM(Sensor sensor, const std::vector<PositionMean>& positions,
                         double reference, const TriadModel& prior, const NormOptions& options);
 
-/// Tilt-aided gyro calibration, method.md §8.2 C: v_p = f_hat_p/‖f_hat_p‖ from the
+/// Tilt-aided gyro calibration, docs/theory.md §7: v_p = f_hat_p/‖f_hat_p‖ from the
 /// calibrated accelerometer means; per position r1 = v_p^T w_hat_p - Omega sin(lat)
 /// and r2 = ‖w_hat_p - (v_p^T w_hat_p) v_p‖ - Omega cos(lat), each divided by its
 /// sigma (radial projection of the gyro SEM on v_p and on the horizontal

@@ -23,7 +23,7 @@ struct PositionMean {
   Eigen::Vector3d gyro_sd = Eigen::Vector3d::Zero(); ///< sample std of one gyro sample (counts)
   Eigen::Vector3d accel_sd = Eigen::Vector3d::Zero();///< sample std of one accel sample (counts)
   /// Standard error of the mean (counts), by batch means so that coloured
-  /// noise (bias instability) is included: sigma_eff of method.md §5.1.
+  /// noise (bias instability) is included: sigma_eff of docs/theory.md §6.1.
   Eigen::Vector3d gyro_sem = Eigen::Vector3d::Zero();
   Eigen::Vector3d accel_sem = Eigen::Vector3d::Zero();
   /// Commanded attitude, body to ENU (C_b^n), when the procedure knows it.
@@ -33,7 +33,7 @@ struct PositionMean {
 /// Flicker noise correlated over more than a dwell does not show in the
 /// batch means of that dwell, yet moves its mean: each SEM then gets
 /// (kFlickerFactor * 0.664 B) added in quadrature, B the bias instability
-/// of the noise specification (method.md §5.1: sigma_eff^2 ~ N^2/T + (0.664 B)^2).
+/// of the noise specification (docs/theory.md §6.1: sigma_eff^2 ~ N^2/T + (0.664 B)^2).
 /// 1.38 is the ratio for a 300 s mean of strapcal's simulated flicker;
 /// ideal 1/f noise gives 1.6-2.1 relative to the mean of 6-24 positions.
 inline constexpr double kFlickerFactor = 1.38;

@@ -1,7 +1,7 @@
 #pragma once
 /// @file procedure.hpp
 /// Calibration procedures: an ordered list of static dwells and rotations.
-/// Presets reproduce the designs of method.md (§2.5, §2.6, §4.3); a user file
+/// Presets reproduce the designs of docs/theory.md (§2.4, §5.4, §8.2, §8.3); a user file
 /// (JSON) can list its own.
 #include <Eigen/Core>
 #include <string>

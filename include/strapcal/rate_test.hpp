@@ -1,6 +1,6 @@
 #pragma once
 /// @file rate_test.hpp
-/// Gyro rate test (IEEE Std 952 / GJB 2426A-2004 style, method.md §2.6, §6):
+/// Gyro rate test (IEEE Std 952 / GJB 2426A-2004 style, docs/theory.md §8.3):
 /// scale factor, cross-coupling (misalignment × scale factor) and bias from
 /// constant-rate turns ±ω_r about the vertical with each body axis up in turn,
 /// averaged over whole turns so that the horizontal Earth rate cancels.

@@ -3,7 +3,7 @@
 /// Gyro calibration for gyros too noisy to see Earth rate (MEMS), by
 /// integrating the calibrated rate between consecutive static intervals and
 /// matching the gravity direction the accelerometers measure after the motion
-/// (Tedaldi, Pretto, Menegatti, ICRA 2014; method.md §6). See
+/// (Tedaldi, Pretto, Menegatti, ICRA 2014; docs/theory.md §9.3). See
 /// docs/rotation_integration.md.
 ///
 /// Model (strapcal convention, sensor_model.hpp): y - B = diag(K)(I + E) w,

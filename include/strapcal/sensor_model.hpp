@@ -10,7 +10,7 @@
 /// Row i of (I + E) is the sensing axis of sensor i in the body frame, so
 /// E (zero diagonal, 6 small angles, rad) is the misalignment. Only its
 /// symmetric (non-orthogonal) part is visible to a norm method; its
-/// rotational part is indistinguishable from attitude (method.md §4.1).
+/// rotational part is indistinguishable from attitude (docs/theory.md §5.2).
 /// The paper's simplified model is E = 0, K2 = 0, G = 0.
 #include <Eigen/Core>
 #include <string>
@@ -44,7 +44,7 @@ struct TriadModel {
 };
 
 /// The same triad written in the triangular convention a norm method can
-/// identify (method.md §4.1): (I + E)^-1 diag(1/K) = Q T diag(1/K'), with Q
+/// identify (docs/theory.md §5.2): (I + E)^-1 diag(1/K) = Q T diag(1/K'), with Q
 /// a rotation and T unit upper triangular; returns K' as scale_factor and
 /// E' = T^-1 - I (strictly upper triangular) as misalignment. Other fields
 /// are copied. Use it to compare a truth with a norm-m9 estimate.

@@ -1,6 +1,6 @@
 #pragma once
 /// @file simulator.hpp
-/// Simulator of IMU recordings with known truth (method.md §8.1): static
+/// Simulator of IMU recordings with known truth (docs/theory.md §11): static
 /// dwells and rotations joined by real slews, Earth rate and gravity at the
 /// site, the full sensor error model, white noise, bias instability (a sum of
 /// Gauss-Markov processes), random walk and quantization with remainder carry.
