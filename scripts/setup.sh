@@ -51,4 +51,13 @@ if ! "${apt[@]}" update -qq; then
   exit 1
 fi
 "${apt[@]}" install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+# apt-get can return 0 after an interruption: check what is really there.
+still=()
+for p in "${missing[@]}"; do
+  if ! dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed"; then still+=("$p"); fi
+done
+if [[ ${#still[@]} -gt 0 ]]; then
+  echo "setup: apt-get did not install: ${still[*]}; run scripts/setup.sh again (see the messages above)" >&2
+  exit 1
+fi
 echo "setup: installed ${missing[*]}"
