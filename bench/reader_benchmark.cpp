@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <string>
 
+#include "strapcal/imu_csv.hpp"
 #include "strapcal/reader.hpp"
 
 namespace {
@@ -48,6 +49,19 @@ void BM_ReadCsv(benchmark::State& state) {
   std::filesystem::remove(path);
 }
 BENCHMARK(BM_ReadCsv)->Arg(100000)->Arg(1000000)->Unit(benchmark::kMillisecond);
+
+// strapcal's own imu.csv (sessions), through ReadImuCsv.
+void BM_ReadImuCsv(benchmark::State& state) {
+  const std::string path = TempPath("imu.csv");
+  const std::size_t bytes = MakeCsv(path, state.range(0));
+  for (auto _ : state) {
+    strapcal::Recording r = strapcal::ReadImuCsv(path);
+    benchmark::DoNotOptimize(r.t.data());
+  }
+  state.SetBytesProcessed(static_cast<int64_t>(state.iterations() * bytes));
+  std::filesystem::remove(path);
+}
+BENCHMARK(BM_ReadImuCsv)->Arg(100000)->Arg(1000000)->Unit(benchmark::kMillisecond);
 
 void BM_ReadImuTkPair(benchmark::State& state) {
   const std::string a = TempPath("acc.mat"), g = TempPath("gyro.mat");
