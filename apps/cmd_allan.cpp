@@ -1,6 +1,5 @@
 // strapcal allan: overlapping Allan deviation and IEEE 952 noise terms of a
-// recording in the simulator's CSV format (t,gx,gy,gz,ax,ay,az). See docs/allan.md.
-#include <fast_float/fast_float.h>
+// recording read by the one reader (reader.hpp, its flags as every command's). See docs/allan.md.
 #include <fmt/format.h>
 #include <unistd.h>
 
@@ -9,6 +8,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstring>
+#include <filesystem>
 #include <memory>
 #include <mutex>
 #include <nlohmann/json.hpp>
@@ -16,20 +16,24 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "recording_options.hpp"
 #include "strapcal/allan.hpp"
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/printable.hpp"
+#include "strapcal/reader.hpp"
 #include "strapcal/units.hpp"
 
 namespace strapcal::cli {
 namespace {
 
 struct AllanArgs {
-  std::string input, out, kalibr, channels, taus = "octave", gyro_unit = "rad/s", accel_unit = "m/s^2";
-  double rate_hz = 0, jitter_tolerance = 0.01;
+  std::vector<std::string> inputs;
+  std::string out, kalibr, channels, taus = "octave";
+  double jitter_tolerance = 0.01;
   bool quiet = false, resample = false, force = false;
   int threads = 0;
+  ReaderArgs reader;
 };
 
 // A text progress bar on stderr, drawn only when stderr is a terminal.
@@ -63,27 +67,13 @@ class Progress {
   const char* what_ = nullptr;
 };
 
-double UnitFactor(const std::string& unit, bool gyro) {
-  if (gyro) {
-    if (unit == "rad/s") return 1.0;
-    if (unit == "deg/s") return units::kDeg;
-    if (unit == "deg/h") return units::kDegPerHour;
-    throw UsageError(fmt::format("invalid --gyro-unit \"{}\"; expected rad/s, deg/s or deg/h", unit));
-  }
-  if (unit == "m/s^2") return 1.0;
-  if (unit == "g") return units::kStandardGravity;
-  if (unit == "mg") return units::kMilliG;
-  if (unit == "ug") return units::kMicroG;
-  throw UsageError(fmt::format("invalid --accel-unit \"{}\"; expected m/s^2, g, mg or ug", unit));
-}
-
 std::vector<std::string> Split(const std::string& s, char sep) {
   std::vector<std::string> out;
   std::size_t start = 0;
   while (true) {
     const std::size_t p = s.find(sep, start);
     std::string f = s.substr(start, p == std::string::npos ? std::string::npos : p - start);
-    while (!f.empty() && (f.back() == '\r' || f.back() == ' ')) f.pop_back();
+    while (!f.empty() && f.back() == ' ') f.pop_back();
     while (!f.empty() && f.front() == ' ') f.erase(f.begin());
     out.push_back(f);
     if (p == std::string::npos) break;
@@ -97,137 +87,83 @@ struct Loaded {
   double sample_rate_hz = 0;
 };
 
-// Reads the simulator's CSV: a header line naming the columns, the first one
-// `t` (s), then numbers. Only the selected channels are stored (converted to
-// SI); timestamps are checked on the fly and kept only for --resample.
-Loaded ReadRecording(const AllanArgs& a, Progress& progress) {
-  std::unique_ptr<std::FILE, int (*)(std::FILE*)> f(std::fopen(a.input.c_str(), "rb"), &std::fclose);
-  if (!f) throw Error(fmt::format("{}: cannot open: {}", a.input, std::strerror(errno)));
-  std::fseek(f.get(), 0, SEEK_END);
-  const long file_size = std::ftell(f.get());
-  std::fseek(f.get(), 0, SEEK_SET);
+// The reader's defaults for allan: rates in rad/s, specific force in m/s^2,
+// and only the channels asked for (or those the file has) are required.
+ReaderOptions AllanReaderBase() {
+  ReaderOptions o;
+  o.gyro_unit = ValueUnit::kRadPerS;
+  o.accel_unit = ValueUnit::kMPerS2;
+  for (std::size_t c = 1; c < 7; ++c) o.required[c] = false;
+  return o;
+}
 
-  constexpr std::size_t kChunk = 8 << 20;
-  std::vector<char> buf(kChunk + 1);
-  std::size_t have = 0, pos = 0, consumed = 0;
-  long line_no = 0;
-  bool eof = false;
-  // Returns the next line (without '\n') or false at the end of the file.
-  auto next_line = [&](const char** b, const char** e) -> bool {
-    while (true) {
-      const char* nl = static_cast<const char*>(std::memchr(buf.data() + pos, '\n', have - pos));
-      if (nl || (eof && pos < have)) {
-        *b = buf.data() + pos;
-        *e = nl ? nl : buf.data() + have;
-        consumed += (*e - *b) + 1;
-        pos = (*e - buf.data()) + 1;
-        if (pos > have) pos = have;
-        ++line_no;
-        return true;
-      }
-      if (eof) return false;
-      std::memmove(buf.data(), buf.data() + pos, have - pos);
-      have -= pos;
-      pos = 0;
-      if (have == buf.size() - 1) buf.resize(buf.size() * 2);
-      const std::size_t want = buf.size() - 1 - have;
-      const std::size_t got = std::fread(buf.data() + have, 1, want, f.get());
-      have += got;
-      if (got < want) eof = true;
+// Reads the recording with the one reader, streaming: only the selected
+// channels are stored (in SI, or counts); timestamps are checked on the fly
+// and kept only for --resample.
+Loaded ReadChannels(const AllanArgs& a, Progress& progress) {
+  ReaderOptions ro = a.reader.Resolve(AllanReaderBase());
+  std::vector<std::size_t> wanted;
+  if (!a.channels.empty())
+    for (const std::string& w : Split(a.channels, ',')) {
+      const auto it = std::find(kChannelNames.begin() + 1, kChannelNames.end(), w);
+      if (it == kChannelNames.end())
+        throw UsageError(fmt::format("unknown channel \"{}\"; expected gx, gy, gz, ax, ay or az", Printable(w, 40)));
+      wanted.push_back(static_cast<std::size_t>(it - kChannelNames.begin()));
+      ro.required[wanted.back()] = true;
     }
-  };
-
-  const char *b, *e;
-  if (!next_line(&b, &e)) throw Error(a.input, 0, 0, "empty file; expected a header line t,gx,gy,gz,ax,ay,az");
-  const std::vector<std::string> header = Split(std::string(b, e), ',');
-  if (header.empty() || header[0] != "t")
-    throw Error(a.input, 1, 1, fmt::format("expected the first column to be \"t\" (s), got \"{}\"", Printable(header[0], 80)));
-  std::vector<std::string> wanted;
-  if (a.channels.empty()) wanted.assign(header.begin() + 1, header.end());
-  else wanted = Split(a.channels, ',');
-  std::vector<int> column_of;  // index into header for each wanted channel
-  for (const auto& w : wanted) {
-    const auto it = std::find(header.begin() + 1, header.end(), w);
-    if (it == header.end()) {
-      std::string list;
-      for (std::size_t i = 1; i < header.size(); ++i) list += (i > 1 ? ", " : "") + header[i];
-      throw UsageError(fmt::format("unknown channel \"{}\"; the file has {}", w, Printable(list, 200)));
-    }
-    column_of.push_back(static_cast<int>(it - header.begin()));
+  RecordingReader reader(a.inputs, ro);
+  if (wanted.empty())
+    for (std::size_t c = 1; c < 7; ++c)
+      if (reader.has_channel(c)) wanted.push_back(c);
+  if (wanted.empty())
+    throw Error(fmt::format("{}: no gyro or accelerometer column found ({}); map them with --columns gx=NAME,...",
+                            reader.source(), reader.describe_columns()));
+  std::uint64_t file_size = 0;
+  for (const auto& f : a.inputs) {
+    std::error_code ec;
+    const auto n = std::filesystem::file_size(f, ec);
+    if (!ec) file_size += n;
   }
-  std::vector<int> slot(header.size(), -1);  // header column → channel slot
-  for (std::size_t i = 0; i < column_of.size(); ++i) slot[column_of[i]] = static_cast<int>(i);
-
   Loaded out;
   out.channels.resize(wanted.size());
-  std::vector<double> scale(wanted.size());
   for (std::size_t i = 0; i < wanted.size(); ++i) {
     AllanInput& c = out.channels[i];
-    c.name = wanted[i];
-    const bool gyro = !c.name.empty() && c.name[0] == 'g', accel = !c.name.empty() && c.name[0] == 'a';
-    scale[i] = gyro ? UnitFactor(a.gyro_unit, true) : accel ? UnitFactor(a.accel_unit, false) : 1.0;
-    c.unit = gyro ? "rad/s" : accel ? "m/s^2" : "1";
+    c.name = kChannelNames[wanted[i]];
+    const bool gyro = wanted[i] <= 3;
+    const ValueUnit u = gyro ? ro.gyro_unit : ro.accel_unit;
+    c.unit = u == ValueUnit::kCounts ? "counts" : gyro ? "rad/s" : "m/s^2";
   }
   // Reserve from the length of the first data line (×1/0.7 for shorter lines later);
   // capacity that is never touched costs no resident memory.
-  bool have_line = next_line(&b, &e);
   const std::size_t guess = static_cast<std::size_t>(
-      std::max<long>(16, file_size / std::max<long>(8, static_cast<long>(e - b) * 7 / 10)));
+      std::max<std::uint64_t>(16, file_size / std::max<std::uint64_t>(8, reader.first_line_length() * 7 / 10)));
   for (auto& c : out.channels) c.samples.reserve(guess);
   std::vector<double> t_store;
   if (a.resample) t_store.reserve(guess);
 
-  const std::size_t ncol = header.size();
   double t_first = 0, t_prev = 0, min_dt = INFINITY, max_dt = -INFINITY;
   std::size_t n = 0;
-  std::vector<double> row(ncol);
-  for (; have_line; have_line = next_line(&b, &e)) {
-    if (b == e || (e - b == 1 && *b == '\r')) continue;  // blank line
-    const char* p = b;
-    for (std::size_t col = 0; col < ncol; ++col) {
-      while (p < e && *p == ' ') ++p;
-      double v;
-      const auto r = fast_float::from_chars(p, e, v);
-      const char* q = r.ptr;
-      while (q < e && (*q == ' ' || *q == '\r')) ++q;
-      const bool last = col + 1 == ncol;
-      if (r.ec != std::errc() || (last ? q != e : (q == e || *q != ','))) {
-        if (r.ec == std::errc() && !last && q == e)
-          throw Error(a.input, line_no, 0, fmt::format("expected {} columns, got {}", ncol, col + 1));
-        const char* fe = static_cast<const char*>(std::memchr(p, ',', e - p));
-        std::string field(p, fe ? fe : e);
-        while (!field.empty() && field.back() == '\r') field.pop_back();
-        if (r.ec == std::errc() && last)
-          throw Error(a.input, line_no, 0, fmt::format("expected {} columns, got more", ncol));
-        throw Error(a.input, line_no, static_cast<long>(col + 1),
-                    fmt::format("column \"{}\": expected a number{}, got \"{}\"", header[col],
-                                col == 0 ? " (s)" : "", Printable(field)));
-      }
-      if (!std::isfinite(v))
-        throw Error(a.input, line_no, static_cast<long>(col + 1),
-                    fmt::format("column \"{}\": sample is not finite ({})", header[col], v));
-      row[col] = v;
-      p = last ? q : q + 1;
-    }
-    const double t = row[0];
-    if (n == 0) t_first = t;
+  Sample s;
+  while (reader.Next(&s)) {
+    if (n == 0) t_first = s.t;
     else {
-      const double dt = t - t_prev;
-      if (!(dt > 0))
-        throw Error(a.input, line_no, 1,
-                    fmt::format("timestamps are not increasing: t = {:.9g} s after {:.9g} s", t, t_prev));
+      const double dt = s.t - t_prev;
       min_dt = std::min(min_dt, dt);
       max_dt = std::max(max_dt, dt);
     }
-    t_prev = t;
-    for (std::size_t col = 1; col < ncol; ++col)
-      if (slot[col] >= 0) out.channels[slot[col]].samples.push_back(row[col] * scale[slot[col]]);
-    if (a.resample) t_store.push_back(t);
+    t_prev = s.t;
+    for (std::size_t i = 0; i < wanted.size(); ++i) {
+      const std::size_t c = wanted[i];
+      out.channels[i].samples.push_back(c <= 3 ? s.gyro(static_cast<int>(c - 1)) : s.accel(static_cast<int>(c - 4)));
+    }
+    if (a.resample) t_store.push_back(s.t);
     ++n;
-    if ((n & 0xFFFF) == 0 && file_size > 0) progress.Show("reading", static_cast<double>(consumed) / file_size);
+    if ((n & 0xFFFF) == 0 && file_size > 0)
+      progress.Show("reading", static_cast<double>(reader.bytes_read()) / static_cast<double>(file_size));
   }
   progress.Done();
-  if (n < 3) throw Error(a.input, 0, 0, fmt::format("record too short: {} samples; need at least 3", n));
+  if (reader.report().skipped) fmt::print(stderr, "warning: {}\n", reader.report().Summary());
+  if (n < 3) throw Error(fmt::format("{}: record too short: {} samples; need at least 3", reader.source(), n));
 
   const double interval = (t_prev - t_first) / static_cast<double>(n - 1);
   const double jitter = std::max(max_dt - interval, interval - min_dt);
@@ -236,11 +172,8 @@ Loaded ReadRecording(const AllanArgs& a, Progress& progress) {
     throw Error(fmt::format(
         "{}: timestamps are not uniform: mean interval {:.6g} s, jitter {:.6g} s ({:.3g} % of the interval) exceeds "
         "the tolerance of {:.3g} %; resample the record first (--resample)",
-        a.input, interval, jitter, 100 * jitter / interval, 100 * a.jitter_tolerance));
-  out.sample_rate_hz = a.rate_hz > 0 ? a.rate_hz : 1.0 / interval;
-  if (a.rate_hz > 0 && std::fabs(a.rate_hz * interval - 1) > a.jitter_tolerance && !a.resample)
-    throw Error(fmt::format("{}: --rate {:.6g} Hz disagrees with the timestamps (mean rate {:.6g} Hz)", a.input,
-                            a.rate_hz, 1 / interval));
+        reader.source(), interval, jitter, 100 * jitter / interval, 100 * a.jitter_tolerance));
+  out.sample_rate_hz = 1.0 / interval;
   if (a.resample) {
     for (auto& c : out.channels) c.samples = ResampleUniform(t_store, c.samples, out.sample_rate_hz);
   }
@@ -263,7 +196,7 @@ const AllanTerm& TermByName(const AllanTerms& t, int i) {
 
 nlohmann::json ToJson(const AllanResult& r, const AllanArgs& a) {
   nlohmann::json j;
-  j["input"] = a.input;
+  j["input"] = a.inputs.size() == 2 ? a.inputs[0] + " + " + a.inputs[1] : a.inputs[0];
   j["samples"] = r.samples;
   j["sample_rate_hz"] = r.sample_rate_hz;
   j["taus"] = a.taus;
@@ -354,7 +287,7 @@ void Run(const AllanArgs& a) {
   o.taus = ParseTauSelection(a.taus, &o.taus_per_decade);
   o.num_threads = a.threads;
   Progress progress(!a.quiet);
-  Loaded in = ReadRecording(a, progress);
+  Loaded in = ReadChannels(a, progress);
   o.sample_rate_hz = in.sample_rate_hz;
   const bool long_input = in.channels.empty() ? false : in.channels[0].samples.size() >= 1'000'000;
   if (long_input) o.progress = [&](double f) { progress.Show("allan", f); };
@@ -372,13 +305,13 @@ void Run(const AllanArgs& a) {
 void AddAllan(CLI::App& app) {
   auto args = std::make_shared<AllanArgs>();
   CLI::App* s = app.add_subcommand("allan", "Overlapping Allan deviation and IEEE 952 noise terms of a recording");
-  s->add_option("recording", args->input, "CSV with header t,gx,gy,gz,ax,ay,az (t in s)")->required();
+  s->add_option("recording", args->inputs,
+                "Recording file(s): one table (e.g. t,gx,gy,gz,ax,ay,az), or the imu_tk pair (accel file, gyro file)")
+      ->required();
   s->add_option("--out", args->out, "output JSON (written atomically)")->required();
-  s->add_option("--channels", args->channels, "comma-separated channel names (default: all but t)");
-  s->add_option("--rate", args->rate_hz, "sample rate (Hz); default: from the timestamps");
+  s->add_option("--channels", args->channels, "comma-separated channels of gx, gy, gz, ax, ay, az (default: those the file has)");
   s->add_option("--taus", args->taus, "octave | decade | all | <n>-per-decade")->capture_default_str();
-  s->add_option("--gyro-unit", args->gyro_unit, "unit of the g* columns: rad/s, deg/s, deg/h")->capture_default_str();
-  s->add_option("--accel-unit", args->accel_unit, "unit of the a* columns: m/s^2, g, mg, ug")->capture_default_str();
+  AddReaderOptions(s, &args->reader, AllanReaderBase());
   s->add_option("--kalibr", args->kalibr, "also write a Kalibr-style imu.yaml");
   s->add_flag("--resample", args->resample, "resample non-uniform timestamps linearly onto a uniform grid");
   s->add_option("--jitter-tolerance", args->jitter_tolerance, "allowed timestamp jitter (fraction of the interval)")

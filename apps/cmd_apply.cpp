@@ -7,7 +7,6 @@
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/reader.hpp"
-#include "strapcal/rotation_integration.hpp"
 
 namespace strapcal::cli {
 
@@ -28,7 +27,7 @@ void AddApply(CLI::App& app) {
   cmd->add_flag("--force", a->force, "Overwrite an existing output");
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
   cmd->callback([a] {
-    const ReaderOptions ro = a->reader.Resolve();
+    const ReaderOptions ro = a->reader.Resolve(ReaderOptions{});
     RefuseExisting(a->out, a->force);
     const CalibrationResult cal = LoadCalibration(a->calibration);
     if (!cal.gyro || !cal.accel)

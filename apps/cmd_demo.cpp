@@ -7,9 +7,9 @@
 #include <filesystem>
 #include <fmt/format.h>
 
-#include "calibrate_run.hpp"
 #include "commands.hpp"
 #include "strapcal/atomic_file.hpp"
+#include "strapcal/calibrate.hpp"
 #include "strapcal/compare.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/report.hpp"
@@ -80,11 +80,11 @@ void AddDemo(CLI::App& app) {
     std::vector<CalibrationResult> results;
     fmt::print("\n");
     for (const Cal& c : cals) {
-      CalibrateArgs ca;
-      ca.dir = a->out + "/" + c.dir;
-      ca.method = c.method;
-      ca.sensor = c.sensor;
-      CalibrationResult r = RunCalibration(ca);
+      CalibrateOptions o;
+      o.method = ParseMethod(c.method);
+      o.sensor = ParseSensorChoice(c.sensor);
+      CalibrationResult r = CalibrateSession(a->out + "/" + c.dir, o);
+      if (r.status != CalibrationStatus::kConverged) throw Error(r.message);
       WriteFileAtomic(a->out + "/" + c.file, ToJson(r));
       fmt::print("{}", r.BriefReport());
       results.push_back(std::move(r));

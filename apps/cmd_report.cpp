@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 
 #include "commands.hpp"
+#include "recording_options.hpp"
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/error.hpp"
@@ -20,6 +21,7 @@ void AddReport(CLI::App& app) {
     std::string truth, allan, out, title = "strapcal calibration report";
     std::size_t max_points = 4000;
     bool force = false, quiet = false;
+    ReaderArgs reader;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("results", a->files,
@@ -28,13 +30,15 @@ void AddReport(CLI::App& app) {
   cmd->add_option("--label", a->labels, "A name per result, in order (default: its method, or the file stem)");
   cmd->add_option("--truth", a->truth, "truth.json of the simulated IMU");
   cmd->add_option("--allan", a->allan, "Allan deviation (strapcal allan --out JSON) to plot");
-  cmd->add_option("--session", a->sessions, "Session directory whose recording to plot (repeatable)");
+  cmd->add_option("--session", a->sessions, "Session (directory or session.json) whose recording to plot (repeatable)");
   cmd->add_option("--title", a->title, "Page title")->capture_default_str();
   cmd->add_option("--max-points", a->max_points, "Longer recordings are drawn as a min/max envelope of this many points")
       ->capture_default_str();
   cmd->add_option("--out,-o", a->out, "Output HTML file")->required();
   cmd->add_flag("--force", a->force, "Overwrite an existing output file");
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
+  // Reader flags replace the sessions' own (strapcal's imu.csv with each session's units).
+  AddReaderOptions(cmd, &a->reader, ImuCsvReaderOptions());
   cmd->callback([a] {
     const auto t0 = std::chrono::steady_clock::now();
     RefuseExisting(a->out, a->force);
@@ -65,6 +69,7 @@ void AddReport(CLI::App& app) {
     in.sessions = a->sessions;
     ReportOptions o;
     o.max_recording_points = a->max_points;
+    if (a->reader.Given()) o.reader = a->reader.Resolve(ImuCsvReaderOptions());
     if (const std::string e = o.Validate(); !e.empty()) throw UsageError(e);
     ReportStats st;
     const std::string html = ReportHtml(in, o, &st);

@@ -34,7 +34,7 @@ Data Make(const std::string& procedure, double rate_hz = 10, double dwell_s = 30
                          rec.accel.push_back(a);
                        },
                        nullptr);
-  d.pos = AveragePositions(rec, d.session, 2.0, 20, &d.session.nominal);
+  d.pos = AveragePositions(rec, d.session, 2.0, 20, &*d.session.nominal);
   return d;
 }
 
@@ -50,28 +50,28 @@ const Data& Paper24() {
 void BM_NormIterativeGyro6(benchmark::State& st) {
   const Data& d = Best6();
   for (auto _ : st)
-    benchmark::DoNotOptimize(NormIterative(Sensor::kGyro, d.pos, d.session.site.earth_rate_radps, d.session.nominal.gyro, {}));
+    benchmark::DoNotOptimize(NormIterative(Sensor::kGyro, d.pos, d.session.site->earth_rate_radps, d.session.nominal->gyro, {}));
 }
 void BM_NormLmAccelM6(benchmark::State& st) {
   const Data& d = st.range(0) == 6 ? Best6() : Paper24();
   for (auto _ : st)
-    benchmark::DoNotOptimize(NormLM(Sensor::kAccel, d.pos, d.session.site.gravity_mps2, d.session.nominal.accel, {}));
+    benchmark::DoNotOptimize(NormLM(Sensor::kAccel, d.pos, d.session.site->gravity_mps2, d.session.nominal->accel, {}));
 }
 void BM_NormLmAccelM9Paper24(benchmark::State& st) {
   const Data& d = Paper24();
   NormOptions o;
   o.model = NormModel::kM9;
   for (auto _ : st)
-    benchmark::DoNotOptimize(NormLM(Sensor::kAccel, d.pos, d.session.site.gravity_mps2, d.session.nominal.accel, o));
+    benchmark::DoNotOptimize(NormLM(Sensor::kAccel, d.pos, d.session.site->gravity_mps2, d.session.nominal->accel, o));
 }
 void BM_TiltAidedGyro6(benchmark::State& st) {
   const Data& d = Best6();
-  const TriadCalibration a = NormLM(Sensor::kAccel, d.pos, d.session.site.gravity_mps2, d.session.nominal.accel, {});
-  for (auto _ : st) benchmark::DoNotOptimize(TiltAidedGyro(d.pos, a, d.session.site, d.session.nominal.gyro, {}));
+  const TriadCalibration a = NormLM(Sensor::kAccel, d.pos, d.session.site->gravity_mps2, d.session.nominal->accel, {});
+  for (auto _ : st) benchmark::DoNotOptimize(TiltAidedGyro(d.pos, a, *d.session.site, d.session.nominal->gyro, {}));
 }
 void BM_KnownAttitudeAccel24(benchmark::State& st) {
   const Data& d = Paper24();
-  for (auto _ : st) benchmark::DoNotOptimize(KnownAttitudeCalibrate(d.pos, d.session.site, {}));
+  for (auto _ : st) benchmark::DoNotOptimize(KnownAttitudeCalibrate(d.pos, *d.session.site, {}));
 }
 // One Monte Carlo trial: simulate best6 (300 s per position at 10 Hz, 1-degree
 // placement errors), average, calibrate accelerometers and gyros.
@@ -79,9 +79,9 @@ void BM_MonteCarloTrialBest6(benchmark::State& st) {
   std::uint64_t seed = 1;
   for (auto _ : st) {
     const Data d = Make("best6", 10, 300, ++seed);
-    benchmark::DoNotOptimize(NormLM(Sensor::kAccel, d.pos, d.session.site.gravity_mps2, d.session.nominal.accel, {}));
+    benchmark::DoNotOptimize(NormLM(Sensor::kAccel, d.pos, d.session.site->gravity_mps2, d.session.nominal->accel, {}));
     benchmark::DoNotOptimize(
-        NormIterative(Sensor::kGyro, d.pos, d.session.site.earth_rate_radps, d.session.nominal.gyro, {}));
+        NormIterative(Sensor::kGyro, d.pos, d.session.site->earth_rate_radps, d.session.nominal->gyro, {}));
   }
   st.SetItemsProcessed(st.iterations());
 }

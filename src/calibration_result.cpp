@@ -6,6 +6,8 @@
 #include <limits>
 #include <nlohmann/json.hpp>
 
+#include <Eigen/Dense>
+
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/units.hpp"
@@ -15,6 +17,11 @@ namespace strapcal {
 namespace {
 
 using nlohmann::json;
+
+constexpr const char* kFailureFormat = "strapcal-calibration-failure";
+constexpr CalibrationStatus kStatuses[] = {CalibrationStatus::kNotRun,       CalibrationStatus::kConverged,
+                                           CalibrationStatus::kNoConvergence, CalibrationStatus::kRefusedWeakDesign,
+                                           CalibrationStatus::kFailedCheck,   CalibrationStatus::kFailed};
 
 // Non-finite numbers are written as the strings "nan", "inf", "-inf".
 json Num(double v) {
@@ -51,7 +58,9 @@ json TriadToJson(const TriadCalibration& t) {
   if (t.misalignment_sd) j["misalignment_sd"] = Mat(*t.misalignment_sd);
   if (t.second_order) j["second_order"] = Vec(*t.second_order);
   if (t.second_order_sd) j["second_order_sd"] = Vec(*t.second_order_sd);
-  j["converged"] = t.converged;
+  j["converged"] = t.converged();
+  j["status"] = ToString(t.status);
+  if (!t.message.empty()) j["message"] = t.message;
   j["iterations"] = t.iterations;
   j["termination"] = t.termination;
   json tr = json::array();
@@ -166,7 +175,17 @@ struct Reader {
       t.misalignment_sd = Eigen::Matrix3d(Matrix(j["misalignment_sd"], p + "misalignment_sd", 3, 3));
     if (j.contains("second_order")) t.second_order = Eigen::Vector3d(Vec3(j, p, "second_order"));
     if (j.contains("second_order_sd")) t.second_order_sd = Eigen::Vector3d(Vec3(j, p, "second_order_sd"));
-    t.converged = Bool(j, p, "converged");
+    // "status" since the status enum; older files have "converged" only.
+    if (j.contains("status")) {
+      try {
+        t.status = ParseCalibrationStatus(String(j, p, "status"));
+      } catch (const UsageError& e) {
+        Fail(p + "status", e.what());
+      }
+    } else {
+      t.status = Bool(j, p, "converged") ? CalibrationStatus::kConverged : CalibrationStatus::kNoConvergence;
+    }
+    if (j.contains("message")) t.message = String(j, p, "message");
     t.iterations = Int(j, p, "iterations");
     t.termination = String(j, p, "termination");
     if (j.contains("trace")) {
@@ -249,7 +268,8 @@ std::string TriadReport(const std::string& method, const TriadCalibration& t) {
   std::string s;
   s += fmt::format("== {} ({}, model {}) ==\n", ToString(t.sensor), method, t.model);
   s += fmt::format("{}\n", t.termination);
-  s += fmt::format("converged: {}, iterations: {}\n", t.converged ? "yes" : "no", t.iterations);
+  s += fmt::format("converged: {}, iterations: {}\n", t.converged() ? "yes" : "no", t.iterations);
+  if (!t.message.empty()) s += fmt::format("status: {}: {}\n", ToString(t.status), t.message);
   s += fmt::format("{:<5} {:>18} {:>14} {:>18} {:>10} {:>16} {:>14} {:>14} {:>12}\n", "axis",
                    fmt::format("K (counts/{})", InputUnit(t.sensor)), "sd (ppm)",
                    fmt::format("K (counts/{})", e.unit), "B (counts)", "sd B (counts)",
@@ -306,6 +326,42 @@ std::string TriadReport(const std::string& method, const TriadCalibration& t) {
 
 }  // namespace
 
+const char* ToString(CalibrationStatus s) {
+  switch (s) {
+    case CalibrationStatus::kNotRun: return "not-run";
+    case CalibrationStatus::kConverged: return "converged";
+    case CalibrationStatus::kNoConvergence: return "no-convergence";
+    case CalibrationStatus::kRefusedWeakDesign: return "refused-weak-design";
+    case CalibrationStatus::kFailedCheck: return "failed-check";
+    case CalibrationStatus::kFailed: return "failed";
+  }
+  return "?";
+}
+
+CalibrationStatus ParseCalibrationStatus(const std::string& s) {
+  std::string words;
+  for (CalibrationStatus c : kStatuses) {
+    if (s == ToString(c)) return c;
+    words += fmt::format("{}{}", words.empty() ? "" : ", ", ToString(c));
+  }
+  throw UsageError(fmt::format("unknown status \"{}\"; expected one of {}", s, words));
+}
+
+Eigen::Vector3d CalibratedInput(const TriadCalibration& c, const Eigen::Vector3d& y) {
+  Eigen::Vector3d x = (y - c.bias).cwiseQuotient(c.scale_factor);
+  if (c.second_order) {
+    for (int i = 0; i < 3; ++i) {
+      const double q = (*c.second_order)(i);
+      if (q != 0) {
+        const double disc = 1 + 4 * q * x(i);
+        if (disc >= 0) x(i) = 2 * x(i) / (1 + std::sqrt(disc));  // root of q x² + x - z = 0 near z
+      }
+    }
+  }
+  if (c.misalignment) return (Eigen::Matrix3d::Identity() + *c.misalignment).partialPivLu().solve(x);
+  return x;
+}
+
 std::string CalibrationResult::BriefReport() const {
   std::string s;
   if (gyro) s += BriefLine(method, *gyro) + "\n";
@@ -340,6 +396,8 @@ std::string ToJson(const CalibrationResult& r) {
   if (r.gyro) j["gyro"] = TriadToJson(*r.gyro);
   if (r.accel) j["accel"] = TriadToJson(*r.accel);
   j["warnings"] = r.warnings;
+  j["status"] = ToString(r.status);
+  if (!r.positions.empty()) j["positions"] = r.positions;
   return j.dump(2) + "\n";
 }
 
@@ -368,9 +426,82 @@ CalibrationResult CalibrationFromJson(const std::string& text, const std::string
   if (j.contains("gyro")) r.gyro = rd.Triad(j["gyro"], "gyro");
   if (j.contains("accel")) r.accel = rd.Triad(j["accel"], "accel");
   r.warnings = rd.Strings(j, "", "warnings");
+  r.positions = rd.Strings(j, "", "positions");
+  if (j.contains("status")) {
+    try {
+      r.status = ParseCalibrationStatus(rd.String(j, "", "status"));
+    } catch (const UsageError& e) {
+      rd.Fail("status", e.what());
+    }
+  } else {
+    r.status = CalibrationStatus::kConverged;
+    for (const auto* t : {&r.gyro, &r.accel})
+      if (*t && !(*t)->converged()) r.status = (*t)->status;
+  }
+  r.message = "";
   return r;
 }
 
 CalibrationResult LoadCalibration(const std::string& file) { return CalibrationFromJson(ReadFile(file), file); }
+
+std::string ToJson(const CalibrationFailure& f) {
+  json j = {{"format", kFailureFormat}, {"version", 1},       {"message", f.message},
+            {"method", f.method},       {"sensor", f.sensor}, {"source", f.source},
+            {"positions", f.positions}, {"status", ToString(f.status)}};
+  if (f.site)
+    j["site"] = {{"latitude_deg", f.site->latitude_deg},
+                 {"height_m", f.site->height_m},
+                 {"gravity_mps2", f.site->gravity_mps2},
+                 {"earth_rate_radps", f.site->earth_rate_radps}};
+  return j.dump(2) + "\n";
+}
+
+bool IsCalibrationFailureJson(const std::string& text) {
+  const json j = json::parse(text, nullptr, false);
+  return j.is_object() && j.contains("format") && j["format"] == kFailureFormat;
+}
+
+CalibrationFailure CalibrationFailureFromJson(const std::string& text, const std::string& file) {
+  const json j = json::parse(text, nullptr, false);
+  if (j.is_discarded() || !j.is_object()) throw Error(fmt::format("{}: not a JSON object", file));
+  if (!j.contains("format") || j["format"] != kFailureFormat)
+    throw Error(fmt::format("{}: format: expected \"{}\"", file, kFailureFormat));
+  auto str = [&](const char* k) {
+    if (!j.contains(k)) return std::string();
+    if (!j[k].is_string()) throw Error(fmt::format("{}: {}: expected a string", file, k));
+    return j[k].get<std::string>();
+  };
+  CalibrationFailure f;
+  f.message = str("message");
+  if (f.message.empty()) throw Error(fmt::format("{}: message: expected a non-empty string", file));
+  f.method = str("method");
+  f.sensor = str("sensor");
+  f.source = str("source");
+  if (j.contains("status")) {
+    try {
+      f.status = ParseCalibrationStatus(str("status"));
+    } catch (const Error& e) {
+      throw Error(fmt::format("{}: status: {}", file, e.what()));
+    }
+  }
+  if (j.contains("positions")) {
+    if (!j["positions"].is_array()) throw Error(fmt::format("{}: positions: expected an array of labels", file));
+    for (const auto& p : j["positions"]) {
+      if (!p.is_string()) throw Error(fmt::format("{}: positions: expected an array of labels", file));
+      f.positions.push_back(p.get<std::string>());
+    }
+  }
+  if (j.contains("site") && j["site"].is_object()) {
+    const json& s = j["site"];
+    Site site;
+    site.latitude_deg = s.value("latitude_deg", 0.0);
+    site.height_m = s.value("height_m", 0.0);
+    site.gravity_mps2 = s.value("gravity_mps2", 0.0);
+    site.earth_rate_radps = s.value("earth_rate_radps", kEarthRate);
+    f.site = site;
+  }
+  return f;
+}
+
 
 }  // namespace strapcal

@@ -2,9 +2,7 @@
 
 #include <cmath>
 #include <fmt/format.h>
-#include <nlohmann/json.hpp>
 
-#include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/rng.hpp"
 #include "strapcal/units.hpp"
@@ -74,31 +72,6 @@ ImuPreset Draw(const std::string& name, const Grade& g, std::uint64_t seed) {
   return p;
 }
 
-Eigen::Vector3d Vec(const nlohmann::json& j, const std::string& where) {
-  if (!j.is_array() || j.size() != 3) throw Error(where + ": expected an array of 3 numbers");
-  Eigen::Vector3d v;
-  for (int i = 0; i < 3; ++i) {
-    if (!j[i].is_number()) throw Error(fmt::format("{}[{}]: expected a number, got {}", where, i, j[i].dump()));
-    v(i) = j[i].get<double>();
-    if (!std::isfinite(v(i))) throw Error(fmt::format("{}[{}]: not a finite number", where, i));
-  }
-  return v;
-}
-
-Eigen::Matrix3d Mat(const nlohmann::json& j, const std::string& where) {
-  if (!j.is_array() || j.size() != 3) throw Error(where + ": expected a 3x3 array (rows)");
-  Eigen::Matrix3d m;
-  for (int i = 0; i < 3; ++i) m.row(i) = Vec(j[i], fmt::format("{}[{}]", where, i)).transpose();
-  return m;
-}
-
-nlohmann::json J(const Eigen::Vector3d& v) { return {v(0), v(1), v(2)}; }
-nlohmann::json J(const Eigen::Matrix3d& m) {
-  nlohmann::json r = nlohmann::json::array();
-  for (int i = 0; i < 3; ++i) r.push_back(J(Eigen::Vector3d(m.row(i).transpose())));
-  return r;
-}
-
 }  // namespace
 
 std::vector<std::string> ImuPresetNames() { return {"paper-fog", "nav-fog", "tactical-fog", "mems"}; }
@@ -152,75 +125,6 @@ ImuPreset MakeImuPreset(const std::string& name, std::uint64_t seed) {
   std::string known;
   for (const auto& n : ImuPresetNames()) known += (known.empty() ? "" : ", ") + n;
   throw UsageError(fmt::format("unknown IMU \"{}\"; expected one of {} or a JSON file", name, known));
-}
-
-std::string TriadToJson(const TriadModel& m, int indent) {
-  nlohmann::json j;
-  j["scale_factor"] = J(m.scale_factor);
-  j["bias"] = J(m.bias);
-  j["misalignment"] = J(m.misalignment);
-  j["second_order"] = J(m.second_order);
-  j["g_sensitivity"] = J(m.g_sensitivity);
-  j["white_noise_density"] = J(m.white_noise_density);
-  j["bias_instability"] = J(m.bias_instability);
-  j["random_walk"] = J(m.random_walk);
-  j["quantization_counts"] = J(m.quantization_counts);
-  return j.dump(indent);
-}
-
-ImuModel ImuModelFromJsonText(const std::string& text, const std::string& file, const ImuModel& fallback) {
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::exception& e) {  // parse_error, or out_of_range.406 for 1e999
-    throw Error(fmt::format("{}: not valid JSON: {}", file, e.what()));
-  }
-  if (!j.is_object()) throw Error(file + ": expected a JSON object with \"gyro\" and/or \"accel\"");
-  ImuModel m = fallback;
-  if (j.contains("imu") && j["imu"].is_string()) m.name = j["imu"].get<std::string>();
-  if (j.contains("name") && j["name"].is_string()) m.name = j["name"].get<std::string>();
-  bool any = false;
-  for (const char* key : {"gyro", "accel"}) {
-    if (!j.contains(key)) continue;
-    any = true;
-    const auto& t = j[key];
-    const std::string where = fmt::format("{}: {}", file, key);
-    if (!t.is_object()) throw Error(where + ": expected an object");
-    TriadModel& tm = std::string(key) == "gyro" ? m.gyro : m.accel;
-    for (const char* req : {"scale_factor", "bias"})
-      if (!t.contains(req)) throw Error(fmt::format("{}: missing \"{}\"", where, req));
-    tm.scale_factor = Vec(t["scale_factor"], where + ".scale_factor");
-    for (int i = 0; i < 3; ++i)
-      if (tm.scale_factor(i) == 0.0)
-        throw Error(fmt::format("{}.scale_factor[{}] is zero; a scale factor must be non-zero (counts per {})", where,
-                                i, std::string(key) == "gyro" ? "rad/s" : "m/s^2"));
-    tm.bias = Vec(t["bias"], where + ".bias");
-    if (t.contains("misalignment")) tm.misalignment = Mat(t["misalignment"], where + ".misalignment");
-    if (t.contains("second_order")) tm.second_order = Vec(t["second_order"], where + ".second_order");
-    if (t.contains("g_sensitivity")) tm.g_sensitivity = Mat(t["g_sensitivity"], where + ".g_sensitivity");
-    if (t.contains("white_noise_density"))
-      tm.white_noise_density = Vec(t["white_noise_density"], where + ".white_noise_density");
-    if (t.contains("bias_instability")) tm.bias_instability = Vec(t["bias_instability"], where + ".bias_instability");
-    if (t.contains("random_walk")) tm.random_walk = Vec(t["random_walk"], where + ".random_walk");
-    if (t.contains("quantization_counts"))
-      tm.quantization_counts = Vec(t["quantization_counts"], where + ".quantization_counts");
-  }
-  if (!any) throw Error(file + ": holds neither a \"gyro\" nor an \"accel\" object");
-  return m;
-}
-
-ImuModel LoadTruthForComparison(const std::string& file) {
-  const std::string text = ReadFile(file);
-  ImuModel m = ImuModelFromJsonText(text, file);
-  const nlohmann::json j = nlohmann::json::parse(text);
-  for (const char* key : {"gyro", "accel"})
-    if (j.contains(key) && j[key].contains("session_bias"))
-      (std::string(key) == "gyro" ? m.gyro : m.accel).bias = Vec(j[key]["session_bias"], file + ": " + key + ".session_bias");
-  return m;
-}
-
-ImuModel LoadImuModel(const std::string& file, const ImuModel& fallback) {
-  return ImuModelFromJsonText(ReadFile(file), file, fallback);
 }
 
 }  // namespace strapcal

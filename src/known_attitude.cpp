@@ -9,7 +9,7 @@
 #include "strapcal/error.hpp"
 #include "strapcal/orientation.hpp"
 #include "strapcal/units.hpp"
-#include "trad_stats.hpp"
+#include "strapcal/statistics.hpp"
 
 namespace strapcal {
 namespace {
@@ -81,20 +81,6 @@ std::vector<int> UnseenParameters(const Eigen::MatrixXd& Aw, double tol, double*
 }
 
 }  // namespace
-
-std::vector<Eigen::Matrix3d> ClassicSixPositionAttitudes() {
-  std::vector<Eigen::Matrix3d> out;
-  for (const char* l : {"UNW", "DNE", "WUN", "EDN", "ENU", "WND"}) out.push_back(OrientationFromLetters(l));
-  return out;
-}
-
-std::vector<Eigen::Matrix3d> Paper24PositionAttitudes() {
-  std::vector<Eigen::Matrix3d> out;
-  for (const char* start : {"UNW", "WUN", "NWU"})
-    for (int k = 0; k < 8; ++k)
-      out.push_back(RotateAboutNavAxis(OrientationFromLetters(start), Eigen::Vector3d::UnitY(), k * 45.0 * units::kDeg));
-  return out;
-}
 
 const char* ToString(KnownAttitudeModel m) {
   switch (m) {
@@ -386,7 +372,7 @@ KnownAttitudeResult KnownAttitudeCalibrate(const std::vector<PositionMean>& posi
     if (weighted[i]) n_par_w += design[i].size();
   cal.chi2 = chi2_axis.sum();
   cal.dof = n_obs - n_par_w;
-  cal.chi2_p_value = trad_detail::Chi2PValue(cal.chi2, cal.dof);
+  cal.chi2_p_value = Chi2PValue(cal.chi2, cal.dof);
   cal.model_rejected = cal.dof > 0 && cal.chi2_p_value < 0.01;
   if (cal.model_rejected)
     cal.warnings.push_back(fmt::format(
@@ -394,7 +380,7 @@ KnownAttitudeResult KnownAttitudeCalibrate(const std::vector<PositionMean>& posi
         "error, unmodelled terms or drift); 1-sigma inflated by the residual scatter",
         cal.chi2, cal.dof, cal.chi2_p_value));
   (void)n_fitted;
-  cal.converged = true;
+  cal.status = CalibrationStatus::kConverged;
   cal.iterations = 1;
   cal.termination = fmt::format("LINEAR LEAST SQUARES ({} positions, {} parameters, condition {:.3g})", P, n_par,
                                 cond_max);

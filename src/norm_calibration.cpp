@@ -8,6 +8,8 @@
 #include <limits>
 
 #include "strapcal/error.hpp"
+#include "strapcal/levenberg_marquardt.hpp"
+#include "strapcal/procedure.hpp"
 #include "strapcal/units.hpp"
 
 namespace strapcal {
@@ -53,6 +55,8 @@ std::string NormOptions::Validate() const {
     return fmt::format("invalid option: max_condition = {} (1); expected > 1", max_condition);
   if (!(max_gyro_noise_ratio > 0))
     return fmt::format("invalid option: max_gyro_noise_ratio = {} (1); expected > 0", max_gyro_noise_ratio);
+  if (std::abs(latitude_deg) > 90)
+    return fmt::format("invalid option: latitude_deg = {} (deg); expected -90 to 90, or NaN (unknown)", latitude_deg);
   return "";
 }
 
@@ -271,6 +275,7 @@ Problem MakeProblem(const std::string& method, Sensor sensor, const std::vector<
   CheckReference(method, sensor, R);
   CheckPrior(method, sensor, prior);
   CheckMeans(method, sensor, positions);
+  CheckInputMagnitude(method, sensor, positions, R, prior);
   Problem pb;
   pb.method = method;
   pb.sensor = sensor;
@@ -293,22 +298,6 @@ Problem MakeProblem(const std::string& method, Sensor sensor, const std::vector<
     pb.a0 = Vector3d(-T(0, 1), T(0, 2), -T(1, 2));
     if (model == NormModel::kM12q) pb.q0 = prior.second_order;
   }
-  // A prior (or a sensor) that does not see the reference at all: say so plainly
-  // rather than as a singular design (e.g. a MEMS gyro whose bias is 100 Omega).
-  double lo = 1e300, hi = 0;
-  for (const Vector3d& y : pb.y) {
-    const double r = (y - pb.B0).cwiseQuotient(pb.K0).norm() / R;
-    lo = std::min(lo, r);
-    hi = std::max(hi, r);
-  }
-  if (!pb.y.empty() && (hi > 3.0 || lo < 1.0 / 3.0))
-    throw Error(fmt::format(
-        "{}: with the prior, the {} position norms are {:.3g} to {:.3g} times the reference {:.6g} {} (expected near 1): "
-        "the prior's bias or scale factor is far off, or the {} cannot sense {} (MEMS gyros and Earth rate: "
-        "method.md §5.4); give a better --prior{}",
-        method, ToString(sensor), lo, hi, R, InputUnit(sensor), ToString(sensor),
-        sensor == Sensor::kGyro ? "Earth rate" : "gravity",
-        sensor == Sensor::kGyro ? ", or calibrate the gyros by rotation (rate test)" : ""));
   return pb;
 }
 
@@ -410,8 +399,6 @@ DesignAnalysis Analyze(const Problem& pb, const NormOptions& o) {
   // Advice: which axes lack positive or negative reference.
   const Abs p = Absolute(pb, VectorXd::Zero(pb.n));
   std::vector<std::string> advice, gyro_axes;
-  static const char* up[3] = {"UNW", "NUE", "ENU"};
-  static const char* down[3] = {"DNE", "EDN", "NED"};
   for (int i = 0; i < 3; ++i) {
     if (!(involved[i] || involved[3 + i] || (pb.n >= 12 && involved[9 + i]))) continue;
     double mx = -2, mn = 2;
@@ -422,11 +409,12 @@ DesignAnalysis Analyze(const Problem& pb, const NormOptions& o) {
     }
     if (pb.sensor == Sensor::kAccel) {
       if (mn > -0.5 && mx > 0.5)
-        advice.push_back(fmt::format("with the {} axis down (e.g. {}) as well as up", kAxis[i], down[i]));
+        advice.push_back(fmt::format("with the {} axis down (e.g. {}) as well as up", kAxis[i], AxisUpLetters(i, false)));
       else if (mx < 0.5 && mn < -0.5)
-        advice.push_back(fmt::format("with the {} axis up (e.g. {}) as well as down", kAxis[i], up[i]));
+        advice.push_back(fmt::format("with the {} axis up (e.g. {}) as well as down", kAxis[i], AxisUpLetters(i, true)));
       else
-        advice.push_back(fmt::format("with the {} axis up (e.g. {}) and down (e.g. {})", kAxis[i], up[i], down[i]));
+        advice.push_back(fmt::format("with the {} axis up (e.g. {}) and down (e.g. {})", kAxis[i], AxisUpLetters(i, true),
+                                     AxisUpLetters(i, false)));
     } else {
       gyro_axes.push_back(std::string(1, kAxis[i]));
     }
@@ -454,17 +442,72 @@ DesignAnalysis Analyze(const Problem& pb, const NormOptions& o) {
   for (std::size_t i = 0; i < groups.size(); ++i) msg += (i ? "; " : "") + groups[i];
   msg += ". Add positions " + JoinAnd(advice) + ".";
   if (pb.sensor == Sensor::kGyro && !pb.tilt) msg += " For gyros prefer the tilt-aided method.";
-  msg += " Set force to solve anyway.";
+  msg += " Use --accept-weak-design to solve anyway.";
   d.message = msg;
   return d;
 }
 
-void ApplyDesign(const DesignAnalysis& d, const NormOptions& o, TriadCalibration* out) {
+// False when the design is refused: `out` then holds the status and the message.
+bool ApplyDesign(const Problem& pb, const DesignAnalysis& d, const NormOptions& o, TriadCalibration* out) {
+  out->sensor = pb.sensor;
+  out->model = ToString(pb.model);
   out->dilution = d.dilution;
   out->condition_number = d.condition_number;
-  if (d.message.empty()) return;
-  if (!o.force) throw Error(d.message);
-  out->warnings.push_back("forced: " + d.message);
+  if (d.message.empty()) return true;
+  if (!o.accept_weak_design) {
+    out->status = CalibrationStatus::kRefusedWeakDesign;
+    out->message = d.message;
+    return false;
+  }
+  out->warnings.push_back("accepted weak design: " + d.message);
+  return true;
+}
+
+// Sign rule of the norm methods: a scale factor's sign comes from the prior.
+// Where the positions carry commanded attitudes, a calibrated axis must read
+// with them, not against them (slope of calibrated on commanded input ~ +1);
+// a mirrored axis (slope ~ -1) means the prior's sign is wrong. `ref_enu` is
+// the reference in ENU (specific force up, or Earth rate). Empty when fine.
+std::string SignCheck(const TriadCalibration& c, const std::vector<PositionMean>& pos, const Vector3d& ref_enu) {
+  for (const auto& p : pos)
+    if (!p.c_b_n) return "";
+  TriadModel m;
+  m.scale_factor = c.scale_factor;
+  m.bias = c.bias;
+  if (c.misalignment) m.misalignment = *c.misalignment;
+  const bool gyro = c.sensor == Sensor::kGyro;
+  Vector3d num = Vector3d::Zero(), den = Vector3d::Zero();
+  for (const auto& p : pos) {
+    const Vector3d cmd = p.c_b_n->transpose() * ref_enu;
+    const Vector3d u = m.Input(gyro ? p.gyro : p.accel);
+    num += u.cwiseProduct(cmd);
+    den += cmd.cwiseAbs2();
+  }
+  std::string axes;
+  for (int i = 0; i < 3; ++i)
+    if (den(i) > 0.1 * ref_enu.squaredNorm() && num(i) / den(i) < -0.5)
+      axes += fmt::format("{}{} (slope {:.3g})", axes.empty() ? "" : ", ", kAxis[i], num(i) / den(i));
+  if (axes.empty()) return "";
+  return fmt::format("{} scale factor sign: axis {} reads against the session's commanded attitudes; a norm "
+                     "method takes each sign from the prior, so the prior's sign is wrong (or the session's "
+                     "attitudes are); flip it in --prior or in the session's nominal values",
+                     ToString(c.sensor), axes);
+}
+
+// The reference in ENU for the sign check: nullopt when unknown (gyros without latitude).
+std::optional<Vector3d> ReferenceEnu(Sensor sensor, double R, double latitude_deg) {
+  if (sensor == Sensor::kAccel) return Vector3d(0, 0, R);
+  if (!std::isfinite(latitude_deg)) return std::nullopt;
+  const double lat = latitude_deg * units::kDeg;
+  return Vector3d(0, R * std::cos(lat), R * std::sin(lat));
+}
+
+void ApplySignCheck(const std::vector<PositionMean>& pos, const std::optional<Vector3d>& ref, TriadCalibration* out) {
+  if (!ref || !out->converged()) return;
+  if (std::string m = SignCheck(*out, pos, *ref); !m.empty()) {
+    out->status = CalibrationStatus::kFailedCheck;
+    out->message = std::move(m);
+  }
 }
 
 // ---------------------------------------------------------------------------
@@ -603,91 +646,50 @@ void Finish(const Problem& pb, const VectorXd& th, const MatrixXd& cov_th, Triad
 
 double Rms(const VectorXd& r) { return r.size() ? std::sqrt(r.squaredNorm() / r.size()) : 0; }
 
-// Levenberg-Marquardt with Marquardt scaling, method.md §8.2 B.
+// Levenberg-Marquardt (levenberg_marquardt.hpp) on the normalized parameters, method.md §8.2 B.
 TriadCalibration SolveLM(Problem& pb, const NormOptions& o) {
   TriadCalibration out;
   out.sensor = pb.sensor;
   out.model = ToString(pb.model);
-  const int max_it = o.max_iterations > 0 ? o.max_iterations : 300;
   const VectorXd w = Weights(pb);
-  VectorXd th = VectorXd::Zero(pb.n);
-  VectorXd r, rn;
-  MatrixXd J, Jn;
-  Residuals(pb, th, &r, &J);
-  VectorXd rw = w.cwiseProduct(r);
-  MatrixXd Jw = w.asDiagonal() * J;
-  double cost = rw.squaredNorm();
-  double damping = 1e-3;
-  int it = 0;
-  bool converged = false;
-  std::string termination;
-  double last_step = kInf;
+  LeastSquaresProblem lsq;
+  lsq.evaluate = [&](const VectorXd& th, VectorXd* rw, MatrixXd* Jw) {
+    VectorXd r;
+    MatrixXd J;
+    Residuals(pb, th, &r, Jw ? &J : nullptr);
+    *rw = w.cwiseProduct(r);
+    if (Jw) *Jw = w.asDiagonal() * J;
+  };
+  lsq.accepted = [&](const VectorXd& th0, const VectorXd& th1) {
+    const Abs a0 = Absolute(pb, th0), a1 = Absolute(pb, th1);
+    VectorXd r1;
+    Residuals(pb, th1, &r1, nullptr);
+    IterationTrace tr;
+    tr.lambda = a0.s.cwiseQuotient(a1.s);  // K_new/K_old
+    tr.mu = a1.b - a0.b;
+    tr.rms_norm_error = Rms(r1);
+    out.trace.push_back(tr);
+  };
   const double roundoff = 1e-14 * pb.R;
-  while (it < max_it) {
-    ++it;
-    const MatrixXd H = Jw.transpose() * Jw;
-    const VectorXd g = Jw.transpose() * rw;
-    VectorXd D = H.diagonal();
-    const double dmax = std::max(D.maxCoeff(), 1e-300);
-    for (int i = 0; i < D.size(); ++i) D(i) = std::max(D(i), 1e-12 * dmax);
-    const MatrixXd A = H + damping * MatrixXd(D.asDiagonal());
-    const VectorXd step = -A.ldlt().solve(g);
-    const VectorXd thn = th + step;
-    Residuals(pb, thn, &rn, &Jn);
-    const VectorXd rwn = w.cwiseProduct(rn);
-    const double cn = rwn.squaredNorm();
-    if (std::isfinite(cn) && step.allFinite() && cn <= cost) {
-      const double dec = cost - cn;
-      const Abs a0 = Absolute(pb, th), a1 = Absolute(pb, thn);
-      IterationTrace tr;
-      tr.lambda = a0.s.cwiseQuotient(a1.s);  // K_new/K_old
-      tr.mu = a1.b - a0.b;
-      tr.rms_norm_error = Rms(rn);
-      out.trace.push_back(tr);
-      th = thn;
-      r = rn;
-      rw = rwn;
-      Jw = w.asDiagonal() * Jn;
-      cost = cn;
-      damping = std::max(damping / 10, 1e-15);
-      last_step = step.cwiseAbs().maxCoeff();
-      if (last_step < o.tolerance) {
-        converged = true;
-        termination = fmt::format("CONVERGENCE (max relative step {:.2g} <= {:.2g})", last_step, o.tolerance);
-        break;
-      }
-      if (Rms(r) < roundoff) {
-        converged = true;
-        termination = fmt::format("CONVERGENCE (rms residual {:.2g} {} at round-off)", Rms(r), InputUnit(pb.sensor));
-        break;
-      }
-      if (dec <= o.cost_tolerance * cost) {
-        converged = true;
-        termination = fmt::format("CONVERGENCE (relative cost decrease {:.2g} <= {:.2g})",
-                                  cost > 0 ? dec / cost : 0.0, o.cost_tolerance);
-        break;
-      }
-    } else {
-      damping *= 10;
-      if (damping > 1e12) {
-        termination = fmt::format("NO_CONVERGENCE (LM damping {:.2g} > 1e12 after {} iterations, last step {:.2g})",
-                                  damping, it, last_step);
-        break;
-      }
-    }
-  }
-  if (!converged) {
-    if (termination.empty())
-      termination = fmt::format("NO_CONVERGENCE ({} iterations, max relative step {:.2g} > {:.2g})", it, last_step,
-                                o.tolerance);
-    const std::string msg = fmt::format("{}: no convergence: {}; set force to keep the unconverged estimate",
-                                        pb.method, termination);
-    if (!o.force) throw Error(msg);
-    out.warnings.push_back("forced: " + msg);
-  }
-  out.converged = converged;
-  out.iterations = it;
-  out.termination = termination;
+  lsq.at_roundoff = [&](const VectorXd& th) -> std::string {
+    VectorXd r;
+    Residuals(pb, th, &r, nullptr);
+    if (!(Rms(r) < roundoff)) return "";
+    return fmt::format("rms residual {:.2g} {} at round-off", Rms(r), InputUnit(pb.sensor));
+  };
+  LevenbergMarquardtOptions lo;
+  lo.max_iterations = o.max_iterations > 0 ? o.max_iterations : 300;
+  lo.step_tolerance = o.tolerance;
+  lo.cost_tolerance = o.cost_tolerance;
+  lo.step_name = "max relative step";
+  const LevenbergMarquardtSummary sum = SolveLevenbergMarquardt(lsq, VectorXd::Zero(pb.n), lo);
+  const VectorXd& th = sum.x;
+  const MatrixXd& Jw = sum.J;
+  const double cost = sum.cost;
+  out.status = sum.converged() ? CalibrationStatus::kConverged : CalibrationStatus::kNoConvergence;
+  if (!sum.converged()) out.message = fmt::format("{}: no convergence: {}", pb.method, sum.text);
+  out.iterations = sum.iterations;
+  out.termination = sum.text;
 
   // Covariance.
   const int dof = pb.m() - pb.n;
@@ -756,32 +758,41 @@ DesignAnalysis AnalyzeTiltAidedDesign(const std::vector<PositionMean>& positions
   return Analyze(pb, options);
 }
 
-TriadCalibration NormLM(Sensor sensor, const std::vector<PositionMean>& positions, double reference,
-                        const TriadModel& prior, const NormOptions& options) {
-  CheckOptions(options);
-  Problem pb = MakeProblem("norm-lm", sensor, positions, reference, prior, options.model);
+namespace {
+// Design check, then LM: the shared body of NormLM and TiltAidedGyro.
+TriadCalibration AnalyzeAndSolve(Problem& pb, const NormOptions& options) {
   CheckCount(pb);
   SetSigmas(&pb);
   TriadCalibration pre;
-  ApplyDesign(Analyze(pb, options), options, &pre);
+  if (!ApplyDesign(pb, Analyze(pb, options), options, &pre)) return pre;
   TriadCalibration out = SolveLM(pb, options);
   out.dilution = pre.dilution;
   out.condition_number = pre.condition_number;
   out.warnings.insert(out.warnings.begin(), pre.warnings.begin(), pre.warnings.end());
   return out;
 }
+}  // namespace
+
+TriadCalibration NormLM(Sensor sensor, const std::vector<PositionMean>& positions, double reference,
+                        const TriadModel& prior, const NormOptions& options) {
+  CheckOptions(options);
+  Problem pb = MakeProblem("norm-lm", sensor, positions, reference, prior, options.model);
+  TriadCalibration out = AnalyzeAndSolve(pb, options);
+  ApplySignCheck(positions, ReferenceEnu(sensor, reference, options.latitude_deg), &out);
+  return out;
+}
 
 TriadCalibration TiltAidedGyro(const std::vector<PositionMean>& positions, const TriadCalibration& accel,
                                const Site& site, const TriadModel& gyro_prior, const NormOptions& options) {
   Problem pb = MakeTiltProblem(positions, accel, site, gyro_prior, options);
-  CheckCount(pb);
-  SetSigmas(&pb);
-  TriadCalibration pre;
-  ApplyDesign(Analyze(pb, options), options, &pre);
-  TriadCalibration out = SolveLM(pb, options);
-  out.dilution = pre.dilution;
-  out.condition_number = pre.condition_number;
-  out.warnings.insert(out.warnings.begin(), pre.warnings.begin(), pre.warnings.end());
+  TriadCalibration out = AnalyzeAndSolve(pb, options);
+  // The vertical comes from the accelerometers: their signs are checked too.
+  if (out.converged())
+    if (std::string m = SignCheck(accel, positions, site.SpecificForceEnu()); !m.empty()) {
+      out.status = CalibrationStatus::kFailedCheck;
+      out.message = std::move(m);
+    }
+  ApplySignCheck(positions, site.EarthRateEnu(), &out);
   return out;
 }
 
@@ -796,9 +807,7 @@ TriadCalibration NormIterative(Sensor sensor, const std::vector<PositionMean>& p
   CheckCount(pb);
   SetSigmas(&pb);
   TriadCalibration out;
-  out.sensor = sensor;
-  out.model = "m6";
-  ApplyDesign(Analyze(pb, options), options, &out);
+  if (!ApplyDesign(pb, Analyze(pb, options), options, &out)) return out;
 
   const int P = static_cast<int>(pb.y.size());
   const double R = pb.R;
@@ -823,11 +832,15 @@ TriadCalibration NormIterative(Sensor sensor, const std::vector<PositionMean>& p
     const Vector3d a = z.segment<3>(0);
     const Vector3d b = z.segment<3>(3) * R;
     for (int i = 0; i < 3; ++i)
-      if (!(a(i) > 0))
-        throw Error(fmt::format(
+      if (!(a(i) > 0)) {
+        out.status = CalibrationStatus::kFailed;
+        out.iterations = it;
+        out.message = fmt::format(
             "{}: no real lambda at iteration {}: RES_{} = {:.6g} <= 0; the prior is too far from the truth "
             "or the design cannot separate the {} scale factors (see the dilutions)",
-            method, it, kAxis[i], a(i), ToString(sensor)));
+            method, it, kAxis[i], a(i), ToString(sensor));
+        return out;
+      }
     const Vector3d lambda = a.cwiseSqrt().cwiseInverse();
     const Vector3d mu = -b.cwiseProduct(K).cwiseQuotient(2 * a);
     K = lambda.cwiseProduct(K);
@@ -856,12 +869,9 @@ TriadCalibration NormIterative(Sensor sensor, const std::vector<PositionMean>& p
   } else {
     out.termination = fmt::format("NO_CONVERGENCE ({} iterations, max|lambda-1| {:.2g}, max|mu/K|/R {:.2g}, tolerance {:.2g})",
                                   it, dl, dm, options.tolerance);
-    const std::string msg =
-        fmt::format("{}: no convergence: {}; set force to keep the unconverged estimate", method, out.termination);
-    if (!options.force) throw Error(msg);
-    out.warnings.push_back("forced: " + msg);
+    out.message = fmt::format("{}: no convergence: {}", method, out.termination);
   }
-  out.converged = converged;
+  out.status = converged ? CalibrationStatus::kConverged : CalibrationStatus::kNoConvergence;
   out.iterations = it;
 
   // Algebraic least-squares covariance in (K, B).
@@ -904,6 +914,7 @@ TriadCalibration NormIterative(Sensor sensor, const std::vector<PositionMean>& p
     for (int p = 0; p < P; ++p) chi2 += (rad(p) / pb.sigma[p]) * (rad(p) / pb.sigma[p]);
   ChiSquare(chi2, P - 6, pb.have_noise, &out);
   NoiseWarning(pb, options, &out);
+  ApplySignCheck(positions, ReferenceEnu(sensor, reference, options.latitude_deg), &out);
   return out;
 }
 

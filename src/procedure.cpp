@@ -65,7 +65,9 @@ Procedure Polar6(double latitude_deg) {
 }
 
 Procedure Tilted12() {
-  Procedure p = FromLetters("tilted12", {"UNW", "DNE", "NUE", "EDN", "ENU", "NED"});
+  Procedure p{"tilted12", {}};
+  for (int axis = 0; axis < 3; ++axis)
+    for (bool up : {true, false}) p.steps.push_back(Static(AxisUpLetters(axis, up)));
   const char* bases[3] = {"UNW", "WUN", "NWU"};
   const int angles[2] = {45, -45};
   for (const char* b : bases)
@@ -116,12 +118,30 @@ Eigen::Matrix3d ParseAttitude(const nlohmann::json& j, const std::string& where)
 
 }  // namespace
 
+const char* AxisUpLetters(int axis, bool up) {
+  static const char* kUp[3] = {"UNW", "NUE", "ENU"};
+  static const char* kDown[3] = {"DNE", "EDN", "NED"};
+  return (up ? kUp : kDown)[axis];
+}
+
+std::vector<Eigen::Matrix3d> StaticAttitudes(const Procedure& p) {
+  std::vector<Eigen::Matrix3d> out;
+  for (const ProcedureStep& s : p.steps)
+    if (s.kind == ProcedureStep::Kind::kStatic) out.push_back(s.c_b_n);
+  return out;
+}
+
 std::vector<std::string> ProcedurePresetNames() {
   return {"classic6", "best6", "paper-table3", "cube24", "paper24", "tilted12", "polar6", "rate"};
 }
 
 Procedure ProcedurePreset(const std::string& name, double latitude_deg, double rate_radps, double turns) {
-  if (name == "classic6") return FromLetters(name, {"UNW", "DNE", "NUE", "EDN", "ENU", "NED"});
+  if (name == "classic6") {
+    Procedure p{name, {}};
+    for (int axis = 0; axis < 3; ++axis)
+      for (bool up : {true, false}) p.steps.push_back(Static(AxisUpLetters(axis, up)));
+    return p;
+  }
   if (name == "best6") return FromLetters(name, {"ENU", "ESD", "NUE", "SDE", "UEN", "DES"});
   // Table 3 rows 1, 2, 5, 6 are legible; rows 3-4 were lost. method.md §4.3 completes
   // them with SDE and DES (the best level completion found there).

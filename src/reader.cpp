@@ -9,12 +9,15 @@
 #include <cstring>
 #include <filesystem>
 #include <fmt/format.h>
+#include <limits>
 
 #include "strapcal/error.hpp"
-#include "strapcal/units.hpp"
+#include "strapcal/printable.hpp"
 
 namespace strapcal {
 namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 std::string Lower(std::string_view s) {
   std::string r(s);
@@ -37,24 +40,17 @@ char DelimChar(Delimiter d) {
   }
 }
 
-// The field text starting at p, for messages (at most 40 characters).
-std::string_view Token(const char* p, const char* end, char delim) {
-  const char* q = p;
-  while (q < end && *q != delim && *q != ' ' && *q != '\t' && q - p < 40) ++q;
-  if (q == p && q < end) ++q;
-  return {p, static_cast<std::size_t>(q - p)};
-}
-
 // Parses one number at p (a leading '+' is accepted). Returns the end or nullptr.
 const char* ParseNumber(const char* p, const char* end, double* v) {
   const char* s = p;
   if (s < end && *s == '+') ++s;
   auto r = fast_float::from_chars(s, end, *v);
-  if (r.ec != std::errc()) return nullptr;
+  if (r.ec != std::errc() && r.ec != std::errc::result_out_of_range) return nullptr;
   return r.ptr;
 }
 
-std::vector<std::string> SplitHeader(std::string_view line, Delimiter d) {
+// Fields of a line (header names, or data for sniffing); quotes around a field are removed.
+std::vector<std::string> SplitFields(std::string_view line, Delimiter d) {
   std::vector<std::string> out;
   if (d == Delimiter::kWhitespace) {
     std::size_t i = 0;
@@ -69,7 +65,16 @@ std::vector<std::string> SplitHeader(std::string_view line, Delimiter d) {
     const char c = DelimChar(d);
     std::size_t i = 0;
     while (true) {
-      const std::size_t j = line.find(c, i);
+      std::size_t j = i;
+      // A quoted field may hold the delimiter.
+      const std::size_t q = line.find_first_not_of(" \t", i);
+      if (q != std::string_view::npos && line[q] == '"') {
+        j = q + 1;
+        while (j < line.size() && !(line[j] == '"' && (j + 1 >= line.size() || line[j + 1] != '"'))) j += line[j] == '"' ? 2 : 1;
+        j = line.find(c, j);
+      } else {
+        j = line.find(c, i);
+      }
       std::string_view f = Trim(line.substr(i, j == std::string_view::npos ? std::string_view::npos : j - i));
       if (f.size() >= 2 && f.front() == '"' && f.back() == '"') f = f.substr(1, f.size() - 2);
       out.emplace_back(f);
@@ -80,14 +85,10 @@ std::vector<std::string> SplitHeader(std::string_view line, Delimiter d) {
   return out;
 }
 
-// True when every field of the line parses as a number.
-bool AllNumeric(std::string_view line, Delimiter d) {
-  for (const std::string& f : SplitHeader(line, d)) {
-    double v;
-    const char* e = ParseNumber(f.data(), f.data() + f.size(), &v);
-    if (e == nullptr || e != f.data() + f.size()) return false;
-  }
-  return true;
+bool IsNumber(const std::string& f) {
+  double v;
+  const char* e = ParseNumber(f.data(), f.data() + f.size(), &v);
+  return e != nullptr && e == f.data() + f.size();
 }
 
 const std::array<std::vector<std::string>, 7> kAliases = {{
@@ -100,69 +101,23 @@ const std::array<std::vector<std::string>, 7> kAliases = {{
     {"az", "acc_z", "accel_z", "fz", "accz"},
 }};
 
+// The shell command that sorts a table by its time column (1-based), for messages.
+std::string SortCommand(const std::string& file, Delimiter d, int time_field, long header_line) {
+  const std::string t = d == Delimiter::kComma ? "-t, " : d == Delimiter::kSemicolon ? "-t';' "
+                                                       : d == Delimiter::kTab       ? "-t$'\\t' " : "";
+  const std::string key = fmt::format("-k{},{}g", time_field, time_field);
+  if (header_line > 0)
+    return fmt::format("(head -n {} {}; tail -n +{} {} | sort {}{}) > sorted", header_line, file, header_line + 1,
+                       file, t, key);
+  return fmt::format("sort {}{} {} > sorted", t, key, file);
+}
+
+// A header for messages: "t, gx, ..." quoted and escaped.
+std::string Quoted(const std::vector<std::string>& h) {
+  return "\"" + Printable(fmt::format("{}", fmt::join(h, ", ")), 200) + "\"";
+}
+
 }  // namespace
-
-const char* ToString(TimeUnit u) {
-  switch (u) {
-    case TimeUnit::kS: return "s";
-    case TimeUnit::kMs: return "ms";
-    case TimeUnit::kUs: return "us";
-    case TimeUnit::kNs: return "ns";
-  }
-  return "?";
-}
-TimeUnit ParseTimeUnit(const std::string& s) {
-  if (s == "s") return TimeUnit::kS;
-  if (s == "ms") return TimeUnit::kMs;
-  if (s == "us" || s == "\xC2\xB5s" || s == "\xCE\xBCs") return TimeUnit::kUs;
-  if (s == "ns") return TimeUnit::kNs;
-  throw UsageError(fmt::format("unknown time unit \"{}\"; expected s, ms, us or ns", s));
-}
-double SecondsPer(TimeUnit u) {
-  switch (u) {
-    case TimeUnit::kS: return 1.0;
-    case TimeUnit::kMs: return 1e-3;
-    case TimeUnit::kUs: return 1e-6;
-    case TimeUnit::kNs: return 1e-9;
-  }
-  return 1.0;
-}
-
-const char* ToString(ValueUnit u) {
-  switch (u) {
-    case ValueUnit::kCounts: return "counts";
-    case ValueUnit::kRadPerS: return "rad/s";
-    case ValueUnit::kDegPerS: return "deg/s";
-    case ValueUnit::kDegPerH: return "deg/h";
-    case ValueUnit::kMPerS2: return "m/s^2";
-    case ValueUnit::kG: return "g";
-  }
-  return "?";
-}
-ValueUnit ParseValueUnit(const std::string& s) {
-  if (s == "counts" || s == "count") return ValueUnit::kCounts;
-  if (s == "rad/s") return ValueUnit::kRadPerS;
-  if (s == "deg/s") return ValueUnit::kDegPerS;
-  if (s == "deg/h") return ValueUnit::kDegPerH;
-  if (s == "m/s^2" || s == "m/s2" || s == "mps2") return ValueUnit::kMPerS2;
-  if (s == "g") return ValueUnit::kG;
-  throw UsageError(fmt::format("unknown unit \"{}\"; expected counts, rad/s, deg/s, deg/h, m/s^2 or g", s));
-}
-double SiPer(ValueUnit u) {
-  switch (u) {
-    case ValueUnit::kCounts: return 1.0;
-    case ValueUnit::kRadPerS: return 1.0;
-    case ValueUnit::kDegPerS: return units::kDeg;
-    case ValueUnit::kDegPerH: return units::kDeg / 3600.0;
-    case ValueUnit::kMPerS2: return 1.0;
-    case ValueUnit::kG: return 9.80665;  // standard gravity, the usual meaning of "g" in datasheets
-  }
-  return 1.0;
-}
-bool IsGyroUnit(ValueUnit u) {
-  return u == ValueUnit::kCounts || u == ValueUnit::kRadPerS || u == ValueUnit::kDegPerS || u == ValueUnit::kDegPerH;
-}
-bool IsAccelUnit(ValueUnit u) { return u == ValueUnit::kCounts || u == ValueUnit::kMPerS2 || u == ValueUnit::kG; }
 
 const char* ToString(Delimiter d) {
   switch (d) {
@@ -201,13 +156,21 @@ RecordingFormat ParseRecordingFormat(const std::string& s) {
 std::string ReaderOptions::Validate() const {
   if (chunk_bytes < 4096) return fmt::format("invalid option: chunk_bytes = {} (bytes); expected >= 4096", chunk_bytes);
   if (!IsGyroUnit(gyro_unit))
-    return fmt::format("invalid option: gyro unit = {}; expected counts, rad/s, deg/s or deg/h", ToString(gyro_unit));
+    return fmt::format("invalid option: gyro unit = {}; expected {}", ToString(gyro_unit), UnitWords(true));
   if (!IsAccelUnit(accel_unit))
-    return fmt::format("invalid option: accel unit = {}; expected counts, m/s^2 or g", ToString(accel_unit));
+    return fmt::format("invalid option: accel unit = {}; expected {}", ToString(accel_unit), UnitWords(false));
   if (!std::isfinite(gyro_scale) || gyro_scale == 0)
     return fmt::format("invalid option: gyro_scale = {} (1); expected finite and non-zero", gyro_scale);
   if (!std::isfinite(accel_scale) || accel_scale == 0)
     return fmt::format("invalid option: accel_scale = {} (1); expected finite and non-zero", accel_scale);
+  if (!(rate_hz >= 0) || !std::isfinite(rate_hz))
+    return fmt::format("invalid option: rate = {} (Hz); expected > 0, or 0 for a recording with a time column", rate_hz);
+  if (time_unit == TimeUnit::kSamples && !(rate_hz > 0))
+    return "invalid option: time unit samples (a sample counter) needs the sample rate: give --rate HZ";
+  if (rate_hz > 0 && time_unit != TimeUnit::kSamples && !columns[0].empty())
+    return fmt::format("invalid option: --rate {} and --columns t={}: with --rate the time is sample index / rate and no "
+                       "time column is read; give --time-unit samples if column {} counts samples, or drop --rate",
+                       rate_hz, columns[0], columns[0]);
   return {};
 }
 
@@ -226,10 +189,21 @@ void ReaderOptions::SetColumns(const std::string& spec) {
       const auto it = std::find(kChannelNames.begin(), kChannelNames.end(), ch);
       if (it == kChannelNames.end())
         throw UsageError(fmt::format("invalid column map: unknown channel \"{}\"; expected t, gx, gy, gz, ax, ay or az", ch));
-      columns[static_cast<std::size_t>(it - kChannelNames.begin())] = item.substr(eq + 1);
+      const std::string col(Trim(std::string_view(item).substr(eq + 1)));
+      if (col.empty()) throw UsageError(fmt::format("invalid column map item \"{}\": no column after \"=\"", item));
+      columns[static_cast<std::size_t>(it - kChannelNames.begin())] = col;
     }
     i = j + 1;
   }
+}
+
+ReaderOptions ImuCsvReaderOptions() {
+  ReaderOptions o;
+  o.format = RecordingFormat::kTable;
+  o.delimiter = Delimiter::kComma;
+  o.header = true;
+  for (std::size_t c = 0; c < 7; ++c) o.columns[c] = kChannelNames[c];
+  return o;
 }
 
 std::string ReadReport::Summary() const {
@@ -245,55 +219,92 @@ std::string ReadReport::Summary() const {
 
 TableReader::TableReader(const std::string& file, Delimiter delimiter, std::optional<bool> header,
                          const std::string& comment_chars, std::size_t chunk_bytes)
-    : file_(file), buf_(std::max<std::size_t>(chunk_bytes, 4096)), delim_(delimiter), comment_(comment_chars) {
+    : file_(file), buf_(std::max<std::size_t>(chunk_bytes, 4096)), comment_(comment_chars) {
   f_ = std::fopen(file.c_str(), "rb");
   if (f_ == nullptr) throw Error(file, 0, 0, fmt::format("cannot open the file: {}", std::strerror(errno)));
+  Sniff(delimiter, header);
+}
+
+TableReader::TableReader(const InMemoryFile& file, Delimiter delimiter, std::optional<bool> header,
+                         const std::string& comment_chars)
+    : file_(file.name), buf_(file.text.begin(), file.text.end()), comment_(comment_chars) {
+  end_ = buf_.size();
+  total_read_ = end_;
+  eof_ = true;
+  Sniff(delimiter, header);
+}
+
+void TableReader::Sniff(Delimiter delimiter, std::optional<bool> header) {
+  delim_ = delimiter;
+  // The first two non-comment lines: the header (when there is one) and data.
+  std::vector<std::pair<std::string, long>> lines;
   std::string_view line;
-  long first_line = 0;
   bool any = false;
-  while (NextLine(&line)) {
+  while (lines.size() < 2 && NextLine(&line)) {
     any = true;
     const std::string_view t = Trim(line);
     if (t.empty() || comment_.find(t.front()) != std::string::npos) continue;
-    first_line = line_;
-    break;
+    lines.emplace_back(std::string(t), line_);
   }
-  if (first_line == 0) {
-    throw Error(file, 0, 0, any ? "no data: the file holds only blank or comment lines"
+  if (lines.empty())
+    throw Error(file_, 0, 0, any ? "no data: the file holds only blank or comment lines"
+                            : header.value_or(false)
+                                ? "empty file; expected a header line naming the columns, then lines of numbers"
                                 : "empty file; expected lines of numbers (t and 3 or 6 sensor columns)");
-  }
-  const std::string first(Trim(line));
+  const std::string& first = lines[0].first;
   if (delim_ == Delimiter::kAuto) {
     if (first.find(',') != std::string::npos) delim_ = Delimiter::kComma;
     else if (first.find(';') != std::string::npos) delim_ = Delimiter::kSemicolon;
     else if (first.find('\t') != std::string::npos && first.find(' ') == std::string::npos) delim_ = Delimiter::kTab;
     else delim_ = Delimiter::kWhitespace;
   }
-  const bool is_header = header ? *header : !AllNumeric(first, delim_);
-  if (is_header) {
-    header_ = SplitHeader(first, delim_);
-    fields_ = header_.size();
-    // The field count comes from the first data line.
-    while (NextLine(&line)) {
-      const std::string_view t = Trim(line);
-      if (t.empty() || comment_.find(t.front()) != std::string::npos) continue;
-      pending_ = std::string(t);
-      pending_line_ = line_;
-      break;
-    }
+  bool is_header = false;
+  if (header) {
+    is_header = *header;
   } else {
-    pending_ = first;
-    pending_line_ = first_line;
+    // A header has a name where the data have a number; a text column is text in both.
+    const std::vector<std::string> f0 = SplitFields(first, delim_);
+    const std::vector<std::string> f1 =
+        lines.size() > 1 ? SplitFields(lines[1].first, delim_) : std::vector<std::string>{};
+    for (std::size_t i = 0; i < f0.size() && !is_header; ++i)
+      if (!IsNumber(f0[i])) is_header = lines.size() < 2 || (i < f1.size() && IsNumber(f1[i]));
   }
-  if (pending_) {
-    first_data_ = *pending_;
-    first_data_line_ = pending_line_;
-    fields_ = SplitHeader(*pending_, delim_).size();
+  if (is_header) {
+    header_ = SplitFields(first, delim_);
+    header_line_ = lines[0].second;
+    lines.erase(lines.begin());
+    if (lines.empty()) {  // the data line after the header, if any
+      while (NextLine(&line)) {
+        const std::string_view t = Trim(line);
+        if (t.empty() || comment_.find(t.front()) != std::string::npos) continue;
+        lines.emplace_back(std::string(t), line_);
+        break;
+      }
+    }
   }
+  pending_ = std::move(lines);
+  if (!pending_.empty()) {
+    first_data_ = pending_[0].first;
+    first_data_line_ = pending_[0].second;
+    fields_ = SplitFields(first_data_, delim_).size();
+  } else {
+    fields_ = header_.size();
+  }
+  std::vector<int> all(fields_);
+  for (std::size_t f = 0; f < fields_; ++f) all[f] = static_cast<int>(f);
+  Select(std::move(all), {}, fields_);
 }
 
 TableReader::~TableReader() {
   if (f_) std::fclose(f_);
+}
+
+void TableReader::Select(std::vector<int> slot_of_field, std::vector<std::string> describe, std::size_t slots) {
+  slot_ = std::move(slot_of_field);
+  slot_.resize(fields_, -1);
+  describe_ = std::move(describe);
+  describe_.resize(fields_);
+  slots_ = slots;
 }
 
 bool TableReader::Fill() {
@@ -311,13 +322,14 @@ bool TableReader::Fill() {
     return false;
   }
   end_ += n;
+  total_read_ += n;
   return true;
 }
 
 bool TableReader::NextLine(std::string_view* line) {
   while (true) {
     const char* b = buf_.data() + begin_;
-    const char* nl = static_cast<const char*>(std::memchr(b, '\n', end_ - begin_));
+    const char* nl = end_ > begin_ ? static_cast<const char*>(std::memchr(b, '\n', end_ - begin_)) : nullptr;
     if (nl != nullptr) {
       std::size_t len = static_cast<std::size_t>(nl - b);
       if (len > 0 && b[len - 1] == '\r') --len;
@@ -339,37 +351,62 @@ bool TableReader::NextLine(std::string_view* line) {
   }
 }
 
-void TableReader::Parse(std::string_view line, TableRow* row) {
-  row->values.clear();
+std::string TableReader::Describe(std::size_t field) const {
+  const std::string& d = field < describe_.size() ? describe_[field] : std::string();
+  return d.empty() ? fmt::format("column {}", field + 1) : fmt::format("column {} {}", field + 1, d);
+}
+
+void TableReader::NotANumber(const TableRow& row, std::size_t field, const char* start, const char* p,
+                             const char* end) const {
+  const char d = DelimChar(delim_);
+  const char* q = p;
+  while (q < end && *q != d && *q != ' ' && *q != '\t') ++q;
+  const long col = static_cast<long>(p - start) + 1;
+  if (q == p)
+    throw Error(file_, row.line, col, fmt::format("{}: expected a number, found an empty field", Describe(field)));
+  throw Error(file_, row.line, col,
+              fmt::format("{}: expected a number, found \"{}\"", Describe(field),
+                          Printable(std::string_view(p, static_cast<std::size_t>(q - p)))));
+}
+
+void TableReader::Parse(std::string_view line, TableRow* row) const {
   const char* const start = line.data();
   const char* p = start;
   const char* const end = start + line.size();
   const bool ws = delim_ == Delimiter::kWhitespace;
   const char d = DelimChar(delim_);
   auto col = [&](const char* q) { return static_cast<long>(q - start) + 1; };
+  std::size_t f = 0;
   while (true) {
     while (p < end && (*p == ' ' || *p == '\t') && !(d == '\t' && *p == '\t')) ++p;
     if (ws && p == end) break;
-    double v;
-    const char* e = ParseNumber(p, end, &v);
-    if (e == nullptr) {
-      if (p == end || *p == d)
+    if (f >= fields_)
+      throw Error(file_, row->line, col(p), fmt::format("expected {} fields, found more", fields_));
+    const int slot = slot_[f];
+    if (slot >= 0) {
+      double v;
+      const char* e = ParseNumber(p, end, &v);
+      // A number must end at a blank, the delimiter or the end of the line.
+      if (e == nullptr || (e < end && *e != d && *e != ' ' && *e != '\t')) NotANumber(*row, f, start, p, end);
+      if (!std::isfinite(v))
         throw Error(file_, row->line, col(p),
-                    fmt::format("field {}: expected a number, found an empty field", row->values.size() + 1));
-      throw Error(file_, row->line, col(p),
-                  fmt::format("field {}: expected a number, found \"{}\"", row->values.size() + 1, Token(p, end, d)));
+                    fmt::format("{}: expected a finite number, found \"{}\"", Describe(f),
+                                Printable(std::string_view(p, static_cast<std::size_t>(e - p)))));
+      row->values[static_cast<std::size_t>(slot)] = v;
+      p = e;
+    } else if (!ws && p < end && *p == '"') {  // a quoted text field, never parsed
+      ++p;
+      while (p < end && !(*p == '"' && (p + 1 >= end || p[1] != '"'))) p += *p == '"' ? 2 : 1;
+      if (p < end) ++p;
+    } else {  // a text field, never parsed
+      while (p < end && *p != d && !(ws && *p == '\t')) ++p;
     }
-    if (!std::isfinite(v))
-      throw Error(file_, row->line, col(p),
-                  fmt::format("field {}: expected a finite number, found \"{}\"", row->values.size() + 1,
-                              Token(p, end, d)));
-    row->values.push_back(v);
-    p = e;
+    ++f;
     if (ws) {
       if (p < end && *p != ' ' && *p != '\t')
         throw Error(file_, row->line, col(p),
-                    fmt::format("after field {}: expected whitespace between numbers, found \"{}\"{}",
-                                row->values.size(), std::string_view(p, 1),
+                    fmt::format("after {}: expected whitespace between fields, found \"{}\"{}", Describe(f - 1),
+                                Printable(std::string_view(p, 1)),
                                 *p == ',' ? " (comma-separated data: use --delimiter comma or --format csv)" : ""));
       continue;
     }
@@ -377,26 +414,24 @@ void TableReader::Parse(std::string_view line, TableRow* row) {
     if (p == end) break;
     if (*p != d)
       throw Error(file_, row->line, col(p),
-                  fmt::format("after field {}: expected \"{}\" or the end of the line, found \"{}\"", row->values.size(),
-                              ToString(delim_), std::string_view(p, 1)));
+                  fmt::format("after {}: expected \"{}\" or the end of the line, found \"{}\"", Describe(f - 1),
+                              ToString(delim_), Printable(std::string_view(p, 1))));
     ++p;
   }
-  if (row->values.size() != fields_)
-    throw Error(file_, row->line, col(end) ,
-                fmt::format("expected {} fields, found {}", fields_, row->values.size()));
+  if (f != fields_)
+    throw Error(file_, row->line, col(end), fmt::format("expected {} fields, found {}", fields_, f));
 }
 
 bool TableReader::Next(TableRow* row) {
-  if (pending_) {
-    const std::string first = std::move(*pending_);
-    pending_.reset();
-    row->line = pending_line_;
-    Parse(first, row);
+  if (row->values.size() != slots_) row->values.assign(slots_, kNaN);
+  if (next_pending_ < pending_.size()) {
+    const auto& [text, line] = pending_[next_pending_++];
+    row->line = line;
+    Parse(text, row);
     return true;
   }
   std::string_view line;
   while (NextLine(&line)) {
-    // Fast path: a data line starts with a digit, sign, dot or blank.
     std::size_t i = 0;
     while (i < line.size() && (line[i] == ' ' || line[i] == '\t')) ++i;
     if (i == line.size()) continue;
@@ -412,73 +447,147 @@ bool TableReader::Next(TableRow* row) {
 
 RecordingReader::RecordingReader(const std::vector<std::string>& files, const ReaderOptions& options)
     : files_(files), o_(options), format_(options.format) {
+  Init(files.size());
+  const Delimiter d = format_ == RecordingFormat::kImuTk && o_.delimiter == Delimiter::kAuto ? Delimiter::kWhitespace
+                                                                                             : o_.delimiter;
+  a_ = std::make_unique<TableReader>(files[0], d, o_.header, o_.comment_chars, o_.chunk_bytes);
+  if (format_ == RecordingFormat::kImuTk)
+    b_ = std::make_unique<TableReader>(files[1], d, o_.header, o_.comment_chars, o_.chunk_bytes);
+  MapTableColumns();
+}
+
+RecordingReader::RecordingReader(const std::vector<InMemoryFile>& files, const ReaderOptions& options)
+    : o_(options), format_(options.format) {
+  for (const auto& f : files) files_.push_back(f.name);
+  Init(files.size());
+  const Delimiter d = format_ == RecordingFormat::kImuTk && o_.delimiter == Delimiter::kAuto ? Delimiter::kWhitespace
+                                                                                             : o_.delimiter;
+  a_ = std::make_unique<TableReader>(files[0], d, o_.header, o_.comment_chars);
+  if (format_ == RecordingFormat::kImuTk) b_ = std::make_unique<TableReader>(files[1], d, o_.header, o_.comment_chars);
+  MapTableColumns();
+}
+
+void RecordingReader::Init(std::size_t n_files) {
   if (const std::string e = o_.Validate(); !e.empty()) throw UsageError(e);
-  if (files.empty()) throw UsageError("no recording file given");
-  if (format_ == RecordingFormat::kAuto) format_ = files.size() == 2 ? RecordingFormat::kImuTk : RecordingFormat::kTable;
-  if (format_ == RecordingFormat::kTable && files.size() != 1)
+  if (n_files == 0) throw UsageError("no recording file given");
+  if (format_ == RecordingFormat::kAuto) format_ = n_files == 2 ? RecordingFormat::kImuTk : RecordingFormat::kTable;
+  if (format_ == RecordingFormat::kTable && n_files != 1)
     throw UsageError(fmt::format("format csv reads one file; {} were given (two files: --format imu_tk, "
-                                 "accelerometer file first)", files.size()));
-  if (format_ == RecordingFormat::kImuTk && files.size() != 2)
+                                 "accelerometer file first)", n_files));
+  if (format_ == RecordingFormat::kImuTk && n_files != 2)
     throw UsageError(fmt::format("format imu_tk reads two files, the accelerometer file then the gyro file; {} given",
-                                 files.size()));
-  time_factor_ = SecondsPer(o_.time_unit);
+                                 n_files));
+  if (format_ == RecordingFormat::kImuTk && !o_.HasTimeColumn())
+    throw UsageError("the imu_tk format has a time column in each file: drop --rate, or give --time-unit samples if it "
+                     "counts samples");
+  if (format_ == RecordingFormat::kImuTk)
+    for (const std::string& c : o_.columns)
+      if (!c.empty()) throw UsageError("the imu_tk format has the fixed columns t x y z; --columns applies to csv");
+  time_factor_ = o_.time_unit == TimeUnit::kSamples ? 1.0 / o_.rate_hz : SecondsPer(o_.time_unit);
   gyro_factor_ = o_.gyro_scale * SiPer(o_.gyro_unit);
   accel_factor_ = o_.accel_scale * SiPer(o_.accel_unit);
+}
+
+void RecordingReader::MapTableColumns() {
+  const std::string time_desc = fmt::format("(t, {})", ToString(o_.time_unit));
   if (format_ == RecordingFormat::kImuTk) {
-    const Delimiter d = o_.delimiter == Delimiter::kAuto ? Delimiter::kWhitespace : o_.delimiter;
-    a_ = std::make_unique<TableReader>(files[0], d, o_.header, o_.comment_chars, o_.chunk_bytes);
-    b_ = std::make_unique<TableReader>(files[1], d, o_.header, o_.comment_chars, o_.chunk_bytes);
-    for (TableReader* r : {a_.get(), b_.get()})
+    for (TableReader* r : {a_.get(), b_.get()}) {
+      const Delimiter d = r->delimiter();
       if (r->fields() != 4) {
         const std::string& l = r->first_data();
         throw Error(r->file(), r->first_data_line(), 0,
                     fmt::format("expected 4 {}fields per line (t x y z) in the imu_tk format, found {} in \"{}\"{}",
                                 d == Delimiter::kWhitespace ? "whitespace-separated " : "", r->fields(),
-                                l.substr(0, 60),
+                                Printable(l, 60),
                                 l.find(',') != std::string::npos && d == Delimiter::kWhitespace
                                     ? " (comma-separated data: use --delimiter comma)" : ""));
       }
+      const bool acc = r == a_.get();
+      const std::string unit = ToString(acc ? o_.accel_unit : o_.gyro_unit);
+      std::vector<std::string> desc = {time_desc};
+      for (const char* axis : {"x", "y", "z"}) desc.push_back(fmt::format("({}{}, {})", acc ? "a" : "g", axis, unit));
+      r->Select({0, 1, 2, 3}, desc, 4);
+    }
+    for (std::size_t c = 0; c < 7; ++c) col_[c] = static_cast<int>(c < 4 ? c : c - 3);
     return;
   }
-  a_ = std::make_unique<TableReader>(files[0], o_.delimiter, o_.header, o_.comment_chars, o_.chunk_bytes);
+  const std::string& file = a_->file();
   const auto& h = a_->header();
-  if (!h.empty() && h.size() != a_->fields())
-    throw Error(files[0], a_->first_data_line(), 0,
-                fmt::format("the header has {} names but the first data line has {} fields", h.size(), a_->fields()));
+  if (!h.empty() && a_->first_data_line() > 0 && h.size() != a_->fields())
+    throw Error(file, a_->first_data_line(), 0,
+                fmt::format("the header has {} names but the first data line has {} field{}", h.size(), a_->fields(),
+                            a_->fields() == 1 ? "" : "s"));
+  const bool timed = o_.HasTimeColumn();
+  std::vector<int> slot_of_field(a_->fields(), -1);
+  std::vector<std::string> desc(a_->fields());
   for (std::size_t c = 0; c < 7; ++c) {
+    col_[c] = -1;
+    if (c == 0 && !timed) continue;
     const std::string& spec = o_.columns[c];
     int idx = -1;
     if (!spec.empty() && std::all_of(spec.begin(), spec.end(), [](char ch) { return std::isdigit(static_cast<unsigned char>(ch)); })) {
-      idx = std::stoi(spec) - 1;
+      idx = spec.size() > 6 ? -1 : std::stoi(spec) - 1;
       if (idx < 0 || static_cast<std::size_t>(idx) >= a_->fields())
-        throw Error(files[0], 1, 0, fmt::format("column map {}={}: the file has {} fields", kChannelNames[c], spec, a_->fields()));
+        throw Error(file, 1, 0, fmt::format("column map {}={}: the file has {} fields", kChannelNames[c], spec, a_->fields()));
     } else if (!spec.empty()) {
       for (std::size_t k = 0; k < h.size(); ++k)
         if (Lower(h[k]) == Lower(spec)) idx = static_cast<int>(k);
       if (idx < 0)
-        throw Error(files[0], 1, 0, fmt::format("column map {}={}: no such column in the header ({})", kChannelNames[c],
-                                                spec, fmt::join(h, ", ")));
+        throw Error(file, a_->header_line() > 0 ? a_->header_line() : 1, 0,
+                    h.empty() ? fmt::format("column map {}={}: the file has no header to find \"{}\" in; give the "
+                                            "column's 1-based index", kChannelNames[c], spec, spec)
+                              : fmt::format("expected a column \"{}\"{} in the header, found {}; map it with "
+                                            "--columns {}=NAME", Printable(spec, 40),
+                                            Lower(spec) == kChannelNames[c] ? "" : fmt::format(" ({})", kChannelNames[c]),
+                                            Quoted(h), kChannelNames[c]));
     } else if (!h.empty()) {
       for (std::size_t k = 0; k < h.size() && idx < 0; ++k)
         for (const std::string& alias : kAliases[c])
           if (Lower(h[k]) == alias) idx = static_cast<int>(k);
-      if (idx < 0)
-        throw Error(files[0], 1, 1,
-                    fmt::format("expected a column \"{}\" in the header, found {}; map it with --columns {}=NAME",
-                                kChannelNames[c], fmt::join(h, ", "), kChannelNames[c]));
+      if (idx < 0 && o_.required[c])
+        throw Error(file, a_->header_line(), 0,
+                    fmt::format("expected a column \"{}\" in the header, found {}; map it with --columns {}=NAME{}",
+                                kChannelNames[c], Quoted(h),
+                                kChannelNames[c],
+                                c == 0 ? ", or give --rate HZ for a recording without time" : ""));
     } else {
-      idx = static_cast<int>(c);
-      if (static_cast<std::size_t>(idx) >= a_->fields())
-        throw Error(files[0], 1, 0,
-                    fmt::format("expected at least 7 fields (t gx gy gz ax ay az) without a header, found {}", a_->fields()));
+      idx = static_cast<int>(timed ? c : c - 1);
+      if (static_cast<std::size_t>(idx) >= a_->fields()) {
+        if (o_.required[c])
+          throw Error(file, a_->first_data_line(), 0,
+                      fmt::format("expected at least {} fields ({}gx gy gz ax ay az) without a header, found {}",
+                                  timed ? 7 : 6, timed ? "t " : "", a_->fields()));
+        idx = -1;
+      }
     }
+    if (idx < 0) continue;
+    for (std::size_t other = 0; other < c; ++other)
+      if (col_[other] == idx)
+        throw UsageError(fmt::format("column map: {} and {} both read column {}", kChannelNames[other],
+                                     kChannelNames[c], idx + 1));
     col_[c] = idx;
+    slot_of_field[static_cast<std::size_t>(idx)] = static_cast<int>(c);
+    const std::string unit = c == 0 ? ToString(o_.time_unit) : ToString(c <= 3 ? o_.gyro_unit : o_.accel_unit);
+    desc[static_cast<std::size_t>(idx)] =
+        !h.empty() && Lower(h[static_cast<std::size_t>(idx)]) != kChannelNames[c]
+            ? fmt::format("\"{}\" ({}, {})", Printable(h[static_cast<std::size_t>(idx)]), kChannelNames[c], unit)
+            : fmt::format("\"{}\" ({})", kChannelNames[c], unit);
   }
+  a_->Select(std::move(slot_of_field), std::move(desc), 7);
+  if (a_->first_data_line() == 0) throw Error(file, a_->header_line() + 1, 0, "no data lines after the header");
 }
 
 RecordingReader::~RecordingReader() = default;
 
 std::size_t RecordingReader::first_line_length() const { return std::max<std::size_t>(a_->first_data().size(), 8); }
+
+std::uint64_t RecordingReader::bytes_read() const { return a_->bytes_read() + (b_ ? b_->bytes_read() : 0); }
+
+std::string RecordingReader::describe_columns() const {
+  if (!a_->header().empty())
+    return fmt::format("the header names {}", Printable(fmt::format("{}", fmt::join(a_->header(), ", ")), 200));
+  return fmt::format("{} field{} per line, no header", a_->fields(), a_->fields() == 1 ? "" : "s");
+}
 
 std::string RecordingReader::source() const {
   return files_.size() == 2 ? files_[0] + " + " + files_[1] : files_[0];
@@ -489,6 +598,28 @@ void RecordingReader::Skip(const std::string& message) {
   if (report_.first_skipped.size() < 5) report_.first_skipped.push_back(message);
 }
 
+std::string RecordingReader::SortAdvice(const TableReader& r, int time_field) const {
+  return SortCommand(r.file(), r.delimiter(), time_field + 1, r.header_line());
+}
+
+// False (after skipping, or throws) when t does not follow the previous sample.
+bool RecordingReader::CheckTime(double t, const TableReader& r, long line) {
+  if (!have_last_ || t > last_t_) return true;
+  const int field = &r == a_.get() ? std::max(col_[0], 0) : 0;
+  std::string msg;
+  if (t == last_t_)
+    msg = fmt::format("time {} s repeats the previous sample's: remove the duplicated row (--skip-bad-lines skips it)", t);
+  else
+    msg = fmt::format("time {} s is before the previous sample's ({} s): the rows are out of time order; sort them by "
+                      "time first, e.g. {}{} (--skip-bad-lines skips such rows instead)",
+                      t, last_t_, SortAdvice(r, field),
+                      o_.time_unit == TimeUnit::kSamples ? "; a sample counter that wraps around must be unwrapped" : "");
+  Error e(r.file(), line, field + 1, msg);
+  if (!o_.skip_bad_lines) throw e;
+  Skip(e.what());
+  return false;
+}
+
 bool RecordingReader::NextTable(Sample* s) {
   TableRow& row = row_;
   while (true) {
@@ -496,27 +627,23 @@ bool RecordingReader::NextTable(Sample* s) {
       if (!a_->Next(&row)) return false;
     } catch (const Error& e) {
       if (!o_.skip_bad_lines) throw;
+      ++rows_;
       Skip(e.what());
       continue;
     }
-    const double t = row.values[col_[0]] * time_factor_;
-    if (have_last_ && !(t > last_t_)) {
-      Error e(a_->file(), row.line, 0,
-              fmt::format("time {} s does not increase (previous sample at {} s)", t, last_t_));
-      if (!o_.skip_bad_lines) throw e;
-      Skip(e.what());
-      continue;
-    }
+    const std::size_t index = rows_++;
+    const double t = col_[0] >= 0 ? row.values[0] * time_factor_ : static_cast<double>(index) / o_.rate_hz;
+    if (!CheckTime(t, *a_, row.line)) continue;
     last_t_ = t;
     have_last_ = true;
     s->t = t;
-    s->gyro = Eigen::Vector3d(row.values[col_[1]], row.values[col_[2]], row.values[col_[3]]) * gyro_factor_;
-    s->accel = Eigen::Vector3d(row.values[col_[4]], row.values[col_[5]], row.values[col_[6]]) * accel_factor_;
+    s->gyro = Eigen::Vector3d(row.values[1], row.values[2], row.values[3]) * gyro_factor_;
+    s->accel = Eigen::Vector3d(row.values[4], row.values[5], row.values[6]) * accel_factor_;
     return true;
   }
 }
 
-bool RecordingReader::ReadTriad(TableReader& r, std::size_t /*which*/, double* t, Eigen::Vector3d* v) {
+bool RecordingReader::ReadTriad(TableReader& r, double* t, Eigen::Vector3d* v) {
   TableRow& row = row_;
   while (true) {
     try {
@@ -536,8 +663,8 @@ bool RecordingReader::NextImuTk(Sample* s) {
   // Pull one accel and one gyro sample; join on equal timestamps.
   double ta = 0, tb = 0;
   Eigen::Vector3d va, vb;
-  bool ha = ReadTriad(*a_, 0, &ta, &va);
-  bool hb = ReadTriad(*b_, 1, &tb, &vb);
+  bool ha = ReadTriad(*a_, &ta, &va);
+  bool hb = ReadTriad(*b_, &tb, &vb);
   while (true) {
     if (!ha && !hb) return false;
     if (ha != hb) {
@@ -559,16 +686,13 @@ bool RecordingReader::NextImuTk(Sample* s) {
                           tb < ta ? a_->file() : b_->file(), tb < ta ? a_->lines() : b_->lines()));
       if (!o_.skip_bad_lines) throw e;
       Skip(e.what());
-      if (tb < ta) hb = ReadTriad(*b_, 1, &tb, &vb);
-      else ha = ReadTriad(*a_, 0, &ta, &va);
+      if (tb < ta) hb = ReadTriad(*b_, &tb, &vb);
+      else ha = ReadTriad(*a_, &ta, &va);
       continue;
     }
-    if (have_last_ && !(ta > last_t_)) {
-      Error e(a_->file(), a_->lines(), 1, fmt::format("time {} s does not increase (previous sample at {} s)", ta, last_t_));
-      if (!o_.skip_bad_lines) throw e;
-      Skip(e.what());
-      ha = ReadTriad(*a_, 0, &ta, &va);
-      hb = ReadTriad(*b_, 1, &tb, &vb);
+    if (!CheckTime(ta, *a_, a_->lines())) {
+      ha = ReadTriad(*a_, &ta, &va);
+      hb = ReadTriad(*b_, &tb, &vb);
       continue;
     }
     last_t_ = ta;
@@ -587,12 +711,12 @@ bool RecordingReader::Next(Sample* s) {
   return ok;
 }
 
-Recording ReadRecording(const std::vector<std::string>& files, const ReaderOptions& options, ReadReport* report) {
-  RecordingReader r(files, options);
+namespace {
+
+Recording Collect(RecordingReader& r, std::size_t bytes, ReadReport* report) {
   Recording rec;
-  std::error_code ec;
-  const auto bytes = std::filesystem::file_size(files[0], ec);
-  if (!ec) {
+  rec.source = r.source();
+  if (bytes > 0) {
     // Lines in the file from the length of its first data line, 5 % spare.
     const std::size_t len = r.first_line_length() + 1;
     const std::size_t guess = static_cast<std::size_t>(1.05 * static_cast<double>(bytes) / static_cast<double>(len)) + 16;
@@ -615,6 +739,20 @@ Recording ReadRecording(const std::vector<std::string>& files, const ReaderOptio
                                        : ""));
   }
   return rec;
+}
+
+}  // namespace
+
+Recording ReadRecording(const std::vector<std::string>& files, const ReaderOptions& options, ReadReport* report) {
+  RecordingReader r(files, options);
+  std::error_code ec;
+  const auto bytes = std::filesystem::file_size(files[0], ec);
+  return Collect(r, ec ? 0 : static_cast<std::size_t>(bytes), report);
+}
+
+Recording ReadRecording(const std::vector<InMemoryFile>& files, const ReaderOptions& options, ReadReport* report) {
+  RecordingReader r(files, options);
+  return Collect(r, files.empty() ? 0 : files[0].text.size(), report);
 }
 
 }  // namespace strapcal

@@ -7,7 +7,8 @@
 #include <limits>
 
 #include "strapcal/error.hpp"
-#include "strapcal/norm_calibration.hpp"
+#include "strapcal/levenberg_marquardt.hpp"
+#include "strapcal/statistics.hpp"
 #include "strapcal/units.hpp"
 
 namespace strapcal {
@@ -67,31 +68,43 @@ void Unpack(const VectorXd& p, const Vector3d& b_fixed, bool fit_bias, Matrix3d*
   *b = fit_bias ? Vector3d(p.segment<3>(9)) : b_fixed;
 }
 
+// The body rotation over samples [from, to] by the rate M (ȳ_j - b_j) dt_j
+// (midpoint rate, exact exponential per step), the bias b_j interpolated
+// linearly in time from b0 at t[from] to b1 at t[to]. `per_step(R, jr, dt, yb)`
+// sees each step's accumulated R, right Jacobian and rate input (for the Jacobian).
+template <typename F>
+Matrix3d Integrate(const Recording& rec, std::size_t from, std::size_t to, const Matrix3d& M, const Vector3d& b0,
+                   const Vector3d& b1, bool want_jr, F&& per_step) {
+  const auto& t = rec.t;
+  const auto& y = rec.gyro;
+  Matrix3d R = Matrix3d::Identity();
+  Matrix3d jr;
+  const double t0 = t[from], span = t[to] - t[from];
+  for (std::size_t j = from; j < to; ++j) {
+    const double dt = t[j + 1] - t[j];
+    const Vector3d bj = b0 + (0.5 * (t[j] + t[j + 1]) - t0) / span * (b1 - b0);
+    const Vector3d yb = 0.5 * (y[j] + y[j + 1]) - bj;
+    R = R * ExpSO3(M * yb * dt, want_jr ? &jr : nullptr);
+    per_step(R, jr, dt, yb);
+  }
+  return R;
+}
+
 // Residuals (3 per transition) and optionally the Jacobian (3T x n).
 void Evaluate(const Problem& pb, const Matrix3d& M, const Vector3d& b, const std::vector<std::size_t>& which,
               VectorXd* r, MatrixXd* J) {
-  const auto& t = pb.rec->t;
-  const auto& y = pb.rec->gyro;
   r->resize(3 * static_cast<Eigen::Index>(which.size()));
   if (J) J->setZero(r->size(), pb.n);
   for (std::size_t w = 0; w < which.size(); ++w) {
     const Transition& T = pb.tr[which[w]];
-    Matrix3d R = Matrix3d::Identity();
     Eigen::Matrix<double, 3, 12> S = Eigen::Matrix<double, 3, 12>::Zero();
-    Matrix3d jr;
-    const double t0 = t[T.from], span = t[T.to] - t[T.from];
-    for (std::size_t j = T.from; j < T.to; ++j) {
-      const double dt = t[j + 1] - t[j];
-      const Vector3d bj = pb.local_bias ? Vector3d(T.b0 + (0.5 * (t[j] + t[j + 1]) - t0) / span * (T.b1 - T.b0)) : b;
-      const Vector3d yb = 0.5 * (y[j] + y[j + 1]) - bj;
-      const Vector3d phi = M * yb * dt;
-      R = R * ExpSO3(phi, J ? &jr : nullptr);
-      if (J) {
-        const Matrix3d Q = R * jr * dt;
-        for (int a = 0; a < 3; ++a) S.block<3, 3>(0, 3 * a) += Q.col(a) * yb.transpose();
-        if (pb.fit_bias) S.block<3, 3>(0, 9) -= Q * M;
-      }
-    }
+    const Matrix3d R = Integrate(*pb.rec, T.from, T.to, M, pb.local_bias ? T.b0 : b, pb.local_bias ? T.b1 : b,
+                                 J != nullptr, [&](const Matrix3d& Rj, const Matrix3d& jr, double dt, const Vector3d& yb) {
+                                   if (!J) return;
+                                   const Matrix3d Q = Rj * jr * dt;
+                                   for (int a = 0; a < 3; ++a) S.block<3, 3>(0, 3 * a) += Q.col(a) * yb.transpose();
+                                   if (pb.fit_bias) S.block<3, 3>(0, 9) -= Q * M;
+                                 });
     const Vector3d vh = R.transpose() * T.v0;
     r->segment<3>(3 * static_cast<Eigen::Index>(w)) = vh - T.v1;
     if (J) J->block(3 * static_cast<Eigen::Index>(w), 0, 3, pb.n) = Hat(vh) * R.transpose() * S.leftCols(pb.n);
@@ -146,19 +159,12 @@ std::string RotationIntegrationOptions::Validate() const {
   return {};
 }
 
-Eigen::Vector3d CalibratedInput(const TriadCalibration& c, const Eigen::Vector3d& y) {
-  Vector3d x = (y - c.bias).cwiseQuotient(c.scale_factor);
-  if (c.second_order) {
-    for (int i = 0; i < 3; ++i) {
-      const double q = (*c.second_order)(i);
-      if (q != 0) {
-        const double disc = 1 + 4 * q * x(i);
-        if (disc >= 0) x(i) = 2 * x(i) / (1 + std::sqrt(disc));  // root of q x² + x - z = 0 near z
-      }
-    }
-  }
-  if (c.misalignment) return (Matrix3d::Identity() + *c.misalignment).partialPivLu().solve(x);
-  return x;
+Eigen::Matrix3d IntegrateRotation(const Recording& rec, std::size_t from, std::size_t to, const Eigen::Matrix3d& M,
+                                  const Eigen::Vector3d& b0, const Eigen::Vector3d& b1) {
+  if (!(to > from) || to >= rec.size())
+    throw Error(fmt::format("rotation integration: samples {} to {} are not a span of the recording's {} samples", from,
+                            to, rec.size()));
+  return Integrate(rec, from, to, M, b0, b1, false, [](const Matrix3d&, const Matrix3d&, double, const Vector3d&) {});
 }
 
 TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector<StaticInterval>& iv,
@@ -258,80 +264,55 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
     M0 = Mbest;
   }
 
-  // Levenberg-Marquardt on p = [M row-major (9), B (3) if fitted].
-  VectorXd p(pb.n);
+  // Levenberg-Marquardt (levenberg_marquardt.hpp) on p = [M row-major (9), B (3) if fitted].
+  VectorXd p0(pb.n);
   for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) p(3 * i + j) = M0(i, j);
-  if (fit_bias) p.segment<3>(9) = b0;
+    for (int j = 0; j < 3; ++j) p0(3 * i + j) = M0(i, j);
+  if (fit_bias) p0.segment<3>(9) = b0;
+  LeastSquaresProblem lsq;
+  lsq.evaluate = [&](const VectorXd& x, VectorXd* r, MatrixXd* J) {
+    Matrix3d Mx;
+    Vector3d bx;
+    Unpack(x, b_rest, fit_bias, &Mx, &bx);
+    Evaluate(pb, Mx, bx, all, r, J);
+  };
+  // Normalized step: dM_ij / max|M_ii|, dB_i · max|M_ii| (rad/s).
+  lsq.step_size = [&](const VectorXd& x, const VectorXd& step) {
+    Matrix3d Mx;
+    Vector3d bx;
+    Unpack(x, b_rest, fit_bias, &Mx, &bx);
+    const double ms = Mx.diagonal().cwiseAbs().maxCoeff();
+    double big_step = step.head<9>().cwiseAbs().maxCoeff() / ms;
+    if (fit_bias) big_step = std::max(big_step, step.segment<3>(9).cwiseAbs().maxCoeff() * ms);
+    return big_step;
+  };
+  LevenbergMarquardtOptions lo;
+  lo.max_iterations = o.max_iterations;
+  lo.step_tolerance = o.tolerance;
+  lo.cost_tolerance = o.cost_tolerance;
+  lo.min_damping = 1e-12;
+  lo.step_name = "largest normalized step";
+  VectorXd r_start;
+  lsq.evaluate(p0, &r_start, nullptr);
+  const LevenbergMarquardtSummary sum = SolveLevenbergMarquardt(lsq, p0, lo);
+  const VectorXd& p = sum.x;
+  const VectorXd& r = sum.r;
+  const MatrixXd& J = sum.J;
+  const double cost = sum.cost;
+  const int it = sum.iterations;
   Matrix3d M;
   Vector3d b;
   Unpack(p, b_rest, fit_bias, &M, &b);
-  VectorXd r;
-  MatrixXd J;
-  Evaluate(pb, M, b, all, &r, &J);
-  VectorXd r_start = r;
-  double cost = r.squaredNorm();
-  double lambda = 1e-3;
-  int it = 0;
-  bool converged = false;
-  std::string termination;
-  while (it < o.max_iterations) {
-    VectorXd D = J.colwise().norm().transpose();
-    for (int i = 0; i < pb.n; ++i) D(i) = D(i) > 0 ? 1.0 / D(i) : 1.0;
-    const MatrixXd Jn = J * D.asDiagonal();
-    const MatrixXd A = Jn.transpose() * Jn;
-    const VectorXd g = Jn.transpose() * r;
-    bool accepted = false;
-    while (it < o.max_iterations) {
-      ++it;
-      MatrixXd Al = A;
-      Al.diagonal().array() += lambda;
-      const VectorXd step = D.asDiagonal() * Al.ldlt().solve(-g);
-      const VectorXd pt = p + step;
-      Matrix3d Mt;
-      Vector3d bt;
-      Unpack(pt, b_rest, fit_bias, &Mt, &bt);
-      VectorXd rt;
-      Evaluate(pb, Mt, bt, all, &rt, nullptr);
-      const double ct = rt.squaredNorm();
-      if (std::isfinite(ct) && ct < cost) {
-        const double ms = Mt.diagonal().cwiseAbs().maxCoeff();
-        double big_step = step.head<9>().cwiseAbs().maxCoeff() / ms;
-        if (fit_bias) big_step = std::max(big_step, step.segment<3>(9).cwiseAbs().maxCoeff() * ms);
-        const double drop = cost - ct;
-        p = pt;
-        M = Mt;
-        b = bt;
-        cost = ct;
-        lambda = std::max(lambda / 10, 1e-12);
-        accepted = true;
-        if (big_step < o.tolerance) {
-          converged = true;
-          termination = fmt::format("CONVERGENCE (largest normalized step {:.2g} <= {:.2g})", big_step, o.tolerance);
-        } else if (drop <= o.cost_tolerance * ct) {
-          converged = true;
-          termination = fmt::format("CONVERGENCE (cost change {:.2g} <= {:.2g} * cost)", drop / std::max(ct, 1e-300),
-                                    o.cost_tolerance);
-        }
-        break;
-      }
-      lambda *= 10;
-      if (lambda > 1e12) {
-        converged = true;  // no step lowers the cost: at a minimum to working precision
-        termination = fmt::format("CONVERGENCE (no step lowers the cost; damping {:.2g})", lambda);
-        break;
-      }
-    }
-    Evaluate(pb, M, b, all, &r, &J);
-    if (converged || !accepted) break;
+  if (!M.allFinite() || std::abs(M.determinant()) < 1e-300) {
+    TriadCalibration failed;
+    failed.sensor = Sensor::kGyro;
+    failed.model = "rotation-integration";
+    failed.status = CalibrationStatus::kFailed;
+    failed.iterations = it;
+    failed.termination = sum.text;
+    failed.message = "gyro rotation integration: the fitted gyro matrix is singular";
+    return failed;
   }
-  if (!converged) {
-    termination = fmt::format("NO_CONVERGENCE ({} iterations)", it);
-    throw Error(fmt::format("gyro rotation integration did not converge in {} iterations (cost {:.4g}); check the "
-                            "intervals and the accelerometer calibration", it, cost));
-  }
-  if (!M.allFinite() || std::abs(M.determinant()) < 1e-300)
-    throw Error("gyro rotation integration: the fitted gyro matrix is singular");
 
   // Covariance s²(J^T J)^-1 (p), mapped to the reported parameters.
   const int T = static_cast<int>(pb.tr.size());
@@ -379,9 +360,12 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
     c.scale_factor_sd(i) = std::sqrt(std::max(0.0, Cq(i, i)));
     c.bias_sd(i) = std::sqrt(std::max(0.0, Cq(3 + i, 3 + i)));
   }
-  c.converged = converged;
+  c.status = sum.converged() ? CalibrationStatus::kConverged : CalibrationStatus::kNoConvergence;
+  if (!sum.converged())
+    c.message = fmt::format("gyro rotation integration: no convergence: {} (cost {:.4g}); check the intervals and the "
+                            "accelerometer calibration", sum.text, cost);
   c.iterations = it;
-  c.termination = termination;
+  c.termination = sum.text;
   c.parameter_names = {"K_x", "K_y", "K_z", "B_x", "B_y", "B_z", "E_xy", "E_xz", "E_yx", "E_yz", "E_zx", "E_zy"};
   c.covariance = Cq;
   c.dilution = (Finv.diagonal().cwiseMax(0.0)).cwiseSqrt();

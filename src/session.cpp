@@ -1,20 +1,23 @@
 #include "strapcal/session.hpp"
 
+#include <cmath>
 #include <filesystem>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
-#include "strapcal/imu_presets.hpp"
 #include "strapcal/orientation.hpp"
+#include "strapcal/recording.hpp"
 
 namespace strapcal {
 namespace {
 
-nlohmann::json J(const Eigen::Vector3d& v) { return {v(0), v(1), v(2)}; }
+using nlohmann::ordered_json;
 
-nlohmann::json Attitude(const std::string& letters, const Eigen::Matrix3d& c) {
+ordered_json J(const Eigen::Vector3d& v) { return {v(0), v(1), v(2)}; }
+
+ordered_json Attitude(const std::string& letters, const Eigen::Matrix3d& c) {
   if (!letters.empty()) return letters;
   const Eigen::Vector4d q = QuaternionFromOrientation(c);
   return {{"quaternion", {q(0), q(1), q(2), q(3)}}};
@@ -48,43 +51,143 @@ double Num(const nlohmann::json& j, const char* key, const std::string& where) {
   return j[key].get<double>();
 }
 
+std::size_t Index(const nlohmann::json& j, const char* key, const std::string& where) {
+  const auto& v = j[key];
+  if (!v.is_number_integer() || v.get<long long>() < 0)
+    throw Error(fmt::format("{}.{}: expected a sample index (an integer >= 0), got {}", where, key, v.dump()));
+  return static_cast<std::size_t>(v.get<long long>());
+}
+
+Eigen::Vector3d Vec3(const nlohmann::json& v, const std::string& where) {
+  if (!v.is_array() || v.size() != 3) throw Error(where + ": expected [x, y, z]");
+  Eigen::Vector3d out;
+  for (int i = 0; i < 3; ++i) {
+    if (!v[i].is_number()) throw Error(fmt::format("{}[{}]: expected a number, got {}", where, i, v[i].dump()));
+    out(i) = v[i].get<double>();
+  }
+  return out;
+}
+
+std::string Str(const nlohmann::json& j, const char* key, const std::string& where, const std::string& fallback) {
+  if (!j.contains(key)) return fallback;
+  if (!j[key].is_string()) throw Error(fmt::format("{}.{}: expected a string, got {}", where, key, j[key].dump()));
+  return j[key].get<std::string>();
+}
+
+// A window in seconds or in samples, exactly one of the two.
+void ParseWindow(const nlohmann::json& j, const std::string& where, SessionWindow* w) {
+  const bool in_s = j.contains("start_s") || j.contains("end_s");
+  const bool in_samples = j.contains("start_sample") || j.contains("end_sample");
+  if (in_s && in_samples)
+    throw Error(where + ": give the window in seconds (start_s, end_s) or in samples (start_sample, end_sample), "
+                        "not both");
+  if (in_samples) {
+    for (const char* k : {"start_sample", "end_sample"})
+      if (!j.contains(k)) throw Error(fmt::format("{}: missing \"{}\"", where, k));
+    w->start_sample = Index(j, "start_sample", where);
+    w->end_sample = Index(j, "end_sample", where);
+    if (!(*w->end_sample > *w->start_sample))
+      throw Error(fmt::format("{}: end_sample {} is not after start_sample {}", where, *w->end_sample,
+                              *w->start_sample));
+    return;
+  }
+  if (!in_s)
+    throw Error(where + ": missing the window: \"start_s\" and \"end_s\" (s), or \"start_sample\" and \"end_sample\" "
+                        "(sample indices)");
+  w->start_s = Num(j, "start_s", where);
+  w->end_s = Num(j, "end_s", where);
+  if (!(w->end_s > w->start_s))
+    throw Error(fmt::format("{}: end_s {} s is not after start_s {} s", where, w->end_s, w->start_s));
+}
+
+void PutWindow(const SessionWindow& w, ordered_json* j) {
+  if (w.start_sample && w.end_sample) {
+    (*j)["start_sample"] = *w.start_sample;
+    (*j)["end_sample"] = *w.end_sample;
+  } else {
+    (*j)["start_s"] = w.start_s;
+    (*j)["end_s"] = w.end_s;
+  }
+}
+
+template <typename F>
+auto Unit(const nlohmann::json& u, const char* key, const std::string& where, F parse, decltype(parse("")) fallback) {
+  if (!u.contains(key)) return fallback;
+  if (!u[key].is_string()) throw Error(fmt::format("{}.{}: expected a unit word, got {}", where, key, u[key].dump()));
+  try {
+    return parse(u[key].get<std::string>());
+  } catch (const Error& e) {
+    throw Error(fmt::format("{}.{}: {}", where, key, e.what()));
+  }
+}
+
 }  // namespace
 
-void SaveSession(const Session& s, const std::string& file) {
-  nlohmann::json j;
+std::string ToJson(const Session& s) {
+  ordered_json j;
   j["format"] = "strapcal-session";
   j["version"] = 1;
   j["imu"] = s.imu_name;
   j["procedure"] = s.procedure;
-  j["site"] = {{"latitude_deg", s.site.latitude_deg},
-               {"height_m", s.site.height_m},
-               {"gravity_mps2", s.site.gravity_mps2},
-               {"gravity_measured", s.site.gravity_measured},
-               {"earth_rate_radps", s.site.earth_rate_radps}};
-  j["sample_rate_hz"] = s.sample_rate_hz;
-  j["recording"] = "imu.csv";
-  j["units"] = {{"time", "s"}, {"gyro", "counts"}, {"accel", "counts"}};
-  j["nominal"] = {{"gyro", nlohmann::json::parse(TriadToJson(s.nominal.gyro))},
-                  {"accel", nlohmann::json::parse(TriadToJson(s.nominal.accel))}};
-  nlohmann::json pos = nlohmann::json::array();
-  for (const auto& p : s.positions)
-    pos.push_back({{"label", p.label}, {"orientation", Attitude(p.orientation, p.c_b_n)}, {"start_s", p.start_s},
-                   {"end_s", p.end_s}});
+  if (s.site)
+    j["site"] = {{"latitude_deg", s.site->latitude_deg},
+                 {"height_m", s.site->height_m},
+                 {"gravity_mps2", s.site->gravity_mps2},
+                 {"gravity_measured", s.site->gravity_measured},
+                 {"earth_rate_radps", s.site->earth_rate_radps}};
+  if (s.sample_rate_hz > 0) j["sample_rate_hz"] = s.sample_rate_hz;
+  if (s.recording.size() == 1) j["recording"] = s.recording[0];
+  else j["recording"] = s.recording;
+  j["units"] = {{"time", ToString(s.time_unit)}, {"gyro", ToString(s.gyro_unit)}, {"accel", ToString(s.accel_unit)}};
+  if (s.nominal)
+    j["nominal"] = {{"gyro", ordered_json::parse(TriadToJson(s.nominal->gyro))},
+                    {"accel", ordered_json::parse(TriadToJson(s.nominal->accel))}};
+  ordered_json pos = ordered_json::array();
+  for (const auto& p : s.positions) {
+    ordered_json x;
+    x["label"] = p.label;
+    if (p.c_b_n) x["orientation"] = Attitude(p.orientation, *p.c_b_n);
+    PutWindow(p, &x);
+    if (p.accel_mean) x["accel_mean"] = J(*p.accel_mean);
+    if (!p.up_axis.empty()) x["up_axis"] = p.up_axis;
+    if (!p.suggested_orientation.empty()) x["suggested_orientation"] = p.suggested_orientation;
+    pos.push_back(x);
+  }
   j["positions"] = pos;
-  nlohmann::json rot = nlohmann::json::array();
-  for (const auto& r : s.rotations)
-    rot.push_back({{"label", r.label}, {"frame", r.frame}, {"axis", J(r.axis)}, {"rate_radps", r.rate_radps},
-                   {"turns", r.turns}, {"start_orientation", Attitude(r.orientation, r.c_b_n_start)},
-                   {"start_s", r.start_s}, {"end_s", r.end_s}});
+  ordered_json rot = ordered_json::array();
+  for (const auto& r : s.rotations) {
+    ordered_json x;
+    x["label"] = r.label;
+    x["frame"] = r.frame;
+    x["axis"] = J(r.axis);
+    if (r.rate_radps != 0) x["rate_radps"] = r.rate_radps;
+    if (r.turns != 0) x["turns"] = r.turns;
+    if (r.angle_rad) x["angle_deg"] = units::RadToDeg(*r.angle_rad);
+    if (r.c_b_n_start) x["start_orientation"] = Attitude(r.orientation, *r.c_b_n_start);
+    PutWindow(r, &x);
+    rot.push_back(x);
+  }
   j["rotations"] = rot;
-  WriteFileAtomic(file, j.dump(2) + "\n");
+  if (!s.notes.empty()) j["notes"] = s.notes;
+  return j.dump(2) + "\n";
 }
+
+void SaveSession(const Session& s, const std::string& file) { WriteFileAtomic(file, ToJson(s)); }
 
 Session LoadSession(const std::string& path) {
   namespace fs = std::filesystem;
   const std::string file = fs::is_directory(path) ? (fs::path(path) / "session.json").string() : path;
   if (!fs::exists(file)) throw Error(file + ": no such session file (expected a directory holding session.json)");
   return SessionFromJsonText(ReadFile(file), file);
+}
+
+std::vector<std::string> SessionRecordingFiles(const std::string& path, const Session& s) {
+  namespace fs = std::filesystem;
+  const fs::path dir = fs::is_directory(path) ? fs::path(path) : fs::path(path).parent_path();
+  std::vector<std::string> out;
+  for (const std::string& f : s.recording)
+    out.push_back(fs::path(f).is_absolute() ? f : (dir.empty() ? fs::path(f) : dir / f).string());
+  return out;
 }
 
 Session SessionFromJsonText(const std::string& text, const std::string& file) {
@@ -94,59 +197,138 @@ Session SessionFromJsonText(const std::string& text, const std::string& file) {
   } catch (const nlohmann::json::exception& e) {  // parse_error, or out_of_range.406 for 1e999
     throw Error(fmt::format("{}: not valid JSON: {}", file, e.what()));
   }
+  if (!j.is_object()) throw Error(file + ": expected a JSON object (a strapcal session, docs/session.md)");
   Session s;
+  s.source = file;
   try {
-    if (!j.contains("site")) throw Error(file + ": missing \"site\"");
-    const auto& site = j["site"];
-    const std::string w = file + ": site";
-    const double g = Num(site, "gravity_mps2", w);
-    s.site = Site::At(Num(site, "latitude_deg", w), Num(site, "height_m", w), g);
-    s.site.gravity_measured = site.value("gravity_measured", false);
-    if (site.contains("earth_rate_radps")) s.site.earth_rate_radps = Num(site, "earth_rate_radps", w);
-    s.sample_rate_hz = Num(j, "sample_rate_hz", file);
-    if (!(s.sample_rate_hz > 0)) throw Error(fmt::format("{}: sample_rate_hz = {} (Hz); expected > 0", file, s.sample_rate_hz));
-    s.imu_name = j.value("imu", "");
-    s.procedure = j.value("procedure", "");
-    if (j.contains("nominal")) s.nominal = ImuModelFromJsonText(j["nominal"].dump(), file + ": nominal");
-    s.nominal.name = s.imu_name;
+    if (j.contains("format") && j["format"] != "strapcal-session")
+      throw Error(fmt::format("{}: \"format\" is {}; expected \"strapcal-session\"", file, j["format"].dump()));
+    if (j.contains("site")) {
+      const auto& site = j["site"];
+      const std::string w = file + ": site";
+      if (!site.is_object()) throw Error(w + ": expected an object {\"latitude_deg\": ..., \"height_m\": ...}");
+      std::optional<double> g;
+      if (site.contains("gravity_mps2")) g = Num(site, "gravity_mps2", w);
+      try {
+        s.site = Site::At(Num(site, "latitude_deg", w), Num(site, "height_m", w), g);
+      } catch (const Error& e) {
+        if (std::string(e.what()).rfind(w, 0) == 0) throw;
+        throw Error(w + ": " + e.what());
+      }
+      s.site->gravity_measured = site.value("gravity_measured", g.has_value());
+      if (site.contains("earth_rate_radps")) s.site->earth_rate_radps = Num(site, "earth_rate_radps", w);
+    }
+    if (j.contains("sample_rate_hz")) {
+      s.sample_rate_hz = Num(j, "sample_rate_hz", file);
+      if (!(s.sample_rate_hz > 0))
+        throw Error(fmt::format("{}: sample_rate_hz = {} (Hz); expected > 0", file, s.sample_rate_hz));
+    }
+    s.imu_name = Str(j, "imu", file, "");
+    s.procedure = Str(j, "procedure", file, "");
+    if (j.contains("recording")) {
+      const auto& r = j["recording"];
+      s.recording.clear();
+      if (r.is_string()) s.recording.push_back(r.get<std::string>());
+      else if (r.is_array() && (r.size() == 1 || r.size() == 2))
+        for (const auto& f : r) {
+          if (!f.is_string()) throw Error(file + ": recording: expected file names, got " + f.dump());
+          s.recording.push_back(f.get<std::string>());
+        }
+      else
+        throw Error(file + ": recording: expected a file name, or [accelerometer file, gyro file]");
+      for (const std::string& f : s.recording)
+        if (f.empty()) throw Error(file + ": recording: empty file name");
+    }
+    if (j.contains("units")) {
+      const auto& u = j["units"];
+      const std::string w = file + ": units";
+      if (!u.is_object()) throw Error(w + ": expected {\"time\": \"s\", \"gyro\": \"counts\", \"accel\": \"counts\"}");
+      s.time_unit = Unit(u, "time", w, ParseTimeUnit, TimeUnit::kS);
+      s.gyro_unit = Unit(u, "gyro", w, ParseValueUnit, ValueUnit::kCounts);
+      s.accel_unit = Unit(u, "accel", w, ParseValueUnit, ValueUnit::kCounts);
+      if (!IsGyroUnit(s.gyro_unit))
+        throw Error(fmt::format("{}.gyro: \"{}\" is not a gyro unit; expected {}", w, ToString(s.gyro_unit), UnitWords(true)));
+      if (!IsAccelUnit(s.accel_unit))
+        throw Error(fmt::format("{}.accel: \"{}\" is not an accelerometer unit; expected {}", w,
+                                ToString(s.accel_unit), UnitWords(false)));
+    }
+    if (j.contains("nominal")) {
+      s.nominal = ImuModelFromJsonText(j["nominal"].dump(), file + ": nominal");
+      s.nominal->name = s.imu_name;
+    }
+    if (j.contains("positions") && !j["positions"].is_array()) throw Error(file + ": positions: expected a list");
     int i = 0;
     for (const auto& p : j.value("positions", nlohmann::json::array())) {
       const std::string where = fmt::format("{}: positions[{}]", file, i++);
+      if (!p.is_object()) throw Error(where + ": expected an object");
       SessionPosition sp;
-      sp.label = p.value("label", fmt::format("p{:02d}", i));
-      if (!p.contains("orientation")) throw Error(where + ": missing \"orientation\"");
-      sp.c_b_n = ParseAttitude(p["orientation"], where + ".orientation", &sp.orientation);
-      sp.start_s = Num(p, "start_s", where);
-      sp.end_s = Num(p, "end_s", where);
-      if (!(sp.end_s > sp.start_s))
-        throw Error(fmt::format("{}: end_s {} s is not after start_s {} s", where, sp.end_s, sp.start_s));
+      sp.label = Str(p, "label", where, fmt::format("p{:02d}", i));
+      if (p.contains("orientation")) sp.c_b_n = ParseAttitude(p["orientation"], where + ".orientation", &sp.orientation);
+      ParseWindow(p, where, &sp);
+      if (p.contains("accel_mean")) sp.accel_mean = Vec3(p["accel_mean"], where + ".accel_mean");
+      sp.up_axis = Str(p, "up_axis", where, "");
+      sp.suggested_orientation = Str(p, "suggested_orientation", where, "");
       s.positions.push_back(sp);
     }
+    if (j.contains("rotations") && !j["rotations"].is_array()) throw Error(file + ": rotations: expected a list");
     i = 0;
     for (const auto& r : j.value("rotations", nlohmann::json::array())) {
       const std::string where = fmt::format("{}: rotations[{}]", file, i++);
+      if (!r.is_object()) throw Error(where + ": expected an object");
       SessionRotation sr;
-      sr.label = r.value("label", fmt::format("r{:02d}", i));
-      sr.frame = r.value("frame", "nav");
-      if (!r.contains("axis") || !r["axis"].is_array() || r["axis"].size() != 3)
-        throw Error(where + ": \"axis\" must be [x, y, z]");
-      sr.axis = Eigen::Vector3d(r["axis"][0].get<double>(), r["axis"][1].get<double>(), r["axis"][2].get<double>());
-      if (!(sr.axis.norm() > 0)) throw Error(where + ": \"axis\" is zero");
+      sr.label = Str(r, "label", where, fmt::format("r{:02d}", i));
+      sr.frame = Str(r, "frame", where, "nav");
+      if (sr.frame != "nav" && sr.frame != "body")
+        throw Error(fmt::format("{}.frame: \"{}\"; expected \"nav\" (axis in ENU) or \"body\"", where, sr.frame));
+      if (!r.contains("axis")) throw Error(where + ": missing \"axis\" [x, y, z]");
+      sr.axis = Vec3(r["axis"], where + ".axis");
+      if (!(sr.axis.norm() > 0) || !sr.axis.allFinite()) throw Error(where + ": \"axis\" is zero");
       sr.axis.normalize();
-      sr.rate_radps = Num(r, "rate_radps", where);
-      sr.turns = Num(r, "turns", where);
+      if (r.contains("rate_radps")) sr.rate_radps = Num(r, "rate_radps", where);
+      if (r.contains("turns")) sr.turns = Num(r, "turns", where);
+      if (r.contains("angle_deg")) sr.angle_rad = units::DegToRad(Num(r, "angle_deg", where));
+      if (sr.rate_radps == 0 && !sr.angle_rad)
+        throw Error(where + ": a rotation needs its rate (\"rate_radps\", rad/s) or its angle (\"angle_deg\", deg)");
       if (r.contains("start_orientation"))
         sr.c_b_n_start = ParseAttitude(r["start_orientation"], where + ".start_orientation", &sr.orientation);
-      sr.start_s = Num(r, "start_s", where);
-      sr.end_s = Num(r, "end_s", where);
-      if (!(sr.end_s > sr.start_s))
-        throw Error(fmt::format("{}: end_s {} s is not after start_s {} s", where, sr.end_s, sr.start_s));
+      ParseWindow(r, where, &sr);
       s.rotations.push_back(sr);
+    }
+    if (j.contains("notes")) {
+      if (!j["notes"].is_array()) throw Error(file + ": notes: expected a list of strings");
+      for (const auto& n : j["notes"]) {
+        if (!n.is_string()) throw Error(file + ": notes: expected a list of strings, got " + n.dump());
+        s.notes.push_back(n.get<std::string>());
+      }
     }
   } catch (const nlohmann::json::exception& e) {
     throw Error(fmt::format("{}: {}", file, e.what()));
   }
   return s;
+}
+
+ReaderOptions SessionReaderOptions(const Session& s) {
+  ReaderOptions o = ImuCsvReaderOptions();
+  o.time_unit = s.time_unit;
+  o.gyro_unit = s.gyro_unit;
+  o.accel_unit = s.accel_unit;
+  if (s.time_unit == TimeUnit::kSamples) o.rate_hz = s.sample_rate_hz;
+  return o;
+}
+
+std::pair<double, double> WindowTimes(const Recording& rec, const SessionWindow& w, const std::string& label) {
+  if (!w.start_sample || !w.end_sample) return {w.start_s, w.end_s};
+  const std::size_t n = rec.size();
+  if (*w.start_sample >= n || *w.end_sample > n)
+    throw Error(fmt::format("\"{}\": window of samples {} to {} ends beyond the recording's {} samples", label,
+                            *w.start_sample, *w.end_sample, n));
+  const double dt = n > 1 ? rec.t[n - 1] - rec.t[n - 2] : 1.0;
+  return {rec.t[*w.start_sample], *w.end_sample < n ? rec.t[*w.end_sample] : rec.t[n - 1] + dt};
+}
+
+void ResolveWindows(Session* s, const Recording& rec) {
+  for (auto& p : s->positions) std::tie(p.start_s, p.end_s) = WindowTimes(rec, p);
+  for (auto& r : s->rotations) std::tie(r.start_s, r.end_s) = WindowTimes(rec, r);
 }
 
 }  // namespace strapcal

@@ -6,8 +6,13 @@
 #include <fmt/format.h>
 #include <limits>
 
+#include <nlohmann/json.hpp>
+
 #include "strapcal/error.hpp"
 #include "strapcal/norm_calibration.hpp"
+#include "strapcal/procedure.hpp"
+#include "strapcal/rotation_integration.hpp"
+#include "strapcal/units.hpp"
 
 namespace strapcal {
 
@@ -136,6 +141,62 @@ TriadModel EllipsoidPrior(Sensor sensor, const std::vector<PositionMean>& positi
   return t;
 }
 
+namespace {
+
+// The first clause of a long message ("norm-lm: singular accel design (...): ...").
+std::string ShortReason(const std::string& message) {
+  std::string m = message;
+  if (m.rfind("norm-lm: ", 0) == 0) m = m.substr(9);
+  const std::size_t cut = std::min(m.find("): "), m.find("; "));
+  if (cut != std::string::npos) m = m.substr(0, cut + (m.compare(cut, 3, "): ") == 0 ? 1 : 0));
+  if (m.size() > 120) m = m.substr(0, 117) + "...";
+  return m;
+}
+
+// The base level only means something when the initial period is at rest.
+// Motion in it shows as moving-variance values far above the median of that
+// period; an initial period that moves throughout, as a base level far above
+// the quietest parts of the recording.
+void CheckInitialRest(const Recording& rec, const std::vector<double>& s, std::size_t i_init, double base,
+                      const StaticDetectorOptions& o) {
+  const std::size_t h = static_cast<std::size_t>(o.window_samples / 2);
+  if (i_init <= 2 * h + 1) return;
+  std::vector<double> init(s.begin() + static_cast<long>(h), s.begin() + static_cast<long>(i_init - h));
+  std::vector<double> sorted = init;
+  std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 2), sorted.end());
+  const double median = sorted[sorted.size() / 2];
+  const double factor = std::max(3.0, *std::max_element(o.multipliers.begin(), o.multipliers.end()));
+  const double t0 = rec.t.front();
+  for (std::size_t k = 0; k < init.size(); ++k) {
+    if (!(init[k] > factor * median)) continue;
+    const std::size_t at = std::min(k + 2 * h, rec.size() - 1);  // window centre k + h sees motion from sample k + 2h
+    const double t_move = rec.t[at] - t0;
+    const double still = std::floor(t_move - 1.0);
+    const double min_init = 2.0 * o.window_samples * (rec.t.back() - t0) / static_cast<double>(rec.size());
+    throw Error(fmt::format(
+        "the initial rest period (the first {:g} s, option --init) is not at rest: the accelerometers move from {:.3g} s "
+        "on (moving variance {:.3g} times the median of that period); {}",
+        o.init_s, t_move, init[k] / median,
+        still >= min_init ? fmt::format("give --init {:g} (the still part), or record a longer rest at the start", still)
+                          : fmt::format("start the recording with a rest of at least {:g} s", o.init_s)));
+  }
+  std::vector<double> all;
+  for (double v : s)
+    if (std::isfinite(v)) all.push_back(v);
+  std::nth_element(all.begin(), all.begin() + static_cast<long>(all.size() / 20), all.end());
+  const double quiet = all[all.size() / 20];
+  if (base > 2 * factor * quiet)
+    throw Error(fmt::format(
+        "the initial rest period (the first {:g} s, option --init) is not at rest: its accelerometer variance is "
+        "{:.3g} times that of the quietest parts of the recording; start the recording with a rest of at least {:g} s, "
+        "or give --init S for the rest it starts with",
+        o.init_s, base / quiet, o.init_s));
+}
+
+nlohmann::ordered_json Vec(const Eigen::Vector3d& v) { return nlohmann::ordered_json::array({v(0), v(1), v(2)}); }
+
+}  // namespace
+
 StaticDetection DetectStatic(const Recording& rec, const StaticDetectorOptions& o) {
   if (const std::string e = o.Validate(); !e.empty()) throw UsageError(e);
   const std::size_t n = rec.size();
@@ -159,9 +220,10 @@ StaticDetection DetectStatic(const Recording& rec, const StaticDetectorOptions& 
     throw Error(fmt::format("the accelerometer outputs do not vary at all over the initial {} s; a variance threshold "
                             "cannot be set (quantized or synthetic data without noise?)", o.init_s));
   const std::vector<double> s = MovingVarianceNorm(rec.accel, o.window_samples);
+  CheckInitialRest(rec, s, i_init, d.init_variance, o);
 
   double best = std::numeric_limits<double>::infinity();
-  std::size_t most = 0;
+  std::size_t most = 0, fitted = 0;
   for (double k : o.multipliers) {
     ThresholdCandidate c;
     c.multiplier = k;
@@ -171,10 +233,11 @@ StaticDetection DetectStatic(const Recording& rec, const StaticDetectorOptions& 
     c.intervals = iv.size();
     most = std::max(most, iv.size());
     if (iv.size() < o.min_intervals) {
-      c.note = fmt::format("{} intervals < {} (min_intervals)", iv.size(), o.min_intervals);
+      c.note = fmt::format("fewer than {} (--min-intervals)", o.min_intervals);
       d.candidates.push_back(c);
       continue;
     }
+    ++fitted;
     std::vector<PositionMean> means;
     for (const auto& x : iv) means.push_back(x.mean);
     try {
@@ -182,9 +245,13 @@ StaticDetection DetectStatic(const Recording& rec, const StaticDetectorOptions& 
       no.model = NormModel::kM9;
       const TriadModel prior = EllipsoidPrior(Sensor::kAccel, means, o.reference);
       TriadCalibration fit = NormLM(Sensor::kAccel, means, o.reference, prior, no);
-      c.chi2_per_dof = fit.dof > 0 ? fit.chi2 / fit.dof : std::numeric_limits<double>::infinity();
-      c.usable = std::isfinite(c.chi2_per_dof);
-      if (!c.usable) c.note = "no degrees of freedom left";
+      if (!fit.converged()) {
+        c.note = ShortReason(fit.message);
+      } else {
+        c.chi2_per_dof = fit.dof > 0 ? fit.chi2 / fit.dof : std::numeric_limits<double>::infinity();
+        c.usable = std::isfinite(c.chi2_per_dof);
+        if (!c.usable) c.note = "no degrees of freedom left";
+      }
       if (c.usable && c.chi2_per_dof < best) {
         best = c.chi2_per_dof;
         d.multiplier = k;
@@ -193,20 +260,146 @@ StaticDetection DetectStatic(const Recording& rec, const StaticDetectorOptions& 
         d.accel_fit = std::move(fit);
       }
     } catch (const Error& e) {
-      c.note = e.what();
+      c.note = ShortReason(e.what());
     }
     d.candidates.push_back(c);
   }
   if (!std::isfinite(best)) {
-    std::string why;
-    for (const auto& c : d.candidates)
-      why += fmt::format("{}  k={:g}: {}", why.empty() ? "" : ";", c.multiplier, c.note);
-    throw Error(fmt::format("static detection failed: at most {} static intervals found at any threshold, and no "
-                            "threshold gave {} intervals with a usable norm fit ({}); record more poses (at least {}, "
-                            "every axis up and down) with rests of a few seconds",
-                            most, o.min_intervals, why, o.min_intervals));
+    // One line per run of thresholds that gave the same, and advice for what was found.
+    std::string lines;
+    for (std::size_t i = 0; i < d.candidates.size();) {
+      std::size_t j = i;
+      while (j + 1 < d.candidates.size() && d.candidates[j + 1].intervals == d.candidates[i].intervals &&
+             d.candidates[j + 1].note == d.candidates[i].note)
+        ++j;
+      const auto& c = d.candidates[i];
+      lines += fmt::format("\n  k = {:g}{}: {} interval{}, {}",
+                           c.multiplier, j > i ? fmt::format(" to {:g}", d.candidates[j].multiplier) : "",
+                           c.intervals, c.intervals == 1 ? "" : "s", c.note);
+      i = j + 1;
+    }
+    const std::string advice =
+        fitted == 0
+            ? fmt::format("found at most {} static intervals, fewer than the {} needed (--min-intervals): record more "
+                          "poses with rests of a few seconds (every axis up and down), or check that the rests are "
+                          "as quiet as the initial {} s", most, o.min_intervals, o.init_s)
+            : "the intervals found do not support a norm fit: the poses must point every axis up and down (see the "
+              "reasons above)";
+    throw Error(fmt::format("static detection failed: {}; per threshold k (times the initial variance):{}", advice,
+                            lines));
   }
   return d;
+}
+
+std::string ToJson(const StaticDetection& d, const std::string& source, ValueUnit gyro_unit, ValueUnit accel_unit) {
+  nlohmann::ordered_json j;
+  j["format"] = "strapcal-intervals";
+  j["version"] = 1;
+  j["source"] = source;
+  j["units"] = {{"time", "s"}, {"gyro", ToString(gyro_unit)}, {"accel", ToString(accel_unit)}};
+  j["base_variance"] = d.init_variance;
+  j["multiplier"] = d.multiplier;
+  j["threshold"] = d.threshold;
+  j["criterion"] = "chi2/dof of the m9 norm fit of the interval means (lowest kept)";
+  nlohmann::ordered_json cand = nlohmann::ordered_json::array();
+  for (const auto& c : d.candidates) {
+    nlohmann::ordered_json x;
+    x["multiplier"] = c.multiplier;
+    x["threshold"] = c.threshold;
+    x["intervals"] = c.intervals;
+    if (c.usable) x["chi2_per_dof"] = c.chi2_per_dof;
+    else x["refused"] = c.note;
+    cand.push_back(x);
+  }
+  j["candidates"] = cand;
+  nlohmann::ordered_json iv = nlohmann::ordered_json::array();
+  for (const auto& s : d.intervals) {
+    nlohmann::ordered_json x;
+    x["label"] = s.mean.label;
+    x["start_s"] = s.mean.start_s;
+    x["end_s"] = s.mean.end_s;
+    x["duration_s"] = s.duration_s();
+    x["first_sample"] = s.i0;
+    x["samples"] = s.i1 - s.i0;
+    x["accel_mean"] = Vec(s.mean.accel);
+    x["accel_noise_sd"] = Vec(s.mean.accel_sd);
+    x["accel_mean_sem"] = Vec(s.mean.accel_sem);
+    x["gyro_mean"] = Vec(s.mean.gyro);
+    x["gyro_noise_sd"] = Vec(s.mean.gyro_sd);
+    x["gyro_mean_sem"] = Vec(s.mean.gyro_sem);
+    iv.push_back(x);
+  }
+  j["intervals"] = iv;
+  return j.dump(2) + "\n";
+}
+
+Session SessionTemplate(const Recording& rec, const StaticDetection& d, const SessionTemplateOptions& o) {
+  Session s;
+  s.recording = o.recording.empty() ? std::vector<std::string>{"recording.csv"} : o.recording;
+  s.gyro_unit = o.gyro_unit;
+  s.accel_unit = o.accel_unit;
+  if (rec.size() > 1) s.sample_rate_hz = static_cast<double>(rec.size() - 1) / (rec.t.back() - rec.t.front());
+  s.procedure = "detected";
+  if (o.gyro_prior && o.accel_prior) s.nominal = ImuModel{"", *o.gyro_prior, *o.accel_prior};
+  // Specific force in the body frame: physical units as read; counts through the prior, else
+  // through the detection's own norm fit (its scale factors are positive: signs assumed).
+  const bool accel_si = o.accel_unit != ValueUnit::kCounts;
+  auto force = [&](const Eigen::Vector3d& y) -> Eigen::Vector3d {
+    if (accel_si) return y;
+    if (o.accel_prior) return o.accel_prior->Input(y);
+    return CalibratedInput(d.accel_fit, y);
+  };
+  s.notes.push_back("Template written by strapcal detect from the detected rests; check it before use. Windows are in "
+                    "seconds of the recording as read.");
+  s.notes.push_back("suggested_orientation puts the measured up axis up; its heading (the other two letters) is a "
+                    "guess: the rests do not show it. Rename it to \"orientation\" only where you know the attitude "
+                    "(known-attitude methods need it; norm methods do not).");
+  if (!accel_si && !o.accel_prior)
+    s.notes.push_back("The accelerometers are in counts and no prior was given: up_axis assumes positive scale factors "
+                      "(a negative one mirrors that axis).");
+  const double cos_tol = std::cos(o.axis_tolerance_deg * units::kDeg);
+  for (const StaticInterval& iv : d.intervals) {
+    SessionPosition p;
+    p.label = iv.mean.label;
+    p.start_s = iv.mean.start_s;
+    p.end_s = iv.mean.end_s;
+    p.accel_mean = iv.mean.accel;
+    const Eigen::Vector3d f = force(iv.mean.accel);
+    Eigen::Index axis = 0;
+    f.cwiseAbs().maxCoeff(&axis);
+    if (f.norm() > 0 && std::abs(f(axis)) / f.norm() >= cos_tol) {
+      const bool up = f(axis) > 0;  // at rest the specific force points up
+      p.up_axis = fmt::format("{}{}", up ? "+" : "-", "xyz"[axis]);
+      p.suggested_orientation = AxisUpLetters(static_cast<int>(axis), up);
+    }
+    s.positions.push_back(p);
+  }
+  // Motions: integrate the gyros between consecutive rests, with the bias
+  // interpolated between the two rests' gyro means.
+  std::optional<Eigen::Matrix3d> M;
+  if (o.gyro_unit != ValueUnit::kCounts) M = Eigen::Matrix3d::Identity();
+  else if (o.gyro_prior)
+    M = (Eigen::Matrix3d::Identity() + o.gyro_prior->misalignment).inverse() *
+        o.gyro_prior->scale_factor.cwiseInverse().asDiagonal();
+  if (!M) {
+    s.notes.push_back("No rotations: the gyros are in counts and no prior was given to scale them (give --gyro-unit or "
+                      "--prior to detect).");
+    return s;
+  }
+  for (std::size_t k = 0; k + 1 < d.intervals.size(); ++k) {
+    const StaticInterval &a = d.intervals[k], &b = d.intervals[k + 1];
+    const Eigen::Matrix3d R = IntegrateRotation(rec, a.i1 - 1, b.i0, *M, a.mean.gyro, b.mean.gyro);
+    const Eigen::AngleAxisd aa(R);
+    SessionRotation r;
+    r.label = a.mean.label + "-" + b.mean.label;
+    r.frame = "body";
+    r.axis = aa.angle() > 0 ? aa.axis() : Eigen::Vector3d::UnitZ();
+    r.angle_rad = aa.angle();
+    r.start_s = rec.t[a.i1 - 1];
+    r.end_s = rec.t[b.i0];
+    s.rotations.push_back(r);
+  }
+  return s;
 }
 
 }  // namespace strapcal

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <vector>
 
 namespace strapcal {
 namespace {
@@ -65,6 +66,40 @@ double RegularizedGammaQ(double a, double x) {
 double Chi2PValue(double chi2, int dof) {
   if (dof <= 0) return 1.0;
   return RegularizedGammaQ(0.5 * dof, 0.5 * std::max(chi2, 0.0));
+}
+
+SeriesStats BatchMeans(std::span<const double> x, std::size_t batches) {
+  SeriesStats r;
+  const std::size_t n = x.size();
+  if (n == 0) return r;
+  const double origin = x[0];
+  double s = 0;
+  for (double v : x) s += v - origin;
+  const double dmean = s / static_cast<double>(n);  // mean - origin
+  r.mean = origin + dmean;
+  double ss = 0;
+  for (double v : x) ss += (v - origin - dmean) * (v - origin - dmean);
+  r.sd = std::sqrt(ss / static_cast<double>(n > 1 ? n - 1 : 1));
+  const double white = r.sd / std::sqrt(static_cast<double>(n));
+  if (batches < 2 || n / batches < 2) {
+    r.sem = white;
+    return r;
+  }
+  const std::size_t len = n / batches;
+  std::vector<double> bm(batches, 0.0);
+  double bmean = 0;
+  for (std::size_t b = 0; b < batches; ++b) {
+    for (std::size_t k = b * len; k < (b + 1) * len; ++k) bm[b] += x[k] - origin;
+    bm[b] /= static_cast<double>(len);
+    bmean += bm[b];
+  }
+  const double nb = static_cast<double>(batches);
+  bmean /= nb;
+  double bss = 0;
+  for (double m : bm) bss += (m - bmean) * (m - bmean);
+  const double var = bss / (nb - 1);
+  r.sem = std::max(std::sqrt(var / nb), white);
+  return r;
 }
 
 }  // namespace strapcal

@@ -426,7 +426,7 @@ TEST(AllanCli, RejectsANonFiniteSampleWithFileAndLine) {
   std::fclose(f);
   const CliRun r = RunCli("allan " + csv + " --out " + dir + "/a.json", dir);
   EXPECT_EQ(r.code, 1);
-  EXPECT_EQ(r.err, "strapcal allan: " + csv + ":3:3: column \"gy\": sample is not finite (nan)\n");
+  EXPECT_EQ(r.err, "strapcal allan: " + csv + ":3:8: column 3 \"gy\" (rad/s): expected a finite number, found \"nan\"\n");
   EXPECT_FALSE(std::filesystem::exists(dir + "/a.json"));
   std::filesystem::remove_all(dir);
 }
@@ -449,7 +449,7 @@ TEST(AllanCli, RejectsAnUnknownChannelAsBadUsage) {
   const std::string csv = WriteCsv(dir, 100, 1);
   const CliRun r = RunCli("allan " + csv + " --channels gx,qq --out " + dir + "/a.json", dir);
   EXPECT_EQ(r.code, 2);
-  EXPECT_EQ(r.err, "strapcal allan: unknown channel \"qq\"; the file has gx, gy, gz, ax, ay, az\n");
+  EXPECT_EQ(r.err, "strapcal allan: unknown channel \"qq\"; expected gx, gy, gz, ax, ay or az\n");
   std::filesystem::remove_all(dir);
 }
 

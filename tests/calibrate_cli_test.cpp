@@ -71,10 +71,18 @@ TEST(CalibrateCli, RefusesTheTableThreeAccelerometerDesignNamingWhatCannotBeSeen
   EXPECT_NE(r.err.find("singular accel design"), std::string::npos) << r.err;
   EXPECT_NE(r.err.find("accel scale factor z and bias z cannot be separated"), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(dir + "/r.json"));
-  // --force solves anyway, with a warning on stderr.
-  const auto f = RunCli("calibrate " + dir + "/s -m norm-lm -s accel --force -q --out " + dir + "/r.json");
+  // --accept-weak-design solves anyway (--force only overwrites outputs); on this singular design LM
+  // then stops at its iteration limit, and --keep-unconverged writes that estimate. Warnings say both.
+  const auto w = RunCli("calibrate " + dir + "/s -m norm-lm -s accel --accept-weak-design -q --out " + dir + "/r.json");
+  EXPECT_EQ(w.exit_code, 1) << w.err;
+  EXPECT_NE(w.err.find("--keep-unconverged writes the unconverged estimate"), std::string::npos) << w.err;
+  EXPECT_FALSE(fs::exists(dir + "/r.json"));
+  const auto f = RunCli("calibrate " + dir + "/s -m norm-lm -s accel --accept-weak-design --keep-unconverged -q --out " +
+                        dir + "/r.json");
   EXPECT_EQ(f.exit_code, 0) << f.err;
-  EXPECT_NE(f.err.find("warning: accel"), std::string::npos) << f.err;
+  EXPECT_NE(f.err.find("warning: accel accepted weak design: norm-lm: singular accel design"), std::string::npos) << f.err;
+  EXPECT_NE(f.err.find("warning: kept unconverged: norm-lm: no convergence"), std::string::npos) << f.err;
+  EXPECT_EQ(strapcal::LoadCalibration(dir + "/r.json").accel->status, strapcal::CalibrationStatus::kNoConvergence);
 }
 
 TEST(CalibrateCli, RefusesAPriorWithAZeroScaleFactor) {
@@ -102,7 +110,7 @@ TEST(CalibrateCli, RefusesNanInTheRecordingWithFileLineAndColumn) {
   const auto r = RunCli("calibrate " + dir + "/s -m norm-lm --out " + dir + "/r.json");
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_NE(r.err.find("imu.csv:500:"), std::string::npos) << r.err;
-  EXPECT_NE(r.err.find("expected a finite number, found nan"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("expected a finite number, found \"nan\""), std::string::npos) << r.err;
   EXPECT_FALSE(fs::exists(dir + "/r.json"));
 }
 

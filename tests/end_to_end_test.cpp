@@ -11,7 +11,7 @@
 #include "strapcal/known_attitude.hpp"
 #include "strapcal/norm_calibration.hpp"
 #include "strapcal/position_mean.hpp"
-#include "strapcal/rate_test.hpp"
+#include "strapcal/rate_table.hpp"
 #include "strapcal/recording.hpp"
 #include "strapcal/simulator.hpp"
 #include "strapcal/units.hpp"
@@ -73,10 +73,10 @@ TEST(EndToEnd, NormMethodsRecoverTruthWithin3Point5SigmaOverSeedsDesignsAndGrade
     for (const std::string design : {"best6", "cube24", "paper24", "polar6"})
       for (std::uint64_t seed : {1u, 2u, 3u}) {
         const Sim s = Simulate(imu, design, seed, 1.0);
-        const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &s.session.nominal);
+        const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &*s.session.nominal);
         const std::string what = imu + " " + design + " seed " + std::to_string(seed);
         NormOptions o;
-        const TriadCalibration a = NormLM(Sensor::kAccel, pos, s.session.site.gravity_mps2, s.session.nominal.accel, o);
+        const TriadCalibration a = NormLM(Sensor::kAccel, pos, s.session.site->gravity_mps2, s.session.nominal->accel, o);
         // mems accelerometers have misalignment and K2 the m6 model does not fit; compare what m6 estimates
         // only where the truth is the m6 model's (FOG grades).
         // polar6 is a gyro design: its tilted positions make the accelerometers'
@@ -84,9 +84,9 @@ TEST(EndToEnd, NormMethodsRecoverTruthWithin3Point5SigmaOverSeedsDesignsAndGrade
         // misalignment and K2 that m6 does not model (see the m12q test).
         if (imu != "mems" && design != "polar6")
           ExpectWithin(a, s.truth.imu.accel, s.truth.accel_session_bias, 3.5, what + " accel");
-        else EXPECT_TRUE(a.converged) << what;
+        else EXPECT_TRUE(a.converged()) << what;
         if (imu == "mems") continue;  // Earth rate is far below MEMS gyro noise (method.md §5.4)
-        const TriadCalibration g = NormIterative(Sensor::kGyro, pos, s.session.site.earth_rate_radps, s.session.nominal.gyro, o);
+        const TriadCalibration g = NormIterative(Sensor::kGyro, pos, s.session.site->earth_rate_radps, s.session.nominal->gyro, o);
         ExpectWithin(g, s.truth.imu.gyro, s.truth.gyro_session_bias, 3.5, what + " gyro");
         checked += design == "polar6" ? 1 : 2;
       }
@@ -96,10 +96,10 @@ TEST(EndToEnd, NormMethodsRecoverTruthWithin3Point5SigmaOverSeedsDesignsAndGrade
 TEST(EndToEnd, MemsAccelerometersAreRecoveredByM9OnPaper24WithinTheReportedSigma) {
   for (std::uint64_t seed : {1u, 2u, 3u}) {
     const Sim s = Simulate("mems", "paper24", seed, 1.0, 20, 120);
-    const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &s.session.nominal);
+    const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &*s.session.nominal);
     NormOptions o;
     o.model = NormModel::kM12q;
-    const TriadCalibration a = NormLM(Sensor::kAccel, pos, s.session.site.gravity_mps2, s.session.nominal.accel, o);
+    const TriadCalibration a = NormLM(Sensor::kAccel, pos, s.session.site->gravity_mps2, s.session.nominal->accel, o);
     const TriadModel t = TriangularEquivalent(s.truth.imu.accel);
     ASSERT_TRUE(a.misalignment.has_value());
     for (int i = 0; i < 3; ++i) {
@@ -115,7 +115,7 @@ TEST(EndToEnd, MemsAccelerometersAreRecoveredByM9OnPaper24WithinTheReportedSigma
 TEST(EndToEnd, RateTestRecoversGyroScaleFactorsWithin3Point5SigmaOverSeeds) {
   for (std::uint64_t seed : {1u, 2u, 3u, 4u}) {
     const Sim s = Simulate("paper-fog", "rate", seed, 5.0 / 3600, 50, 60);
-    const RateTestResult r = RateTestCalibrate(s.rec, RateRunsFromSession(s.session), s.session.site);
+    const RateTestResult r = RateTestCalibrate(s.rec, RateRunsFromSession(s.session), *s.session.site);
     for (int i = 0; i < 3; ++i) {
       const double K = s.truth.imu.gyro.scale_factor(i);
       EXPECT_LT(std::abs(r.calibration.scale_factor(i) - K), 3.5 * r.calibration.scale_factor_sd(i))
@@ -128,10 +128,10 @@ TEST(EndToEnd, RateTestRecoversGyroScaleFactorsWithin3Point5SigmaOverSeeds) {
 TEST(EndToEnd, Pos24RecoversAccelBiasScaleFactorAndMisalignmentWithin3Point5Sigma) {
   for (std::uint64_t seed : {1u, 2u, 3u}) {
     const Sim s = Simulate("paper-fog", "paper24", seed, 0.0, 20, 300);
-    const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &s.session.nominal);
+    const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &*s.session.nominal);
     KnownAttitudeOptions o;
     o.model = KnownAttitudeModel::kMisalignment;
-    const KnownAttitudeResult k = KnownAttitudeCalibrate(pos, s.session.site, o);
+    const KnownAttitudeResult k = KnownAttitudeCalibrate(pos, *s.session.site, o);
     ExpectWithin(k.calibration, s.truth.imu.accel, s.truth.accel_session_bias, 3.5, "pos24 seed " + std::to_string(seed));
     ASSERT_TRUE(k.calibration.misalignment.has_value());
     for (int i = 0; i < 3; ++i)
@@ -150,9 +150,9 @@ TEST(EndToEnd, TablePointingErrorDegradesKnownAttitudeBiasButNotTheNormMethod) {
   int n = 0;
   for (std::uint64_t seed : {1u, 2u, 3u, 4u, 5u, 6u}) {
     const Sim s = Simulate("paper-fog", "paper24", seed, 20.0 / 3600, 10, 300);
-    const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &s.session.nominal);
-    const KnownAttitudeResult k = KnownAttitudeCalibrate(pos, s.session.site, {});
-    const TriadCalibration m = NormLM(Sensor::kAccel, pos, s.session.site.gravity_mps2, s.session.nominal.accel, {});
+    const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &*s.session.nominal);
+    const KnownAttitudeResult k = KnownAttitudeCalibrate(pos, *s.session.site, {});
+    const TriadCalibration m = NormLM(Sensor::kAccel, pos, s.session.site->gravity_mps2, s.session.nominal->accel, {});
     for (int i = 0; i < 3; ++i) {
       const double K = s.truth.imu.accel.scale_factor(i);
       const double ek = units::MpssToMicroG((k.calibration.bias(i) - s.truth.accel_session_bias(i)) / K);
@@ -175,13 +175,13 @@ TEST(EndToEnd, TiltAidedReachesHundredsOfPpmOnTheTableThreeDesignWherePlainNormG
   // calibrate them first on best6, then the gyros on Table 3 with that vertical.
   const Sim b = Simulate("nav-fog", "best6", 7, 1.0, 20, 300);
   NormOptions o;
-  const TriadCalibration a = NormLM(Sensor::kAccel, AveragePositions(b.rec, b.session, 2.0, 20, &b.session.nominal),
-                                    b.session.site.gravity_mps2, b.session.nominal.accel, o);
+  const TriadCalibration a = NormLM(Sensor::kAccel, AveragePositions(b.rec, b.session, 2.0, 20, &*b.session.nominal),
+                                    b.session.site->gravity_mps2, b.session.nominal->accel, o);
   const Sim s = Simulate("nav-fog", "paper-table3", 7, 1.0, 20, 300);
-  const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &s.session.nominal);
-  const TriadCalibration t = TiltAidedGyro(pos, a, s.session.site, s.session.nominal.gyro, o);
-  o.force = true;  // the plain norm refuses this design; force it to show the number
-  const TriadCalibration p = NormLM(Sensor::kGyro, pos, s.session.site.earth_rate_radps, s.session.nominal.gyro, o);
+  const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &*s.session.nominal);
+  const TriadCalibration t = TiltAidedGyro(pos, a, *s.session.site, s.session.nominal->gyro, o);
+  o.accept_weak_design = true;  // the plain norm refuses this design; force it to show the number
+  const TriadCalibration p = NormLM(Sensor::kGyro, pos, s.session.site->earth_rate_radps, s.session.nominal->gyro, o);
   for (int i = 0; i < 3; ++i) {
     const double K = std::abs(s.truth.imu.gyro.scale_factor(i));
     const double tilt_ppm = t.scale_factor_sd(i) / K * 1e6, plain_ppm = p.scale_factor_sd(i) / K * 1e6;
@@ -194,11 +194,11 @@ TEST(EndToEnd, TiltAidedReachesHundredsOfPpmOnTheTableThreeDesignWherePlainNormG
 
 TEST(EndToEnd, NonOrthogonalityFittedWithM6IsFlaggedByChiSquareAndM9FitsIt) {
   const Sim s = Simulate("tactical-fog", "paper24", 4, 1.0, 20, 300);  // 60" misalignments
-  const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &s.session.nominal);
+  const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &*s.session.nominal);
   NormOptions o;
-  const TriadCalibration m6 = NormLM(Sensor::kAccel, pos, s.session.site.gravity_mps2, s.session.nominal.accel, o);
+  const TriadCalibration m6 = NormLM(Sensor::kAccel, pos, s.session.site->gravity_mps2, s.session.nominal->accel, o);
   o.model = NormModel::kM9;
-  const TriadCalibration m9 = NormLM(Sensor::kAccel, pos, s.session.site.gravity_mps2, s.session.nominal.accel, o);
+  const TriadCalibration m9 = NormLM(Sensor::kAccel, pos, s.session.site->gravity_mps2, s.session.nominal->accel, o);
   EXPECT_TRUE(m6.model_rejected) << "chi2 " << m6.chi2 << " dof " << m6.dof;
   EXPECT_FALSE(m9.model_rejected) << "chi2 " << m9.chi2 << " dof " << m9.dof;
 }

@@ -1,4 +1,5 @@
 #include "strapcal/known_attitude.hpp"
+#include "strapcal/procedure.hpp"
 
 #include <gtest/gtest.h>
 
@@ -19,21 +20,10 @@ namespace {
 
 constexpr double kDwell = 300.0;  // s per position
 
-// The paper's 24-position design (method.md §2.6): UNW, WUN, NWU each turned
-// about North in 45 deg steps.
-std::vector<Eigen::Matrix3d> Paper24() {
-  std::vector<Eigen::Matrix3d> out;
-  for (const char* start : {"UNW", "WUN", "NWU"})
-    for (int k = 0; k < 8; ++k)
-      out.push_back(RotateAboutNavAxis(OrientationFromLetters(start), Eigen::Vector3d::UnitY(), k * 45.0 * units::kDeg));
-  return out;
-}
-
-std::vector<Eigen::Matrix3d> Classic6() {
-  std::vector<Eigen::Matrix3d> out;
-  for (const char* l : {"UNW", "DNE", "WUN", "EDN", "ENU", "WND"}) out.push_back(OrientationFromLetters(l));
-  return out;
-}
+// The designs are the procedure presets: the paper's 24 positions (method.md
+// §2.6: UNW, WUN, NWU each turned about North in 45 deg steps) and the classic six.
+std::vector<Eigen::Matrix3d> Paper24() { return StaticAttitudes(ProcedurePreset("paper24", 43.88)); }
+std::vector<Eigen::Matrix3d> Classic6() { return StaticAttitudes(ProcedurePreset("classic6", 43.88)); }
 
 // Cube corners: gravity along (±1, ±1, ±1)/√3 in body, so every |u_i| = g/√3.
 std::vector<Eigen::Matrix3d> CubeCorners() {
@@ -354,13 +344,16 @@ TEST(KnownAttitudeOptions, DefaultsAreValidAndANegativePointingErrorIsRejected) 
   EXPECT_THROW(KnownAttitudeCalibrate({}, PaperSite(), o), UsageError);
 }
 
-TEST(KnownAttitudeDesigns, AreTheTestsDesignsAndSeeEveryAxis) {
-  const auto six = ClassicSixPositionAttitudes();
-  const auto p24 = Paper24PositionAttitudes();
+TEST(KnownAttitudeDesigns, ThePresetsPointEveryAxisUpAndDown) {
+  const auto six = Classic6();
+  const auto p24 = Paper24();
   ASSERT_EQ(six.size(), 6u);
   ASSERT_EQ(p24.size(), 24u);
-  for (int k = 0; k < 6; ++k) EXPECT_TRUE(six[k].isApprox(Classic6()[k], 1e-15));
-  for (int k = 0; k < 24; ++k) EXPECT_TRUE(p24[k].isApprox(Paper24()[k], 1e-15));
+  // Classic six: x, y, z up then down, in that order.
+  for (int k = 0; k < 6; ++k) {
+    const Eigen::Vector3d up_in_body = six[k].transpose() * Eigen::Vector3d::UnitZ();
+    EXPECT_NEAR(up_in_body(k / 2), k % 2 == 0 ? 1.0 : -1.0, 1e-15) << k;
+  }
   // Position 3 of the 24 is ENU (method.md §2.6).
   EXPECT_TRUE(p24[2].isApprox(OrientationFromLetters("ENU"), 1e-12));
 }

@@ -208,6 +208,18 @@ std::string ThrownMessage(const std::function<void()>& f) {
   return "(no exception)";
 }
 
+// What a call said: the message of a refusal (an Error thrown, or a result
+// whose status is not kConverged), else "(converged)".
+template <typename F>
+std::string Outcome(F&& f) {
+  try {
+    const TriadCalibration c = f();
+    return c.converged() ? "(converged)" : c.message;
+  } catch (const Error& e) {
+    return e.what();
+  }
+}
+
 }  // namespace
 
 // ---------------------------------------------------------------------------
@@ -217,7 +229,7 @@ TEST(NormOptions, RejectsNonPositiveToleranceWithFieldAndValue) {
   NormOptions o;
   o.tolerance = -1;
   EXPECT_EQ(o.Validate(), "invalid option: tolerance = -1 (1); expected > 0");
-  EXPECT_EQ(ThrownMessage([&] { NormLM(Sensor::kAccel, {}, 9.8, NavAccel(), o); }),
+  EXPECT_EQ(Outcome([&] { return NormLM(Sensor::kAccel, {}, 9.8, NavAccel(), o); }),
             "invalid option: tolerance = -1 (1); expected > 0");
 }
 
@@ -328,19 +340,19 @@ TEST(Design, TiltAidedDilutionsOfTableThreeMatchTheMethodTable) {
 TEST(Design, TableThreeAccelerometerDesignIsRefusedNamingTheUnseenParameters) {
   Gauss rnd(3);
   const auto pos = Synthesize(Table3Plus(), Triad{PaperFog(), 0}, Triad{NavAccel(), 0}, rnd, 0);
-  EXPECT_EQ(ThrownMessage([&] { NormLM(Sensor::kAccel, pos, G(), NavAccel(), NormOptions{}); }),
+  EXPECT_EQ(Outcome([&] { return NormLM(Sensor::kAccel, pos, G(), NavAccel(), NormOptions{}); }),
             "norm-lm: singular accel design (6 positions, model m6, rank 5 of 6): accel scale factor z and bias z "
-            "cannot be separated. Add positions with the z axis down (e.g. NED) as well as up. Set force to solve "
-            "anyway.");
+            "cannot be separated. Add positions with the z axis down (e.g. NED) as well as up. Use --accept-weak-design "
+            "to solve anyway.");
   // The four legible rows alone are too few.
   const std::vector<PositionMean> four(pos.begin(), pos.begin() + 4);
-  EXPECT_EQ(ThrownMessage([&] { NormLM(Sensor::kAccel, four, G(), NavAccel(), NormOptions{}); }),
+  EXPECT_EQ(Outcome([&] { return NormLM(Sensor::kAccel, four, G(), NavAccel(), NormOptions{}); }),
             "norm-lm: 4 positions for the 6 parameters of model m6 (accel); need at least 6 positions");
   // With real placement errors and a prior off the truth the design is still refused.
   Gauss rnd2(4);
   const auto noisy = Synthesize(Table3Plus(), Triad{PaperFog(), kFogSigma}, Triad{NavAccel(), kQuartzSigma}, rnd2);
   const std::string msg =
-      ThrownMessage([&] { NormIterative(Sensor::kAccel, noisy, G(), PriorOf(NavAccel(), G()), NormOptions{}); });
+      Outcome([&] { return NormIterative(Sensor::kAccel, noisy, G(), PriorOf(NavAccel(), G()), NormOptions{}); });
   EXPECT_PRED2(Contains, msg, "accel design");
   EXPECT_PRED2(Contains, msg, "accel scale factor z and bias z");
 }
@@ -348,26 +360,26 @@ TEST(Design, TableThreeAccelerometerDesignIsRefusedNamingTheUnseenParameters) {
 TEST(Design, TableThreeGyroDesignIsRefusedAsWeakWithItsDilutions) {
   Gauss rnd(7);
   const auto pos = Synthesize(Table3Plus(), Triad{PaperFog(), 0}, Triad{NavAccel(), 0}, rnd, 0);
-  EXPECT_EQ(ThrownMessage([&] { NormLM(Sensor::kGyro, pos, Omega(), PaperFog(), NormOptions{}); }),
+  EXPECT_EQ(Outcome([&] { return NormLM(Sensor::kGyro, pos, Omega(), PaperFog(), NormOptions{}); }),
             "norm-lm: weak gyro design (6 positions, model m6, rank 6 of 6): dilution of scale factor x 35.8, scale "
             "factor y 38, scale factor z 34.5, bias x 25.9, bias y 27.4 and bias z 23.9 exceed max_dilution 10; gyro "
             "scale factor x, scale factor y, scale factor z, bias x, bias y and bias z are poorly separated (dilution "
             "of that combination 76.9). Add positions with the x, y and z axes along the Earth's axis and opposite "
-            "to it. For gyros prefer the tilt-aided method. Set force to solve anyway.");
+            "to it. For gyros prefer the tilt-aided method. Use --accept-weak-design to solve anyway.");
 }
 
 TEST(Design, ForcingAWeakGyroDesignSolvesWithAWarning) {
   Gauss rnd(5);
   const auto pos = Synthesize(Classic6(), Triad{PaperFog(), kFogSigma}, Triad{NavAccel(), kQuartzSigma}, rnd);
   const std::string msg =
-      ThrownMessage([&] { NormLM(Sensor::kGyro, pos, Omega(), PriorOf(PaperFog(), Omega()), NormOptions{}); });
+      Outcome([&] { return NormLM(Sensor::kGyro, pos, Omega(), PriorOf(PaperFog(), Omega()), NormOptions{}); });
   EXPECT_PRED2(Contains, msg, "norm-lm: weak gyro design (6 positions, model m6, rank 6 of 6): dilution of scale factor x ");
-  EXPECT_PRED2(Contains, msg, "For gyros prefer the tilt-aided method. Set force to solve anyway.");
+  EXPECT_PRED2(Contains, msg, "For gyros prefer the tilt-aided method. Use --accept-weak-design to solve anyway.");
   NormOptions o;
-  o.force = true;
+  o.accept_weak_design = true;
   const TriadCalibration c = NormLM(Sensor::kGyro, pos, Omega(), PriorOf(PaperFog(), Omega()), o);
   ASSERT_FALSE(c.warnings.empty());
-  EXPECT_PRED2(Contains, c.warnings[0], "forced: norm-lm: weak gyro design");
+  EXPECT_PRED2(Contains, c.warnings[0], "accepted weak design: norm-lm: weak gyro design");
 }
 
 // ---- Accuracy against truth --------------------------------------------------
@@ -394,7 +406,7 @@ TEST(NormCalibration, EstimatesAreWithinThreeAndAHalfSigmaOfTruthOverSeedsAndDes
       const double R = g ? Omega() : G();
       const TriadModel& truth = g ? cs.gyro.truth : cs.accel.truth;
       const TriadCalibration c = NormLM(cs.sensor, pos, R, PriorOf(truth, R), NormOptions{});
-      EXPECT_TRUE(c.converged) << cs.name;
+      EXPECT_TRUE(c.converged()) << cs.name;
       ExpectWithinSigma(c, truth, 3.5, std::string(cs.name) + " seed " + std::to_string(seed));
       EXPECT_FALSE(c.model_rejected) << cs.name << " chi2 " << c.chi2 << " dof " << c.dof;
       if (seed >= 14) continue;  // the iteration on fewer seeds: 3.5 sigma is a 5e-4 event per check
@@ -412,8 +424,8 @@ TEST(NormCalibration, IterativeAndLevenbergMarquardtAgreeOnSixPositions) {
     const TriadModel truth = s == Sensor::kGyro ? PaperFog() : NavAccel();
     const TriadCalibration it = NormIterative(s, pos, R, PriorOf(truth, R), NormOptions{});
     const TriadCalibration lm = NormLM(s, pos, R, PriorOf(truth, R), NormOptions{});
-    ASSERT_TRUE(it.converged);
-    ASSERT_TRUE(lm.converged);
+    ASSERT_TRUE(it.converged());
+    ASSERT_TRUE(lm.converged());
     for (int i = 0; i < 3; ++i) {
       EXPECT_NEAR(it.scale_factor(i) / lm.scale_factor(i), 1.0, 1e-9) << ToString(s) << i;
       EXPECT_NEAR((it.bias(i) - lm.bias(i)) / (std::abs(lm.scale_factor(i)) * R), 0.0, 1e-9) << ToString(s) << i;
@@ -600,11 +612,11 @@ TEST(NormTiltAided, TableThreeDesignGivesHundredsOfPpmWherePlainNormGivesPercent
     const auto pos = Synthesize(Table3Plus(), fog, quartz, rnd);
     const TriadModel prior = PriorOf(PaperFog(), Omega());
     const TriadCalibration t = TiltAidedGyro(pos, accel, TestSite(), prior, NormOptions{});
-    EXPECT_TRUE(t.converged);
+    EXPECT_TRUE(t.converged());
     ExpectWithinSigma(t, PaperFog(), 3.5, "tilt-aided seed " + std::to_string(seed));
     EXPECT_EQ(t.dof, 12 - 6);
     NormOptions forced;
-    forced.force = true;
+    forced.accept_weak_design = true;
     const TriadCalibration n = NormLM(Sensor::kGyro, pos, Omega(), prior, forced);
     for (int i = 0; i < 3; ++i) {
       const double st = t.scale_factor_sd(i) / std::abs(t.scale_factor(i));
@@ -618,7 +630,7 @@ TEST(NormTiltAided, TableThreeDesignGivesHundredsOfPpmWherePlainNormGivesPercent
                   << sn * 1e6 << " ppm; bias sd tilt-aided "
                   << units::RadpsToDegph(t.bias_sd(i) / std::abs(t.scale_factor(i))) << " deg/h\n";
     }
-    EXPECT_PRED2(Contains, ThrownMessage([&] { NormLM(Sensor::kGyro, pos, Omega(), prior, NormOptions{}); }), "norm-lm: weak gyro design");
+    EXPECT_PRED2(Contains, Outcome([&] { return NormLM(Sensor::kGyro, pos, Omega(), prior, NormOptions{}); }), "norm-lm: weak gyro design");
   }
 }
 
@@ -674,7 +686,7 @@ TEST(NormTiltAided, MemsGyroNoiseAboveATenthOfEarthRateIsWarned) {
   Gauss rnd(62);
   const auto pos = Synthesize(Cube24(), Triad{mems, sigma}, Triad{NavAccel(), kQuartzSigma}, rnd);
   NormOptions o;
-  o.force = true;
+  o.accept_weak_design = true;
   const TriadCalibration c = NormLM(Sensor::kGyro, pos, Omega(), PriorOf(mems, Omega()), o);
   bool found = false;
   for (const auto& w : c.warnings)
@@ -683,72 +695,72 @@ TEST(NormTiltAided, MemsGyroNoiseAboveATenthOfEarthRateIsWarned) {
 }
 
 // ---- Error paths -------------------------------------------------------------
-TEST(NormCalibration, ErrorPathsThrowActionableMessages) {
+TEST(NormCalibration, ErrorPathsGiveActionableMessages) {
   Gauss rnd(71);
   const auto pos = Synthesize(Best6(), Triad{PaperFog(), kFogSigma}, Triad{NavAccel(), kQuartzSigma}, rnd);
   TriadModel prior = PriorOf(NavAccel(), G());
   {
     TriadModel bad = prior;
     bad.scale_factor(1) = 0;
-    EXPECT_EQ(ThrownMessage([&] { NormLM(Sensor::kAccel, pos, G(), bad, NormOptions{}); }),
+    EXPECT_EQ(Outcome([&] { return NormLM(Sensor::kAccel, pos, G(), bad, NormOptions{}); }),
               "norm-lm: prior accel scale factor y = 0 (counts per m/s^2); expected a finite non-zero value whose "
               "sign is that of the sensor (the norm cannot see the sign)");
     bad.scale_factor(1) = std::numeric_limits<double>::infinity();
-    EXPECT_EQ(ThrownMessage([&] { NormIterative(Sensor::kAccel, pos, G(), bad, NormOptions{}); }),
+    EXPECT_EQ(Outcome([&] { return NormIterative(Sensor::kAccel, pos, G(), bad, NormOptions{}); }),
               "norm-iterative: prior accel scale factor y = inf (counts per m/s^2); expected a finite non-zero "
               "value whose sign is that of the sensor (the norm cannot see the sign)");
   }
   {
     auto p = pos;
     p[2].accel(2) = std::numeric_limits<double>::quiet_NaN();
-    EXPECT_EQ(ThrownMessage([&] { NormLM(Sensor::kAccel, p, G(), prior, NormOptions{}); }),
+    EXPECT_EQ(Outcome([&] { return NormLM(Sensor::kAccel, p, G(), prior, NormOptions{}); }),
               "norm-lm: position 3 \"NUE\": accel mean z = nan (counts); expected a finite number");
   }
   {
     const std::vector<PositionMean> five(pos.begin(), pos.begin() + 5);
-    EXPECT_EQ(ThrownMessage([&] { NormLM(Sensor::kGyro, five, Omega(), PaperFog(), NormOptions{}); }),
+    EXPECT_EQ(Outcome([&] { return NormLM(Sensor::kGyro, five, Omega(), PaperFog(), NormOptions{}); }),
               "norm-lm: 5 positions for the 6 parameters of model m6 (gyro); need at least 6 positions");
     NormOptions o;
     o.model = NormModel::kM9;
-    EXPECT_EQ(ThrownMessage([&] { NormLM(Sensor::kAccel, pos, G(), prior, o); }),
+    EXPECT_EQ(Outcome([&] { return NormLM(Sensor::kAccel, pos, G(), prior, o); }),
               "norm-lm: 6 positions for the 9 parameters of model m9 (accel); need at least 9 positions");
-    EXPECT_EQ(ThrownMessage([&] { NormIterative(Sensor::kAccel, pos, G(), prior, o); }),
+    EXPECT_EQ(Outcome([&] { return NormIterative(Sensor::kAccel, pos, G(), prior, o); }),
               "norm-iterative: model m9 is not supported; the paper's iteration fits m6 only (use NormLM)");
     const std::vector<PositionMean> two(pos.begin(), pos.begin() + 2);
     TriadCalibration accel;
     accel.scale_factor = NavAccel().scale_factor;
     accel.bias = NavAccel().bias;
-    EXPECT_EQ(ThrownMessage([&] { TiltAidedGyro(two, accel, TestSite(), PaperFog(), NormOptions{}); }),
+    EXPECT_EQ(Outcome([&] { return TiltAidedGyro(two, accel, TestSite(), PaperFog(), NormOptions{}); }),
               "tilt-aided: 2 positions give 4 equations for the 6 parameters of model m6 (gyro); need at least 3 "
               "positions");
   }
-  EXPECT_EQ(ThrownMessage([&] { NormLM(Sensor::kAccel, pos, -9.8, prior, NormOptions{}); }),
+  EXPECT_EQ(Outcome([&] { return NormLM(Sensor::kAccel, pos, -9.8, prior, NormOptions{}); }),
             "norm-lm: reference = -9.8 (m/s^2); expected a finite value > 0 (g for accelerometers, Omega for gyros)");
   {
     NormOptions o;
     o.max_iterations = 1;
-    const std::string m = ThrownMessage([&] { NormLM(Sensor::kAccel, pos, G(), prior, o); });
+    const std::string m = Outcome([&] { return NormLM(Sensor::kAccel, pos, G(), prior, o); });
     EXPECT_PRED2(Contains, m, "norm-lm: no convergence: NO_CONVERGENCE (1 iterations, max relative step ");
-    EXPECT_PRED2(Contains, m, "> 1e-10); set force to keep the unconverged estimate");
-    const std::string mi = ThrownMessage([&] { NormIterative(Sensor::kAccel, pos, G(), prior, o); });
+    EXPECT_PRED2(Contains, m, "> 1e-10)");
+    const std::string mi = Outcome([&] { return NormIterative(Sensor::kAccel, pos, G(), prior, o); });
     EXPECT_PRED2(Contains, mi, "norm-iterative: no convergence: NO_CONVERGENCE (1 iterations, max|lambda-1| ");
-    o.force = true;
+    // The last iterate is kept, with the status.
     const TriadCalibration c = NormLM(Sensor::kAccel, pos, G(), prior, o);
-    EXPECT_FALSE(c.converged);
+    EXPECT_EQ(c.status, CalibrationStatus::kNoConvergence);
     EXPECT_EQ(c.iterations, 1);
   }
   {
-    // z always horizontal: the z scale factor is unseen. Refused; forced, the
-    // iteration finds no real lambda for z.
+    // z always horizontal: the z scale factor is unseen. Refused; accepted, the
+    // iteration finds no real lambda for z (status kFailed).
     const auto hz = Synthesize(FromLetters({"UNW", "DNE", "NUE", "EDN", "USE", "DSW"}), Triad{PaperFog(), 0},
                                Triad{NavAccel(), 0}, rnd, 0);
-    EXPECT_EQ(ThrownMessage([&] { NormLM(Sensor::kAccel, hz, G(), NavAccel(), NormOptions{}); }),
+    EXPECT_EQ(Outcome([&] { return NormLM(Sensor::kAccel, hz, G(), NavAccel(), NormOptions{}); }),
               "norm-lm: singular accel design (6 positions, model m6, rank 4 of 6): accel scale factor z cannot be "
               "seen; accel bias z cannot be seen. Add positions with the z axis up (e.g. ENU) and down (e.g. NED). "
-              "Set force to solve anyway.");
+              "Use --accept-weak-design to solve anyway.");
     NormOptions o;
-    o.force = true;
-    EXPECT_EQ(ThrownMessage([&] { NormIterative(Sensor::kAccel, hz, G(), NavAccel(), o); }),
+    o.accept_weak_design = true;
+    EXPECT_EQ(Outcome([&] { return NormIterative(Sensor::kAccel, hz, G(), NavAccel(), o); }),
               "norm-iterative: no real lambda at iteration 1: RES_z = 0 <= 0; the prior is too far from the truth "
               "or the design cannot separate the accel scale factors (see the dilutions)");
   }
@@ -769,7 +781,7 @@ void ExpectSame(const TriadCalibration& a, const TriadCalibration& b) {
   EXPECT_EQ(a.second_order.has_value(), b.second_order.has_value());
   if (a.second_order && b.second_order) EXPECT_EQ(*a.second_order, *b.second_order);
   if (a.second_order_sd && b.second_order_sd) EXPECT_EQ(*a.second_order_sd, *b.second_order_sd);
-  EXPECT_EQ(a.converged, b.converged);
+  EXPECT_EQ(a.converged(), b.converged());
   EXPECT_EQ(a.iterations, b.iterations);
   EXPECT_EQ(a.termination, b.termination);
   ASSERT_EQ(a.trace.size(), b.trace.size());

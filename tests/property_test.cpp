@@ -155,7 +155,7 @@ RC_GTEST_PROP(PropertyNormLM, RecoversRandomAccelerometerScaleFactorsAndBiasesWi
   const auto design = RandomDesign(false);
   const auto pos = Synthesize(Sensor::kAccel, truth, design, sigma, *rc::gen::arbitrary<std::uint32_t>());
   const TriadCalibration c = NormLM(Sensor::kAccel, pos, g, PriorOf(truth, g), NormOptions{});
-  RC_ASSERT(c.converged);
+  RC_ASSERT(c.converged());
   AssertWithinSigma(c, truth, Bound(design.size()));
 }
 
@@ -166,7 +166,7 @@ RC_GTEST_PROP(PropertyNormIterative, RecoversRandomAccelerometerScaleFactorsAndB
   const auto design = RandomDesign(false);
   const auto pos = Synthesize(Sensor::kAccel, truth, design, sigma, *rc::gen::arbitrary<std::uint32_t>());
   const TriadCalibration c = NormIterative(Sensor::kAccel, pos, g, PriorOf(truth, g), NormOptions{});
-  RC_ASSERT(c.converged);
+  RC_ASSERT(c.converged());
   AssertWithinSigma(c, truth, Bound(design.size()));
 }
 
@@ -178,7 +178,7 @@ RC_GTEST_PROP(PropertyNormLM, RecoversRandomGyroScaleFactorsAndBiasesWithinFiveS
   const auto design = RandomDesign(true);
   const auto pos = Synthesize(Sensor::kGyro, truth, design, sigma, *rc::gen::arbitrary<std::uint32_t>());
   const TriadCalibration c = NormLM(Sensor::kGyro, pos, omega, PriorOf(truth, omega), NormOptions{});
-  RC_ASSERT(c.converged);
+  RC_ASSERT(c.converged());
   AssertWithinSigma(c, truth, Bound(design.size()));
 }
 
@@ -205,7 +205,7 @@ RC_GTEST_PROP(PropertyNormLM, AppliedM9CalibrationOfNoiselessMeansGivesTheTrueIn
   NormOptions o;
   o.model = NormModel::kM9;
   const TriadCalibration c = NormLM(Sensor::kAccel, with_sem, g, PriorOf(truth, g), o);
-  RC_ASSERT(c.converged);
+  RC_ASSERT(c.converged());
   RC_ASSERT(c.misalignment.has_value());
   TriadModel applied;
   applied.scale_factor = c.scale_factor;
@@ -232,7 +232,8 @@ RC_GTEST_PROP(PropertyCalibrationJson, ReadingWhatToJsonWroteGivesBackEveryNumbe
     t.misalignment = Misalignment(0.01);
     t.misalignment_sd = Misalignment(1e-4).cwiseAbs();
   }
-  t.converged = *rc::gen::arbitrary<bool>();
+  t.status = static_cast<CalibrationStatus>(*rc::gen::inRange(0, 6));
+  if (!t.converged()) t.message = "why \"not\"";
   t.iterations = *rc::gen::inRange(0, 300);
   t.chi2 = Uniform(0, 100);
   t.dof = *rc::gen::inRange(0, 30);
@@ -252,7 +253,8 @@ RC_GTEST_PROP(PropertyCalibrationJson, ReadingWhatToJsonWroteGivesBackEveryNumbe
   RC_ASSERT(b.bias_sd == t.bias_sd);
   RC_ASSERT(b.misalignment.has_value() == t.misalignment.has_value());
   if (t.misalignment) RC_ASSERT(*b.misalignment == *t.misalignment);
-  RC_ASSERT(b.converged == t.converged);
+  RC_ASSERT(b.status == t.status);
+  RC_ASSERT(b.message == t.message);
   RC_ASSERT(b.iterations == t.iterations);
   RC_ASSERT(b.chi2 == t.chi2);
   RC_ASSERT(b.dof == t.dof);
@@ -320,46 +322,90 @@ RC_GTEST_PROP(PropertySimulate, ReadImuCsvGivesBackEverySampleTheSimulatorProduc
 RC_GTEST_PROP(PropertySession, LoadSessionReadsBackWhatSaveSessionWrote, ()) {
   const std::string dir = test::TempDir("prop_session");
   Session s;
-  s.site = Site::At(Uniform(-89, 89), Uniform(-100, 5000));
-  s.sample_rate_hz = LogUniform(1, 1e5);
+  if (*rc::gen::arbitrary<bool>()) s.site = Site::At(Uniform(-89, 89), Uniform(-100, 5000));
+  if (*rc::gen::arbitrary<bool>()) s.sample_rate_hz = LogUniform(1, 1e5);
   s.imu_name = *rc::gen::element<std::string>("paper-fog", "a \"quoted\" imu", "ü");
   s.procedure = "prop";
-  s.nominal.gyro = RandomTriad(7.29e-5, 0.0);
-  s.nominal.accel = RandomTriad(9.8, 0.01);
+  if (*rc::gen::arbitrary<bool>()) s.nominal = ImuModel{s.imu_name, RandomTriad(7.29e-5, 0.0), RandomTriad(9.8, 0.01)};
+  s.gyro_unit = *rc::gen::element(ValueUnit::kCounts, ValueUnit::kDegPerS, ValueUnit::kRadPerS);
+  s.accel_unit = *rc::gen::element(ValueUnit::kCounts, ValueUnit::kMPerS2, ValueUnit::kMilliG);
   const int n = *rc::gen::inRange(0, 30);
   double t0 = 0;
+  std::size_t i0 = 0;
   const std::vector<std::string> letters = {"ENU", "ESD", "NUE", "SDE", "UEN", "DES", "UNW", "NWU"};
   for (int k = 0; k < n; ++k) {
     SessionPosition p;
     p.label = "p" + std::to_string(k);
-    if (*rc::gen::arbitrary<bool>()) {
+    const int kind = *rc::gen::inRange(0, 3);  // letters, quaternion, none
+    if (kind == 0) {
       p.orientation = *rc::gen::elementOf(letters);
       p.c_b_n = OrientationFromLetters(p.orientation);
-    } else {
+    } else if (kind == 1) {
       p.c_b_n = SmallRotation(UniformVec(-0.5, 0.5)) * OrientationFromLetters(*rc::gen::elementOf(letters));
     }
-    p.start_s = t0 + Uniform(0, 10);
-    p.end_s = p.start_s + Uniform(0.1, 500);
-    t0 = p.end_s;
+    if (*rc::gen::arbitrary<bool>()) {
+      p.start_s = t0 + Uniform(0, 10);
+      p.end_s = p.start_s + Uniform(0.1, 500);
+      t0 = p.end_s;
+    } else {
+      p.start_sample = i0 + *rc::gen::inRange(0, 100);
+      p.end_sample = *p.start_sample + *rc::gen::inRange(1, 10000);
+      i0 = *p.end_sample;
+    }
     s.positions.push_back(p);
+  }
+  const int m = *rc::gen::inRange(0, 5);
+  for (int k = 0; k < m; ++k) {
+    SessionRotation r;
+    r.label = "r" + std::to_string(k);
+    r.frame = *rc::gen::element<std::string>("nav", "body");
+    r.axis = UniformVec(0.1, 1).normalized();
+    if (*rc::gen::arbitrary<bool>()) r.rate_radps = Uniform(-1, 1) + 2;
+    else r.angle_rad = Uniform(-3, 3);
+    r.start_s = Uniform(0, 100);
+    r.end_s = r.start_s + Uniform(0.1, 10);
+    s.rotations.push_back(r);
   }
   SaveSession(s, dir + "/session.json");
   const Session b = LoadSession(dir);
-  RC_ASSERT(b.site.latitude_deg == s.site.latitude_deg);
-  RC_ASSERT(b.site.height_m == s.site.height_m);
-  RC_ASSERT(b.site.gravity_mps2 == s.site.gravity_mps2);
+  RC_ASSERT(b.site.has_value() == s.site.has_value());
+  if (s.site) {
+    RC_ASSERT(b.site->latitude_deg == s.site->latitude_deg);
+    RC_ASSERT(b.site->height_m == s.site->height_m);
+    RC_ASSERT(b.site->gravity_mps2 == s.site->gravity_mps2);
+  }
   RC_ASSERT(b.sample_rate_hz == s.sample_rate_hz);
   RC_ASSERT(b.imu_name == s.imu_name);
-  RC_ASSERT(b.nominal.accel.scale_factor == s.nominal.accel.scale_factor);
-  RC_ASSERT(b.nominal.accel.misalignment == s.nominal.accel.misalignment);
-  RC_ASSERT(b.nominal.gyro.bias == s.nominal.gyro.bias);
+  RC_ASSERT(b.gyro_unit == s.gyro_unit);
+  RC_ASSERT(b.accel_unit == s.accel_unit);
+  RC_ASSERT(b.nominal.has_value() == s.nominal.has_value());
+  if (s.nominal) {
+    RC_ASSERT(b.nominal->accel.scale_factor == s.nominal->accel.scale_factor);
+    RC_ASSERT(b.nominal->accel.misalignment == s.nominal->accel.misalignment);
+    RC_ASSERT(b.nominal->gyro.bias == s.nominal->gyro.bias);
+  }
   RC_ASSERT(b.positions.size() == s.positions.size());
   for (std::size_t k = 0; k < s.positions.size(); ++k) {
-    RC_ASSERT(b.positions[k].label == s.positions[k].label);
-    RC_ASSERT(b.positions[k].orientation == s.positions[k].orientation);
-    RC_ASSERT(b.positions[k].start_s == s.positions[k].start_s);
-    RC_ASSERT(b.positions[k].end_s == s.positions[k].end_s);
-    RC_ASSERT((b.positions[k].c_b_n - s.positions[k].c_b_n).cwiseAbs().maxCoeff() <= 1e-12);
+    const SessionPosition &x = b.positions[k], &y = s.positions[k];
+    RC_ASSERT(x.label == y.label);
+    RC_ASSERT(x.orientation == y.orientation);
+    RC_ASSERT(x.start_sample == y.start_sample);
+    RC_ASSERT(x.end_sample == y.end_sample);
+    if (!y.start_sample) {
+      RC_ASSERT(x.start_s == y.start_s);
+      RC_ASSERT(x.end_s == y.end_s);
+    }
+    RC_ASSERT(x.c_b_n.has_value() == y.c_b_n.has_value());
+    if (y.c_b_n) RC_ASSERT((*x.c_b_n - *y.c_b_n).cwiseAbs().maxCoeff() <= 1e-12);
+  }
+  RC_ASSERT(b.rotations.size() == s.rotations.size());
+  for (std::size_t k = 0; k < s.rotations.size(); ++k) {
+    const SessionRotation &x = b.rotations[k], &y = s.rotations[k];
+    RC_ASSERT(x.frame == y.frame);
+    RC_ASSERT((x.axis - y.axis).norm() <= 1e-12);
+    RC_ASSERT(x.rate_radps == y.rate_radps);
+    RC_ASSERT(x.angle_rad.has_value() == y.angle_rad.has_value());
+    if (y.angle_rad) RC_ASSERT(std::abs(*x.angle_rad - *y.angle_rad) <= 1e-12);
   }
   std::filesystem::remove_all(dir);
 }

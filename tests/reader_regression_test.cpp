@@ -52,9 +52,9 @@ TEST(ReaderRegression, AProcedureNameThatIsNotAStringIsBadData) {
 // Story: binary bytes of a bad imu.csv were echoed raw to the terminal.
 TEST(ReaderRegression, ImuCsvEchoesBinaryBytesAsEscapes) {
   EXPECT_EQ(ErrorOf([] { ParseImuCsv(std::string("\x00\xff" "ab\n", 5), "x.csv"); }),
-            "x.csv:1:1: expected the header t,gx,gy,gz,ax,ay,az, found \"\\x00\\xffab\"");
+            "x.csv:1: expected a column \"t\" in the header, found \"\\x00\\xffab\"; map it with --columns t=NAME");
   EXPECT_EQ(ErrorOf([] { ParseImuCsv("t,gx,gy,gz,ax,ay,az\n\x01,1,2,3,4,5,6\n", "x.csv"); }),
-            "x.csv:2:1: column 1 \"t (s)\": expected a number, found \"\\x01\"");
+            "x.csv:2:1: column 1 \"t\" (s): expected a number, found \"\\x01\"");
 }
 
 TEST(Printable, KeepsPrintableAsciiEscapesTheRestAndCutsLongText) {
@@ -70,7 +70,8 @@ TEST(ReaderTextOverloads, ParseTheSameAsTheFileReaders) {
   const Procedure p = ProcedureFromJsonText(R"({"steps": [{"static": "ENU"}, {"static": "UNW"}]})", "dir/six.json");
   EXPECT_EQ(p.name, "six");
   EXPECT_EQ(p.steps.size(), 2u);
-  EXPECT_EQ(ErrorOf([] { SessionFromJsonText("{}", "s.json"); }), "s.json: missing \"site\"");
+  EXPECT_EQ(ErrorOf([] { SessionFromJsonText(R"({"site": 3})", "s.json"); }),
+            "s.json: site: expected an object {\"latitude_deg\": ..., \"height_m\": ...}");
 }
 
 // Story (fuzz_session, fuzz_imu_model, fuzz_procedure, fuzz_calibration): a

@@ -89,13 +89,13 @@ TEST(Reader, MapsColumnsByIndex) {
 TEST(Reader, ReportsNonNumericFieldWithFileLineAndColumn) {
   const std::string d = test::TempDir("reader_bad");
   const std::string f = Write(d, "r.csv", "0,1,2,3,4,5,6\n1,1,2,n/a,4,5,6\n");
-  EXPECT_EQ(ErrorOf({f}, {}), f + ":2:7: field 4: expected a number, found \"n/a\"");
+  EXPECT_EQ(ErrorOf({f}, {}), f + ":2:7: column 4 \"gz\" (counts): expected a number, found \"n/a\"");
 }
 
 TEST(Reader, ReportsNanAsNotFinite) {
   const std::string d = test::TempDir("reader_nan");
   const std::string f = Write(d, "r.csv", "0,1,2,3,4,5,6\n1,1,2,3,nan,5,6\n");
-  EXPECT_EQ(ErrorOf({f}, {}), f + ":2:9: field 5: expected a finite number, found \"nan\"");
+  EXPECT_EQ(ErrorOf({f}, {}), f + ":2:9: column 5 \"ax\" (counts): expected a finite number, found \"nan\"");
 }
 
 TEST(Reader, ReportsWrongFieldCount) {
@@ -107,7 +107,13 @@ TEST(Reader, ReportsWrongFieldCount) {
 TEST(Reader, ReportsTimeThatDoesNotIncrease) {
   const std::string d = test::TempDir("reader_time");
   const std::string f = Write(d, "r.csv", "0,1,2,3,4,5,6\n0,1,2,3,4,5,6\n");
-  EXPECT_EQ(ErrorOf({f}, {}), f + ":2: time 0 s does not increase (previous sample at 0 s)");
+  EXPECT_EQ(ErrorOf({f}, {}),
+            f + ":2:1: time 0 s repeats the previous sample's: remove the duplicated row (--skip-bad-lines skips it)");
+  // Out of order: the message says how to sort the rows (headerless comma-separated, time in column 1).
+  const std::string g = Write(d, "g.csv", "1,1,2,3,4,5,6\n0.5,1,2,3,4,5,6\n");
+  EXPECT_EQ(ErrorOf({g}, {}), g + ":2:1: time 0.5 s is before the previous sample's (1 s): the rows are out of time order; "
+                                  "sort them by time first, e.g. sort -t, -k1,1g " + g +
+                                  " > sorted (--skip-bad-lines skips such rows instead)");
 }
 
 TEST(Reader, SkipsAndCountsBadLinesWhenAsked) {
@@ -119,7 +125,7 @@ TEST(Reader, SkipsAndCountsBadLinesWhenAsked) {
   const Recording r = ReadRecording({f}, o, &rep);
   EXPECT_EQ(r.size(), 3u);
   EXPECT_EQ(rep.skipped, 2u);
-  EXPECT_EQ(rep.first_skipped[0], f + ":2:1: field 1: expected a number, found \"garbage\"");
+  EXPECT_EQ(rep.first_skipped[0], f + ":2:1: column 1 \"t\" (s): expected a number, found \"garbage\"");
 }
 
 TEST(Reader, EmptyAndMissingFilesAreErrors) {
@@ -165,8 +171,8 @@ TEST(Reader, ImuTkRejectsCommaSeparatedData) {
   const std::string g = Write(d, "gyro.mat", "1,7,8,9\n2,1,2,3\n");
   ReaderOptions o;
   o.format = RecordingFormat::kImuTk;
-  EXPECT_EQ(ErrorOf({a, g}, o), a + ":2: expected 4 whitespace-separated fields per line (t x y z) in the imu_tk "
-                                    "format, found 1 in \"2,1,2,3\" (comma-separated data: use --delimiter comma)");
+  EXPECT_EQ(ErrorOf({a, g}, o), a + ":1: expected 4 whitespace-separated fields per line (t x y z) in the imu_tk "
+                                    "format, found 1 in \"1,1,2,3\" (comma-separated data: use --delimiter comma)");
 }
 
 TEST(Reader, ReadsTheXsensPair) {

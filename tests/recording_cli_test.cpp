@@ -115,7 +115,7 @@ std::vector<std::string> Garbage(std::vector<std::string> l) {
 TEST(BadInput, GarbageLinesFailByDefaultAtTheirLine) {
   const std::string d = test::TempDir("bad_garbage");
   const std::string acc = Save(d + "/acc.mat", Garbage(Lines(kXsensAcc)));
-  ExpectOneError(RunCal(d, acc, kXsensGyro), "acc.mat:5002:1: field 1: expected a number, found \"this\"");
+  ExpectOneError(RunCal(d, acc, kXsensGyro), "acc.mat:5002:1: column 1 (t, s): expected a number, found \"this\"");
 }
 
 TEST(BadInput, GarbageLinesAreSkippedWithTheFlagAndGiveTheCleanResult) {
@@ -195,7 +195,13 @@ TEST(BadInput, OnlyTwoStaticIntervalsIsAClearError) {
   a.resize(6600);  // first 66 s
   g.resize(6600);
   const Case c = RunCal(d, Save(d + "/acc.mat", a), Save(d + "/gyro.mat", g));
-  ExpectOneError(c, "static detection failed: at most 2 static intervals found");
+  EXPECT_EQ(c.r.exit_code, 1) << c.r.err;
+  EXPECT_FALSE(c.out_exists);
+  // One line of advice true for what was found, then at most one line per threshold.
+  EXPECT_EQ(c.r.err.rfind("strapcal calibrate: static detection failed: found at most 2 static intervals, fewer than "
+                          "the 12 needed (--min-intervals)", 0), 0u) << c.r.err;
+  EXPECT_LE(std::count(c.r.err.begin(), c.r.err.end(), '\n'), 1 + 9) << c.r.err;
+  EXPECT_EQ(c.r.err.find("record more poses (at least"), std::string::npos) << c.r.err;
 }
 
 TEST(BadInput, GyroFileShorterThanAccelFileIsAClearError) {

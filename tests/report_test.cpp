@@ -123,7 +123,7 @@ TEST(Report, SaysFailedForAResultThatDidNotConverge) {
   const Fixture& f = Calibrated();
   CalibrationResult r = LoadCalibration(f.result);
   ASSERT_TRUE(r.gyro);
-  r.gyro->converged = false;  // as calibrate --force leaves it
+  r.gyro->status = CalibrationStatus::kNoConvergence;  // as calibrate --keep-unconverged leaves it
   r.gyro->termination = "NO_CONVERGENCE (50 iterations, max|lambda-1| 1e-06, max|mu/K|/R 1e-07, tolerance 1e-10)";
   ReportInput in;
   in.results = {r};

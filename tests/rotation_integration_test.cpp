@@ -116,7 +116,7 @@ TEST(RotationIntegration, RecoversTheGyroMapOfASimulatedMemsImu) {
     EXPECT_NEAR(f.gyro.scale_factor(i), s.truth.imu.gyro.scale_factor(i), 4 * f.gyro.scale_factor_sd(i) + 1e-3 * std::abs(s.truth.imu.gyro.scale_factor(i)));
     EXPECT_NEAR(f.gyro.bias(i), s.truth.imu.gyro.bias(i), 0.01 * std::abs(s.truth.imu.gyro.scale_factor(i)) * units::kDeg);
   }
-  EXPECT_TRUE(f.gyro.converged);
+  EXPECT_TRUE(f.gyro.converged());
   EXPECT_EQ(f.gyro.residuals.size(), 30u);
 }
 

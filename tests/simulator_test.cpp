@@ -194,7 +194,7 @@ TEST(Simulator, WritesTheFixedFieldNamesOtherToolsRead) {
   const std::string d = test::TempDir("fields");
   ASSERT_EQ(test::RunCli("simulate --procedure rate --turns 1 --imu paper-fog --dwell 5 --rate 50 -q --out " + d).exit_code, 0);
   const Session s = LoadSession(d);
-  EXPECT_NEAR(s.site.gravity_mps2, 9.804506, 1e-6);
+  EXPECT_NEAR(s.site->gravity_mps2, 9.804506, 1e-6);
   EXPECT_EQ(s.positions.size(), 3u);
   EXPECT_EQ(s.rotations.size(), 6u);
   EXPECT_EQ(s.positions[0].orientation, "ENU");

@@ -3,6 +3,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fmt/format.h>
 #include <fstream>
@@ -64,15 +65,58 @@ TEST(StaticDetector, FindsEveryRestOfASyntheticRecordingWithinTheWindow) {
   EXPECT_TRUE(std::isfinite(d.accel_fit.chi2));
 }
 
-TEST(StaticDetector, RefusesTooFewIntervalsWithTheCountsFound) {
-  const Recording r = Synthetic(1, 30, 5, nullptr);
+std::string DetectionError(const Recording& r, const StaticDetectorOptions& o = {}) {
   try {
-    DetectStatic(r, {});
-    FAIL() << "no error";
+    DetectStatic(r, o);
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("static detection failed: at most 2 static intervals found"), std::string::npos)
-        << e.what();
+    return e.what();
   }
+  return "(no error)";
+}
+
+TEST(StaticDetector, RefusesTooFewIntervalsWithTheCountsFound) {
+  const std::string m = DetectionError(Synthetic(1, 30, 5, nullptr));
+  EXPECT_EQ(m.substr(0, m.find('\n')),
+            "static detection failed: found at most 2 static intervals, fewer than the 12 needed (--min-intervals): "
+            "record more poses with rests of a few seconds (every axis up and down), or check that the rests are as "
+            "quiet as the initial 30 s; per threshold k (times the initial variance):");
+  // One line per run of thresholds that gave the same: here every k found the 2 rests.
+  EXPECT_NE(m.find("\n  k = 2 to 10: 2 intervals, fewer than 12 (--min-intervals)"), std::string::npos) << m;
+  EXPECT_EQ(std::count(m.begin(), m.end(), '\n'), 1) << m;
+}
+
+// Regression (issue 11): 13 rests found, yet the advice said "record at least 12 poses".
+TEST(StaticDetector, ThirteenRestsInOneAttitudeGetAdviceAboutTheAttitudesNotTheirNumber) {
+  Recording r;
+  Rng rng(3);
+  double t = 0;
+  for (int p = 0; p < 14; ++p)
+    for (double t0 = t; t < t0 + (p == 0 ? 30 : 5) + 3; t += 0.01) {
+      const bool moving = t > t0 + (p == 0 ? 30 : 5);
+      Eigen::Vector3d a = 32768 * Eigen::Vector3d::Ones() + Eigen::Vector3d(0, 0, 3920) +
+                          3 * Eigen::Vector3d(rng.Gaussian(), rng.Gaussian(), rng.Gaussian());
+      if (moving) a += 300 * Eigen::Vector3d(std::sin(7 * t), std::cos(5 * t), std::sin(3 * t));
+      r.t.push_back(t);
+      r.accel.push_back(a);
+      r.gyro.push_back(Eigen::Vector3d::Constant(32768));
+    }
+  const std::string m = DetectionError(r);
+  EXPECT_EQ(m.rfind("static detection failed: the intervals found do not support a norm fit: the poses must point "
+                    "every axis up and down", 0), 0u) << m;
+  EXPECT_EQ(m.find("record more poses"), std::string::npos) << m;
+  EXPECT_LE(std::count(m.begin(), m.end(), '\n'), 9) << m;
+}
+
+TEST(StaticDetector, NamesAMovingInitialRestAndTheInitThatFits) {
+  // The first pose's rest lasts 12 s, shorter than --init 30: the motion after it is inside the initial period.
+  const Recording r = Synthetic(20, 12, 5, nullptr);
+  EXPECT_EQ(DetectionError(r),
+            "the initial rest period (the first 30 s, option --init) is not at rest: the accelerometers move from 12 s "
+            "on (moving variance 1.08e+04 times the median of that period); give --init 11 (the still part), or record "
+            "a longer rest at the start");
+  StaticDetectorOptions o;
+  o.init_s = 11;
+  EXPECT_GE(DetectStatic(r, o).intervals.size(), 20u);
 }
 
 TEST(StaticDetector, RefusesARecordingShorterThanTheInitialRest) {
@@ -104,6 +148,29 @@ TEST(StaticDetector, FindsAtLeast38IntervalsInTheXsensRecording) {
   EXPECT_GE(d.intervals.size(), 38u);
   EXPECT_LE(d.intervals.size(), 42u);
   for (const auto& iv : d.intervals) EXPECT_GE(iv.duration_s(), 1.0);
+}
+
+TEST(SessionTemplate, GivesOnePositionPerRestWithItsUpAxisAndOneRotationPerMotion) {
+  std::vector<std::pair<double, double>> truth;
+  Recording r = Synthetic(14, 30, 5, &truth);
+  for (auto& g : r.gyro) g.setZero();  // in rad/s: the synthetic recording does not turn
+  const StaticDetection d = DetectStatic(r, {});
+  SessionTemplateOptions o;
+  o.gyro_unit = ValueUnit::kRadPerS;
+  const Session s = SessionTemplate(r, d, o);
+  ASSERT_EQ(s.positions.size(), d.intervals.size());
+  EXPECT_EQ(s.rotations.size(), d.intervals.size() - 1);
+  EXPECT_FALSE(s.site.has_value());
+  // The initial rest: specific force along +z (positive scale factors assumed).
+  EXPECT_EQ(s.positions[0].up_axis, "+z");
+  EXPECT_EQ(s.positions[0].suggested_orientation, "ENU");
+  EXPECT_FALSE(s.positions[0].c_b_n.has_value());  // a suggestion, never a commanded attitude
+  for (const auto& rot : s.rotations) EXPECT_NEAR(*rot.angle_rad, 0.0, 1e-12);
+  // What it writes, it reads back.
+  const Session b = SessionFromJsonText(ToJson(s), "t.json");
+  EXPECT_EQ(b.positions.size(), s.positions.size());
+  EXPECT_EQ(b.positions[3].start_s, s.positions[3].start_s);
+  EXPECT_EQ(b.positions[0].suggested_orientation, "ENU");
 }
 
 TEST(DetectCli, WritesIntervalsJsonForTheXsensPair) {

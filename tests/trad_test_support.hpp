@@ -1,5 +1,5 @@
 #pragma once
-// Test helpers of rate_test_test.cpp and known_attitude_test.cpp: a seeded
+// Test helpers of rate_table_test.cpp and known_attitude_test.cpp: a seeded
 // Box-Muller normal generator and the paper's IMU as truth.
 #include <Eigen/Core>
 #include <cmath>

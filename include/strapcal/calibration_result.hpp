@@ -1,8 +1,10 @@
 #pragma once
 /// @file calibration_result.hpp
-/// The result of any calibration method, for one triad and for an IMU,
-/// and its JSON form ("strapcal-calibration", version 1). Field names and
-/// units are those of truth.json, so the two compare directly.
+/// The result of any calibration method, for one triad and for an IMU, with
+/// its status; its JSON form ("strapcal-calibration", version 1; field names
+/// and units are those of truth.json, so the two compare directly); the
+/// calibrated input it gives for a raw output (what `strapcal apply` writes);
+/// and the record of a calibration that failed ("strapcal-calibration-failure").
 #include <Eigen/Core>
 #include <optional>
 #include <string>
@@ -12,6 +14,20 @@
 #include "strapcal/sensor_model.hpp"
 
 namespace strapcal {
+
+/// How a calibration ended. Only kConverged gives an estimate to use.
+enum class CalibrationStatus {
+  kNotRun,             ///< nothing was solved yet (default)
+  kConverged,          ///< converged: the estimate and its sigma are usable
+  kNoConvergence,      ///< the iteration limit was reached: the estimate is the last iterate
+  kRefusedWeakDesign,  ///< the design cannot see every parameter: nothing solved (--accept-weak-design solves anyway)
+  kFailedCheck,        ///< solved, but a check refused the estimate (a scale-factor sign against the commanded attitudes)
+  kFailed,             ///< the method could not produce an estimate (e.g. no real lambda, a singular fitted matrix)
+};
+/// "not-run", "converged", "no-convergence", "refused-weak-design", "failed-check", "failed".
+const char* ToString(CalibrationStatus s);
+/// Inverse of ToString; throws UsageError naming the words.
+CalibrationStatus ParseCalibrationStatus(const std::string& s);
 
 /// One iteration of an estimator, for the convergence plots.
 struct IterationTrace {
@@ -41,9 +57,10 @@ struct TriadCalibration {
   std::optional<Eigen::Matrix3d> misalignment_sd;  ///< 1-sigma (rad)
   std::optional<Eigen::Vector3d> second_order;     ///< K2 (1/unit)
   std::optional<Eigen::Vector3d> second_order_sd;
-  bool converged = false;
+  CalibrationStatus status = CalibrationStatus::kNotRun;
+  std::string message;                  ///< why status is not kConverged; "" when it is
   int iterations = 0;
-  std::string termination;              ///< e.g. "CONVERGENCE (max|lambda-1| 3e-13 <= 1e-10)"
+  std::string termination;              ///< the solver's criterion, e.g. "CONVERGENCE (max|lambda-1| 3e-13 <= 1e-10)"
   std::vector<IterationTrace> trace;
   std::vector<PositionResidual> residuals;
   // Model check: chi2 = sum (r/sigma)^2 with dof = P - n (or 3P - n ...).
@@ -56,7 +73,15 @@ struct TriadCalibration {
   Eigen::VectorXd dilution;             ///< sqrt(diag(F~^-1)), normalized (method.md §4.3)
   double condition_number = 0;          ///< of the normalized Fisher matrix
   std::vector<std::string> warnings;
+
+  bool converged() const { return status == CalibrationStatus::kConverged; }
 };
+
+/// The calibrated input of a triad calibration for a raw output y (counts):
+/// for models with a second-order term (m12q) the per-axis quadratic
+/// x + K2∘x∘x = (y - B)/K is inverted first; then u = (I + E)^-1 x (unit:
+/// rad/s or m/s^2).
+Eigen::Vector3d CalibratedInput(const TriadCalibration& c, const Eigen::Vector3d& y);
 
 /// Result of a calibration run, both triads optional.
 struct CalibrationResult {
@@ -66,6 +91,11 @@ struct CalibrationResult {
   std::optional<TriadCalibration> gyro;
   std::optional<TriadCalibration> accel;
   std::vector<std::string> warnings;
+  /// kConverged when every triad converged; else the first triad's that did
+  /// not (or kFailed when no triad was calibrated), with `message` saying why.
+  CalibrationStatus status = CalibrationStatus::kNotRun;
+  std::string message = "Calibrate() was not called.";
+  std::vector<std::string> positions;   ///< labels of the static windows used, in order
 
   /// One line per triad, like Ceres' BriefReport.
   std::string BriefReport() const;
@@ -77,5 +107,21 @@ struct CalibrationResult {
 std::string ToJson(const CalibrationResult& r);
 CalibrationResult CalibrationFromJson(const std::string& text, const std::string& file_for_messages);
 CalibrationResult LoadCalibration(const std::string& file);
+
+/// A calibration that produced no result, as `strapcal calibrate --report-failure`
+/// records it (JSON format "strapcal-calibration-failure", version 1).
+struct CalibrationFailure {
+  std::string message;                 ///< the error the user saw, e.g. "norm-iterative: no convergence: ..."
+  CalibrationStatus status = CalibrationStatus::kFailed;  ///< kFailed also for input that could not be used
+  std::string method, sensor, source;  ///< what was asked for; source = session or recording
+  std::vector<std::string> positions;  ///< labels of the session's static positions (may be empty)
+  std::optional<Site> site;
+};
+
+std::string ToJson(const CalibrationFailure& f);
+/// Parses a failure record; throws Error naming the file and the field on bad content.
+CalibrationFailure CalibrationFailureFromJson(const std::string& text, const std::string& file_for_messages);
+/// True when `text` is a JSON object with "format": "strapcal-calibration-failure".
+bool IsCalibrationFailureJson(const std::string& text);
 
 }  // namespace strapcal

@@ -1,7 +1,7 @@
 #pragma once
 /// @file imu_presets.hpp
-/// Built-in IMUs for the simulator, and the JSON form of parameter sets
-/// (truth.json, factory priors, --imu FILE.json).
+/// Built-in IMUs for the simulator (their JSON form, truth.json and
+/// factory priors, is in sensor_model.hpp).
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -24,22 +24,5 @@ std::vector<std::string> ImuPresetNames();
 /// navigation-grade noise. The others draw K, B and E around the nominal
 /// values from `seed`. Throws UsageError for an unknown name.
 ImuPreset MakeImuPreset(const std::string& name, std::uint64_t seed);
-
-/// JSON text of an IMU's parameters, truth.json's `gyro`/`accel` objects
-/// (scale_factor counts per rad/s | counts per m/s^2; bias counts; misalignment
-/// 3x3 rad; white_noise_density unit/sqrt(Hz); bias_instability unit;
-/// random_walk unit/sqrt(s); second_order 1/(m/s^2); g_sensitivity (rad/s)/(m/s^2);
-/// quantization_counts counts).
-std::string TriadToJson(const TriadModel& m, int indent = 2);
-/// Reads an ImuModel from a JSON file holding `gyro` and/or `accel` objects
-/// (truth.json, a factory prior). Missing triads keep `fallback`'s values; in
-/// a triad, `scale_factor` and `bias` are required, other fields optional.
-/// Throws Error naming the file and the field.
-ImuModel LoadImuModel(const std::string& file, const ImuModel& fallback = {});
-/// A truth.json for comparisons: its parameters, with each triad's bias
-/// replaced by its `session_bias` when present (the turn-on bias plus the mean
-/// drift over the session's dwells, which is what a calibration can recover).
-ImuModel LoadTruthForComparison(const std::string& file);
-ImuModel ImuModelFromJsonText(const std::string& text, const std::string& file, const ImuModel& fallback = {});
 
 }  // namespace strapcal

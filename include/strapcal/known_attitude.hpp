@@ -2,7 +2,8 @@
 /// @file known_attitude.hpp
 /// Known-attitude (turntable) least squares of one triad from static
 /// positions with commanded orientations: classic six-position, 12, cube24,
-/// the paper's 24-position test or any other set (method.md §2.6, §5.1, §6).
+/// the paper's 24-position test or any other set (method.md §2.6, §5.1, §6);
+/// the sets themselves are procedure presets (procedure.hpp, StaticAttitudes).
 #include <Eigen/Core>
 #include <optional>
 #include <string>
@@ -68,13 +69,6 @@ struct KnownAttitudeResult {
   /// One line: positions, model, rms residual, chi2.
   std::string BriefReport() const;
 };
-
-/// Commanded attitudes C_b^n of the classic six-position test: x up, x down,
-/// y up, y down, z up, z down ("UNW", "DNE", "WUN", "EDN", "ENU", "WND").
-std::vector<Eigen::Matrix3d> ClassicSixPositionAttitudes();
-/// The paper's 24-position test as reconstructed in method.md §2.6: "UNW",
-/// "WUN", "NWU", each turned about North in 45 deg steps (+ turns Up toward East).
-std::vector<Eigen::Matrix3d> Paper24PositionAttitudes();
 
 /// Known-attitude least squares. For every position p the commanded
 /// attitude C_b^n gives the body input u_p = C_n^b r with r = [0, 0, g]

@@ -23,6 +23,7 @@
 /// each estimated scale factor is the sign of the prior's; give a prior with
 /// the correct signs (factory values, or one coarsely known orientation).
 #include <Eigen/Core>
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -65,9 +66,13 @@ struct NormOptions {
   double max_condition = 1e8;
   /// Warn for gyros when sigma_eff/Omega exceeds this (1); method.md §5.4.
   double max_gyro_noise_ratio = 0.1;
-  /// Solve anyway on a singular or weak design, or return an unconverged
-  /// result instead of throwing; a warning says so.
-  bool force = false;
+  /// Solve anyway on a singular or weak design, with a warning; otherwise such a
+  /// design is refused (status kRefusedWeakDesign, nothing solved). CLI: --accept-weak-design.
+  bool accept_weak_design = false;
+  /// Geodetic latitude of the site (deg), for the gyro sign check against
+  /// commanded attitudes; NaN: gyro signs are not checked (accelerometer
+  /// signs need no latitude).
+  double latitude_deg = std::numeric_limits<double>::quiet_NaN();
 
   /// Empty when valid, else e.g. "invalid option: tolerance = -1 (1); expected > 0".
   std::string Validate() const;
@@ -114,9 +119,14 @@ DesignAnalysis AnalyzeTiltAidedDesign(const std::vector<PositionMean>& positions
 /// @param sensor which triad (chooses the position field: gyro or accel).
 /// @param reference R: Omega (rad/s) or g (m/s^2).
 /// @param prior starting K (counts per unit, non-zero, signs kept) and B (counts).
-/// Throws Error: fewer than 6 positions, bad prior, non-finite mean, singular
-/// or weak design (unless force), some RES_i <= 0 (no real lambda), no
-/// convergence within the limit (unless force).
+/// Result status (calibration_result.hpp): kConverged; kNoConvergence
+/// within the iteration limit (the last iterate is kept); kRefusedWeakDesign
+/// for a singular or weak design unless options.accept_weak_design; kFailed
+/// when some RES_i <= 0 (no real lambda); kFailedCheck when the positions carry
+/// commanded attitudes and a calibrated axis reads against them (the prior's
+/// sign is wrong; gyros only with options.latitude_deg). Throws Error for bad
+/// input: fewer than 6 positions, a bad prior, a non-finite mean, a prior
+/// with which the means do not read about R (CheckInputMagnitude).
 TriadCalibration NormIterative(Sensor sensor, const std::vector<PositionMean>& positions,
                                double reference, const TriadModel& prior,
                                const NormOptions& options);
@@ -127,7 +137,8 @@ TriadCalibration NormIterative(Sensor sensor, const std::vector<PositionMean>& p
 /// standard errors of the means (PositionMean::*_sem) and the prior K.
 /// Covariance s²(J^T J)^-1 with s² = chi2/(P - n) when P - n >= 3, else the a-priori 1;
 /// chi2 = sum r_p² with P - n degrees of freedom, model_rejected above its 99 % quantile.
-/// Same errors as NormIterative (LM: damping above 1e12 is a non-convergence).
+/// Same statuses and errors as NormIterative (the solver is levenberg_marquardt.hpp:
+/// no step lowering the cost at damping 1e12 is a convergence to working precision).
 TriadCalibration NormLM(Sensor sensor, const std::vector<PositionMean>& positions,
                         double reference, const TriadModel& prior, const NormOptions& options);
 
@@ -136,7 +147,8 @@ TriadCalibration NormLM(Sensor sensor, const std::vector<PositionMean>& position
 /// and r2 = ‖w_hat_p - (v_p^T w_hat_p) v_p‖ - Omega cos(lat), each divided by its
 /// sigma (radial projection of the gyro SEM on v_p and on the horizontal
 /// direction), fitted by the same LM. In `residuals`, norm_before/norm_after
-/// hold r1 and `extra` holds r2 after the fit (rad/s).
+/// hold r1 and `extra` holds r2 after the fit (rad/s). The sign check covers
+/// the gyros and the accelerometer calibration `accel` (its vertical).
 /// @param accel a calibration of the accelerometers of the same IMU (e.g. NormLM).
 /// @param site latitude (deg) and Earth rate (rad/s).
 TriadCalibration TiltAidedGyro(const std::vector<PositionMean>& positions,

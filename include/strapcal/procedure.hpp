@@ -29,6 +29,15 @@ struct Procedure {
   std::vector<ProcedureStep> steps;
 };
 
+/// ENU letters of the level attitude with body axis `axis` (0 x, 1 y, 2 z) up
+/// (or down): the attitudes of the classic six-position test, "UNW", "DNE",
+/// "NUE", "EDN", "ENU", "NED" (x up, x down, y up, ...). Preset "classic6" is
+/// these six in this order.
+const char* AxisUpLetters(int axis, bool up);
+
+/// The commanded attitudes C_b^n of a procedure's static steps, in order.
+std::vector<Eigen::Matrix3d> StaticAttitudes(const Procedure& p);
+
 /// Names of the built-in presets, for messages and --help.
 std::vector<std::string> ProcedurePresetNames();
 /// A preset by name: classic6, best6, paper-table3, cube24, paper24,

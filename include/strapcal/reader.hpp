@@ -1,20 +1,26 @@
 #pragma once
 /// @file reader.hpp
-/// General readers of IMU recordings: delimited text (CSV, semicolon, tab or
-/// whitespace separated) with or without a header, and the two-file imu_tk
+/// strapcal's one reader of IMU recordings: delimited text (CSV, semicolon,
+/// tab or whitespace separated) with or without a header, the two-file imu_tk
 /// format (`t x y z` per line, one file for the accelerometers and one for
-/// the gyros, with the same timestamps). See docs/reader.md.
+/// the gyros, with the same timestamps), and presets of them such as
+/// strapcal's own `imu.csv` (ImuCsvReaderOptions). See docs/reader.md.
 ///
 /// Values are converted at the edge: time to s, gyro outputs to rad/s and
 /// accelerometer outputs to m/s^2, except for the unit `counts`, which keeps
-/// the raw value (times the optional scale) for a calibration to map.
+/// the raw value (times the optional scale) for a calibration to map. A
+/// recording without a time column gets t = sample index / rate_hz; a sample
+/// counter column (time unit `samples`) gets t = counter / rate_hz.
 ///
-/// Reading is streaming: the file is read in chunks of `chunk_bytes`, so a
-/// multi-GB log need not fit in memory (see TableReader / RecordingReader).
-/// Bad lines are errors (Error with file:line:column, what was expected and
-/// what was found) unless `skip_bad_lines` is set; then they are skipped and
-/// counted in ReadReport.
+/// Only the mapped columns are parsed: other columns (a text column of
+/// section names, a temperature) are skipped as text, so they cannot make a
+/// file unreadable. Reading is streaming: the file is read in chunks of
+/// `chunk_bytes`, so a multi-GB log need not fit in memory (TableReader,
+/// RecordingReader). Bad lines are errors (Error with file:line:column, the
+/// column's name and unit, what was expected and what was found) unless
+/// `skip_bad_lines` is set; then they are skipped and counted in ReadReport.
 #include <array>
+#include <cstdint>
 #include <cstdio>
 #include <memory>
 #include <optional>
@@ -23,25 +29,9 @@
 #include <vector>
 
 #include "strapcal/recording.hpp"
+#include "strapcal/units.hpp"
 
 namespace strapcal {
-
-/// Unit of the time column.
-enum class TimeUnit { kS, kMs, kUs, kNs };
-const char* ToString(TimeUnit u);                  ///< "s", "ms", "us", "ns"
-TimeUnit ParseTimeUnit(const std::string& s);      ///< also "µs"; throws UsageError
-double SecondsPer(TimeUnit u);                     ///< 1, 1e-3, 1e-6, 1e-9 (s)
-
-/// Unit of a sensor column.
-enum class ValueUnit { kCounts, kRadPerS, kDegPerS, kDegPerH, kMPerS2, kG };
-const char* ToString(ValueUnit u);  ///< "counts", "rad/s", "deg/s", "deg/h", "m/s^2", "g"
-/// Parses the words of ToString (also "m/s2", "mps2"); throws UsageError.
-ValueUnit ParseValueUnit(const std::string& s);
-/// SI value of one unit: rad/s for gyro units, m/s^2 for accel units, 1 for counts.
-double SiPer(ValueUnit u);
-/// True when the unit is a rate (counts counts as both).
-bool IsGyroUnit(ValueUnit u);
-bool IsAccelUnit(ValueUnit u);
 
 /// Field separator of a text table.
 enum class Delimiter { kAuto, kComma, kSemicolon, kTab, kWhitespace };
@@ -65,16 +55,26 @@ struct ReaderOptions {
   RecordingFormat format = RecordingFormat::kAuto;
   Delimiter delimiter = Delimiter::kAuto;  ///< auto: comma, then semicolon, then tab, else whitespace, from the first data line
   /// Header line: nullopt = auto (the first non-comment line is a header when
-  /// some field in it is not a number), true = required, false = none.
+  /// a field of it is not a number where the next line has one), true =
+  /// required, false = none.
   std::optional<bool> header;
   /// Lines whose first non-blank character is one of these are comments.
   std::string comment_chars = "#%";
   /// Column of each channel t, gx, gy, gz, ax, ay, az: a header name
   /// (case-insensitive) or a 1-based index ("3"); empty = default: by name
   /// (t|time|timestamp, gx|gyro_x|wx, ..., ax|acc_x|accel_x, ...) when there
-  /// is a header, else columns 1..7 in that order. kImuTk: columns 1..4 of each file.
+  /// is a header, else columns 1..7 in that order (1..6 for gx..az without a
+  /// time column). kImuTk: columns 1..4 of each file.
   std::array<std::string, 7> columns;
+  /// Channels that must be found; one that is not required and not found
+  /// reads NaN (strapcal allan reads the channels a file has). Default: all.
+  std::array<bool, 7> required = {true, true, true, true, true, true, true};
+  /// Unit of the time column; kSamples: a sample counter (needs rate_hz).
   TimeUnit time_unit = TimeUnit::kS;
+  /// Sample rate (Hz). With time_unit kSamples, t = counter / rate_hz.
+  /// Otherwise, when > 0, the recording has no time column (none is read)
+  /// and t = sample index / rate_hz. 0 = not given.
+  double rate_hz = 0;
   ValueUnit gyro_unit = ValueUnit::kCounts;
   ValueUnit accel_unit = ValueUnit::kCounts;
   double gyro_scale = 1.0;   ///< multiplies gyro values before the unit conversion (1)
@@ -88,7 +88,15 @@ struct ReaderOptions {
   std::string Validate() const;
   /// Parses a column map "t=time,gx=3,..." into `columns`; throws UsageError.
   void SetColumns(const std::string& spec);
+  /// True when the recording has a time column to read (no rate, or a sample counter).
+  bool HasTimeColumn() const { return rate_hz <= 0 || time_unit == TimeUnit::kSamples; }
 };
+
+/// strapcal's own recording format `imu.csv` (written by `strapcal simulate`,
+/// read for session directories) as a preset: comma-separated, a header line,
+/// the columns named exactly t, gx, gy, gz, ax, ay, az (others, such as
+/// temp_c, are not read), time in s, outputs in counts.
+ReaderOptions ImuCsvReaderOptions();
 
 /// What a read saw.
 struct ReadReport {
@@ -99,58 +107,84 @@ struct ReadReport {
   std::string Summary() const;    ///< "51175 samples; 3 bad lines skipped (first: ...)"
 };
 
-/// One row of a text table: numeric fields in file order.
-struct TableRow {
-  long line = 0;                    ///< 1-based line number
-  std::vector<double> values;       ///< the parsed fields
+/// A recording file already in memory: `text`, named `name` in messages.
+struct InMemoryFile {
+  std::string name;
+  std::string text;
 };
 
-/// Streaming reader of one delimited numeric text table. Not copyable.
+/// One row of a text table: the selected fields (TableReader::Select), by slot.
+struct TableRow {
+  long line = 0;                    ///< 1-based line number
+  std::vector<double> values;       ///< values[slot]; slots of no field keep their value
+};
+
+/// Streaming reader of one delimited text table. Not copyable.
 class TableReader {
  public:
   /// Opens the file (Error naming the file when it cannot be opened or is
   /// empty), reads the header when there is one and fixes the delimiter.
-  /// Every data line must have the field count of the header (or of the first data line).
+  /// Every data line must have the field count of the first data line.
   TableReader(const std::string& file, Delimiter delimiter, std::optional<bool> header,
               const std::string& comment_chars, std::size_t chunk_bytes);
+  /// The same on text in memory.
+  TableReader(const InMemoryFile& file, Delimiter delimiter, std::optional<bool> header,
+              const std::string& comment_chars);
   ~TableReader();
   TableReader(const TableReader&) = delete;
   TableReader& operator=(const TableReader&) = delete;
 
   /// Header names (empty without a header).
   const std::vector<std::string>& header() const { return header_; }
+  long header_line() const { return header_line_; }  ///< its line number (0 without a header)
   Delimiter delimiter() const { return delim_; }
   const std::string& file() const { return file_; }
-  /// Number of fields of the data lines (from the header or the first data line).
+  /// Number of fields of the data lines (from the first data line).
   std::size_t fields() const { return fields_; }
+
+  /// Parses only these fields: field f (0-based) goes to values[slot_of_field[f]],
+  /// -1 = not parsed (skipped as text). `describe[f]` names field f in messages,
+  /// e.g. "\"gyro_x\" (gx, deg/s)". Default: every field, slot = field.
+  void Select(std::vector<int> slot_of_field, std::vector<std::string> describe, std::size_t slots);
 
   /// Parses the next data line into `row`. Returns false at end of file.
   /// Throws Error(file, line, column, ...) for a bad line.
   bool Next(TableRow* row);
   /// Lines consumed so far.
   long lines() const { return line_; }
+  /// Bytes of the file consumed so far (for progress bars).
+  std::uint64_t bytes_read() const { return total_read_ - (end_ - begin_); }
   /// The first data line (for messages) and its line number (0 when the file has none).
   const std::string& first_data() const { return first_data_; }
   long first_data_line() const { return first_data_line_; }
 
  private:
+  void Sniff(Delimiter delimiter, std::optional<bool> header);
   bool NextLine(std::string_view* line);
   bool Fill();
-  void Parse(std::string_view line, TableRow* row);
+  void Parse(std::string_view line, TableRow* row) const;
+  [[noreturn]] void NotANumber(const TableRow& row, std::size_t field, const char* start, const char* p,
+                               const char* end) const;
+  std::string Describe(std::size_t field) const;
   std::string file_;
   std::FILE* f_ = nullptr;
   std::vector<char> buf_;
   std::size_t begin_ = 0, end_ = 0;
+  std::uint64_t total_read_ = 0;
   bool eof_ = false;
   long line_ = 0;
   Delimiter delim_ = Delimiter::kAuto;
   std::string comment_;
   std::vector<std::string> header_;
+  long header_line_ = 0;
   std::size_t fields_ = 0;
-  std::optional<std::string> pending_;  // first data line, read while sniffing
-  long pending_line_ = 0;
+  std::vector<std::pair<std::string, long>> pending_;  // data lines read while sniffing, in order
+  std::size_t next_pending_ = 0;
   std::string first_data_;
   long first_data_line_ = 0;
+  std::vector<int> slot_;
+  std::vector<std::string> describe_;
+  std::size_t slots_ = 0;
 };
 
 /// One sample in SI units (or counts): time (s), gyro, accel.
@@ -167,6 +201,8 @@ class RecordingReader {
   /// Throws UsageError for a wrong number of files or bad options, Error for
   /// files that cannot be read, or a header without the mapped columns.
   RecordingReader(const std::vector<std::string>& files, const ReaderOptions& options);
+  /// The same on files in memory.
+  RecordingReader(const std::vector<InMemoryFile>& files, const ReaderOptions& options);
   ~RecordingReader();
   RecordingReader(const RecordingReader&) = delete;
   RecordingReader& operator=(const RecordingReader&) = delete;
@@ -178,28 +214,43 @@ class RecordingReader {
   std::string source() const;
   /// Length of the first data line of the (first) file (bytes), for size estimates.
   std::size_t first_line_length() const;
+  /// True when channel c (index into kChannelNames) has a column; t also when
+  /// it comes from the sample rate.
+  bool has_channel(std::size_t c) const { return c == 0 || col_[c] >= 0; }
+  /// Bytes consumed of all files so far (for progress bars).
+  std::uint64_t bytes_read() const;
+  /// What the (first) file holds, for messages: its header, or its field count.
+  std::string describe_columns() const;
 
  private:
+  void Init(std::size_t n_files);
+  void MapTableColumns();
   bool NextTable(Sample* s);
   bool NextImuTk(Sample* s);
-  bool ReadTriad(TableReader& r, std::size_t which, double* t, Eigen::Vector3d* v);
+  bool ReadTriad(TableReader& r, double* t, Eigen::Vector3d* v);
+  bool CheckTime(double t, const TableReader& r, long line);
+  std::string SortAdvice(const TableReader& r, int time_field) const;
   void Skip(const std::string& message);
   std::vector<std::string> files_;
   ReaderOptions o_;
   RecordingFormat format_;
   std::unique_ptr<TableReader> a_, b_;
-  std::array<int, 7> col_{};  // 0-based field index per channel
-  std::size_t need_fields_ = 0;
+  std::array<int, 7> col_{};  // 0-based field index per channel, -1 = none
   double last_t_ = 0;
   bool have_last_ = false;
+  std::size_t rows_ = 0;      // data rows read (for t = index / rate)
   double gyro_factor_ = 1, accel_factor_ = 1, time_factor_ = 1;
   ReadReport report_;
   TableRow row_;
 };
 
-/// Reads a whole recording into memory (t in s; gyro and accel in SI or counts).
+/// Reads a whole recording into memory (t in s; gyro and accel in SI or counts);
+/// the recording's `source` names the file(s).
 /// Throws Error when no sample is left, with the first skipped line's message.
 Recording ReadRecording(const std::vector<std::string>& files, const ReaderOptions& options,
+                        ReadReport* report = nullptr);
+/// The same on files in memory.
+Recording ReadRecording(const std::vector<InMemoryFile>& files, const ReaderOptions& options,
                         ReadReport* report = nullptr);
 
 }  // namespace strapcal

@@ -18,24 +18,10 @@
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/compare.hpp"
 #include "strapcal/earth.hpp"
+#include "strapcal/reader.hpp"
 #include "strapcal/sensor_model.hpp"
 
 namespace strapcal {
-
-/// A calibration that produced no result, as `strapcal calibrate --report-failure`
-/// records it (JSON format "strapcal-calibration-failure", version 1).
-struct CalibrationFailure {
-  std::string message;                 ///< the error the user saw, e.g. "norm-iterative: no convergence: ..."
-  std::string method, sensor, source;  ///< what was asked for; source = session directory
-  std::vector<std::string> positions;  ///< labels of the session's static positions (may be empty)
-  std::optional<Site> site;
-};
-
-std::string ToJson(const CalibrationFailure& f);
-/// Parses a failure record; throws Error naming the file and the field on bad content.
-CalibrationFailure CalibrationFailureFromJson(const std::string& text, const std::string& file_for_messages);
-/// True when `text` is a JSON object with "format": "strapcal-calibration-failure".
-bool IsCalibrationFailureJson(const std::string& text);
 
 /// What goes into a report. Everything is optional except at least one result or failure.
 struct ReportInput {
@@ -46,7 +32,7 @@ struct ReportInput {
   std::optional<ImuModel> truth;              ///< truth.json of a simulated IMU
   std::string allan_json;                     ///< text of a `strapcal allan` output; empty: none
   std::string allan_source;                   ///< its file name, for the page
-  std::vector<std::string> sessions;          ///< session directories (session.json + imu.csv) to plot
+  std::vector<std::string> sessions;          ///< sessions (directory or session.json) whose recordings to plot
   CompareOptions compare;                     ///< bias repeatability between sessions (compare.hpp)
 };
 
@@ -54,6 +40,9 @@ struct ReportOptions {
   /// Recordings longer than this are decimated to a min/max envelope of this many
   /// points per channel (pairs of the minimum and the maximum of each bucket).
   std::size_t max_recording_points = 4000;
+  /// How to read the sessions' recordings; nullopt: each session's own
+  /// (SessionReaderOptions: strapcal's imu.csv with the session's units).
+  std::optional<ReaderOptions> reader;
   std::string Validate() const;  ///< empty string means valid
 };
 

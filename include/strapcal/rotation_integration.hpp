@@ -29,7 +29,7 @@
 
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/recording.hpp"
-#include "strapcal/static_detector.hpp"
+#include "strapcal/position_mean.hpp"
 
 namespace strapcal {
 
@@ -73,15 +73,22 @@ struct RotationIntegrationOptions {
 /// not fitted, from the scatter of the interval means. `residuals` hold one
 /// entry per transition: norm_before/norm_after = angle (rad) with the start
 /// and the estimate, sigma = s (rad), extra = the rotation angle (rad).
-/// Throws Error for fewer than min_transitions transitions, a missing
-/// accelerometer calibration, non-finite data, no convergence.
+/// Status: kConverged, kNoConvergence (the last iterate is kept), kFailed for
+/// a singular fitted matrix. Throws Error for fewer than min_transitions
+/// transitions, too few real rotations, a missing accelerometer calibration,
+/// non-finite data.
 TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector<StaticInterval>& intervals,
                                          const TriadCalibration& accel, const RotationIntegrationOptions& options,
                                          const TriadModel* prior = nullptr);
 
-/// The calibrated input of a triad calibration: for models with a
-/// second-order term (m12q) the per-axis quadratic x + K2∘x∘x = (y - B)/K is
-/// inverted first; then u = (I + E)^-1 x (unit: rad/s or m/s^2).
-Eigen::Vector3d CalibratedInput(const TriadCalibration& c, const Eigen::Vector3d& y);
+/// The body rotation over samples [from, to] of `rec` (from the attitude at
+/// t[from] to that at t[to], as a DCM whose columns are the later body axes in
+/// the earlier body frame): the product of Exp(M (ȳ_j - b_j) dt_j) with the
+/// midpoint rate, b_j interpolated linearly in time from b0 (at t[from]) to b1
+/// (at t[to]) (counts). M maps counts to rad/s, e.g. (I + E)^-1 diag(1/K), or
+/// the identity for a recording already in rad/s. Throws Error for a span
+/// outside the recording.
+Eigen::Matrix3d IntegrateRotation(const Recording& rec, std::size_t from, std::size_t to, const Eigen::Matrix3d& M,
+                                  const Eigen::Vector3d& b0, const Eigen::Vector3d& b1);
 
 }  // namespace strapcal

@@ -17,6 +17,10 @@
 
 namespace strapcal {
 
+/// The IEEE Std 952 reading of bias instability B: the flat floor of the
+/// Allan deviation of flicker noise is 0.664 B (1).
+inline constexpr double kBiasInstabilityAdev = 0.664;
+
 /// Which triad.
 enum class Sensor { kGyro, kAccel };
 const char* ToString(Sensor s);  ///< "gyro" or "accel"
@@ -32,7 +36,7 @@ struct TriadModel {
   Eigen::Vector3d second_order = Eigen::Vector3d::Zero();  ///< K2 (1/(m/s^2)), accelerometers
   Eigen::Matrix3d g_sensitivity = Eigen::Matrix3d::Zero(); ///< G ((rad/s)/(m/s^2)), gyros
   Eigen::Vector3d white_noise_density = Eigen::Vector3d::Zero();  ///< ARW/VRW (unit/sqrt(Hz))
-  Eigen::Vector3d bias_instability = Eigen::Vector3d::Zero();     ///< flicker floor B, ADEV min = 0.664 B (unit)
+  Eigen::Vector3d bias_instability = Eigen::Vector3d::Zero();     ///< flicker floor B, ADEV min = kBiasInstabilityAdev B (unit)
   Eigen::Vector3d random_walk = Eigen::Vector3d::Zero();          ///< rate/accel random walk K: ADEV = K sqrt(tau/3) (unit/sqrt(s))
   Eigen::Vector3d quantization_counts = Eigen::Vector3d::Zero();  ///< output step (counts); 0 = continuous
 
@@ -58,5 +62,24 @@ struct ImuModel {
   const TriadModel& triad(Sensor s) const { return s == Sensor::kGyro ? gyro : accel; }
   TriadModel& triad(Sensor s) { return s == Sensor::kGyro ? gyro : accel; }
 };
+
+// ---- JSON form of parameter sets (truth.json, factory priors, --imu FILE.json)
+
+/// JSON text of an IMU's parameters, truth.json's `gyro`/`accel` objects
+/// (scale_factor counts per rad/s | counts per m/s^2; bias counts; misalignment
+/// 3x3 rad; white_noise_density unit/sqrt(Hz); bias_instability unit;
+/// random_walk unit/sqrt(s); second_order 1/(m/s^2); g_sensitivity (rad/s)/(m/s^2);
+/// quantization_counts counts).
+std::string TriadToJson(const TriadModel& m, int indent = 2);
+/// Reads an ImuModel from a JSON file holding `gyro` and/or `accel` objects
+/// (truth.json, a factory prior). Missing triads keep `fallback`'s values; in
+/// a triad, `scale_factor` and `bias` are required, other fields optional.
+/// Throws Error naming the file and the field.
+ImuModel LoadImuModel(const std::string& file, const ImuModel& fallback = {});
+/// A truth.json for comparisons: its parameters, with each triad's bias
+/// replaced by its `session_bias` when present (the turn-on bias plus the mean
+/// drift over the session's dwells, which is what a calibration can recover).
+ImuModel LoadTruthForComparison(const std::string& file);
+ImuModel ImuModelFromJsonText(const std::string& text, const std::string& file, const ImuModel& fallback = {});
 
 }  // namespace strapcal

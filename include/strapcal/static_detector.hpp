@@ -18,12 +18,18 @@
 /// units of the measured noise of each mean), whatever its number of
 /// intervals. imu_tk instead compares raw sums of squares over different
 /// numbers of residuals, which favours fewer residuals. See docs/detect.md.
+///
+/// Also here: the JSON of a detection ("strapcal-intervals") and the session
+/// template a detection gives (`strapcal detect --write-session`).
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/position_mean.hpp"
 #include "strapcal/recording.hpp"
+#include "strapcal/session.hpp"
+#include "strapcal/units.hpp"
 
 namespace strapcal {
 
@@ -39,13 +45,6 @@ struct StaticDetectorOptions {
   /// data's unit); chi2/dof does not depend on it.
   double reference = 9.80665;
   std::string Validate() const;    ///< empty when valid
-};
-
-/// One static interval: samples [i0, i1) of the recording.
-struct StaticInterval {
-  std::size_t i0 = 0, i1 = 0;
-  PositionMean mean;               ///< means, sd and SEM over [i0, i1); label "s01", ...
-  double duration_s() const { return mean.end_s - mean.start_s; }
 };
 
 /// What one multiplier gave.
@@ -86,8 +85,41 @@ TriadModel EllipsoidPrior(Sensor sensor, const std::vector<PositionMean>& positi
 
 /// Detects static intervals and chooses the multiplier (see the file comment).
 /// Throws Error for a recording shorter than the initial period, a non-finite
-/// or zero base level, or when no multiplier gives `min_intervals` intervals
-/// with a usable norm fit (the message gives the counts found).
+/// or zero base level, an initial period that is not at rest (the message
+/// names when the motion starts and the --init that would fit), or when no
+/// multiplier gives `min_intervals` intervals with a usable norm fit (one line
+/// per group of thresholds that gave the same, and advice for what was found).
 StaticDetection DetectStatic(const Recording& rec, const StaticDetectorOptions& options);
+
+/// The JSON text of a detection (format "strapcal-intervals", version 1;
+/// docs/detect.md). `source` names the recording; the units are those of its
+/// gyro and accelerometer columns.
+std::string ToJson(const StaticDetection& d, const std::string& source, ValueUnit gyro_unit, ValueUnit accel_unit);
+
+/// How SessionTemplate() reads a recording's raw outputs.
+struct SessionTemplateOptions {
+  ValueUnit gyro_unit = ValueUnit::kCounts;   ///< unit of rec.gyro: physical units are rad/s after reading
+  ValueUnit accel_unit = ValueUnit::kCounts;  ///< unit of rec.accel
+  /// Factory values (counts to SI) for recordings in counts: the accelerometers'
+  /// signs decide which axis is up, the gyros' scale turns the motions into
+  /// angles. Both given: they become the template's nominal values.
+  std::optional<TriadModel> gyro_prior, accel_prior;
+  /// A rest whose specific force is within this angle of a body axis gets
+  /// `up_axis` and `suggested_orientation` (deg).
+  double axis_tolerance_deg = 10.0;
+  std::vector<std::string> recording;  ///< the recording's file name(s) for the session's "recording"
+};
+
+/// A session template of a recording from its detected rests, for the user to
+/// check and pass to `calibrate --session`: one position per interval (its
+/// window in s, the mean accelerometer output, and where the specific force is
+/// near a body axis that axis as `up_axis` with ENU letters that put it up as
+/// `suggested_orientation`; the heading is not known), and one rotation per
+/// motion between consecutive rests (frame "body", the axis and angle of the
+/// rotation integrated from the gyros with the bias interpolated between the
+/// rests; only when the gyros are in physical units or a prior scales them).
+/// No site: the user adds it, or gives it to calibrate. `notes` say what was
+/// assumed.
+Session SessionTemplate(const Recording& rec, const StaticDetection& d, const SessionTemplateOptions& options = {});
 
 }  // namespace strapcal

@@ -1,7 +1,10 @@
 #pragma once
 /// @file statistics.hpp
-/// The incomplete gamma function and the chi-square tail, shared by every
-/// estimator's model check and by the Allan confidence intervals.
+/// The statistics every estimator shares: the incomplete gamma function and
+/// the chi-square tail (model checks, Allan confidence intervals), and the
+/// batch-means standard error of a mean (position means, rate-table runs).
+#include <cstddef>
+#include <span>
 
 namespace strapcal {
 
@@ -12,5 +15,22 @@ double RegularizedGammaP(double a, double x);
 double RegularizedGammaQ(double a, double x);
 /// P(X > chi2) for a chi-square variable with `dof` degrees of freedom (1); 1 when dof <= 0.
 double Chi2PValue(double chi2, int dof);
+
+/// Mean, sample standard deviation and standard error of the mean of a series
+/// (all in the unit of the series).
+struct SeriesStats {
+  double mean = 0;
+  double sd = 0;   ///< of one sample (n - 1 divisor)
+  double sem = 0;  ///< of the mean, by batch means
+};
+
+/// Mean, sd and the batch-means standard error of x: the scatter of the means
+/// of `batches` equal consecutive blocks (the first batches·len samples,
+/// len = n / batches) sees noise correlated over a block length, which
+/// sd/sqrt(n) would miss. The sem is never less than sd/sqrt(n), so that a
+/// chance low scatter of few batch means does not understate it; with fewer
+/// than 2 samples per batch it is sd/sqrt(n). Sums run about the first value,
+/// so large offsets (counts) cost no precision. n = 0 gives zeros.
+SeriesStats BatchMeans(std::span<const double> x, std::size_t batches = 10);
 
 }  // namespace strapcal

@@ -1,5 +1,5 @@
 #pragma once
-/// @file rate_test.hpp
+/// @file rate_table.hpp
 /// Gyro rate test (IEEE Std 952 / GJB 2426A-2004 style, method.md §2.6, §6):
 /// scale factor, cross-coupling (misalignment × scale factor) and bias from
 /// constant-rate turns ±ω_r about the vertical with each body axis up in turn,

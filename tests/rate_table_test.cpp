@@ -1,4 +1,4 @@
-#include "strapcal/rate_test.hpp"
+#include "strapcal/rate_table.hpp"
 
 #include <gtest/gtest.h>
 
@@ -264,7 +264,7 @@ TEST(RateTest, ThrowsWhenNoBodyAxisIsAlongTheRotationAxis) {
   Normal rnd(1);
   const Synthetic s = Synthesize(SixRuns(), PaperImu().gyro, site, rnd);
   auto runs = s.runs;
-  runs[3].c_b_n_start = RotationAbout(Eigen::Vector3d::UnitX(), 5 * units::kDeg) * runs[3].c_b_n_start;
+  runs[3].c_b_n_start = RotationAbout(Eigen::Vector3d::UnitX(), 5 * units::kDeg) * *runs[3].c_b_n_start;
   try {
     RateTestCalibrate(s.rec, runs, site);
     FAIL() << "no exception";

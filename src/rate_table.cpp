@@ -1,4 +1,4 @@
-#include "strapcal/rate_test.hpp"
+#include "strapcal/rate_table.hpp"
 
 #include <fmt/format.h>
 
@@ -10,12 +10,20 @@
 #include "strapcal/error.hpp"
 #include "strapcal/recording.hpp"
 #include "strapcal/units.hpp"
-#include "trad_stats.hpp"
+#include "strapcal/statistics.hpp"
 
 namespace strapcal {
 namespace {
 
 constexpr const char* kAxisName[3] = {"x", "y", "z"};
+
+// The start attitude of a run: the rate test needs it (the up axis, the Earth-rate input).
+const Eigen::Matrix3d& StartAttitude(const SessionRotation& r) {
+  if (!r.c_b_n_start)
+    throw Error(fmt::format("rate test: run \"{}\" has no start attitude (\"start_orientation\" in the session); the rate "
+                            "test needs the attitude each run starts from", r.label));
+  return *r.c_b_n_start;
+}
 
 // Rotation axis of a run in ENU (unit).
 Eigen::Vector3d AxisInNav(const SessionRotation& r) {
@@ -25,7 +33,7 @@ Eigen::Vector3d AxisInNav(const SessionRotation& r) {
                             r.axis.x(), r.axis.y(), r.axis.z()));
   const Eigen::Vector3d a = r.axis / n;
   if (r.frame == "nav") return a;
-  if (r.frame == "body") return r.c_b_n_start * a;
+  if (r.frame == "body") return StartAttitude(r) * a;
   throw Error(fmt::format("rate test: run \"{}\": unknown rotation frame \"{}\"; expected \"nav\" or \"body\"",
                           r.label, r.frame));
 }
@@ -103,11 +111,11 @@ RunData ReduceRun(const Recording& rec, const SessionRotation& run, const Site& 
       resid[k - i0] = y - coef(0, j) - coef(1, j) * std::cos(th) - coef(2, j) * std::sin(th);
     }
     d.s.mean_output(j) = sum / static_cast<double>(m);
-    d.s.sem(j) = std::hypot(trad_detail::BatchMeansSem(resid, o.batches), o.sem_floor_counts(j));
+    d.s.sem(j) = std::hypot(BatchMeans(resid, o.batches).sem, o.sem_floor_counts(j));
   }
 
   // Up axis and whole-turn mean input ū = C0ᵀ a (rate + aᵀ ω_ie).
-  const Eigen::Vector3d v = run.c_b_n_start.transpose() * d.axis_n;
+  const Eigen::Vector3d v = StartAttitude(run).transpose() * d.axis_n;
   Eigen::Index i = 0;
   v.cwiseAbs().maxCoeff(&i);
   if (std::fabs(v(i)) < std::cos(o.up_axis_tolerance_deg * kDeg))
@@ -293,14 +301,14 @@ RateTestResult RateTestCalibrate(const Recording& rec, const std::vector<Session
   }
   cal.chi2 = chi2;
   cal.dof = n_obs - 12;
-  cal.chi2_p_value = trad_detail::Chi2PValue(chi2, cal.dof);
+  cal.chi2_p_value = Chi2PValue(chi2, cal.dof);
   cal.model_rejected = cal.dof > 0 && cal.chi2_p_value < 0.01;
   if (cal.model_rejected)
     cal.warnings.push_back(fmt::format(
         "model check: chi2 = {:.4g} with {} dof (p = {:.3g}): the run means scatter more than their noise "
         "(bias not repeatable between attitudes, g-sensitivity, rate error or nonlinearity)",
         chi2, cal.dof, cal.chi2_p_value));
-  cal.converged = true;
+  cal.status = CalibrationStatus::kConverged;
   cal.iterations = 1;
   cal.termination = fmt::format("CLOSED FORM (whole-turn means of {} runs, 3 up-axis groups)", data.size());
   return res;

@@ -1,0 +1,417 @@
+#include "strapcal/calibrate.hpp"
+
+#include <cmath>
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include "strapcal/atomic_file.hpp"
+#include "strapcal/error.hpp"
+#include "strapcal/known_attitude.hpp"
+#include "strapcal/norm_calibration.hpp"
+#include "strapcal/position_mean.hpp"
+#include "strapcal/rate_table.hpp"
+
+namespace strapcal {
+namespace {
+
+constexpr const char* kGravityAdvice = "give --gravity G (m/s^2) or --latitude DEG [--height M] for normal gravity";
+
+template <typename E, std::size_t N>
+std::string Words(const E (&all)[N]) {
+  std::string s;
+  for (std::size_t i = 0; i < N; ++i) s += fmt::format("{}{}", i == 0 ? "" : i + 1 == N ? " or " : ", ", ToString(all[i]));
+  return s;
+}
+
+constexpr SensorChoice kSensorChoices[] = {SensorChoice::kAuto, SensorChoice::kGyro, SensorChoice::kAccel,
+                                           SensorChoice::kBoth};
+constexpr GyroMethod kGyroMethods[] = {GyroMethod::kAuto, GyroMethod::kMethod, GyroMethod::kRotationIntegration,
+                                       GyroMethod::kNone};
+
+// The site of a calibration, and what of it is known.
+struct SiteInfo {
+  Site site;
+  bool gravity = false, latitude = false;
+};
+
+SiteInfo ResolveSite(const std::optional<Site>& given, const CalibrateOptions& o) {
+  SiteInfo r;
+  if (given && !o.latitude_deg && !o.height_m) {
+    r.site = *given;
+    if (o.gravity_mps2) {
+      r.site = Site::At(given->latitude_deg, given->height_m, o.gravity_mps2);
+      r.site.earth_rate_radps = given->earth_rate_radps;
+    }
+    r.gravity = r.latitude = true;
+    return r;
+  }
+  if (o.latitude_deg || given) {
+    const double lat = o.latitude_deg ? *o.latitude_deg : given->latitude_deg;
+    const double h = o.height_m ? *o.height_m : (given && !o.latitude_deg ? given->height_m : 0.0);
+    r.site = Site::At(lat, h, o.gravity_mps2);
+    if (given) r.site.earth_rate_radps = given->earth_rate_radps;
+    r.gravity = r.latitude = true;
+    return r;
+  }
+  if (o.gravity_mps2) {
+    r.site = Site::At(0.0, o.height_m.value_or(0.0), o.gravity_mps2);
+    r.gravity = true;
+  }
+  return r;
+}
+
+// Everything a run needs once its windows are averaged.
+struct Run {
+  const Recording& rec;
+  const Session* session;            // nullptr for detected rests
+  std::vector<StaticInterval> intervals;
+  SiteInfo site;
+  const CalibrateOptions& o;
+  std::optional<TriadModel> prior[2];  // gyro, accel (session nominal or the user's)
+  ImuModel spec;                       // noise specification (zero where no prior)
+  bool detected = false;
+  CalibrationResult r;
+
+  std::vector<PositionMean> Means() const {
+    std::vector<PositionMean> m;
+    for (const auto& iv : intervals) m.push_back(iv.mean);
+    return m;
+  }
+  const std::optional<TriadModel>& PriorOf(Sensor s) const { return prior[s == Sensor::kGyro ? 0 : 1]; }
+  std::string Source() const { return session && !session->source.empty() ? session->source : rec.source; }
+};
+
+// Stores a triad; false (and the result's status) when it did not converge.
+bool Keep(Run& run, TriadCalibration c) {
+  const bool ok = c.converged();
+  if (!ok) {
+    run.r.status = c.status;
+    run.r.message = c.message;
+    if (c.status == CalibrationStatus::kNoConvergence)
+      run.r.message += "; --keep-unconverged writes the unconverged estimate";
+  }
+  (c.sensor == Sensor::kGyro ? run.r.gyro : run.r.accel) = std::move(c);
+  return ok;
+}
+
+NormModel NormModelOf(const Run& run) {
+  if (!run.o.model.empty()) return ParseNormModel(run.o.model);
+  return run.detected ? NormModel::kM9 : NormModel::kM6;
+}
+
+// The prior of a norm method: the given one, or for accelerometers an
+// ellipsoid fit of the means (positive scale factors: the norm cannot see signs).
+TriadModel NormPrior(Run& run, Sensor s, const std::vector<PositionMean>& means) {
+  if (const auto& p = run.PriorOf(s)) return *p;
+  if (s == Sensor::kGyro)
+    throw UsageError(fmt::format("{}: the norm gyro calibration starts from the gyros' factory scale factors and takes "
+                                 "their signs from them: give --prior (or nominal values in the session), or "
+                                 "--gyro-method rotation-integration", ToString(run.o.method)));
+  run.r.warnings.push_back("no accelerometer prior: the scale factors are taken positive (a norm cannot see their "
+                           "signs); give --prior with the factory signs if any is negative");
+  return EllipsoidPrior(Sensor::kAccel, means, run.site.site.gravity_mps2);
+}
+
+NormOptions NormOptionsOf(const Run& run) {
+  NormOptions no;
+  no.model = NormModelOf(run);
+  no.max_iterations = run.o.max_iterations;
+  no.accept_weak_design = run.o.accept_weak_design;
+  if (run.site.latitude) no.latitude_deg = run.site.site.latitude_deg;
+  return no;
+}
+
+// The accelerometer calibration that tilt-aided and rotation integration use.
+bool AccelForGyro(Run& run, const std::vector<PositionMean>& means, const NormOptions& no, TriadCalibration* acc) {
+  if (run.o.accel_calibration) {
+    *acc = *run.o.accel_calibration;
+    return true;
+  }
+  if (run.r.accel) {
+    *acc = *run.r.accel;
+    return true;
+  }
+  NormOptions oa = no;
+  if (oa.model == NormModel::kM12q) oa.model = NormModel::kM9;
+  TriadCalibration c = NormLM(Sensor::kAccel, means, run.site.site.gravity_mps2, NormPrior(run, Sensor::kAccel, means), oa);
+  if (!c.converged() && run.o.method == Method::kTiltAided)
+    c.message += "\ntilt-aided takes the vertical from the accelerometers: calibrate them on a design that sees them "
+                 "(e.g. best6 or paper24) and give that result with --accel-calibration FILE";
+  *acc = c;
+  return Keep(run, std::move(c));
+}
+
+void RunRotationIntegration(Run& run, const std::vector<PositionMean>& means, const NormOptions& no) {
+  TriadCalibration acc;
+  if (!AccelForGyro(run, means, no, &acc)) return;
+  RotationIntegrationOptions ro;
+  ro.bias = run.o.gyro_bias;
+  const auto& gp = run.PriorOf(Sensor::kGyro);
+  Keep(run, RotationIntegrationGyro(run.rec, run.intervals, acc, ro, gp ? &*gp : nullptr));
+}
+
+void RunKnownAttitude(Run& run, bool gyro, bool accel) {
+  const std::vector<PositionMean> means = run.Means();
+  const Method m = run.o.method;
+  if (m == Method::kSixPosition && means.size() != 6)
+    throw Error(fmt::format("method six-position needs a 6-position session; {} has {} (use known-attitude)",
+                            run.Source(), means.size()));
+  if (m == Method::kPos24 && means.size() != 24)
+    throw Error(fmt::format("method pos24 needs a 24-position session; {} has {} (use known-attitude)", run.Source(),
+                            means.size()));
+  for (Sensor s : {Sensor::kAccel, Sensor::kGyro}) {
+    if (!(s == Sensor::kGyro ? gyro : accel)) continue;
+    KnownAttitudeOptions ko;
+    ko.sensor = s;
+    if (!run.o.model.empty()) ko.model = ParseKnownAttitudeModel(run.o.model);
+    else ko.model = s == Sensor::kAccel ? KnownAttitudeModel::kMisalignment : KnownAttitudeModel::kBiasScale;
+    if (!Keep(run, KnownAttitudeCalibrate(means, run.site.site, ko).calibration)) return;
+  }
+}
+
+void RunNorm(Run& run, bool gyro, bool accel, GyroMethod gm) {
+  const std::vector<PositionMean> means = run.Means();
+  const NormOptions no = NormOptionsOf(run);
+  const Method m = run.o.method;
+  if (m == Method::kTiltAided) {
+    if (!gyro) return;
+    TriadCalibration acc;
+    if (!AccelForGyro(run, means, no, &acc)) return;
+    if (gm == GyroMethod::kRotationIntegration) return RunRotationIntegration(run, means, no);
+    NormOptions og = no;
+    if (og.model == NormModel::kM12q) og.model = NormModel::kM9;  // the gyro model stays m6 or m9
+    Keep(run, TiltAidedGyro(means, acc, run.site.site, NormPrior(run, Sensor::kGyro, means), og));
+    if (run.o.accel_calibration) run.r.accel = acc;
+    return;
+  }
+  for (Sensor s : {Sensor::kAccel, Sensor::kGyro}) {
+    if (!(s == Sensor::kGyro ? gyro : accel)) continue;
+    if (s == Sensor::kGyro && gm == GyroMethod::kRotationIntegration) return RunRotationIntegration(run, means, no);
+    const double R = s == Sensor::kGyro ? run.site.site.earth_rate_radps : run.site.site.gravity_mps2;
+    const TriadModel prior = NormPrior(run, s, means);
+    TriadCalibration c = m == Method::kNormIterative ? NormIterative(s, means, R, prior, no) : NormLM(s, means, R, prior, no);
+    if (!Keep(run, std::move(c))) return;
+  }
+}
+
+// The shared part of both entry points, once the windows are averaged.
+CalibrationResult Finish(Run& run) {
+  const CalibrateOptions& o = run.o;
+  run.r.method = ToString(o.method);
+  run.r.site = run.site.site;
+  run.r.source = run.Source();
+  run.r.status = CalibrationStatus::kConverged;
+  run.r.message.clear();
+  for (const auto& iv : run.intervals) run.r.positions.push_back(iv.mean.label);
+  const SensorChoice sc = o.sensor == SensorChoice::kAuto ? (o.method == Method::kRate ? SensorChoice::kGyro
+                                                                                        : SensorChoice::kBoth)
+                                                          : o.sensor;
+  GyroMethod gm = o.gyro_method;
+  if (gm == GyroMethod::kAuto)
+    gm = run.detected && o.method != Method::kTiltAided ? GyroMethod::kRotationIntegration : GyroMethod::kMethod;
+  const bool gyro = (sc == SensorChoice::kGyro || sc == SensorChoice::kBoth) && gm != GyroMethod::kNone;
+  const bool accel = sc == SensorChoice::kAccel || sc == SensorChoice::kBoth;
+  if (!run.site.latitude && !run.detected)
+    run.r.warnings.push_back("the latitude is not known (no site in the session, no --latitude): it is reported as 0");
+  const bool needs_latitude = (gyro && gm == GyroMethod::kMethod &&
+                               (o.method == Method::kTiltAided || o.method == Method::kRate || !IsNormMethod(o.method)));
+  if (needs_latitude && !run.site.latitude)
+    throw UsageError(fmt::format("method {} needs the latitude for the gyros (Earth rate's direction): give --latitude "
+                                 "DEG or a site in the session", ToString(o.method)));
+  const bool needs_gravity = accel || o.method == Method::kTiltAided ||
+                             (gyro && gm == GyroMethod::kRotationIntegration && !o.accel_calibration);
+  if (needs_gravity && !run.site.gravity)
+    throw UsageError(fmt::format("{} needs the local gravity: {}{}",
+                                 run.detected ? "calibrate RECORDING..." : "this session", kGravityAdvice,
+                                 run.detected ? "" : ", or a site in the session"));
+
+  if (o.method == Method::kRate) {
+    if (!run.session || run.session->rotations.empty())
+      throw Error(fmt::format("{}: method rate needs the session's rotations (constant-rate turns about the vertical "
+                              "with each axis up); {}", run.Source(),
+                              run.session ? "the session lists none" : "give --session FILE"));
+    RateTestOptions ro;
+    ro.sem_floor_counts = FlickerFloor(run.spec.gyro);
+    Keep(run, RateTestCalibrate(run.rec, RateRunsFromSession(*run.session), run.site.site, ro).calibration);
+    return run.r;
+  }
+  if (run.intervals.empty())
+    throw Error(fmt::format("{}: the session lists no static positions; method {} needs them", run.Source(),
+                            ToString(o.method)));
+  if (IsNormMethod(o.method)) RunNorm(run, gyro, accel, gm);
+  else {
+    for (const auto& iv : run.intervals)
+      if (!iv.mean.c_b_n)
+        throw UsageError(fmt::format("{}: position \"{}\" has no orientation; method {} needs the commanded "
+                                     "orientation of every position (docs/session.md), norm methods do not",
+                                     run.Source(), iv.mean.label, ToString(o.method)));
+    RunKnownAttitude(run, gyro && gm == GyroMethod::kMethod, accel);
+    if (run.r.status == CalibrationStatus::kConverged && gyro && gm == GyroMethod::kRotationIntegration)
+      RunRotationIntegration(run, run.Means(), NormOptionsOf(run));
+  }
+  return run.r;
+}
+
+void ResolvePrior(Run& run, const std::optional<ImuModel>& nominal, const Prior& prior) {
+  run.prior[0] = prior.gyro ? prior.gyro : nominal ? std::optional<TriadModel>(nominal->gyro) : std::nullopt;
+  run.prior[1] = prior.accel ? prior.accel : nominal ? std::optional<TriadModel>(nominal->accel) : std::nullopt;
+  if (run.prior[0]) run.spec.gyro = *run.prior[0];
+  if (run.prior[1]) run.spec.accel = *run.prior[1];
+}
+
+}  // namespace
+
+const char* ToString(Method m) {
+  switch (m) {
+    case Method::kNormIterative: return "norm-iterative";
+    case Method::kNormLM: return "norm-lm";
+    case Method::kTiltAided: return "tilt-aided";
+    case Method::kRate: return "rate";
+    case Method::kKnownAttitude: return "known-attitude";
+    case Method::kSixPosition: return "six-position";
+    case Method::kPos24: return "pos24";
+  }
+  return "?";
+}
+
+std::vector<Method> AllMethods() {
+  return {Method::kNormIterative, Method::kNormLM, Method::kTiltAided, Method::kRate,
+          Method::kKnownAttitude, Method::kSixPosition, Method::kPos24};
+}
+
+Method ParseMethod(const std::string& s) {
+  std::string known;
+  for (Method m : AllMethods()) {
+    if (s == ToString(m)) return m;
+    known += fmt::format("{}{}", known.empty() ? "" : ", ", ToString(m));
+  }
+  throw UsageError(fmt::format("unknown method \"{}\"; expected one of {}", s, known));
+}
+
+bool IsNormMethod(Method m) {
+  return m == Method::kNormIterative || m == Method::kNormLM || m == Method::kTiltAided;
+}
+
+const char* ToString(SensorChoice s) {
+  switch (s) {
+    case SensorChoice::kAuto: return "auto";
+    case SensorChoice::kGyro: return "gyro";
+    case SensorChoice::kAccel: return "accel";
+    case SensorChoice::kBoth: return "both";
+  }
+  return "?";
+}
+
+SensorChoice ParseSensorChoice(const std::string& s) {
+  for (SensorChoice c : kSensorChoices)
+    if (s == ToString(c)) return c;
+  throw UsageError(fmt::format("unknown sensor \"{}\"; expected {}", s, Words(kSensorChoices)));
+}
+
+const char* ToString(GyroMethod m) {
+  switch (m) {
+    case GyroMethod::kAuto: return "auto";
+    case GyroMethod::kMethod: return "method";
+    case GyroMethod::kRotationIntegration: return "rotation-integration";
+    case GyroMethod::kNone: return "none";
+  }
+  return "?";
+}
+
+GyroMethod ParseGyroMethod(const std::string& s) {
+  for (GyroMethod m : kGyroMethods)
+    if (s == ToString(m)) return m;
+  throw UsageError(fmt::format("unknown gyro method \"{}\"; expected {}", s, Words(kGyroMethods)));
+}
+
+Prior LoadPrior(const std::string& file) {
+  const std::string text = ReadFile(file);
+  const ImuModel m = ImuModelFromJsonText(text, file);  // validates, names file and field
+  const nlohmann::json j = nlohmann::json::parse(text);
+  Prior p;
+  p.source = file;
+  if (j.contains("gyro")) p.gyro = m.gyro;
+  if (j.contains("accel")) p.accel = m.accel;
+  return p;
+}
+
+std::string CalibrateOptions::Validate() const {
+  if (!(trim_s >= 0) || !std::isfinite(trim_s))
+    return fmt::format("invalid option: trim = {} (s); expected >= 0", trim_s);
+  if (max_iterations < 0)
+    return fmt::format("invalid option: max_iterations = {} (1); expected >= 0 (0 = the method's default)",
+                       max_iterations);
+  if (gravity_mps2 && !(*gravity_mps2 > 0 && std::isfinite(*gravity_mps2)))
+    return fmt::format("invalid option: gravity = {} (m/s^2); expected > 0", *gravity_mps2);
+  if (latitude_deg && !(std::abs(*latitude_deg) <= 90))
+    return fmt::format("invalid option: latitude = {} (deg); expected -90 to 90", *latitude_deg);
+  if (height_m && !std::isfinite(*height_m)) return fmt::format("invalid option: height = {} (m); expected finite", *height_m);
+  if (height_m && !latitude_deg) return "invalid option: --height needs --latitude (normal gravity at that site)";
+  try {
+    if (IsNormMethod(method) && !model.empty()) {
+      const NormModel m = ParseNormModel(model);
+      if (method == Method::kNormIterative && m != NormModel::kM6)
+        return "method norm-iterative fits the paper's model m6 only; use norm-lm for m9 or m12q";
+    } else if (method == Method::kRate && !model.empty()) {
+      return fmt::format("method rate has no --model (it fits scale factor, cross-coupling and bias); drop --model {}",
+                         model);
+    } else if (!model.empty()) {
+      ParseKnownAttitudeModel(model);
+    }
+  } catch (const UsageError& e) {
+    return e.what();
+  }
+  if (method == Method::kRate && (sensor == SensorChoice::kAccel || sensor == SensorChoice::kBoth))
+    return "method rate calibrates gyros only; use --sensor gyro, or pos24/known-attitude for accelerometers";
+  if (method == Method::kTiltAided && sensor == SensorChoice::kAccel)
+    return "method tilt-aided calibrates gyros (with the accelerometers first); use --sensor gyro or both";
+  if (gyro_method == GyroMethod::kNone && sensor == SensorChoice::kGyro)
+    return "--sensor gyro with --gyro-method none leaves nothing to calibrate";
+  if (gyro_method == GyroMethod::kRotationIntegration && method == Method::kRate)
+    return "method rate calibrates the gyros itself; drop --gyro-method rotation-integration";
+  if (accel_calibration && accel_calibration->sensor != Sensor::kAccel)
+    return "invalid option: accel_calibration holds a gyro calibration; expected the accelerometers'";
+  if (const std::string e = detector.Validate(); !e.empty()) return e;
+  return {};
+}
+
+CalibrationResult Calibrate(const Session& session, const Recording& recording, const CalibrateOptions& options,
+                            const Prior& prior) {
+  if (const std::string e = options.Validate(); !e.empty()) throw UsageError(e);
+  CheckRecording(recording);
+  Run run{recording, &session, {}, ResolveSite(session.site, options), options, {}, {}, false, {}};
+  ResolvePrior(run, session.nominal, prior);
+  if (options.method != Method::kRate)
+    run.intervals = AverageSessionWindows(recording, session, options.trim_s, 20, &run.spec);
+  return Finish(run);
+}
+
+CalibrationResult Calibrate(const Recording& recording, const CalibrateOptions& options, const Prior& prior) {
+  if (const std::string e = options.Validate(); !e.empty()) throw UsageError(e);
+  if (!IsNormMethod(options.method))
+    throw UsageError(fmt::format("method {} needs the commanded attitudes of a session; on a recording without one, "
+                                 "use a norm method (norm-lm, norm-iterative, tilt-aided), or give --session FILE with "
+                                 "orientations (docs/session.md)", ToString(options.method)));
+  CheckRecording(recording);
+  Run run{recording, nullptr, {}, ResolveSite(std::nullopt, options), options, {}, {}, true, {}};
+  if (!run.site.gravity) throw UsageError(fmt::format("calibrate RECORDING... needs the local gravity: {}", kGravityAdvice));
+  ResolvePrior(run, std::nullopt, prior);
+  StaticDetectorOptions det = options.detector;
+  det.reference = run.site.site.gravity_mps2;
+  run.intervals = DetectStatic(recording, det).intervals;
+  if (prior.gyro || prior.accel) AddFlickerFloor(&run.intervals, run.spec);
+  return Finish(run);
+}
+
+CalibrationResult CalibrateSession(const std::string& session_path, const CalibrateOptions& options,
+                                   const Prior& prior, const std::optional<ReaderOptions>& reader) {
+  if (const std::string e = options.Validate(); !e.empty()) throw UsageError(e);
+  const Session session = LoadSession(session_path);
+  const Recording rec =
+      ReadRecording(SessionRecordingFiles(session_path, session), reader ? *reader : SessionReaderOptions(session));
+  CalibrationResult r = Calibrate(session, rec, options, prior);
+  r.source = session_path;
+  return r;
+}
+
+}  // namespace strapcal
