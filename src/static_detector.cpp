@@ -114,10 +114,15 @@ TriadModel EllipsoidPrior(Sensor sensor, const std::vector<PositionMean>& positi
   Eigen::Vector3d sd = Eigen::Vector3d::Zero();
   for (int k = 0; k < p; ++k) sd += (y(k) - m).cwiseAbs2();
   sd = (sd / p).cwiseSqrt();
+  // An axis whose means spread no more than their noise does not change between the poses.
+  Eigen::Vector3d sem = Eigen::Vector3d::Zero();
+  for (int k = 0; k < p; ++k) sem += sensor == Sensor::kGyro ? positions[k].gyro_sem : positions[k].accel_sem;
+  sem /= p;
   for (int i = 0; i < 3; ++i)
-    if (!(sd(i) > 0) || !std::isfinite(sd(i)))
-      throw Error(fmt::format("{} ellipsoid start: axis {} does not change between positions; the poses must "
-                              "point every axis up and down", ToString(sensor), "xyz"[i]));
+    if (!(sd(i) > 10 * sem(i)) || !std::isfinite(sd(i)))
+      throw Error(fmt::format("{} ellipsoid start: axis {} does not change between positions (spread {:.3g}, {:.3g} times "
+                              "the noise of a mean); the poses must point every axis up and down",
+                              ToString(sensor), "xyz"[i], sd(i), sem(i) > 0 ? sd(i) / sem(i) : 0.0));
   Eigen::MatrixXd A(p, 6);
   for (int k = 0; k < p; ++k) {
     const Eigen::Vector3d z = (y(k) - m).cwiseQuotient(sd);
@@ -171,11 +176,13 @@ void CheckInitialRest(const Recording& rec, const std::vector<double>& s, std::s
     if (!(init[k] > factor * median)) continue;
     const std::size_t at = std::min(k + 2 * h, rec.size() - 1);  // window centre k + h sees motion from sample k + 2h
     const double t_move = rec.t[at] - t0;
-    const double still = std::floor(t_move - 1.0);
-    const double min_init = 2.0 * o.window_samples * (rec.t.back() - t0) / static_cast<double>(rec.size());
+    // The motion has begun by t_move, within a window's length before it.
+    const double window_s = o.window_samples * (rec.t.back() - t0) / static_cast<double>(rec.size() - 1);
+    const double still = std::floor(t_move - window_s);
+    const double min_init = 2.0 * window_s;
     throw Error(fmt::format(
-        "the initial rest period (the first {:g} s, option --init) is not at rest: the accelerometers move from {:.3g} s "
-        "on (moving variance {:.3g} times the median of that period); {}",
+        "the initial rest period (the first {:g} s, option --init) is not at rest: the accelerometers move by {:.3g} s "
+        "(moving variance {:.3g} times the median of that period); {}",
         o.init_s, t_move, init[k] / median,
         still >= min_init ? fmt::format("give --init {:g} (the still part), or record a longer rest at the start", still)
                           : fmt::format("start the recording with a rest of at least {:g} s", o.init_s)));
@@ -224,6 +231,7 @@ StaticDetection DetectStatic(const Recording& rec, const StaticDetectorOptions& 
 
   double best = std::numeric_limits<double>::infinity();
   std::size_t most = 0, fitted = 0;
+  std::string first_refusal;  // the full message of the first refused fit, for its advice
   for (double k : o.multipliers) {
     ThresholdCandidate c;
     c.multiplier = k;
@@ -247,6 +255,7 @@ StaticDetection DetectStatic(const Recording& rec, const StaticDetectorOptions& 
       TriadCalibration fit = NormLM(Sensor::kAccel, means, o.reference, prior, no);
       if (!fit.converged()) {
         c.note = ShortReason(fit.message);
+        if (first_refusal.empty()) first_refusal = fit.message;
       } else {
         c.chi2_per_dof = fit.dof > 0 ? fit.chi2 / fit.dof : std::numeric_limits<double>::infinity();
         c.usable = std::isfinite(c.chi2_per_dof);
@@ -261,6 +270,7 @@ StaticDetection DetectStatic(const Recording& rec, const StaticDetectorOptions& 
       }
     } catch (const Error& e) {
       c.note = ShortReason(e.what());
+      if (first_refusal.empty()) first_refusal = e.what();
     }
     d.candidates.push_back(c);
   }
@@ -278,13 +288,19 @@ StaticDetection DetectStatic(const Recording& rec, const StaticDetectorOptions& 
                            c.intervals, c.intervals == 1 ? "" : "s", c.note);
       i = j + 1;
     }
+    // The fit's own advice ("Add positions ..."), which says what the found poses lack.
+    std::string fit_advice;
+    if (const std::size_t a = first_refusal.find("Add positions"); a != std::string::npos)
+      fit_advice = first_refusal.substr(a, first_refusal.find('.', a) + 1 - a);
+    else if (first_refusal.size() <= 200)
+      fit_advice = first_refusal;
     const std::string advice =
         fitted == 0
             ? fmt::format("found at most {} static intervals, fewer than the {} needed (--min-intervals): record more "
                           "poses with rests of a few seconds (every axis up and down), or check that the rests are "
                           "as quiet as the initial {} s", most, o.min_intervals, o.init_s)
-            : "the intervals found do not support a norm fit: the poses must point every axis up and down (see the "
-              "reasons above)";
+            : fmt::format("the intervals found do not support the m9 norm fit that chooses the threshold{}",
+                          fit_advice.empty() ? " (reasons below)" : ": " + fit_advice);
     throw Error(fmt::format("static detection failed: {}; per threshold k (times the initial variance):{}", advice,
                             lines));
   }

@@ -15,6 +15,7 @@
 
 #include "strapcal/error.hpp"
 #include "strapcal/units.hpp"
+#include "test_util.hpp"
 
 using strapcal::Allan;
 using strapcal::AllanCurve;
@@ -24,28 +25,7 @@ using strapcal::TauSelection;
 
 namespace {
 
-// Box–Muller standard normals from a seeded mt19937_64 (independent of the
-// standard library's distribution implementation).
-class Normal {
- public:
-  explicit Normal(std::uint64_t seed) : gen_(seed) {}
-  double operator()() {
-    if (have_) { have_ = false; return spare_; }
-    double u1;
-    do u1 = Uniform(); while (u1 <= 0.0);
-    const double u2 = Uniform();
-    const double r = std::sqrt(-2.0 * std::log(u1)), a = 2.0 * strapcal::units::kPi * u2;
-    spare_ = r * std::sin(a);
-    have_ = true;
-    return r * std::cos(a);
-  }
-
- private:
-  double Uniform() { return static_cast<double>(gen_() >> 11) * 0x1.0p-53; }
-  std::mt19937_64 gen_;
-  bool have_ = false;
-  double spare_ = 0;
-};
+using strapcal::test::Normal;
 
 // Overlapping ADEV by direct summation of m-sample averages (long double).
 double ReferenceAdev(const std::vector<double>& y, std::size_t m) {

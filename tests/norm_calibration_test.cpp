@@ -16,6 +16,7 @@
 #include "strapcal/error.hpp"
 #include "strapcal/orientation.hpp"
 #include "strapcal/units.hpp"
+#include "test_util.hpp"
 
 using namespace strapcal;
 using Eigen::Matrix3d;
@@ -28,31 +29,7 @@ bool Contains(const std::string& s, const std::string& sub) { return s.find(sub)
 constexpr double kLat = 43.88;
 constexpr double kHeight = 220.0;
 
-// ---- Test-only Gaussian: Box-Muller on a seeded mt19937_64 -----------------
-class Gauss {
- public:
-  explicit Gauss(std::uint64_t seed) : rng_(seed) {}
-  double Uniform() {  // (0, 1)
-    return ((rng_() >> 11) + 0.5) * (1.0 / 9007199254740992.0);
-  }
-  double Normal() {
-    if (have_) {
-      have_ = false;
-      return spare_;
-    }
-    const double u1 = Uniform(), u2 = Uniform();
-    const double r = std::sqrt(-2 * std::log(u1));
-    spare_ = r * std::sin(2 * units::kPi * u2);
-    have_ = true;
-    return r * std::cos(2 * units::kPi * u2);
-  }
-  Vector3d Normal3() { return {Normal(), Normal(), Normal()}; }
-
- private:
-  std::mt19937_64 rng_;
-  bool have_ = false;
-  double spare_ = 0;
-};
+using Gauss = test::Normal;  // the tests' one Gaussian generator
 
 // ---- Designs -----------------------------------------------------------------
 std::vector<Matrix3d> FromLetters(const std::vector<std::string>& l) {
@@ -144,7 +121,7 @@ std::vector<PositionMean> Synthesize(const std::vector<Matrix3d>& design, const 
   for (const Matrix3d& c0 : design) {
     Matrix3d c = c0;
     if (perturb > 0) {
-      const Vector3d dir = rnd.Normal3().normalized();
+      const Vector3d dir = rnd.Vec().normalized();
       const double ang = (0.5 + 0.5 * rnd.Uniform()) * units::kDeg * perturb;
       c = SmallRotation(dir * ang) * c0;
     }
@@ -154,8 +131,8 @@ std::vector<PositionMean> Synthesize(const std::vector<Matrix3d>& design, const 
     ++k;
     const Vector3d w = c.transpose() * site.EarthRateEnu();
     const Vector3d f = c.transpose() * site.SpecificForceEnu();
-    pm.gyro = gyro.truth.Output(w, f) + gyro.truth.scale_factor.cwiseProduct(gyro.sigma * rnd.Normal3());
-    pm.accel = accel.truth.Output(f, f) + accel.truth.scale_factor.cwiseProduct(accel.sigma * rnd.Normal3());
+    pm.gyro = gyro.truth.Output(w, f) + gyro.truth.scale_factor.cwiseProduct(gyro.sigma * rnd.Vec());
+    pm.accel = accel.truth.Output(f, f) + accel.truth.scale_factor.cwiseProduct(accel.sigma * rnd.Vec());
     pm.gyro_sem = gyro.truth.scale_factor.cwiseAbs() * gyro.sigma;
     pm.accel_sem = accel.truth.scale_factor.cwiseAbs() * accel.sigma;
     pm.c_b_n = c0;

@@ -100,14 +100,13 @@ std::vector<PositionMean> Synthesize(Sensor sensor, const TriadModel& truth, con
                                      double sigma, std::uint64_t seed) {
   const Site site = Site::At(43.88, 220.0);
   const Vector3d ref = sensor == Sensor::kAccel ? site.SpecificForceEnu() : site.EarthRateEnu();
-  std::mt19937_64 rng(seed);
-  std::normal_distribution<double> n01;
+  test::Normal n01(seed);
   std::vector<PositionMean> out;
   for (std::size_t k = 0; k < design.size(); ++k) {
-    const Vector3d tilt(n01(rng), n01(rng), n01(rng));
+    const Vector3d tilt(n01(), n01(), n01());
     const Matrix3d c = SmallRotation(tilt.normalized() * 0.5 * units::kDeg) * design[k];
     const Vector3d u = c.transpose() * ref;
-    const Vector3d noise(n01(rng), n01(rng), n01(rng));
+    const Vector3d noise(n01(), n01(), n01());
     const Vector3d y = truth.Output(u, Vector3d::Zero()) + truth.scale_factor.cwiseProduct(sigma * noise);
     PositionMean pm;
     pm.label = "p" + std::to_string(k);

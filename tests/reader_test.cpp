@@ -175,6 +175,78 @@ TEST(Reader, ImuTkRejectsCommaSeparatedData) {
                                     "format, found 1 in \"1,1,2,3\" (comma-separated data: use --delimiter comma)");
 }
 
+TEST(Reader, ColumnsNotMappedAreNeverParsedSoTextColumnsCannotBreakAFile) {
+  const std::string d = test::TempDir("reader_text");
+  const std::string f = Write(d, "r.csv",
+                              "t,section,gx,gy,gz,ax,ay,az,note\n"
+                              "0,rest 1,1,2,3,4,5,6,\"a, quoted, note\"\n"
+                              "0.5,rest 1,1,2,3,4,5,7,\n"
+                              "1,turn,1,2,3,4,5,8,nan\n");
+  const Recording r = ReadRecording({f}, {});
+  ASSERT_EQ(r.size(), 3u);
+  EXPECT_EQ(r.accel[2].z(), 8.0);
+  // Mapped, a text column is an error that names it.
+  ReaderOptions o;
+  o.SetColumns("gx=section");
+  EXPECT_EQ(ErrorOf({f}, o), f + ":2:3: column 2 \"section\" (gx, counts): expected a number, found \"rest\"");
+  // Without a header, a text column is no header (it is text in every line): map by index.
+  const std::string g = Write(d, "g.csv", "0,rest,1,2,3,4,5,6\n0.5,rest,1,2,3,4,5,7\n");
+  ReaderOptions h;
+  h.SetColumns("t=1,gx=3,gy=4,gz=5,ax=6,ay=7,az=8");
+  const Recording rg = ReadRecording({g}, h);
+  ASSERT_EQ(rg.size(), 2u);
+  EXPECT_EQ(rg.gyro[1], Eigen::Vector3d(1, 2, 3));
+}
+
+TEST(Reader, ARecordingWithoutTimeGetsTheSampleIndexOverTheRate) {
+  const std::string d = test::TempDir("reader_rate");
+  const std::string f = Write(d, "r.csv", "gx,gy,gz,ax,ay,az\n1,2,3,4,5,6\n1,2,3,4,5,6\n1,2,3,4,5,6\n");
+  ReaderOptions o;
+  EXPECT_EQ(ErrorOf({f}, o), f + ":1: expected a column \"t\" in the header, found \"gx, gy, gz, ax, ay, az\"; map it "
+                                 "with --columns t=NAME, or give --rate HZ for a recording without time");
+  o.rate_hz = 200;
+  const Recording r = ReadRecording({f}, o);
+  ASSERT_EQ(r.size(), 3u);
+  EXPECT_DOUBLE_EQ(r.t[2], 2.0 / 200);
+  // Headerless: the six sensor columns come first.
+  const std::string g = Write(d, "g.csv", "1,2,3,4,5,6\n1,2,3,4,5,7\n");
+  EXPECT_EQ(ReadRecording({g}, o).accel[1].z(), 7.0);
+  // A time column mapped with --rate is a sample counter only when said so.
+  o.SetColumns("t=1");
+  EXPECT_EQ(o.Validate(), "invalid option: --rate 200 and --columns t=1: with --rate the time is sample index / rate "
+                          "and no time column is read; give --time-unit samples if column 1 counts samples, or drop --rate");
+}
+
+TEST(Reader, ASampleCounterBecomesSecondsThroughTheRate) {
+  const std::string d = test::TempDir("reader_counter");
+  const std::string f = Write(d, "r.csv", "counter;gx;gy;gz;ax;ay;az\n1000;1;2;3;4;5;6\n1001;1;2;3;4;5;6\n1003;1;2;3;4;5;6\n");
+  ReaderOptions o;
+  o.SetColumns("t=counter");
+  o.time_unit = TimeUnit::kSamples;
+  EXPECT_EQ(o.Validate(), "invalid option: time unit samples (a sample counter) needs the sample rate: give --rate HZ");
+  o.rate_hz = 100;
+  const Recording r = ReadRecording({f}, o);
+  ASSERT_EQ(r.size(), 3u);
+  EXPECT_DOUBLE_EQ(r.t[0], 10.0);
+  EXPECT_DOUBLE_EQ(r.t[2], 10.03);  // a dropped sample keeps its gap
+}
+
+TEST(Reader, UnitWordsAreOneListForEveryCommand) {
+  const std::string d = test::TempDir("reader_units");
+  const std::string f = Write(d, "r.csv", "t,gx,gy,gz,ax,ay,az\n0,1,2,3,1000,0,0\n1,1,2,3,0,1e6,0\n");
+  ReaderOptions o;
+  o.gyro_unit = ParseValueUnit("deg/s");
+  o.accel_unit = ParseValueUnit("mg");
+  Recording r = ReadRecording({f}, o);
+  EXPECT_DOUBLE_EQ(r.gyro[0].x(), units::kDeg);
+  EXPECT_DOUBLE_EQ(r.accel[0].x(), units::kStandardGravity);
+  o.accel_unit = ParseValueUnit("ug");
+  r = ReadRecording({f}, o);
+  EXPECT_DOUBLE_EQ(r.accel[1].y(), units::kStandardGravity);
+  o.accel_unit = ValueUnit::kDegPerS;
+  EXPECT_EQ(o.Validate(), "invalid option: accel unit = deg/s; expected counts, m/s^2, g, mg or ug");
+}
+
 TEST(Reader, ReadsTheXsensPair) {
   ReadReport rep;
   const Recording r = ReadRecording({kXsensAcc, kXsensGyro}, {}, &rep);

@@ -13,6 +13,7 @@
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/rng.hpp"
 #include "strapcal/sensor_model.hpp"
+#include "strapcal/units.hpp"
 #include "test_util.hpp"
 
 namespace strapcal {
@@ -210,6 +211,59 @@ TEST(BadInput, GyroFileShorterThanAccelFileIsAClearError) {
   g.resize(25000);  // cut at ~250 s
   const std::string gf = Save(d + "/gyro.mat", g);
   ExpectOneError(RunCal(d, kXsensAcc, gf), gf + ":25000: the gyro file ends here");
+}
+
+// --- a recording of another layout, read with flags only ---------------------
+
+// Story (issue 11): a MEMS recording with a sample counter instead of time and a text column of
+// section names could not be read without editing the file. Here one is written from a simulated
+// imu.csv: counter, section, gyros in deg/s and accelerometers in m/s^2 (through the nominal scale).
+TEST(ReaderFlags, ASampleCounterATextColumnDegPerSecondAndMetresPerSecondSquaredAreReadWithFlagsOnly) {
+  const std::string d = test::TempDir("flags_only");
+  ASSERT_EQ(test::RunCli("simulate -p paper24 -i mems --dwell 40 --rate 50 --placement-error-deg 1 -q --out " + d + "/s")
+                .exit_code, 0);
+  const auto session = nlohmann::json::parse(std::ifstream(d + "/s/session.json"));
+  Eigen::Vector3d kg, ka;
+  for (int i = 0; i < 3; ++i) {
+    kg(i) = session["nominal"]["gyro"]["scale_factor"][i].get<double>() * units::kDeg;  // counts per deg/s
+    ka(i) = session["nominal"]["accel"]["scale_factor"][i].get<double>();               // counts per m/s^2
+  }
+  const std::vector<std::string> in = Lines(d + "/s/imu.csv");
+  std::vector<std::string> out = {"counter,section,gyro_x,gyro_y,gyro_z,acc_x,acc_y,acc_z"};
+  for (std::size_t k = 1; k < in.size(); ++k) {
+    std::vector<double> v;
+    std::stringstream ls(in[k]);
+    for (std::string x; std::getline(ls, x, ',');) v.push_back(std::stod(x));
+    out.push_back(fmt::format("{},{},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g}", 7000 + k - 1,
+                              k < 2000 ? "initial rest" : "poses", v[1] / kg(0), v[2] / kg(1), v[3] / kg(2), v[4] / ka(0),
+                              v[5] / ka(1), v[6] / ka(2)));
+  }
+  const std::string f = Save(d + "/log.csv", out);
+  const std::string flags = "--columns t=counter --time-unit samples --rate 50 --gyro-unit deg/s --accel-unit m/s^2";
+  auto r = test::RunCli("detect " + f + " " + flags + " -q --out " + d + "/a.json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = test::RunCli("detect " + d + "/s/imu.csv -q --out " + d + "/b.json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto a = nlohmann::json::parse(std::ifstream(d + "/a.json"))["intervals"];
+  const auto b = nlohmann::json::parse(std::ifstream(d + "/b.json"))["intervals"];
+  ASSERT_EQ(a.size(), 24u);
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t k = 0; k < a.size(); ++k) {
+    // t = (counter - 7000) / 50 + 140 s: the windows of the original, shifted by the counter's start.
+    EXPECT_NEAR(a[k]["start_s"].get<double>() - 140.0, b[k]["start_s"].get<double>(), 0.021) << k;
+    EXPECT_NEAR(a[k]["end_s"].get<double>() - 140.0, b[k]["end_s"].get<double>(), 0.021) << k;
+  }
+  // And calibrated from the flags alone: in SI, the scale factors are truth over nominal, near 1.
+  r = test::RunCli("calibrate " + f + " " + flags + " -m norm-lm --latitude 43.88 --height 220 -q --out " + d + "/r.json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const CalibrationResult c = LoadCalibration(d + "/r.json");
+  const auto truth = nlohmann::json::parse(std::ifstream(d + "/s/truth.json"));
+  for (int i = 0; i < 3; ++i) {
+    const double want_a = truth["accel"]["scale_factor"][i].get<double>() / ka(i);
+    EXPECT_NEAR(c.accel->scale_factor(i), want_a, 2e-3) << i;  // the m9 triangular K differs from K by < 1e-3
+    const double want_g = truth["gyro"]["scale_factor"][i].get<double>() * units::kDeg / kg(i);
+    EXPECT_NEAR(c.gyro->scale_factor(i), want_g, 5e-3) << i;
+  }
 }
 
 // --- apply -------------------------------------------------------------------

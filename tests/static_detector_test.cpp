@@ -101,8 +101,9 @@ TEST(StaticDetector, ThirteenRestsInOneAttitudeGetAdviceAboutTheAttitudesNotThei
       r.gyro.push_back(Eigen::Vector3d::Constant(32768));
     }
   const std::string m = DetectionError(r);
-  EXPECT_EQ(m.rfind("static detection failed: the intervals found do not support a norm fit: the poses must point "
-                    "every axis up and down", 0), 0u) << m;
+  EXPECT_EQ(m.rfind("static detection failed: the intervals found do not support the m9 norm fit that chooses the "
+                    "threshold: accel ellipsoid start: axis x does not change between positions (spread ", 0), 0u) << m;
+  EXPECT_NE(m.find("the poses must point every axis up and down; per threshold k"), std::string::npos) << m;
   EXPECT_EQ(m.find("record more poses"), std::string::npos) << m;
   EXPECT_LE(std::count(m.begin(), m.end(), '\n'), 9) << m;
 }
@@ -111,11 +112,11 @@ TEST(StaticDetector, NamesAMovingInitialRestAndTheInitThatFits) {
   // The first pose's rest lasts 12 s, shorter than --init 30: the motion after it is inside the initial period.
   const Recording r = Synthetic(20, 12, 5, nullptr);
   EXPECT_EQ(DetectionError(r),
-            "the initial rest period (the first 30 s, option --init) is not at rest: the accelerometers move from 12 s "
-            "on (moving variance 1.08e+04 times the median of that period); give --init 11 (the still part), or record "
+            "the initial rest period (the first 30 s, option --init) is not at rest: the accelerometers move by 12 s "
+            "(moving variance 1.08e+04 times the median of that period); give --init 10 (the still part), or record "
             "a longer rest at the start");
   StaticDetectorOptions o;
-  o.init_s = 11;
+  o.init_s = 10;
   EXPECT_GE(DetectStatic(r, o).intervals.size(), 20u);
 }
 

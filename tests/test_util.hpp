@@ -1,7 +1,11 @@
 #pragma once
-// Helpers shared by the tests: temporary directories, running the CLI,
-// and a plain overlapping Allan deviation by direct summation.
+// Helpers shared by the tests: temporary directories, running the CLI, the
+// one Gaussian generator, and a plain overlapping Allan deviation by direct summation.
+#include <Eigen/Core>
 #include <cmath>
+#include <cstdint>
+#include <numbers>
+#include <random>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
@@ -50,6 +54,39 @@ inline CliResult RunCli(const std::string& args) {
   return r;
 }
 
+/// Standard normal deviates by Box-Muller from a seeded std::mt19937_64: the
+/// same stream on every standard library (std:: distributions differ), the one
+/// Gaussian generator of the tests.
+class Normal {
+ public:
+  explicit Normal(std::uint64_t seed) : rng_(seed) {}
+  double operator()() {
+    if (have_) {
+      have_ = false;
+      return spare_;
+    }
+    double u1 = 0.0;
+    do u1 = Uniform(); while (u1 <= 0.0);
+    const double u2 = Uniform();
+    const double r = std::sqrt(-2.0 * std::log(u1)), a = 2.0 * std::numbers::pi * u2;
+    spare_ = r * std::sin(a);
+    have_ = true;
+    return r * std::cos(a);
+  }
+  /// Three deviates.
+  Eigen::Vector3d Vec() {
+    const double a = (*this)(), b = (*this)(), c = (*this)();
+    return {a, b, c};
+  }
+  /// Uniform in [0, 1) with 53 random bits.
+  double Uniform() { return static_cast<double>(rng_() >> 11) * 0x1.0p-53; }
+
+ private:
+  std::mt19937_64 rng_;
+  bool have_ = false;
+  double spare_ = 0.0;
+};
+
 /// Overlapping Allan deviation at cluster size m of a rate series x with
 /// sample time dt, by direct summation over the integrated signal.
 inline double AdevDirect(const std::vector<double>& x, std::size_t m, double dt) {
@@ -65,4 +102,4 @@ inline double AdevDirect(const std::vector<double>& x, std::size_t m, double dt)
   return std::sqrt(static_cast<double>(acc / (2.0L * tau * tau * (n - 2 * m))));
 }
 
-}  // namespace strapcal::testing
+}  // namespace strapcal::test

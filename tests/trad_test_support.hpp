@@ -1,45 +1,18 @@
 #pragma once
-// Test helpers of rate_table_test.cpp and known_attitude_test.cpp: a seeded
-// Box-Muller normal generator and the paper's IMU as truth.
+// Test helpers of rate_table_test.cpp and known_attitude_test.cpp: the
+// paper's IMU as truth (and the tests' Gaussian generator, from test_util.hpp).
 #include <Eigen/Core>
 #include <cmath>
 #include <numbers>
-#include <random>
 
 #include "strapcal/earth.hpp"
 #include "strapcal/sensor_model.hpp"
 #include "strapcal/units.hpp"
+#include "test_util.hpp"
 
 namespace strapcal::trad_test {
 
-/// Standard normal deviates by Box-Muller from a seeded std::mt19937_64.
-class Normal {
- public:
-  explicit Normal(std::uint64_t seed) : rng_(seed) {}
-  double operator()() {
-    if (have_) {
-      have_ = false;
-      return spare_;
-    }
-    double u1 = 0.0;
-    do u1 = Uniform(); while (u1 <= 0.0);
-    const double u2 = Uniform();
-    const double r = std::sqrt(-2.0 * std::log(u1));
-    spare_ = r * std::sin(2.0 * std::numbers::pi * u2);
-    have_ = true;
-    return r * std::cos(2.0 * std::numbers::pi * u2);
-  }
-  Eigen::Vector3d Vec() {
-    const double a = (*this)(), b = (*this)(), c = (*this)();
-    return {a, b, c};
-  }
-
- private:
-  double Uniform() { return static_cast<double>(rng_() >> 11) * 0x1.0p-53; }
-  std::mt19937_64 rng_;
-  bool have_ = false;
-  double spare_ = 0.0;
-};
+using test::Normal;  // the tests' one Gaussian generator (test_util.hpp)
 
 inline Site PaperSite() { return Site::At(43.88, 220.0); }
 
