@@ -12,11 +12,11 @@
 
 namespace strapcal::fuzz {
 
+/// Runs `f`, which may throw strapcal::Error with a message and nothing else.
 template <typename F>
-int Run(const std::uint8_t* data, std::size_t size, F&& parse) {
-  const std::string text(reinterpret_cast<const char*>(data), size);
+int Guard(F&& f) {
   try {
-    parse(text);
+    f();
   } catch (const strapcal::Error& e) {
     // Expected: bad input is refused with a message. It must say something.
     if (e.what()[0] == '\0') {
@@ -29,6 +29,13 @@ int Run(const std::uint8_t* data, std::size_t size, F&& parse) {
     std::abort();
   }
   return 0;
+}
+
+/// Guard() around `parse` of the input as text.
+template <typename F>
+int Run(const std::uint8_t* data, std::size_t size, F&& parse) {
+  const std::string text(reinterpret_cast<const char*>(data), size);
+  return Guard([&] { parse(text); });
 }
 
 }  // namespace strapcal::fuzz

@@ -1,6 +1,7 @@
 #include "strapcal/calibrate.hpp"
 
 #include <cmath>
+#include <iterator>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
@@ -10,23 +11,19 @@
 #include "strapcal/norm_calibration.hpp"
 #include "strapcal/position_mean.hpp"
 #include "strapcal/rate_table.hpp"
+#include "enum_words.hpp"
 
 namespace strapcal {
 namespace {
 
 constexpr const char* kGravityAdvice = "give --gravity G (m/s^2) or --latitude DEG [--height M] for normal gravity";
 
-template <typename E, std::size_t N>
-std::string Words(const E (&all)[N]) {
-  std::string s;
-  for (std::size_t i = 0; i < N; ++i) s += fmt::format("{}{}", i == 0 ? "" : i + 1 == N ? " or " : ", ", ToString(all[i]));
-  return s;
-}
-
 constexpr SensorChoice kSensorChoices[] = {SensorChoice::kAuto, SensorChoice::kGyro, SensorChoice::kAccel,
                                            SensorChoice::kBoth};
 constexpr GyroMethod kGyroMethods[] = {GyroMethod::kAuto, GyroMethod::kMethod, GyroMethod::kRotationIntegration,
                                        GyroMethod::kNone};
+constexpr Method kMethods[] = {Method::kNormIterative, Method::kNormLM, Method::kTiltAided, Method::kRate,
+                               Method::kKnownAttitude, Method::kSixPosition, Method::kPos24};
 
 // The site of a calibration, and what of it is known.
 struct SiteInfo {
@@ -274,19 +271,9 @@ const char* ToString(Method m) {
   return "?";
 }
 
-std::vector<Method> AllMethods() {
-  return {Method::kNormIterative, Method::kNormLM, Method::kTiltAided, Method::kRate,
-          Method::kKnownAttitude, Method::kSixPosition, Method::kPos24};
-}
+std::vector<Method> AllMethods() { return {std::begin(kMethods), std::end(kMethods)}; }
 
-Method ParseMethod(const std::string& s) {
-  std::string known;
-  for (Method m : AllMethods()) {
-    if (s == ToString(m)) return m;
-    known += fmt::format("{}{}", known.empty() ? "" : ", ", ToString(m));
-  }
-  throw UsageError(fmt::format("unknown method \"{}\"; expected one of {}", s, known));
-}
+Method ParseMethod(const std::string& s) { return enum_words::Parse(s, kMethods, "method", true); }
 
 bool IsNormMethod(Method m) {
   return m == Method::kNormIterative || m == Method::kNormLM || m == Method::kTiltAided;
@@ -302,11 +289,7 @@ const char* ToString(SensorChoice s) {
   return "?";
 }
 
-SensorChoice ParseSensorChoice(const std::string& s) {
-  for (SensorChoice c : kSensorChoices)
-    if (s == ToString(c)) return c;
-  throw UsageError(fmt::format("unknown sensor \"{}\"; expected {}", s, Words(kSensorChoices)));
-}
+SensorChoice ParseSensorChoice(const std::string& s) { return enum_words::Parse(s, kSensorChoices, "sensor"); }
 
 const char* ToString(GyroMethod m) {
   switch (m) {
@@ -318,11 +301,7 @@ const char* ToString(GyroMethod m) {
   return "?";
 }
 
-GyroMethod ParseGyroMethod(const std::string& s) {
-  for (GyroMethod m : kGyroMethods)
-    if (s == ToString(m)) return m;
-  throw UsageError(fmt::format("unknown gyro method \"{}\"; expected {}", s, Words(kGyroMethods)));
-}
+GyroMethod ParseGyroMethod(const std::string& s) { return enum_words::Parse(s, kGyroMethods, "gyro method"); }
 
 Prior LoadPrior(const std::string& file) {
   const std::string text = ReadFile(file);

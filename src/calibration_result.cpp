@@ -11,6 +11,8 @@
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/units.hpp"
+#include "enum_words.hpp"
+#include "json_text.hpp"
 
 namespace strapcal {
 
@@ -339,12 +341,7 @@ const char* ToString(CalibrationStatus s) {
 }
 
 CalibrationStatus ParseCalibrationStatus(const std::string& s) {
-  std::string words;
-  for (CalibrationStatus c : kStatuses) {
-    if (s == ToString(c)) return c;
-    words += fmt::format("{}{}", words.empty() ? "" : ", ", ToString(c));
-  }
-  throw UsageError(fmt::format("unknown status \"{}\"; expected one of {}", s, words));
+  return enum_words::Parse(s, kStatuses, "status", true);
 }
 
 Eigen::Vector3d CalibratedInput(const TriadCalibration& c, const Eigen::Vector3d& y) {
@@ -402,12 +399,7 @@ std::string ToJson(const CalibrationResult& r) {
 }
 
 CalibrationResult CalibrationFromJson(const std::string& text, const std::string& file) {
-  json j;
-  try {
-    j = json::parse(text);
-  } catch (const json::exception& e) {  // parse_error, or out_of_range.406 for 1e999
-    throw Error(fmt::format("{}: not valid JSON: {}", file.empty() ? "<calibration>" : file, e.what()));
-  }
+  const json j = json_text::Parse(text, file.empty() ? "<calibration>" : file);
   Reader rd{file};
   if (!j.is_object()) rd.Fail("format", "expected a JSON object at the top level");
   if (rd.String(j, "", "format") != "strapcal-calibration")

@@ -9,6 +9,7 @@
 #include "strapcal/error.hpp"
 #include "strapcal/orientation.hpp"
 #include "strapcal/units.hpp"
+#include "json_text.hpp"
 
 namespace strapcal {
 namespace {
@@ -176,12 +177,7 @@ Procedure ProcedurePreset(const std::string& name, double latitude_deg, double r
 Procedure LoadProcedure(const std::string& file) { return ProcedureFromJsonText(ReadFile(file), file); }
 
 Procedure ProcedureFromJsonText(const std::string& text, const std::string& file) {
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::exception& e) {  // parse_error, or out_of_range.406 for 1e999
-    throw Error(fmt::format("{}: not valid JSON: {}", file, e.what()));
-  }
+  const nlohmann::json j = json_text::Parse(text, file);
   if (!j.is_object()) throw Error(file + ": expected a JSON object {\"name\": ..., \"steps\": [...]}");
   Procedure p;
   if (j.contains("name") && !j["name"].is_string()) throw Error(file + ": \"name\" must be a string");

@@ -7,25 +7,17 @@
 
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
+#include "json_text.hpp"
 
 namespace strapcal {
 namespace {
 
-Eigen::Vector3d Vec(const nlohmann::json& j, const std::string& where) {
-  if (!j.is_array() || j.size() != 3) throw Error(where + ": expected an array of 3 numbers");
-  Eigen::Vector3d v;
-  for (int i = 0; i < 3; ++i) {
-    if (!j[i].is_number()) throw Error(fmt::format("{}[{}]: expected a number, got {}", where, i, j[i].dump()));
-    v(i) = j[i].get<double>();
-    if (!std::isfinite(v(i))) throw Error(fmt::format("{}[{}]: not a finite number", where, i));
-  }
-  return v;
-}
+using json_text::Vector3;
 
 Eigen::Matrix3d Mat(const nlohmann::json& j, const std::string& where) {
   if (!j.is_array() || j.size() != 3) throw Error(where + ": expected a 3x3 array (rows)");
   Eigen::Matrix3d m;
-  for (int i = 0; i < 3; ++i) m.row(i) = Vec(j[i], fmt::format("{}[{}]", where, i)).transpose();
+  for (int i = 0; i < 3; ++i) m.row(i) = Vector3(j[i], fmt::format("{}[{}]", where, i)).transpose();
   return m;
 }
 
@@ -89,12 +81,7 @@ std::string TriadToJson(const TriadModel& m, int indent) {
 }
 
 ImuModel ImuModelFromJsonText(const std::string& text, const std::string& file, const ImuModel& fallback) {
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::exception& e) {  // parse_error, or out_of_range.406 for 1e999
-    throw Error(fmt::format("{}: not valid JSON: {}", file, e.what()));
-  }
+  const nlohmann::json j = json_text::Parse(text, file);
   if (!j.is_object()) throw Error(file + ": expected a JSON object with \"gyro\" and/or \"accel\"");
   ImuModel m = fallback;
   if (j.contains("imu") && j["imu"].is_string()) m.name = j["imu"].get<std::string>();
@@ -109,21 +96,21 @@ ImuModel ImuModelFromJsonText(const std::string& text, const std::string& file, 
     TriadModel& tm = std::string(key) == "gyro" ? m.gyro : m.accel;
     for (const char* req : {"scale_factor", "bias"})
       if (!t.contains(req)) throw Error(fmt::format("{}: missing \"{}\"", where, req));
-    tm.scale_factor = Vec(t["scale_factor"], where + ".scale_factor");
+    tm.scale_factor = Vector3(t["scale_factor"], where + ".scale_factor");
     for (int i = 0; i < 3; ++i)
       if (tm.scale_factor(i) == 0.0)
         throw Error(fmt::format("{}.scale_factor[{}] is zero; a scale factor must be non-zero (counts per {})", where,
                                 i, std::string(key) == "gyro" ? "rad/s" : "m/s^2"));
-    tm.bias = Vec(t["bias"], where + ".bias");
+    tm.bias = Vector3(t["bias"], where + ".bias");
     if (t.contains("misalignment")) tm.misalignment = Mat(t["misalignment"], where + ".misalignment");
-    if (t.contains("second_order")) tm.second_order = Vec(t["second_order"], where + ".second_order");
+    if (t.contains("second_order")) tm.second_order = Vector3(t["second_order"], where + ".second_order");
     if (t.contains("g_sensitivity")) tm.g_sensitivity = Mat(t["g_sensitivity"], where + ".g_sensitivity");
     if (t.contains("white_noise_density"))
-      tm.white_noise_density = Vec(t["white_noise_density"], where + ".white_noise_density");
-    if (t.contains("bias_instability")) tm.bias_instability = Vec(t["bias_instability"], where + ".bias_instability");
-    if (t.contains("random_walk")) tm.random_walk = Vec(t["random_walk"], where + ".random_walk");
+      tm.white_noise_density = Vector3(t["white_noise_density"], where + ".white_noise_density");
+    if (t.contains("bias_instability")) tm.bias_instability = Vector3(t["bias_instability"], where + ".bias_instability");
+    if (t.contains("random_walk")) tm.random_walk = Vector3(t["random_walk"], where + ".random_walk");
     if (t.contains("quantization_counts"))
-      tm.quantization_counts = Vec(t["quantization_counts"], where + ".quantization_counts");
+      tm.quantization_counts = Vector3(t["quantization_counts"], where + ".quantization_counts");
   }
   if (!any) throw Error(file + ": holds neither a \"gyro\" nor an \"accel\" object");
   return m;
@@ -135,7 +122,7 @@ ImuModel LoadTruthForComparison(const std::string& file) {
   const nlohmann::json j = nlohmann::json::parse(text);
   for (const char* key : {"gyro", "accel"})
     if (j.contains(key) && j[key].contains("session_bias"))
-      (std::string(key) == "gyro" ? m.gyro : m.accel).bias = Vec(j[key]["session_bias"], file + ": " + key + ".session_bias");
+      (std::string(key) == "gyro" ? m.gyro : m.accel).bias = Vector3(j[key]["session_bias"], file + ": " + key + ".session_bias");
   return m;
 }
 

@@ -9,6 +9,7 @@
 #include "strapcal/error.hpp"
 #include "strapcal/orientation.hpp"
 #include "strapcal/recording.hpp"
+#include "json_text.hpp"
 
 namespace strapcal {
 namespace {
@@ -56,16 +57,6 @@ std::size_t Index(const nlohmann::json& j, const char* key, const std::string& w
   if (!v.is_number_integer() || v.get<long long>() < 0)
     throw Error(fmt::format("{}.{}: expected a sample index (an integer >= 0), got {}", where, key, v.dump()));
   return static_cast<std::size_t>(v.get<long long>());
-}
-
-Eigen::Vector3d Vec3(const nlohmann::json& v, const std::string& where) {
-  if (!v.is_array() || v.size() != 3) throw Error(where + ": expected [x, y, z]");
-  Eigen::Vector3d out;
-  for (int i = 0; i < 3; ++i) {
-    if (!v[i].is_number()) throw Error(fmt::format("{}[{}]: expected a number, got {}", where, i, v[i].dump()));
-    out(i) = v[i].get<double>();
-  }
-  return out;
 }
 
 std::string Str(const nlohmann::json& j, const char* key, const std::string& where, const std::string& fallback) {
@@ -191,12 +182,7 @@ std::vector<std::string> SessionRecordingFiles(const std::string& path, const Se
 }
 
 Session SessionFromJsonText(const std::string& text, const std::string& file) {
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::exception& e) {  // parse_error, or out_of_range.406 for 1e999
-    throw Error(fmt::format("{}: not valid JSON: {}", file, e.what()));
-  }
+  const nlohmann::json j = json_text::Parse(text, file);
   if (!j.is_object()) throw Error(file + ": expected a JSON object (a strapcal session, docs/session.md)");
   Session s;
   s.source = file;
@@ -265,7 +251,7 @@ Session SessionFromJsonText(const std::string& text, const std::string& file) {
       sp.label = Str(p, "label", where, fmt::format("p{:02d}", i));
       if (p.contains("orientation")) sp.c_b_n = ParseAttitude(p["orientation"], where + ".orientation", &sp.orientation);
       ParseWindow(p, where, &sp);
-      if (p.contains("accel_mean")) sp.accel_mean = Vec3(p["accel_mean"], where + ".accel_mean");
+      if (p.contains("accel_mean")) sp.accel_mean = json_text::Vector3(p["accel_mean"], where + ".accel_mean");
       sp.up_axis = Str(p, "up_axis", where, "");
       sp.suggested_orientation = Str(p, "suggested_orientation", where, "");
       s.positions.push_back(sp);
@@ -281,7 +267,7 @@ Session SessionFromJsonText(const std::string& text, const std::string& file) {
       if (sr.frame != "nav" && sr.frame != "body")
         throw Error(fmt::format("{}.frame: \"{}\"; expected \"nav\" (axis in ENU) or \"body\"", where, sr.frame));
       if (!r.contains("axis")) throw Error(where + ": missing \"axis\" [x, y, z]");
-      sr.axis = Vec3(r["axis"], where + ".axis");
+      sr.axis = json_text::Vector3(r["axis"], where + ".axis");
       if (!(sr.axis.norm() > 0) || !sr.axis.allFinite()) throw Error(where + ": \"axis\" is zero");
       sr.axis.normalize();
       if (r.contains("rate_radps")) sr.rate_radps = Num(r, "rate_radps", where);
