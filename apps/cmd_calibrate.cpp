@@ -104,8 +104,9 @@ void AddCalibrate(CLI::App& app) {
   auto* cmd = app.add_subcommand("calibrate", "Calibrate gyros and accelerometers from a session or from recording files");
   auto a = std::make_shared<Args>();
   cmd->add_option("input", a->inputs,
-                  "Session directory (holding session.json and its recording) or session.json; or recording file(s): "
-                  "one table, or the imu_tk pair (accel file, gyro file)")
+                  "Session directory (holding session.json and its recording, read as strapcal's imu.csv unless reader "
+                  "flags say otherwise) or session.json; or recording file(s): one table, or the imu_tk pair (accel "
+                  "file, gyro file)")
       ->required();
   cmd->add_option("--session", a->session,
                   "The positions and rotations of the recording(s) given (session.json, docs/session.md): no detection");
