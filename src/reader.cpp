@@ -302,6 +302,7 @@ TableReader::~TableReader() {
 void TableReader::Select(std::vector<int> slot_of_field, std::vector<std::string> describe, std::size_t slots) {
   slot_ = std::move(slot_of_field);
   slot_.resize(fields_, -1);
+  slot_.push_back(-2);  // past the last field: "too many fields"
   describe_ = std::move(describe);
   describe_.resize(fields_);
   slots_ = slots;
@@ -375,25 +376,30 @@ void TableReader::Parse(std::string_view line, TableRow* row) const {
   const char* const end = start + line.size();
   const bool ws = delim_ == Delimiter::kWhitespace;
   const char d = DelimChar(delim_);
+  const int* const slots = slot_.data();
+  double* const out = row->values.data();
+  const std::size_t nf = fields_;
   auto col = [&](const char* q) { return static_cast<long>(q - start) + 1; };
   std::size_t f = 0;
+  // slots[nf] is -2: a field past the last is "too many" (checked off the hot path).
   while (true) {
     while (p < end && (*p == ' ' || *p == '\t') && !(d == '\t' && *p == '\t')) ++p;
     if (ws && p == end) break;
-    if (f >= fields_)
-      throw Error(file_, row->line, col(p), fmt::format("expected {} fields, found more", fields_));
-    const int slot = slot_[f];
+    const char* const field = p;
+    const char* after_number = nullptr;
+    const int slot = slots[f];
     if (slot >= 0) {
       double v;
       const char* e = ParseNumber(p, end, &v);
-      // A number must end at a blank, the delimiter or the end of the line.
-      if (e == nullptr || (e < end && *e != d && *e != ' ' && *e != '\t')) NotANumber(*row, f, start, p, end);
+      if (e == nullptr) NotANumber(*row, f, start, p, end);
       if (!std::isfinite(v))
         throw Error(file_, row->line, col(p),
                     fmt::format("{}: expected a finite number, found \"{}\"", Describe(f),
                                 Printable(std::string_view(p, static_cast<std::size_t>(e - p)))));
-      row->values[static_cast<std::size_t>(slot)] = v;
-      p = e;
+      out[slot] = v;
+      p = after_number = e;
+    } else if (slot == -2) {
+      throw Error(file_, row->line, col(p), fmt::format("expected {} fields, found more", nf));
     } else if (!ws && p < end && *p == '"') {  // a quoted text field, never parsed
       ++p;
       while (p < end && !(*p == '"' && (p + 1 >= end || p[1] != '"'))) p += *p == '"' ? 2 : 1;
@@ -403,23 +409,26 @@ void TableReader::Parse(std::string_view line, TableRow* row) const {
     }
     ++f;
     if (ws) {
-      if (p < end && *p != ' ' && *p != '\t')
+      if (p < end && *p != ' ' && *p != '\t') {
+        if (p == after_number) NotANumber(*row, f - 1, start, field, end);  // "12abc"
         throw Error(file_, row->line, col(p),
                     fmt::format("after {}: expected whitespace between fields, found \"{}\"{}", Describe(f - 1),
                                 Printable(std::string_view(p, 1)),
                                 *p == ',' ? " (comma-separated data: use --delimiter comma or --format csv)" : ""));
+      }
       continue;
     }
     while (p < end && (*p == ' ' || (*p == '\t' && d != '\t'))) ++p;
     if (p == end) break;
-    if (*p != d)
+    if (*p != d) {
+      if (p == after_number) NotANumber(*row, f - 1, start, field, end);  // "12abc"
       throw Error(file_, row->line, col(p),
                   fmt::format("after {}: expected \"{}\" or the end of the line, found \"{}\"", Describe(f - 1),
                               ToString(delim_), Printable(std::string_view(p, 1))));
+    }
     ++p;
   }
-  if (f != fields_)
-    throw Error(file_, row->line, col(end), fmt::format("expected {} fields, found {}", fields_, f));
+  if (f != nf) throw Error(file_, row->line, col(end), fmt::format("expected {} fields, found {}", nf, f));
 }
 
 bool TableReader::Next(TableRow* row) {
@@ -633,7 +642,7 @@ bool RecordingReader::NextTable(Sample* s) {
     }
     const std::size_t index = rows_++;
     const double t = col_[0] >= 0 ? row.values[0] * time_factor_ : static_cast<double>(index) / o_.rate_hz;
-    if (!CheckTime(t, *a_, row.line)) continue;
+    if (have_last_ && !(t > last_t_) && !CheckTime(t, *a_, row.line)) continue;
     last_t_ = t;
     have_last_ = true;
     s->t = t;
@@ -690,7 +699,7 @@ bool RecordingReader::NextImuTk(Sample* s) {
       else ha = ReadTriad(*a_, &ta, &va);
       continue;
     }
-    if (!CheckTime(ta, *a_, a_->lines())) {
+    if (have_last_ && !(ta > last_t_) && !CheckTime(ta, *a_, a_->lines())) {
       ha = ReadTriad(*a_, &ta, &va);
       hb = ReadTriad(*b_, &tb, &vb);
       continue;
