@@ -110,7 +110,9 @@ void CheckInputMagnitude(const std::string& method, Sensor sensor, const std::ve
         "the prior's bias or scale factor is far off, or the {} cannot sense {} (MEMS gyros and Earth rate: "
         "method.md §5.4); give a better --prior{}",
         method, ToString(sensor), lo, hi, R, InputUnit(sensor), ToString(sensor), gyro ? "Earth rate" : "gravity",
-        gyro ? ", or calibrate the gyros by rotation (rate test)" : ""));
+        gyro ? ", or calibrate the gyros by rotation: --gyro-method rotation-integration (poses turned by hand) or "
+               "--method rate (a rate table)"
+             : ""));
 }
 
 }  // namespace strapcal

@@ -140,6 +140,7 @@ std::string ToJson(const Session& s) {
     if (p.c_b_n) x["orientation"] = Attitude(p.orientation, *p.c_b_n);
     PutWindow(p, &x);
     if (p.accel_mean) x["accel_mean"] = J(*p.accel_mean);
+    if (p.specific_force_mps2) x["specific_force_mps2"] = J(*p.specific_force_mps2);
     if (!p.up_axis.empty()) x["up_axis"] = p.up_axis;
     if (!p.suggested_orientation.empty()) x["suggested_orientation"] = p.suggested_orientation;
     pos.push_back(x);
@@ -252,6 +253,8 @@ Session SessionFromJsonText(const std::string& text, const std::string& file) {
       if (p.contains("orientation")) sp.c_b_n = ParseAttitude(p["orientation"], where + ".orientation", &sp.orientation);
       ParseWindow(p, where, &sp);
       if (p.contains("accel_mean")) sp.accel_mean = json_text::Vector3(p["accel_mean"], where + ".accel_mean");
+      if (p.contains("specific_force_mps2"))
+        sp.specific_force_mps2 = json_text::Vector3(p["specific_force_mps2"], where + ".specific_force_mps2");
       sp.up_axis = Str(p, "up_axis", where, "");
       sp.suggested_orientation = Str(p, "suggested_orientation", where, "");
       s.positions.push_back(sp);

@@ -381,6 +381,7 @@ Session SessionTemplate(const Recording& rec, const StaticDetection& d, const Se
     p.end_s = iv.mean.end_s;
     p.accel_mean = iv.mean.accel;
     const Eigen::Vector3d f = force(iv.mean.accel);
+    p.specific_force_mps2 = f;
     Eigen::Index axis = 0;
     f.cwiseAbs().maxCoeff(&axis);
     if (f.norm() > 0 && std::abs(f(axis)) / f.norm() >= cos_tol) {

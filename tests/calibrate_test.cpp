@@ -1,5 +1,5 @@
 // Tests of the calibration workflow (calibrate.hpp) through its public header
-// alone: simulated sessions (written by `strapcal simulate`) calibrated in the
+// alone (the only strapcal header included): simulated sessions (written by `strapcal simulate`) calibrated in the
 // library give the CLI's numbers and recover truth within their sigma;
 // statuses and messages for what a front end must tell its user.
 #include "strapcal/calibrate.hpp"
@@ -8,9 +8,9 @@
 
 #include <cmath>
 #include <filesystem>
+#include <fstream>
+#include <sstream>
 
-#include "strapcal/atomic_file.hpp"
-#include "strapcal/error.hpp"
 #include "test_util.hpp"
 
 namespace strapcal {
@@ -98,7 +98,9 @@ TEST(Calibrate, ASimulatedSessionGivesTheCliNumbersAndTruthWithinItsSigma) {
   const std::string out = test::TempDir("calibrate_lib") + "/r.json";
   const auto r = test::RunCli("calibrate " + dir + " --method norm-lm -q --out " + out);
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_EQ(ReadFile(out), ToJson(lib));
+  std::stringstream cli;
+  cli << std::ifstream(out).rdbuf();
+  EXPECT_EQ(cli.str(), ToJson(lib));
   // Against truth: the session's bias (turn-on plus the mean drift), within 3.5 sigma.
   const ImuModel truth = LoadTruthForComparison(dir + "/truth.json");
   ExpectWithinSigma(*lib.accel, truth.accel, 3.5, "accel");

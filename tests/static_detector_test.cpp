@@ -166,6 +166,7 @@ TEST(SessionTemplate, GivesOnePositionPerRestWithItsUpAxisAndOneRotationPerMotio
   EXPECT_EQ(s.positions[0].up_axis, "+z");
   EXPECT_EQ(s.positions[0].suggested_orientation, "ENU");
   EXPECT_FALSE(s.positions[0].c_b_n.has_value());  // a suggestion, never a commanded attitude
+  EXPECT_NEAR(s.positions[0].specific_force_mps2->norm(), 9.80665, 0.05);  // the detection's own norm fit
   for (const auto& rot : s.rotations) EXPECT_NEAR(*rot.angle_rad, 0.0, 1e-12);
   // What it writes, it reads back.
   const Session b = SessionFromJsonText(ToJson(s), "t.json");

@@ -33,6 +33,7 @@
 #include <vector>
 
 #include "strapcal/calibration_result.hpp"
+#include "strapcal/error.hpp"
 #include "strapcal/reader.hpp"
 #include "strapcal/recording.hpp"
 #include "strapcal/rotation_integration.hpp"

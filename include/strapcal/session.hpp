@@ -38,6 +38,7 @@ struct SessionPosition : SessionWindow {
   std::string orientation;      ///< ENU letters of c_b_n when level, else "" (then the quaternion serves)
   // What `detect --write-session` saw, for the user checking the template; calibrations ignore it.
   std::optional<Eigen::Vector3d> accel_mean;  ///< mean accelerometer output (the recording's accel unit)
+  std::optional<Eigen::Vector3d> specific_force_mps2;  ///< mean specific force in the body frame (m/s^2)
   std::string up_axis;                        ///< body axis nearest to up, e.g. "+z", "-x"; "" when tilted
   std::string suggested_orientation;          ///< ENU letters with that axis up; heading not known
 };

@@ -112,7 +112,9 @@ struct SessionTemplateOptions {
 
 /// A session template of a recording from its detected rests, for the user to
 /// check and pass to `calibrate --session`: one position per interval (its
-/// window in s, the mean accelerometer output, and where the specific force is
+/// window in s, the mean accelerometer output and specific force (m/s^2: as
+/// read, through the prior, or through the detection's own norm fit with
+/// positive scale factors), and where the specific force is
 /// near a body axis that axis as `up_axis` with ENU letters that put it up as
 /// `suggested_orientation`; the heading is not known), and one rotation per
 /// motion between consecutive rests (frame "body", the axis and angle of the
