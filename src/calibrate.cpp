@@ -358,10 +358,12 @@ CalibrationResult Calibrate(const Session& session, const Recording& recording, 
                             const Prior& prior) {
   if (const std::string e = options.Validate(); !e.empty()) throw UsageError(e);
   CheckRecording(recording);
-  Run run{recording, &session, {}, ResolveSite(session.site, options), options, {}, {}, false, {}};
+  Session resolved = session;  // sample windows as times, for every method alike
+  ResolveWindows(&resolved, recording);
+  Run run{recording, &resolved, {}, ResolveSite(session.site, options), options, {}, {}, false, {}};
   ResolvePrior(run, session.nominal, prior);
   if (options.method != Method::kRate)
-    run.intervals = AverageSessionWindows(recording, session, options.trim_s, 20, &run.spec);
+    run.intervals = AverageSessionWindows(recording, resolved, options.trim_s, 20, &run.spec);
   return Finish(run);
 }
 
