@@ -26,8 +26,9 @@
 /// failed) with `message`.
 ///
 /// Messages name the CLI flags (`--accept-weak-design`); each option below
-/// names its flag, which is the option's name with dashes, so a front end
-/// maps the advice to its own control mechanically.
+/// names its flag: the option's name with dashes, less a unit suffix
+/// (accept_weak_design ↔ --accept-weak-design, gravity_mps2 ↔ --gravity), so a
+/// front end maps the advice to its own control mechanically.
 #include <optional>
 #include <string>
 #include <vector>
