@@ -646,7 +646,8 @@ void Finish(const Problem& pb, const VectorXd& th, const MatrixXd& cov_th, Triad
 
 double Rms(const VectorXd& r) { return r.size() ? std::sqrt(r.squaredNorm() / r.size()) : 0; }
 
-// Levenberg-Marquardt (levenberg_marquardt.hpp) on the normalized parameters, method.md §8.2 B.
+// Levenberg-Marquardt with Marquardt scaling, method.md §8.2 B.
+// The one driver (levenberg_marquardt.hpp), on the normalized parameters.
 TriadCalibration SolveLM(Problem& pb, const NormOptions& o) {
   TriadCalibration out;
   out.sensor = pb.sensor;

@@ -2,8 +2,8 @@
 /// @file known_attitude.hpp
 /// Known-attitude (turntable) least squares of one triad from static
 /// positions with commanded orientations: classic six-position, 12, cube24,
-/// the paper's 24-position test or any other set (method.md §2.6, §5.1, §6);
-/// the sets themselves are procedure presets (procedure.hpp, StaticAttitudes).
+/// the paper's 24-position test or any other set (method.md §2.6, §5.1, §6).
+/// The sets themselves are procedure presets (procedure.hpp, StaticAttitudes).
 #include <Eigen/Core>
 #include <optional>
 #include <string>

@@ -41,11 +41,12 @@ struct StaticInterval {
 };
 
 /// Flicker noise correlated over more than a dwell does not show in the
-/// batch means of that dwell, yet moves its mean: each SEM then gets the
-/// flicker floor FlickerFloor() added in quadrature (method.md §5.1:
-/// sigma_eff^2 ~ N^2/T + (0.664 B)^2). 1.38 is the ratio for a 300 s mean of
-/// strapcal's simulated flicker; ideal 1/f noise gives 1.6-2.1 relative to the
-/// mean of 6-24 positions.
+/// batch means of that dwell, yet moves its mean: each SEM then gets
+/// (kFlickerFactor * 0.664 B) added in quadrature, B the bias instability
+/// of the noise specification (method.md §5.1: sigma_eff^2 ~ N^2/T + (0.664 B)^2).
+/// 1.38 is the ratio for a 300 s mean of strapcal's simulated flicker;
+/// ideal 1/f noise gives 1.6-2.1 relative to the mean of 6-24 positions.
+/// FlickerFloor() is that floor, the one formula for it.
 inline constexpr double kFlickerFactor = 1.38;
 
 /// The flicker floor of one mean of a triad with noise specification `spec`:
