@@ -66,7 +66,7 @@ void Calibrate(benchmark::State& st, const Data& d) {
   std::size_t samples = 0;
   double max_z = 0;
   for (auto _ : st) {
-    const SystematicResult r = SystematicCalibrate(d.rec, rests, d.session.site, d.session.nominal, o);
+    const SystematicResult r = SystematicCalibrate(d.rec, rests, d.session.site.value(), d.session.nominal.value(), o);
     passes = r.passes;
     samples = r.samples;
     const auto truth = sys_study::TruthTerms(r, d.truth);  // the result is right, not only fast
@@ -90,10 +90,10 @@ void BM_SystematicSys19(benchmark::State& st) { Calibrate(st, Sys19()); }
 // Baseline: the strapdown navigation alone over the hour's samples (one pass, no filter).
 void BM_StrapdownOnlyOneHour(benchmark::State& st) {
   const Data& d = Hour();
-  const TriadModel& g = d.session.nominal.gyro;
-  const TriadModel& a = d.session.nominal.accel;
+  const TriadModel& g = d.session.nominal.value().gyro;
+  const TriadModel& a = d.session.nominal.value().accel;
   for (auto _ : st) {
-    Strapdown nav(d.session.site, Eigen::Matrix3d::Identity());
+    Strapdown nav(d.session.site.value(), Eigen::Matrix3d::Identity());
     for (std::size_t k = 1; k < d.rec.size(); ++k) {
       const double dt = d.rec.t[k] - d.rec.t[k - 1];
       nav.Update((d.rec.gyro[k] - g.bias * dt).cwiseQuotient(g.scale_factor),

@@ -15,7 +15,7 @@
 #include "strapcal/known_attitude.hpp"
 #include "strapcal/norm_calibration.hpp"
 #include "strapcal/position_mean.hpp"
-#include "strapcal/rate_test.hpp"
+#include "strapcal/rate_table.hpp"
 #include "systematic_support.hpp"
 
 using namespace strapcal;
@@ -94,7 +94,7 @@ int main(int argc, char** argv) {
         SystematicOptions o;
         o.samples = SampleOutput::kIncrements;
         const SystematicResult res = SystematicCalibrate(run.rec, RestsFromSession(run.session, run.rec, o.samples),
-                                                         run.session.site, run.session.nominal, o);
+                                                         run.session.site.value(), run.session.nominal.value(), o);
         const auto truth = TruthTerms(res, run.truth);
         Column& c = col[std::string("systematic ") + (proc[0] == 's' ? "sys19" : "hand")];
         for (const auto& t : res.terms) {
@@ -106,11 +106,11 @@ int main(int argc, char** argv) {
       }
       {  // norm: best6, accelerometers by NormLM m6, gyros tilt-aided m6
         const SimRun run = SimulateAt(imu, "best6", unit, SampleOutput::kRates, 50, 8000 + s);
-        const auto pos = AveragePositions(run.rec, run.session, 2.0, 20, &run.session.nominal);
+        const auto pos = AveragePositions(run.rec, run.session, 2.0, 20, &run.session.nominal.value());
         NormOptions no;
         no.model = NormModel::kM6;  // six positions: the paper's model, K and B
-        const TriadCalibration acc = NormLM(Sensor::kAccel, pos, run.session.site.gravity_mps2, run.session.nominal.accel, no);
-        const TriadCalibration gyr = TiltAidedGyro(pos, acc, run.session.site, run.session.nominal.gyro, no);
+        const TriadCalibration acc = NormLM(Sensor::kAccel, pos, run.session.site.value().gravity_mps2, run.session.nominal.value().accel, no);
+        const TriadCalibration gyr = TiltAidedGyro(pos, acc, run.session.site.value(), run.session.nominal.value().gyro, no);
         Column& c = col["norm best6"];
         AddTriad(c, acc, TriangularEquivalent(run.truth.imu.accel), run.truth.accel_session_bias, true);
         AddTriad(c, gyr, TriangularEquivalent(run.truth.imu.gyro), run.truth.gyro_session_bias, true);
@@ -121,14 +121,14 @@ int main(int argc, char** argv) {
         const SimRun rate = SimulateAt(imu, "rate", unit, SampleOutput::kRates, 50, 9000 + s);
         RateTestOptions ro;
         ro.sem_floor_counts = kFlickerFactor * 0.664 *
-                              rate.session.nominal.gyro.bias_instability.cwiseProduct(
-                                  rate.session.nominal.gyro.scale_factor.cwiseAbs());
-        const RateTestResult rt = RateTestCalibrate(rate.rec, RateRunsFromSession(rate.session), rate.session.site, ro);
+                              rate.session.nominal.value().gyro.bias_instability.cwiseProduct(
+                                  rate.session.nominal.value().gyro.scale_factor.cwiseAbs());
+        const RateTestResult rt = RateTestCalibrate(rate.rec, RateRunsFromSession(rate.session), rate.session.site.value(), ro);
         const SimRun p24 = SimulateAt(imu, "paper24", unit, SampleOutput::kRates, 50, 9500 + s);
-        const auto pos = AveragePositions(p24.rec, p24.session, 2.0, 20, &p24.session.nominal);
+        const auto pos = AveragePositions(p24.rec, p24.session, 2.0, 20, &p24.session.nominal.value());
         KnownAttitudeOptions ko;
         ko.sensor = Sensor::kAccel;
-        const KnownAttitudeResult ka = KnownAttitudeCalibrate(pos, p24.session.site, ko);
+        const KnownAttitudeResult ka = KnownAttitudeCalibrate(pos, p24.session.site.value(), ko);
         Column& c = col["traditional"];
         AddTriad(c, rt.calibration, rate.truth.imu.gyro, rate.truth.gyro_session_bias, true);
         AddTriad(c, ka.calibration, p24.truth.imu.accel, p24.truth.accel_session_bias, true);

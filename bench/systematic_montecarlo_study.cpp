@@ -32,8 +32,8 @@ int main(int argc, char** argv) {
         o.samples = output;
         try {
           const SystematicResult res =
-              SystematicCalibrate(run.rec, RestsFromSession(run.session, run.rec, output), run.session.site,
-                                  run.session.nominal, o);
+              SystematicCalibrate(run.rec, RestsFromSession(run.session, run.rec, output), run.session.site.value(),
+                                  run.session.nominal.value(), o);
           mc.Add(res, TruthTerms(res, run.truth), 3.5);
           chi2dof += res.chi2 / res.dof / trials;
         } catch (const std::exception& e) {

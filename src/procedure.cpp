@@ -9,6 +9,7 @@
 #include "strapcal/error.hpp"
 #include "strapcal/orientation.hpp"
 #include "strapcal/units.hpp"
+#include "json_text.hpp"
 
 namespace strapcal {
 namespace {
@@ -65,7 +66,9 @@ Procedure Polar6(double latitude_deg) {
 }
 
 Procedure Tilted12() {
-  Procedure p = FromLetters("tilted12", {"UNW", "DNE", "NUE", "EDN", "ENU", "NED"});
+  Procedure p{"tilted12", {}};
+  for (int axis = 0; axis < 3; ++axis)
+    for (bool up : {true, false}) p.steps.push_back(Static(AxisUpLetters(axis, up)));
   const char* bases[3] = {"UNW", "WUN", "NWU"};
   const int angles[2] = {45, -45};
   for (const char* b : bases)
@@ -244,13 +247,31 @@ std::string ValidateTurn(const ProcedureTurn& t) {
   return "";
 }
 
+const char* AxisUpLetters(int axis, bool up) {
+  static const char* kUp[3] = {"UNW", "NUE", "ENU"};
+  static const char* kDown[3] = {"DNE", "EDN", "NED"};
+  return (up ? kUp : kDown)[axis];
+}
+
+std::vector<Eigen::Matrix3d> StaticAttitudes(const Procedure& p) {
+  std::vector<Eigen::Matrix3d> out;
+  for (const ProcedureStep& s : p.steps)
+    if (s.kind == ProcedureStep::Kind::kStatic) out.push_back(s.c_b_n);
+  return out;
+}
+
 std::vector<std::string> ProcedurePresetNames() {
   return {"classic6", "best6", "paper-table3", "cube24", "paper24", "tilted12", "polar6", "rate", "sys19",
           "hand-sequence"};
 }
 
 Procedure ProcedurePreset(const std::string& name, double latitude_deg, double rate_radps, double turns) {
-  if (name == "classic6") return FromLetters(name, {"UNW", "DNE", "NUE", "EDN", "ENU", "NED"});
+  if (name == "classic6") {
+    Procedure p{name, {}};
+    for (int axis = 0; axis < 3; ++axis)
+      for (bool up : {true, false}) p.steps.push_back(Static(AxisUpLetters(axis, up)));
+    return p;
+  }
   if (name == "best6") return FromLetters(name, {"ENU", "ESD", "NUE", "SDE", "UEN", "DES"});
   // Table 3 rows 1, 2, 5, 6 are legible; rows 3-4 were lost. docs/theory.md §5.4 completes
   // them with SDE and DES (the best level completion found there).
@@ -287,12 +308,7 @@ Procedure ProcedurePreset(const std::string& name, double latitude_deg, double r
 Procedure LoadProcedure(const std::string& file) { return ProcedureFromJsonText(ReadFile(file), file); }
 
 Procedure ProcedureFromJsonText(const std::string& text, const std::string& file) {
-  nlohmann::json j;
-  try {
-    j = nlohmann::json::parse(text);
-  } catch (const nlohmann::json::exception& e) {  // parse_error, or out_of_range.406 for 1e999
-    throw Error(fmt::format("{}: not valid JSON: {}", file, e.what()));
-  }
+  const nlohmann::json j = json_text::Parse(text, file);
   if (!j.is_object()) throw Error(file + ": expected a JSON object {\"name\": ..., \"steps\": [...]}");
   Procedure p;
   if (j.contains("name") && !j["name"].is_string()) throw Error(file + ": \"name\" must be a string");

@@ -1374,7 +1374,8 @@ CalibrationResult SystematicResult::ToCalibrationResult(const Site& site, const 
     c.covariance.resize(k, k);
     for (int i = 0; i < k; ++i)
       for (int j = 0; j < k; ++j) c.covariance(i, j) = jac[i] * jac[j] * covariance(idx[i], idx[j]);
-    c.converged = converged;
+    c.status = converged ? CalibrationStatus::kConverged : CalibrationStatus::kNoConvergence;
+    if (!converged) c.message = termination;
     c.iterations = passes;
     c.termination = termination;
     for (std::size_t p = 0; p < pass_steps.size(); ++p) {

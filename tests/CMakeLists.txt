@@ -30,6 +30,13 @@ if(NOT STRAPCAL_SANITIZE AND NOT STRAPCAL_TSAN)
   set_tests_properties(InstalledPackageIsFoundByADownstreamProject PROPERTIES TIMEOUT 300
                        ENVIRONMENT "TMPDIR=${STRAPCAL_TEST_TMPDIR}")
 
+  # docs/theory.md ties each equation to a test: every file and TEST it names exists.
+  find_package(Python3 COMPONENTS Interpreter QUIET)
+  if(Python3_Interpreter_FOUND)
+    add_test(NAME TheoryPageNamesOnlyTestsThatExist
+             COMMAND ${Python3_EXECUTABLE} ${CMAKE_CURRENT_SOURCE_DIR}/docs/check_theory_refs.py ${PROJECT_SOURCE_DIR})
+  endif()
+
   # The HTML report in headless Chromium (tests/browser/run.sh): skipped (exit 77) without Chromium or node.
   add_test(NAME ReportOpensInHeadlessChromium
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/browser/run.sh $<TARGET_FILE:strapcal_cli>

@@ -16,6 +16,7 @@
 #include "../bench/allan_reference.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/units.hpp"
+#include "test_util.hpp"
 
 using strapcal::Allan;
 using strapcal::AllanCurve;
@@ -25,28 +26,7 @@ using strapcal::TauSelection;
 
 namespace {
 
-// Box–Muller standard normals from a seeded mt19937_64 (independent of the
-// standard library's distribution implementation).
-class Normal {
- public:
-  explicit Normal(std::uint64_t seed) : gen_(seed) {}
-  double operator()() {
-    if (have_) { have_ = false; return spare_; }
-    double u1;
-    do u1 = Uniform(); while (u1 <= 0.0);
-    const double u2 = Uniform();
-    const double r = std::sqrt(-2.0 * std::log(u1)), a = 2.0 * strapcal::units::kPi * u2;
-    spare_ = r * std::sin(a);
-    have_ = true;
-    return r * std::cos(a);
-  }
-
- private:
-  double Uniform() { return static_cast<double>(gen_() >> 11) * 0x1.0p-53; }
-  std::mt19937_64 gen_;
-  bool have_ = false;
-  double spare_ = 0;
-};
+using strapcal::test::Normal;
 
 // Overlapping ADEV by direct summation of m-sample averages (long double).
 double ReferenceAdev(const std::vector<double>& y, std::size_t m) {
@@ -500,7 +480,7 @@ TEST(AllanCli, RejectsANonFiniteSampleWithFileAndLine) {
   std::fclose(f);
   const CliRun r = RunCli("allan " + csv + " --out " + dir + "/a.json", dir);
   EXPECT_EQ(r.code, 1);
-  EXPECT_EQ(r.err, "strapcal allan: " + csv + ":3:3: column \"gy\": sample is not finite (nan)\n");
+  EXPECT_EQ(r.err, "strapcal allan: " + csv + ":3:8: column 3 \"gy\" (rad/s): expected a finite number, found \"nan\"\n");
   EXPECT_FALSE(std::filesystem::exists(dir + "/a.json"));
   std::filesystem::remove_all(dir);
 }
@@ -523,7 +503,7 @@ TEST(AllanCli, RejectsAnUnknownChannelAsBadUsage) {
   const std::string csv = WriteCsv(dir, 100, 1);
   const CliRun r = RunCli("allan " + csv + " --channels gx,qq --out " + dir + "/a.json", dir);
   EXPECT_EQ(r.code, 2);
-  EXPECT_EQ(r.err, "strapcal allan: unknown channel \"qq\"; the file has gx, gy, gz, ax, ay, az\n");
+  EXPECT_EQ(r.err, "strapcal allan: unknown channel \"qq\"; expected gx, gy, gz, ax, ay or az\n");
   std::filesystem::remove_all(dir);
 }
 

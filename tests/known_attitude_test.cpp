@@ -1,4 +1,5 @@
 #include "strapcal/known_attitude.hpp"
+#include "strapcal/procedure.hpp"
 
 #include <gtest/gtest.h>
 
@@ -19,21 +20,10 @@ namespace {
 
 constexpr double kDwell = 300.0;  // s per position
 
-// The paper's 24-position design (docs/theory.md §8.2): UNW, WUN, NWU each turned
-// about North in 45 deg steps.
-std::vector<Eigen::Matrix3d> Paper24() {
-  std::vector<Eigen::Matrix3d> out;
-  for (const char* start : {"UNW", "WUN", "NWU"})
-    for (int k = 0; k < 8; ++k)
-      out.push_back(RotateAboutNavAxis(OrientationFromLetters(start), Eigen::Vector3d::UnitY(), k * 45.0 * units::kDeg));
-  return out;
-}
-
-std::vector<Eigen::Matrix3d> Classic6() {
-  std::vector<Eigen::Matrix3d> out;
-  for (const char* l : {"UNW", "DNE", "WUN", "EDN", "ENU", "WND"}) out.push_back(OrientationFromLetters(l));
-  return out;
-}
+// The designs are the procedure presets: the paper's 24 positions (docs/theory.md
+// §8.2: UNW, WUN, NWU each turned about North in 45 deg steps) and the classic six.
+std::vector<Eigen::Matrix3d> Paper24() { return StaticAttitudes(ProcedurePreset("paper24", 43.88)); }
+std::vector<Eigen::Matrix3d> Classic6() { return StaticAttitudes(ProcedurePreset("classic6", 43.88)); }
 
 // Cube corners: gravity along (±1, ±1, ±1)/√3 in body, so every |u_i| = g/√3.
 std::vector<Eigen::Matrix3d> CubeCorners() {
@@ -111,7 +101,7 @@ TEST(KnownAttitude, Paper24PositionDesignRecoversAccelBiasScaleAndMisalignmentWi
                   (c.bias(0) - truth.bias(0)) / std::fabs(truth.scale_factor(0)) / units::kMicroG,
                   (c.scale_factor(0) / truth.scale_factor(0) - 1) / units::kPpm,
                   ((*c.misalignment)(0, 1) - truth.misalignment(0, 1)) / units::kArcsec, r.BriefReport().c_str());
-      // known_att.py (paper24, known attitude): sd(b) = 0.204 σ_u, sd(K)/K = 0.354 σ_u/g with
+      // Known-attitude CRLB on paper24 (docs/theory.md §6.3): sd(b) = 0.204 σ_u, sd(K)/K = 0.354 σ_u/g with
       // σ_u = 10 ug/√Hz / √300 s = 0.577 ug; reported 1σ may be inflated by χ²/dof ≥ 1.
       const double sigma_u = 10.0 / std::sqrt(kDwell);  // ug
       const double sd_b = c.bias_sd(0) / std::fabs(c.scale_factor(0)) / units::kMicroG;
@@ -207,7 +197,7 @@ TEST(KnownAttitude, TwentyArcsecTablePointingErrorDegradesAccelBiasByAboutGTimes
               trials, rms_clean(0), rms_clean(1), rms_clean(2), rms_point(0), rms_point(1), rms_point(2),
               predicted(0), predicted(1), predicted(2), reported(0), reported(1), reported(2), g_dtheta_ug);
   for (int i = 0; i < 3; ++i) {
-    // Noise only: known_att.py's 0.204 σ_u = 0.118 ug (±5 % from 200 trials).
+    // Noise only: the CRLB's 0.204 σ_u = 0.118 ug (±5 % from 200 trials).
     EXPECT_NEAR(rms_clean(i), 0.204 * 10.0 / std::sqrt(kDwell), 0.15 * 0.118);
     // Degraded about 140×, to g·δθ·√(Σ_p (1 − u_pi²/g²))/P = g·δθ/6 = 16.2 ug on this design.
     EXPECT_NEAR(predicted(i), g_dtheta_ug / 6.0, 0.01 * g_dtheta_ug / 6.0);
@@ -354,13 +344,16 @@ TEST(KnownAttitudeOptions, DefaultsAreValidAndANegativePointingErrorIsRejected) 
   EXPECT_THROW(KnownAttitudeCalibrate({}, PaperSite(), o), UsageError);
 }
 
-TEST(KnownAttitudeDesigns, AreTheTestsDesignsAndSeeEveryAxis) {
-  const auto six = ClassicSixPositionAttitudes();
-  const auto p24 = Paper24PositionAttitudes();
+TEST(KnownAttitudeDesigns, ThePresetsPointEveryAxisUpAndDown) {
+  const auto six = Classic6();
+  const auto p24 = Paper24();
   ASSERT_EQ(six.size(), 6u);
   ASSERT_EQ(p24.size(), 24u);
-  for (int k = 0; k < 6; ++k) EXPECT_TRUE(six[k].isApprox(Classic6()[k], 1e-15));
-  for (int k = 0; k < 24; ++k) EXPECT_TRUE(p24[k].isApprox(Paper24()[k], 1e-15));
+  // Classic six: x, y, z up then down, in that order.
+  for (int k = 0; k < 6; ++k) {
+    const Eigen::Vector3d up_in_body = six[k].transpose() * Eigen::Vector3d::UnitZ();
+    EXPECT_NEAR(up_in_body(k / 2), k % 2 == 0 ? 1.0 : -1.0, 1e-15) << k;
+  }
   // Position 3 of the 24 is ENU (docs/theory.md §8.2).
   EXPECT_TRUE(p24[2].isApprox(OrientationFromLetters("ENU"), 1e-12));
 }

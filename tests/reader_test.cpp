@@ -89,13 +89,13 @@ TEST(Reader, MapsColumnsByIndex) {
 TEST(Reader, ReportsNonNumericFieldWithFileLineAndColumn) {
   const std::string d = test::TempDir("reader_bad");
   const std::string f = Write(d, "r.csv", "0,1,2,3,4,5,6\n1,1,2,n/a,4,5,6\n");
-  EXPECT_EQ(ErrorOf({f}, {}), f + ":2:7: field 4: expected a number, found \"n/a\"");
+  EXPECT_EQ(ErrorOf({f}, {}), f + ":2:7: column 4 \"gz\" (counts): expected a number, found \"n/a\"");
 }
 
 TEST(Reader, ReportsNanAsNotFinite) {
   const std::string d = test::TempDir("reader_nan");
   const std::string f = Write(d, "r.csv", "0,1,2,3,4,5,6\n1,1,2,3,nan,5,6\n");
-  EXPECT_EQ(ErrorOf({f}, {}), f + ":2:9: field 5: expected a finite number, found \"nan\"");
+  EXPECT_EQ(ErrorOf({f}, {}), f + ":2:9: column 5 \"ax\" (counts): expected a finite number, found \"nan\"");
 }
 
 TEST(Reader, ReportsWrongFieldCount) {
@@ -107,7 +107,13 @@ TEST(Reader, ReportsWrongFieldCount) {
 TEST(Reader, ReportsTimeThatDoesNotIncrease) {
   const std::string d = test::TempDir("reader_time");
   const std::string f = Write(d, "r.csv", "0,1,2,3,4,5,6\n0,1,2,3,4,5,6\n");
-  EXPECT_EQ(ErrorOf({f}, {}), f + ":2: time 0 s does not increase (previous sample at 0 s)");
+  EXPECT_EQ(ErrorOf({f}, {}),
+            f + ":2:1: time 0 s repeats the previous sample's: remove the duplicated row (--skip-bad-lines skips it)");
+  // Out of order: the message says how to sort the rows (headerless comma-separated, time in column 1).
+  const std::string g = Write(d, "g.csv", "1,1,2,3,4,5,6\n0.5,1,2,3,4,5,6\n");
+  EXPECT_EQ(ErrorOf({g}, {}), g + ":2:1: time 0.5 s is before the previous sample's (1 s): the rows are out of time order; "
+                                  "sort them by time first, e.g. sort -t, -k1,1g " + g +
+                                  " > sorted (--skip-bad-lines skips such rows instead)");
 }
 
 TEST(Reader, SkipsAndCountsBadLinesWhenAsked) {
@@ -119,7 +125,7 @@ TEST(Reader, SkipsAndCountsBadLinesWhenAsked) {
   const Recording r = ReadRecording({f}, o, &rep);
   EXPECT_EQ(r.size(), 3u);
   EXPECT_EQ(rep.skipped, 2u);
-  EXPECT_EQ(rep.first_skipped[0], f + ":2:1: field 1: expected a number, found \"garbage\"");
+  EXPECT_EQ(rep.first_skipped[0], f + ":2:1: column 1 \"t\" (s): expected a number, found \"garbage\"");
 }
 
 TEST(Reader, EmptyAndMissingFilesAreErrors) {
@@ -165,8 +171,80 @@ TEST(Reader, ImuTkRejectsCommaSeparatedData) {
   const std::string g = Write(d, "gyro.mat", "1,7,8,9\n2,1,2,3\n");
   ReaderOptions o;
   o.format = RecordingFormat::kImuTk;
-  EXPECT_EQ(ErrorOf({a, g}, o), a + ":2: expected 4 whitespace-separated fields per line (t x y z) in the imu_tk "
-                                    "format, found 1 in \"2,1,2,3\" (comma-separated data: use --delimiter comma)");
+  EXPECT_EQ(ErrorOf({a, g}, o), a + ":1: expected 4 whitespace-separated fields per line (t x y z) in the imu_tk "
+                                    "format, found 1 in \"1,1,2,3\" (comma-separated data: use --delimiter comma)");
+}
+
+TEST(Reader, ColumnsNotMappedAreNeverParsedSoTextColumnsCannotBreakAFile) {
+  const std::string d = test::TempDir("reader_text");
+  const std::string f = Write(d, "r.csv",
+                              "t,section,gx,gy,gz,ax,ay,az,note\n"
+                              "0,rest 1,1,2,3,4,5,6,\"a, quoted, note\"\n"
+                              "0.5,rest 1,1,2,3,4,5,7,\n"
+                              "1,turn,1,2,3,4,5,8,nan\n");
+  const Recording r = ReadRecording({f}, {});
+  ASSERT_EQ(r.size(), 3u);
+  EXPECT_EQ(r.accel[2].z(), 8.0);
+  // Mapped, a text column is an error that names it.
+  ReaderOptions o;
+  o.SetColumns("gx=section");
+  EXPECT_EQ(ErrorOf({f}, o), f + ":2:3: column 2 \"section\" (gx, counts): expected a number, found \"rest\"");
+  // Without a header, a text column is no header (it is text in every line): map by index.
+  const std::string g = Write(d, "g.csv", "0,rest,1,2,3,4,5,6\n0.5,rest,1,2,3,4,5,7\n");
+  ReaderOptions h;
+  h.SetColumns("t=1,gx=3,gy=4,gz=5,ax=6,ay=7,az=8");
+  const Recording rg = ReadRecording({g}, h);
+  ASSERT_EQ(rg.size(), 2u);
+  EXPECT_EQ(rg.gyro[1], Eigen::Vector3d(1, 2, 3));
+}
+
+TEST(Reader, ARecordingWithoutTimeGetsTheSampleIndexOverTheRate) {
+  const std::string d = test::TempDir("reader_rate");
+  const std::string f = Write(d, "r.csv", "gx,gy,gz,ax,ay,az\n1,2,3,4,5,6\n1,2,3,4,5,6\n1,2,3,4,5,6\n");
+  ReaderOptions o;
+  EXPECT_EQ(ErrorOf({f}, o), f + ":1: expected a column \"t\" in the header, found \"gx, gy, gz, ax, ay, az\"; map it "
+                                 "with --columns t=NAME, or give --rate HZ for a recording without time");
+  o.rate_hz = 200;
+  const Recording r = ReadRecording({f}, o);
+  ASSERT_EQ(r.size(), 3u);
+  EXPECT_DOUBLE_EQ(r.t[2], 2.0 / 200);
+  // Headerless: the six sensor columns come first.
+  const std::string g = Write(d, "g.csv", "1,2,3,4,5,6\n1,2,3,4,5,7\n");
+  EXPECT_EQ(ReadRecording({g}, o).accel[1].z(), 7.0);
+  // A time column mapped with --rate is a sample counter only when said so.
+  o.SetColumns("t=1");
+  EXPECT_EQ(o.Validate(), "invalid option: --rate 200 and --columns t=1: with --rate the time is sample index / rate "
+                          "and no time column is read; give --time-unit samples if column 1 counts samples, or drop --rate");
+}
+
+TEST(Reader, ASampleCounterBecomesSecondsThroughTheRate) {
+  const std::string d = test::TempDir("reader_counter");
+  const std::string f = Write(d, "r.csv", "counter;gx;gy;gz;ax;ay;az\n1000;1;2;3;4;5;6\n1001;1;2;3;4;5;6\n1003;1;2;3;4;5;6\n");
+  ReaderOptions o;
+  o.SetColumns("t=counter");
+  o.time_unit = TimeUnit::kSamples;
+  EXPECT_EQ(o.Validate(), "invalid option: time unit samples (a sample counter) needs the sample rate: give --rate HZ");
+  o.rate_hz = 100;
+  const Recording r = ReadRecording({f}, o);
+  ASSERT_EQ(r.size(), 3u);
+  EXPECT_DOUBLE_EQ(r.t[0], 10.0);
+  EXPECT_DOUBLE_EQ(r.t[2], 10.03);  // a dropped sample keeps its gap
+}
+
+TEST(Reader, UnitWordsAreOneListForEveryCommand) {
+  const std::string d = test::TempDir("reader_units");
+  const std::string f = Write(d, "r.csv", "t,gx,gy,gz,ax,ay,az\n0,1,2,3,1000,0,0\n1,1,2,3,0,1e6,0\n");
+  ReaderOptions o;
+  o.gyro_unit = ParseValueUnit("deg/s");
+  o.accel_unit = ParseValueUnit("mg");
+  Recording r = ReadRecording({f}, o);
+  EXPECT_DOUBLE_EQ(r.gyro[0].x(), units::kDeg);
+  EXPECT_DOUBLE_EQ(r.accel[0].x(), units::kStandardGravity);
+  o.accel_unit = ParseValueUnit("ug");
+  r = ReadRecording({f}, o);
+  EXPECT_DOUBLE_EQ(r.accel[1].y(), units::kStandardGravity);
+  o.accel_unit = ValueUnit::kDegPerS;
+  EXPECT_EQ(o.Validate(), "invalid option: accel unit = deg/s; expected counts, m/s^2, g, mg or ug");
 }
 
 TEST(Reader, ReadsTheXsensPair) {

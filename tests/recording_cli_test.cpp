@@ -1,5 +1,5 @@
 // Tool-level tests of `strapcal calibrate RECORDING...` and `strapcal apply`,
-// including every bad-input row of peers-imu_tk.md §4 (exit code, one clear
+// including every bad-input case that imu_tk mishandles (exit code, one clear
 // message, no output file; or with --skip-bad-lines a correct result and a warning).
 #include <gtest/gtest.h>
 
@@ -13,6 +13,7 @@
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/rng.hpp"
 #include "strapcal/sensor_model.hpp"
+#include "strapcal/units.hpp"
 #include "test_util.hpp"
 
 namespace strapcal {
@@ -92,7 +93,7 @@ TEST(CalibrateRecording, NeedsGravityOrLatitude) {
   EXPECT_NE(r.err.find("needs the local gravity"), std::string::npos) << r.err;
 }
 
-// --- peers-imu_tk.md bad-input table ---------------------------------------
+// --- bad input that imu_tk mishandles ----------------------------------------
 
 TEST(BadInput, EmptyFileIsAClearError) {
   const std::string d = test::TempDir("bad_empty");
@@ -115,7 +116,7 @@ std::vector<std::string> Garbage(std::vector<std::string> l) {
 TEST(BadInput, GarbageLinesFailByDefaultAtTheirLine) {
   const std::string d = test::TempDir("bad_garbage");
   const std::string acc = Save(d + "/acc.mat", Garbage(Lines(kXsensAcc)));
-  ExpectOneError(RunCal(d, acc, kXsensGyro), "acc.mat:5002:1: field 1: expected a number, found \"this\"");
+  ExpectOneError(RunCal(d, acc, kXsensGyro), "acc.mat:5002:1: column 1 (t, s): expected a number, found \"this\"");
 }
 
 TEST(BadInput, GarbageLinesAreSkippedWithTheFlagAndGiveTheCleanResult) {
@@ -195,7 +196,13 @@ TEST(BadInput, OnlyTwoStaticIntervalsIsAClearError) {
   a.resize(6600);  // first 66 s
   g.resize(6600);
   const Case c = RunCal(d, Save(d + "/acc.mat", a), Save(d + "/gyro.mat", g));
-  ExpectOneError(c, "static detection failed: at most 2 static intervals found");
+  EXPECT_EQ(c.r.exit_code, 1) << c.r.err;
+  EXPECT_FALSE(c.out_exists);
+  // One line of advice true for what was found, then at most one line per threshold.
+  EXPECT_EQ(c.r.err.rfind("strapcal calibrate: static detection failed: found at most 2 static intervals, fewer than "
+                          "the 12 needed (--min-intervals)", 0), 0u) << c.r.err;
+  EXPECT_LE(std::count(c.r.err.begin(), c.r.err.end(), '\n'), 1 + 9) << c.r.err;
+  EXPECT_EQ(c.r.err.find("record more poses (at least"), std::string::npos) << c.r.err;
 }
 
 TEST(BadInput, GyroFileShorterThanAccelFileIsAClearError) {
@@ -204,6 +211,59 @@ TEST(BadInput, GyroFileShorterThanAccelFileIsAClearError) {
   g.resize(25000);  // cut at ~250 s
   const std::string gf = Save(d + "/gyro.mat", g);
   ExpectOneError(RunCal(d, kXsensAcc, gf), gf + ":25000: the gyro file ends here");
+}
+
+// --- a recording of another layout, read with flags only ---------------------
+
+// Story (issue 11): a MEMS recording with a sample counter instead of time and a text column of
+// section names could not be read without editing the file. Here one is written from a simulated
+// imu.csv: counter, section, gyros in deg/s and accelerometers in m/s^2 (through the nominal scale).
+TEST(ReaderFlags, ASampleCounterATextColumnDegPerSecondAndMetresPerSecondSquaredAreReadWithFlagsOnly) {
+  const std::string d = test::TempDir("flags_only");
+  ASSERT_EQ(test::RunCli("simulate -p paper24 -i mems --dwell 40 --rate 50 --placement-error-deg 1 -q --out " + d + "/s")
+                .exit_code, 0);
+  const auto session = nlohmann::json::parse(std::ifstream(d + "/s/session.json"));
+  Eigen::Vector3d kg, ka;
+  for (int i = 0; i < 3; ++i) {
+    kg(i) = session["nominal"]["gyro"]["scale_factor"][i].get<double>() * units::kDeg;  // counts per deg/s
+    ka(i) = session["nominal"]["accel"]["scale_factor"][i].get<double>();               // counts per m/s^2
+  }
+  const std::vector<std::string> in = Lines(d + "/s/imu.csv");
+  std::vector<std::string> out = {"counter,section,gyro_x,gyro_y,gyro_z,acc_x,acc_y,acc_z"};
+  for (std::size_t k = 1; k < in.size(); ++k) {
+    std::vector<double> v;
+    std::stringstream ls(in[k]);
+    for (std::string x; std::getline(ls, x, ',');) v.push_back(std::stod(x));
+    out.push_back(fmt::format("{},{},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g}", 7000 + k - 1,
+                              k < 2000 ? "initial rest" : "poses", v[1] / kg(0), v[2] / kg(1), v[3] / kg(2), v[4] / ka(0),
+                              v[5] / ka(1), v[6] / ka(2)));
+  }
+  const std::string f = Save(d + "/log.csv", out);
+  const std::string flags = "--columns t=counter --time-unit samples --rate 50 --gyro-unit deg/s --accel-unit m/s^2";
+  auto r = test::RunCli("detect " + f + " " + flags + " -q --out " + d + "/a.json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  r = test::RunCli("detect " + d + "/s/imu.csv -q --out " + d + "/b.json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto a = nlohmann::json::parse(std::ifstream(d + "/a.json"))["intervals"];
+  const auto b = nlohmann::json::parse(std::ifstream(d + "/b.json"))["intervals"];
+  ASSERT_EQ(a.size(), 24u);
+  ASSERT_EQ(a.size(), b.size());
+  for (std::size_t k = 0; k < a.size(); ++k) {
+    // t = (counter - 7000) / 50 + 140 s: the windows of the original, shifted by the counter's start.
+    EXPECT_NEAR(a[k]["start_s"].get<double>() - 140.0, b[k]["start_s"].get<double>(), 0.021) << k;
+    EXPECT_NEAR(a[k]["end_s"].get<double>() - 140.0, b[k]["end_s"].get<double>(), 0.021) << k;
+  }
+  // And calibrated from the flags alone: in SI, the scale factors are truth over nominal, near 1.
+  r = test::RunCli("calibrate " + f + " " + flags + " -m norm-lm --latitude 43.88 --height 220 -q --out " + d + "/r.json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const CalibrationResult c = LoadCalibration(d + "/r.json");
+  const auto truth = nlohmann::json::parse(std::ifstream(d + "/s/truth.json"));
+  for (int i = 0; i < 3; ++i) {
+    const double want_a = truth["accel"]["scale_factor"][i].get<double>() / ka(i);
+    EXPECT_NEAR(c.accel->scale_factor(i), want_a, 2e-3) << i;  // the m9 triangular K differs from K by < 1e-3
+    const double want_g = truth["gyro"]["scale_factor"][i].get<double>() * units::kDeg / kg(i);
+    EXPECT_NEAR(c.gyro->scale_factor(i), want_g, 5e-3) << i;
+  }
 }
 
 // --- apply -------------------------------------------------------------------

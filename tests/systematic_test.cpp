@@ -23,8 +23,8 @@ namespace {
 
 SystematicResult CalibrateRun(const SimRun& run, SystematicOptions o = {}) {
   o.samples = run.truth.output;
-  return SystematicCalibrate(run.rec, RestsFromSession(run.session, run.rec, o.samples), run.session.site,
-                             run.session.nominal, o);
+  return SystematicCalibrate(run.rec, RestsFromSession(run.session, run.rec, o.samples), run.session.site.value(),
+                             run.session.nominal.value(), o);
 }
 
 // Largest |estimate - truth| / sigma over the terms; prints the terms beyond `show`.
@@ -214,7 +214,7 @@ TEST(Systematic, TraceShowsTheSigmaOfEachTermFallingAlongTheSequence) {
 TEST(Systematic, ConvertsToACalibrationResultInCountsThatRoundTripsThroughJson) {
   const SimRun run = Simulated("nav-fog", "sys19", 4, SampleOutput::kIncrements);
   const SystematicResult res = CalibrateRun(run);
-  const CalibrationResult c = res.ToCalibrationResult(run.session.site, "sim");
+  const CalibrationResult c = res.ToCalibrationResult(run.session.site.value(), "sim");
   ASSERT_TRUE(c.gyro && c.accel);
   EXPECT_EQ(c.method, "systematic");
   const ImuModel truth = SystematicFrameEquivalent(run.truth.imu, res.frame);
@@ -239,11 +239,11 @@ TEST(Systematic, RefusesARecordingThatIsNeverAtRest) {
   const SimRun run = Simulated("nav-fog", "sys19", 1, SampleOutput::kIncrements);
   SystematicOptions o;
   o.samples = SampleOutput::kIncrements;
-  const std::string m = ErrorOf([&] { SystematicCalibrate(run.rec, {}, run.session.site, run.session.nominal, o); });
+  const std::string m = ErrorOf([&] { SystematicCalibrate(run.rec, {}, run.session.site.value(), run.session.nominal.value(), o); });
   EXPECT_NE(m.find("no rest"), std::string::npos) << m;
   // Rests too short to use.
   std::vector<RestWindow> tiny = {{"a", 10, 20}, {"b", 30, 40}};
-  const std::string m2 = ErrorOf([&] { SystematicCalibrate(run.rec, tiny, run.session.site, run.session.nominal, o); });
+  const std::string m2 = ErrorOf([&] { SystematicCalibrate(run.rec, tiny, run.session.site.value(), run.session.nominal.value(), o); });
   EXPECT_NE(m2.find("never at rest long enough"), std::string::npos) << m2;
 }
 
@@ -254,7 +254,7 @@ TEST(Systematic, NamesARestDuringWhichTheImuTurned) {
   auto rests = RestsFromSession(run.session, run.rec, o.samples);
   // Rest 5 now also covers the turn before it.
   rests[5].i0 = rests[4].i1 + 10;
-  const std::string m = ErrorOf([&] { SystematicCalibrate(run.rec, rests, run.session.site, run.session.nominal, o); });
+  const std::string m = ErrorOf([&] { SystematicCalibrate(run.rec, rests, run.session.site.value(), run.session.nominal.value(), o); });
   EXPECT_NE(m.find("rest \"" + rests[5].label + "\""), std::string::npos) << m;
   EXPECT_NE(m.find("is not at rest"), std::string::npos) << m;
 }
@@ -265,12 +265,12 @@ TEST(Systematic, RefusesAWrongSiteLatitudeNamingIt) {
   o.samples = SampleOutput::kIncrements;
   const auto rests = RestsFromSession(run.session, run.rec, o.samples);
   for (double lat : {30.0, 41.88, -43.88}) {
-    const Site wrong = Site::At(lat, 220.0, run.session.site.gravity_mps2);
-    const std::string m = ErrorOf([&] { SystematicCalibrate(run.rec, rests, wrong, run.session.nominal, o); });
+    const Site wrong = Site::At(lat, 220.0, run.session.site.value().gravity_mps2);
+    const std::string m = ErrorOf([&] { SystematicCalibrate(run.rec, rests, wrong, run.session.nominal.value(), o); });
     EXPECT_NE(m.find(fmt::format("site latitude {:.4f} deg disagrees", lat)), std::string::npos) << m;
     EXPECT_NE(m.find("43.8"), std::string::npos) << m;  // what the rests say
   }
-  const SystematicResult ok = SystematicCalibrate(run.rec, rests, run.session.site, run.session.nominal, o);
+  const SystematicResult ok = SystematicCalibrate(run.rec, rests, run.session.site.value(), run.session.nominal.value(), o);
   EXPECT_NEAR(ok.latitude_from_rests_deg, 43.88, 5 * ok.latitude_from_rests_sd_deg);
   std::printf("[ figures ] latitude from the rests: %.4f +- %.4f deg\n", ok.latitude_from_rests_deg,
               ok.latitude_from_rests_sd_deg);
@@ -312,7 +312,7 @@ TEST(Systematic, NamesTheTermsASequenceWithTooFewRotationsCannotDetermine) {
   SystematicOptions o;
   o.samples = SampleOutput::kIncrements;
   const std::string m = ErrorOf(
-      [&] { SystematicCalibrate(rec, RestsFromSession(session, rec, o.samples), site, session.nominal, o); });
+      [&] { SystematicCalibrate(rec, RestsFromSession(session, rec, o.samples), site, session.nominal.value(), o); });
   EXPECT_NE(m.find("does not determine"), std::string::npos) << m;
   EXPECT_NE(m.find("gyro_scale_factor_x"), std::string::npos) << m;
   EXPECT_NE(m.find("a rotation about body x"), std::string::npos) << m;
@@ -326,22 +326,22 @@ TEST(Systematic, RefusesBadRestsAPriorWithoutNoiseAndBadOptions) {
   auto rests = RestsFromSession(run.session, run.rec, o.samples);
   auto bad = rests;
   bad[3].i1 = run.rec.size() + 5;
-  EXPECT_NE(ErrorOf([&] { SystematicCalibrate(run.rec, bad, run.session.site, run.session.nominal, o); })
+  EXPECT_NE(ErrorOf([&] { SystematicCalibrate(run.rec, bad, run.session.site.value(), run.session.nominal.value(), o); })
                 .find("outside the recording"),
             std::string::npos);
   bad = rests;
   std::swap(bad[2], bad[3]);
-  EXPECT_NE(ErrorOf([&] { SystematicCalibrate(run.rec, bad, run.session.site, run.session.nominal, o); })
+  EXPECT_NE(ErrorOf([&] { SystematicCalibrate(run.rec, bad, run.session.site.value(), run.session.nominal.value(), o); })
                 .find("in time order"),
             std::string::npos);
-  ImuModel no_noise = run.session.nominal;
+  ImuModel no_noise = run.session.nominal.value();
   no_noise.accel.white_noise_density.setZero();
-  const std::string m = ErrorOf([&] { SystematicCalibrate(run.rec, rests, run.session.site, no_noise, o); });
+  const std::string m = ErrorOf([&] { SystematicCalibrate(run.rec, rests, run.session.site.value(), no_noise, o); });
   EXPECT_NE(m.find("no white noise for accel x"), std::string::npos) << m;
   SystematicOptions bo;
   bo.zupt_interval_s = 0;
   EXPECT_EQ(bo.Validate(), "invalid option: zupt_interval_s = 0 (s); expected > 0");
-  EXPECT_THROW(SystematicCalibrate(run.rec, rests, run.session.site, run.session.nominal, bo), UsageError);
+  EXPECT_THROW(SystematicCalibrate(run.rec, rests, run.session.site.value(), run.session.nominal.value(), bo), UsageError);
   bo = {};
   bo.max_passes = 0;
   EXPECT_EQ(bo.Validate(), "invalid option: max_passes = 0 (1); expected >= 1");
