@@ -94,6 +94,10 @@ set_target_properties(strapcal_cli PROPERTIES OUTPUT_NAME strapcal RUNTIME_OUTPU
 target_include_directories(strapcal_cli PRIVATE ${PROJECT_SOURCE_DIR}/apps)
 target_link_libraries(strapcal_cli PRIVATE strapcal nlohmann_json::nlohmann_json fmt::fmt)
 target_compile_options(strapcal_cli PRIVATE -Wall -Wextra)
+# strapcal serve (apps/cmd_serve.cpp): cpp-httplib from Debian (libcpp-httplib-dev), a compiled library.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(HTTPLIB REQUIRED IMPORTED_TARGET cpp-httplib)
+target_link_libraries(strapcal_cli PRIVATE PkgConfig::HTTPLIB)
 
 if(STRAPCAL_TOP_LEVEL)
   include(GNUInstallDirs)

@@ -7,7 +7,7 @@
 # hence ca-certificates (apt itself checks signatures and needs none for an http mirror).
 set -euo pipefail
 pkgs=(cmake g++ make ccache pkg-config ca-certificates libeigen3-dev libcli11-dev nlohmann-json3-dev
-      libfmt-dev libgtest-dev libgmock-dev libbenchmark-dev libfast-float-dev librapidcheck-dev
+      libfmt-dev libcpp-httplib-dev libgtest-dev libgmock-dev libbenchmark-dev libfast-float-dev librapidcheck-dev
       python3-numpy)
 # Packages wanted only when their command is missing: node and npm may come from elsewhere
 # (e.g. a nodesource nodejs that bundles npm and conflicts with Debian's npm package).
