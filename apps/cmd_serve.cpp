@@ -30,7 +30,7 @@ namespace strapcal::cli {
 namespace {
 
 struct Args {
-  std::string device, simulate, workdir, procedure = "best6", imu, prior, method = "norm-lm", model;
+  std::string device, simulate, workdir, store, procedure = "best6", imu, prior, method = "norm-lm", model;
   std::vector<std::string> replay;
   int baud = 115200, port = 0;
   double speed = 1, latitude = 43.88, height = 220, sim_rate = 200, placement = 0.5;
@@ -75,6 +75,7 @@ int Run(const Args& a) {
   setup.site = Site::At(a.latitude, a.height, a.gravity);
   setup.procedure = ResolveProcedure(a.procedure, a.latitude);
   setup.options = a.field;
+  setup.store_dir = a.store;
   setup.calibrate.method = ParseMethod(a.method);
   setup.calibrate.model = a.model;
   setup.calibrate.trim_s = 0;  // a capture starts only once the unit is still
@@ -178,7 +179,7 @@ int Run(const Args& a) {
     res.set_header("Cache-Control", "no-cache");
     res.set_chunked_content_provider("text/event-stream", [&, after, tick](std::size_t, httplib::DataSink& sink) {
       std::string out;
-      if ((*tick)++ % 10 == 0) out += "event: status\ndata: " + session.StatusJson() + "\n\n";
+      if ((*tick)++ % 4 == 0) out += "event: status\ndata: " + session.StatusJson() + "\n\n";
       const std::string s = session.SamplesJson(*after);
       const auto k = s.find(',');
       const std::uint64_t last = std::strtoull(s.c_str() + 8, nullptr, 10);  // {"last":N,...
@@ -276,6 +277,7 @@ void AddServe(CLI::App& app) {
   cmd->add_option("--max-body", a->max_body, "Largest request body accepted (bytes)")->capture_default_str();
   cmd->add_option("--workdir,-w", a->workdir, "Work folder: recording, state, results, store (resumed when it holds a session)")
       ->required();
+  cmd->add_option("--store", a->store, "Store of calibrations by IMU serial number (default: WORKDIR/store)");
   AddReaderOptions(cmd, &a->reader);
   cmd->callback([a] {
     const int rc = Run(*a);

@@ -531,11 +531,13 @@ void FieldSession::ProcessLine(std::string_view line, double arrival_ms) {
 }
 
 void FieldSession::Ingest(double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double arrival_ms) {
-  double tr = t + offset_;
+  // Times to the microsecond, as written, so that windows select the samples they name.
+  double tr = std::round((t + offset_) * 1e6) / 1e6;
   if (have_last_ && !(tr > last_t_)) {
     // The device's clock restarted (a resumed session, a reset): continue the recording's time.
-    offset_ = last_t_ + 1.0 / s_.rate_hz - t;
-    tr = last_t_ + 1.0 / s_.rate_hz;
+    offset_ = std::round((last_t_ + 1.0 / s_.rate_hz - t) * 1e6) / 1e6;
+    tr = std::round((t + offset_) * 1e6) / 1e6;
+    if (!(tr > last_t_)) tr = last_t_ + 1e-6;
     win_.clear();
   }
   last_t_ = tr;
@@ -960,7 +962,7 @@ std::string FieldSession::CalibrateJson() {
 
 std::string FieldSession::SaveToStore(const std::string& serial) {
   const fs::path dir(dir_);
-  const fs::path store = dir / "store";
+  const fs::path store = s_.store_dir.empty() ? dir / "store" : fs::path(s_.store_dir);
   std::error_code ec;
   fs::create_directories(store, ec);
   const fs::path unit = SafePathIn(store.string(), serial);
@@ -978,7 +980,7 @@ std::string FieldSession::SaveToStore(const std::string& serial) {
   for (int k = 2; fs::exists(unit / name); ++k) name = fmt::format("{}-{}.json", stamp, k);
   json j;
   j["serial"] = serial;
-  j["saved"] = (unit / name).lexically_relative(dir).string();
+  j["saved"] = (unit / name).string();
   j["earlier"] = json::array();
   std::vector<fs::path> earlier;
   for (const auto& e : fs::directory_iterator(unit))

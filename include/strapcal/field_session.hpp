@@ -154,6 +154,7 @@ struct FieldSetup {
   FieldOptions options;
   CalibrateOptions calibrate;     ///< method and model of the calibration
   std::optional<ImuModel> truth;  ///< the simulator's truth (written to DIR/truth.json)
+  std::string store_dir;          ///< the store of calibrations by serial; "" = DIR/store
 };
 
 /// One position of the procedure and what was captured there.
@@ -219,7 +220,7 @@ class FieldSession {
   /// Calibrates the positions done (library workflow), writes DIR/session.json,
   /// DIR/calibration.json and DIR/report.html. Returns the result's JSON plus a summary.
   std::string CalibrateJson();
-  /// Saves DIR/calibration.json into DIR/store/<serial>/<UTC date-time>.json and
+  /// Saves DIR/calibration.json into STORE/<serial>/<UTC date-time>.json (STORE: setup.store_dir or DIR/store) and
   /// lists earlier calibrations of that serial with their differences in sigma.
   std::string SaveToStore(const std::string& serial);
 

@@ -1,0 +1,197 @@
+// strapcal serve in headless Chromium (playwright-core, the system's Chromium): walks a best6
+// session with the live simulator through the page, calibrates, checks the result against the
+// simulator's truth (3.5 sigma), saves it; then walks it again, kill -9 of the server in the middle
+// of the fourth position, resumes on the same folder and checks the result against the first
+// (0.5 sigma). No console errors, no requests outside 127.0.0.1; screenshots of each step.
+// Usage: node serve_browser_test.js --chromium PATH --cli STRAPCAL --work DIR
+"use strict";
+const fs = require("fs");
+const os = require("os");
+const path = require("path");
+const { spawn, execFileSync } = require("child_process");
+const { chromium } = require("playwright-core");
+
+const args = process.argv.slice(2);
+const opt = {};
+for (let i = 0; i < args.length; i += 2) opt[args[i].replace(/^--/, "")] = args[i + 1];
+const work = path.resolve(opt.work), cli = path.resolve(opt.cli);
+const SEED = "11", DWELL = 45;
+const problems = [];
+const children = [];
+
+function serve(dir) {
+  return new Promise((resolve, reject) => {
+    const p = spawn(cli, ["serve", "--simulate", "nav-fog", "--seed", SEED, "--speed", "30", "--dwell", String(DWELL),
+                          "--workdir", dir, "--store", path.join(work, "store")], { stdio: ["ignore", "pipe", "pipe"] });
+    children.push(p);
+    let out = "", err = "";
+    p.stdout.on("data", (d) => {
+      out += d;
+      const m = out.match(/open: (http:\/\/127\.0\.0\.1:\d+\/\?token=[0-9a-f]+)/);
+      if (m) resolve({ proc: p, url: m[1] });
+    });
+    p.stderr.on("data", (d) => { err += d; });
+    p.on("exit", (code, sig) => { if (!out.includes("open:")) reject(new Error(`serve exited ${code} ${sig}: ${err}`)); });
+  });
+}
+
+function watch(page, url, tag) {
+  const origin = new URL(url).origin;
+  const mine = { errors: [], active: true };
+  page.on("console", (m) => { if (mine.active && (m.type() === "error" || m.type() === "warning")) mine.errors.push(`${tag}: console ${m.type()}: ${m.text()}`); });
+  page.on("pageerror", (e) => { if (mine.active) mine.errors.push(`${tag}: page error: ${e.message}`); });
+  page.on("request", (r) => {
+    const u = r.url();
+    if (!u.startsWith(origin + "/") && !u.startsWith("data:")) problems.push(`${tag}: network request outside 127.0.0.1: ${u}`);
+  });
+  return mine;
+}
+
+async function state(page) { return page.evaluate(() => window.strapcalState); }
+
+async function waitState(page, pred, what, timeout = 60000) {
+  const t0 = Date.now();
+  for (;;) {
+    const s = await state(page);
+    if (s && pred(s)) return s;
+    if (Date.now() - t0 > timeout) throw new Error("timed out waiting for " + what + "; state " + JSON.stringify(s && { current: s.current, notice: s.notice, errors: s.errors }));
+    await page.waitForTimeout(100);
+  }
+}
+
+// Places the unit at positions from..to-1 and waits for each capture; kill: a callback in position 3.
+async function walk(page, from, to, shots, onFourth) {
+  for (let k = from; k < to; ++k) {
+    await waitState(page, (s) => s.current === k, `position ${k + 1} to be next`);
+    await page.click("#place");
+    if (k === 3 && onFourth) {
+      await waitState(page, (s) => s.current === 3 && s.capturing && s.captured_s > 5, "the 4th capture under way");
+      await page.screenshot({ path: path.join(work, `${shots}-pos4-capturing.png`), fullPage: true });
+      return onFourth();
+    }
+    await waitState(page, (s) => s.capturing, `capture of position ${k + 1} to start by itself`);
+    await page.screenshot({ path: path.join(work, `${shots}-pos${k + 1}-capturing.png`), fullPage: true });
+    await waitState(page, (s) => s.current === k + 1, `capture of position ${k + 1} to end`);
+  }
+}
+
+async function calibrateAndSave(page, shots, serial) {
+  await page.click("#calibrate");
+  await page.waitForFunction(() => window.strapcalCalibration, null, { timeout: 60000 });
+  const cal = await page.evaluate(() => window.strapcalCalibration);
+  if (cal.status !== "converged") problems.push(`${shots}: calibration ${cal.status}: ${cal.message}`);
+  await page.fill("#serial", serial);
+  await page.click("#save");
+  await page.waitForFunction(() => window.strapcalSaved, null, { timeout: 30000 });
+  const saved = await page.evaluate(() => window.strapcalSaved);
+  await page.waitForTimeout(300);
+  await page.screenshot({ path: path.join(work, `${shots}-calibrated-saved.png`), fullPage: true });
+  return { cal, saved };
+}
+
+function errorSigmas(obj, out = []) {
+  if (Array.isArray(obj)) obj.forEach((v) => errorSigmas(v, out));
+  else if (obj && typeof obj === "object")
+    for (const [k, v] of Object.entries(obj)) {
+      if (/_error_sigma$/.test(k) && typeof v === "number" && isFinite(v)) out.push([k, v]);
+      else errorSigmas(v, out);
+    }
+  return out;
+}
+
+(async () => {
+  const profile = fs.mkdtempSync(path.join(os.tmpdir(), "strapcal-chromium-"));
+  const context = await chromium.launchPersistentContext(profile, {
+    executablePath: opt.chromium, headless: true, viewport: { width: 1280, height: 1000 },
+    args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
+           "--disable-component-update", "--disable-sync"],
+  });
+  let pageErrors = [];
+  try {
+    // 1. The uninterrupted walk, with a page reload in the second position.
+    const dirA = path.join(work, "walk"), srvA = await serve(dirA);
+    const page = await context.newPage();
+    pageErrors.push(watch(page, srvA.url, "walk"));
+    await page.goto(srvA.url);
+    await waitState(page, (s) => s.samples > 0, "samples");
+    await page.screenshot({ path: path.join(work, "walk-0-start.png"), fullPage: true });
+    await walk(page, 0, 2, "walk");
+    await page.reload();
+    await waitState(page, (s) => s.current === 2, "the state after a reload");
+    await walk(page, 2, 6, "walk");
+    const a = await calibrateAndSave(page, "walk", "NAV-FOG-11");
+    const latency = (await page.evaluate(() => window.strapcalLatency)).slice().sort((x, y) => x - y);
+    const pct = (p) => latency[Math.min(latency.length - 1, Math.floor(p * latency.length))];
+    console.log(`latency sample arrival on the pty -> drawn on the plot: median ${pct(0.5)} ms, p95 ${pct(0.95)} ms ` +
+                `(${latency.length} updates)`);
+    // The HTML report of the calibration, opened from the page's link.
+    const rep = await context.newPage();
+    pageErrors.push(watch(rep, srvA.url, "report"));
+    await rep.goto(await page.getAttribute("#report", "href").then((h) => new URL(h, srvA.url).href));
+    await rep.waitForFunction(() => window.strapcalReady === true, null, { timeout: 30000 });
+    await rep.screenshot({ path: path.join(work, "walk-report.png"), fullPage: true });
+    await rep.close();
+    // Against truth.
+    const cmp = path.join(work, "walk-compare.json");
+    execFileSync(cli, ["compare", a.saved.saved, "--truth", path.join(dirA, "truth.json"), "--json", cmp, "--quiet", "--force"]);
+    const sig = errorSigmas(JSON.parse(fs.readFileSync(cmp, "utf8")));
+    const worst = sig.reduce((w, s) => (Math.abs(s[1]) > Math.abs(w[1]) ? s : w), ["none", 0]);
+    console.log(`walk: ${sig.length} errors against truth, largest ${worst[1].toFixed(2)} sigma (${worst[0]})`);
+    if (sig.length < 12) problems.push(`walk: only ${sig.length} errors against truth`);
+    for (const [k, v] of sig) if (Math.abs(v) > 3.5) problems.push(`walk: ${k} = ${v.toFixed(2)} sigma from truth (> 3.5)`);
+    await page.close();
+    srvA.proc.kill("SIGTERM");
+
+    // 2. The same walk, kill -9 in the middle of the fourth position, then resumed.
+    const dirB = path.join(work, "resume");
+    let srvB = await serve(dirB);
+    const pb = await context.newPage();
+    const wb = watch(pb, srvB.url, "before kill");
+    await pb.goto(srvB.url);
+    await walk(pb, 0, 6, "resume", async () => { srvB.proc.kill("SIGKILL"); });
+    await new Promise((r) => srvB.proc.once("exit", r));
+    wb.active = false;  // the old page loses its server: its connection errors are expected
+    pageErrors.push({ errors: wb.errors });
+    await pb.close();
+    srvB = await serve(dirB);
+    const pc = await context.newPage();
+    pageErrors.push(watch(pc, srvB.url, "resumed"));
+    await pc.goto(srvB.url);
+    const s0 = await waitState(pc, (s) => s.samples > 0, "the resumed session");
+    console.log(`resumed: next position ${s0.current + 1} (${s0.positions[s0.current].label}); notice "${s0.notice}"`);
+    if (s0.current !== 3) problems.push(`resume: next position is ${s0.current + 1}, expected 4`);
+    await pc.screenshot({ path: path.join(work, "resume-after-kill.png"), fullPage: true });
+    // The simulated unit is still in the fourth position: its capture starts by itself.
+    await waitState(pc, (s) => s.current === 4, "the 4th capture after the resume");
+    await walk(pc, 4, 6, "resume");
+    const b = await calibrateAndSave(pc, "resume", "NAV-FOG-11");
+    if (!b.saved.earlier.length) problems.push("resume: the store lists no earlier calibration of NAV-FOG-11");
+    else console.log(`store: earlier calibration ${b.saved.earlier[0].file} differs by at most ${b.saved.earlier[0].max_sigma.toFixed(3)} sigma`);
+    const A = JSON.parse(fs.readFileSync(a.saved.saved, "utf8")), B = JSON.parse(fs.readFileSync(b.saved.saved, "utf8"));
+    let worstB = 0;
+    for (const t of ["gyro", "accel"])
+      for (let i = 0; i < 3; ++i) {
+        const ds = Math.abs(A[t].scale_factor[i] - B[t].scale_factor[i]) / A[t].scale_factor_sd[i];
+        const db = Math.abs(A[t].bias[i] - B[t].bias[i]) / A[t].bias_sd[i];
+        worstB = Math.max(worstB, ds, db);
+        if (ds > 0.5 || db > 0.5) problems.push(`resume: ${t}[${i}] differs from the uninterrupted run by ${ds.toFixed(2)} (K), ${db.toFixed(2)} (B) sigma`);
+      }
+    console.log(`resume: result differs from the uninterrupted run by at most ${worstB.toFixed(4)} sigma`);
+    await pc.close();
+    srvB.proc.kill("SIGTERM");
+  } finally {
+    for (const c of children) if (c.exitCode === null && c.signalCode === null) c.kill("SIGTERM");
+    await context.close();
+    fs.rmSync(profile, { recursive: true, force: true });
+  }
+  for (const p of pageErrors) problems.push(...p.errors);
+  if (problems.length) {
+    console.error("FAILED:\n  " + problems.join("\n  "));
+    process.exit(1);
+  }
+  console.log(`PASSED: screenshots in ${work}`);
+})().catch((e) => {
+  console.error("FAILED: " + (e && e.stack || e));
+  for (const c of children) if (c.exitCode === null && c.signalCode === null) c.kill("SIGKILL");
+  process.exit(1);
+});
