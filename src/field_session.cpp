@@ -114,6 +114,13 @@ bool LooksLikeHeader(std::string_view line) {
 
 constexpr const char* kStateFile = "field_state.json";
 
+// A message about bytes from a device: non-printable and non-ASCII bytes as \xNN.
+std::string Printable(std::string_view s) {
+  std::string o;
+  for (unsigned char c : s) o += c >= 0x20 && c < 0x7f ? std::string(1, static_cast<char>(c)) : fmt::format("\\x{:02x}", c);
+  return o;
+}
+
 }  // namespace
 
 // ---- Sources ------------------------------------------------------------------------------------
@@ -521,8 +528,8 @@ void FieldSession::ProcessLine(std::string_view line, double arrival_ms) {
     if (!r.Next(&smp)) throw Error("no sample in the line");
   } catch (const std::exception& e) {
     ++bad_;
-    errors_.push_back(fmt::format("stream line {}: {} (line: \"{}\"); skipped, the samples so far are kept",
-                                  lines_ok_ + bad_, e.what(), std::string(line.substr(0, 80))));
+    errors_.push_back(Printable(fmt::format("stream line {}: {} (line: \"{}\"); skipped, the samples so far are kept",
+                                            lines_ok_ + bad_, e.what(), std::string(line.substr(0, 80)))));
     return;
   }
   if (!ro.HasTimeColumn()) smp.t = static_cast<double>(lines_ok_) / ro.rate_hz;
@@ -745,6 +752,7 @@ std::string FieldSession::StatusJson() const {
   j["last_t"] = have_last_ ? last_t_ : 0.0;
   j["sim_placed"] = sim_placed_;
   j["last_result"] = last_result_;
+  // Messages quote bytes from the device: never let one make the status unreadable.
   j["positions"] = json::array();
   for (std::size_t i = 0; i < pos_.size(); ++i) {
     const FieldPosition& p = pos_[i];
@@ -758,7 +766,7 @@ std::string FieldSession::StatusJson() const {
                               {"remaining_s", p.done ? 0.0 : std::max(0.0, dwell_s_ - got)},
                               {"forced", p.forced}});
   }
-  return j.dump();
+  return j.dump(-1, ' ', false, json::error_handler_t::replace);
 }
 
 std::string FieldSession::SamplesJson(std::uint64_t after, std::size_t max) const {

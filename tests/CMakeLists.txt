@@ -5,6 +5,7 @@ include(GoogleTest)
 file(GLOB STRAPCAL_TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*_test.cpp)
 add_executable(strapcal_tests ${STRAPCAL_TEST_SOURCES})
 target_link_libraries(strapcal_tests PRIVATE strapcal nlohmann_json::nlohmann_json fmt::fmt rapidcheck GTest::gtest_main)
+target_link_libraries(strapcal_tests PRIVATE PkgConfig::HTTPLIB)  # serve_test.cpp: an HTTP client
 # The recordings of tests/data/ (tests/data/README.md), unpacked and checked at configure time.
 include(${PROJECT_SOURCE_DIR}/cmake/TestData.cmake)
 set(STRAPCAL_TEST_DATA_DIR ${PROJECT_BINARY_DIR}/test_data)
