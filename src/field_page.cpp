@@ -62,7 +62,7 @@ const WINDOW_S = 20, colors = ["#d62728", "#2ca02c", "#1f77b4"];
 const buf = {t: [], gx: [], gy: [], gz: [], ax: [], ay: [], az: []};
 function mkPlot(el, names) {
   return new uPlot({width: Math.max(480, el.parentElement.clientWidth - 24), height: 180, legend: {show: true},
-    scales: {x: {time: false}}, axes: [{label: "t (s)"}, {size: 80}],
+    scales: {x: {time: false}}, axes: [{label: "t (s)"}, {size: 100}],
     series: [{label: "t"}].concat(names.map((n, i) => ({label: n, stroke: colors[i], width: 1})))},
     [[], [], [], []], el);
 }
@@ -141,7 +141,7 @@ function onStatus(s) {
     s.still ? `<span class="ok">still</span>: noise ${nr.toFixed(2)} × the level the IMU's noise figures predict (limit ${s.still_factor})` :
     `<span class="warn">not still</span>: noise ${nr.toFixed(1)} × the predicted level (limit ${s.still_factor}); hold the unit still`;
   $("attitude").textContent = cur ? (s.in_attitude ? `in the attitude of ${cur.label}` :
-    `up axis ${s.up_error_deg.toFixed(1)} deg from that of ${cur.label}`) + (s.capturing ? `; capturing, ${s.captured_s.toFixed(1)} s` : "") +
+    `up axis ${s.up_error_deg.toFixed(1)} deg from that of ${cur.label}` + (s.recognised ? ` (the unit is in the attitude of ${s.recognised})` : "")) + (s.capturing ? `; capturing, ${s.captured_s.toFixed(1)} s` : "") +
     (s.forced ? "; capture forced" : "") : "";
   $("notice").textContent = s.notice;
   $("captures").innerHTML = "<tr><th>#</th><th>position</th><th>capture</th><th>dwell still needed</th></tr>" +

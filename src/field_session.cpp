@@ -647,6 +647,12 @@ void FieldSession::UpdateDetector() {
   up_measured_ = f.normalized();
   in_attitude_ = false;
   up_error_deg_ = 180;
+  recognised_.clear();  // which position's attitude the unit is in, whichever it is
+  for (const FieldPosition& p : pos_) {
+    const Eigen::Vector3d up = p.c_b_n.row(2).transpose();
+    if (std::acos(std::clamp(up.dot(up_measured_), -1.0, 1.0)) / units::kDeg < s_.options.attitude_tolerance_deg)
+      recognised_ = p.label;
+  }
   if (current_ < static_cast<int>(pos_.size())) {
     const Eigen::Vector3d up = pos_[current_].c_b_n.row(2).transpose();
     up_error_deg_ = std::acos(std::clamp(up.dot(up_measured_), -1.0, 1.0)) / units::kDeg;
@@ -737,6 +743,7 @@ std::string FieldSession::StatusJson() const {
   j["bad_lines"] = bad_;
   j["still"] = still_;
   j["in_attitude"] = in_attitude_;
+  j["recognised"] = recognised_;
   j["up_error_deg"] = up_error_deg_;
   j["up_measured"] = Vec(up_measured_);
   j["noise_ratio_accel"] = Vec(noise_ratio_);
@@ -936,16 +943,30 @@ std::string FieldSession::CalibrateJson() {
     co = s_.calibrate;
   }
   const fs::path dir(dir_);
+  // The recording grows while we calibrate: freeze the samples so far (whole lines: each is
+  // written under the lock) in DIR/calibrated/, the session's folder with its own imu.csv.
+  std::uint64_t bytes = 0;
+  {
+    std::lock_guard<std::mutex> lock(mu_);
+    bytes = fs::file_size(dir / "imu.csv");
+  }
+  const fs::path snap = dir / "calibrated";
+  fs::create_directories(snap);
+  {
+    std::string text = ReadFile((dir / "imu.csv").string());
+    text.resize(std::min<std::size_t>(text.size(), bytes));
+    WriteFileAtomic((snap / "imu.csv").string(), text);
+  }
+  SaveSession(session, (snap / "session.json").string());
   SaveSession(session, (dir / "session.json").string());
-  // The recording is appended to while we read it: read what is there (whole lines).
-  const Recording rec = ReadRecording({(dir / "imu.csv").string()}, SessionReaderOptions(session));
+  const Recording rec = ReadRecording({(snap / "imu.csv").string()}, SessionReaderOptions(session));
   CalibrationResult r = Calibrate(session, rec, co);
-  r.source = dir_;
+  r.source = snap.string();
   WriteFileAtomic((dir / "calibration.json").string(), ToJson(r));
   ReportInput in;
   in.title = fmt::format("strapcal field calibration: {} ({})", s_.prior.name, s_.procedure.name);
   in.results.push_back(r);
-  in.sessions.push_back(dir_);
+  in.sessions.push_back(snap.string());
   if (s_.truth) in.truth = *s_.truth;
   std::string report_error;
   try {

@@ -217,7 +217,8 @@ class FieldSession {
   /// Geometry of the positions done: dilution per parameter and the best next position.
   std::string GeometryJson() const;
 
-  /// Calibrates the positions done (library workflow), writes DIR/session.json,
+  /// Calibrates the positions done (library workflow) on the samples so far, frozen
+  /// in DIR/calibrated/ (session.json, imu.csv); writes DIR/session.json,
   /// DIR/calibration.json and DIR/report.html. Returns the result's JSON plus a summary.
   std::string CalibrateJson();
   /// Saves DIR/calibration.json into STORE/<serial>/<UTC date-time>.json (STORE: setup.store_dir or DIR/store) and
@@ -257,6 +258,7 @@ class FieldSession {
   std::deque<LiveSample> win_;     // the last settle_s, for the detector
   // Detector and capture.
   bool still_ = false, in_attitude_ = false;
+  std::string recognised_;
   double up_error_deg_ = 180;
   Eigen::Vector3d noise_ratio_ = Eigen::Vector3d::Zero();  // accel sd / predicted
   Eigen::Vector3d gyro_noise_ratio_ = Eigen::Vector3d::Zero();

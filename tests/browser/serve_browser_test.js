@@ -139,6 +139,11 @@ function errorSigmas(obj, out = []) {
     console.log(`walk: ${sig.length} errors against truth, largest ${worst[1].toFixed(2)} sigma (${worst[0]})`);
     if (sig.length < 12) problems.push(`walk: only ${sig.length} errors against truth`);
     for (const [k, v] of sig) if (Math.abs(v) > 3.5) problems.push(`walk: ${k} = ${v.toFixed(2)} sigma from truth (> 3.5)`);
+    // A stream that stops is shown on the page as an error; the samples stay.
+    await page.evaluate((u) => fetch(u, { method: "POST", body: JSON.stringify({ paused: true }) }),
+                        new URL("/api/sim/pause" + new URL(srvA.url).search, srvA.url).href);
+    await page.waitForFunction(() => /the stream stopped/.test(document.getElementById("errors").textContent), null, { timeout: 20000 });
+    await page.screenshot({ path: path.join(work, "walk-stream-stopped.png"), fullPage: true });
     await page.close();
     srvA.proc.kill("SIGTERM");
 
