@@ -6,6 +6,7 @@
 // cpp-httplib 0.11 (Debian's) has no WebSocket server.
 
 #include <atomic>
+#include <csignal>
 #include <chrono>
 #include <cstdio>
 #include <fmt/format.h>
@@ -67,6 +68,7 @@ const char* ContentType(const std::string& name) {
 }
 
 int Run(const Args& a) {
+  std::signal(SIGPIPE, SIG_IGN);  // a page that went away is an error of its write, not the end of the server
   const int sources = !a.device.empty() + !a.replay.empty() + !a.simulate.empty();
   if (sources != 1) throw UsageError("give one source: --device PATH, --replay FILE or --simulate IMU");
   if (a.port < 0 || a.port > 65535) throw UsageError(fmt::format("invalid option: port = {}; expected 0 to 65535", a.port));

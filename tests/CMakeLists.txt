@@ -43,14 +43,15 @@ if(NOT STRAPCAL_SANITIZE AND NOT STRAPCAL_TSAN)
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/browser/run.sh $<TARGET_FILE:strapcal_cli>
                    ${PROJECT_BINARY_DIR}/browser_test ${PROJECT_BINARY_DIR}/npm)
   set_tests_properties(ReportOpensInHeadlessChromium PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900
-                       ENVIRONMENT "TMPDIR=${STRAPCAL_TEST_TMPDIR}")
+                       ENVIRONMENT "TMPDIR=${STRAPCAL_TEST_TMPDIR}" RESOURCE_LOCK strapcal_npm_playwright)
 
   # strapcal serve in headless Chromium (tests/browser/serve_run.sh): skipped (exit 77) without Chromium or node.
   add_test(NAME ServeWalksABest6SessionInHeadlessChromium
            COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/browser/serve_run.sh $<TARGET_FILE:strapcal_cli>
                    ${PROJECT_BINARY_DIR}/serve_browser_test ${PROJECT_BINARY_DIR}/npm)
+  # Both browser tests may npm-install playwright-core into the same prefix: one at a time.
   set_tests_properties(ServeWalksABest6SessionInHeadlessChromium PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 900
-                       ENVIRONMENT "TMPDIR=${STRAPCAL_TEST_TMPDIR}")
+                       ENVIRONMENT "TMPDIR=${STRAPCAL_TEST_TMPDIR}" RESOURCE_LOCK strapcal_npm_playwright)
 endif()
 
 # ThreadSanitizer (make tsan): only the multi-threaded tests, in their own executable.

@@ -14,6 +14,7 @@
 
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/compare.hpp"
+#include "strapcal/simulator.hpp"
 #include "strapcal/error.hpp"
 #include "test_util.hpp"
 
@@ -181,6 +182,38 @@ TEST(FieldSession, ResumesFromItsFolderAndContinuesTheRecordingsTime) {
   FieldSetup other = SimSetup(imu, 1.5);
   other.procedure = ProcedurePreset("classic6", 43.88);
   EXPECT_THROW(FieldSession(dir, other), Error);
+}
+
+TEST(FieldSession, AReplayedRecordingArrivesWholeThroughAPseudoTerminal) {
+  const std::string sim = test::TempDir("field_replay_src");
+  const ImuPreset imu = MakeImuPreset("nav-fog", 4);
+  SimulationOptions so;
+  so.dwell_s = 5;
+  SimulateToDirectory(imu, ProcedurePreset("best6", 43.88), Site::At(43.88, 220), so, sim);
+  const Recording rec = ReadRecording({sim + "/imu.csv"}, ImuCsvReaderOptions());
+  const std::string dir = test::TempDir("field_replay");
+  FieldSetup setup = SimSetup(imu, 3);
+  setup.reader = ReplayReaderOptions(ImuCsvReaderOptions());
+  FieldSession session(dir, setup);
+  PseudoTerminal pty = OpenPseudoTerminal();
+  const int fd = OpenSerialPort(pty.slave_name, 115200);
+  LineReader reader(fd, &session, pty.slave_name);
+  Replayer replay({sim + "/imu.csv"}, ImuCsvReaderOptions(), 200, pty.master);
+  ASSERT_TRUE(WaitFor([&] { return session.samples() == rec.size(); }, 60)) << session.samples() << " of " << rec.size();
+  replay.Stop();
+  reader.Stop();
+  const Recording got = ReadRecording({dir + "/imu.csv"}, ImuCsvReaderOptions());
+  ASSERT_EQ(got.size(), rec.size());
+  for (std::size_t i = 0; i < rec.size(); i += 997) {
+    EXPECT_NEAR(got.t[i], rec.t[i], 1e-6);
+    EXPECT_EQ(got.accel[i], rec.accel[i]);
+    EXPECT_EQ(got.gyro[i], rec.gyro[i]);
+  }
+  // The first positions are found in the replay as they would be live (5 s dwells, 3 s captures).
+  EXPECT_GE(session.current(), 1) << session.StatusJson();
+  ::close(fd);
+  ::close(pty.master);
+  ::close(pty.slave);
 }
 
 TEST(FieldSession, NamesTypedByAUserStayInsideTheWorkFolder) {
