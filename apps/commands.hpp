@@ -26,5 +26,6 @@ void AddReport(CLI::App& app);
 void AddDetect(CLI::App& app);
 void AddApply(CLI::App& app);
 void AddServe(CLI::App& app);
+void AddSimulateLive(CLI::App& app);
 
 }  // namespace strapcal::cli

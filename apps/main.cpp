@@ -29,6 +29,7 @@ int Main(int argc, char** argv) {
   AddDetect(app);
   AddApply(app);
   AddServe(app);
+  AddSimulateLive(app);
   std::string sub = "strapcal";
   try {
     app.parse(argc, argv);

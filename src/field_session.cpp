@@ -148,6 +148,8 @@ PseudoTerminal OpenPseudoTerminal() {
   p.slave_name = name;
   MakeRaw(p.slave, p.slave_name, std::nullopt);
   fcntl(p.master, F_SETFD, FD_CLOEXEC);
+  // Writers never block on a reader that is slow or gone: they retry, and can stop.
+  fcntl(p.master, F_SETFL, fcntl(p.master, F_GETFL) | O_NONBLOCK);
   fcntl(p.slave, F_SETFD, FD_CLOEXEC);
   return p;
 }

@@ -42,8 +42,8 @@ namespace strapcal {
 /// the device (missing, not a terminal, permission) or UsageError for a rate not in the list.
 int OpenSerialPort(const std::string& device, int baud);
 
-/// A pseudo-terminal pair in raw mode: what is written to `master` is read from
-/// the slave device `slave_name` (as from a serial port), and back.
+/// A pseudo-terminal pair in raw mode: what is written to `master` (non-blocking)
+/// is read from the slave device `slave_name` (as from a serial port), and back.
 struct PseudoTerminal {
   int master = -1;
   int slave = -1;          ///< kept open by the owner so that the slave side does not hang up

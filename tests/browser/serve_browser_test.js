@@ -1,5 +1,6 @@
 // strapcal serve in headless Chromium (playwright-core, the system's Chromium): walks a best6
-// session with the live simulator through the page, calibrates, checks the result against the
+// session through the page with the live simulator writing into a pseudo-terminal (strapcal
+// simulate-live) that the server reads as a serial device (--device), calibrates, checks the result against the
 // simulator's truth (3.5 sigma), saves it; then walks it again, kill -9 of the server in the middle
 // of the fourth position, resumes on the same folder and checks the result against the first
 // (0.5 sigma). No console errors, no requests outside 127.0.0.1; screenshots of each step.
@@ -19,9 +20,22 @@ const SEED = "11", DWELL = 45;
 const problems = [];
 const children = [];
 
-function serve(dir) {
+// The simulated unit on a pseudo-terminal; its stdin is the operator's hand ("place N").
+function liveImu(truth) {
   return new Promise((resolve, reject) => {
-    const p = spawn(cli, ["serve", "--simulate", "nav-fog", "--seed", SEED, "--speed", "30", "--dwell", String(DWELL),
+    const p = spawn(cli, ["simulate-live", "--imu", "nav-fog", "--seed", SEED, "--speed", "30", "--truth", truth],
+                    { stdio: ["pipe", "pipe", "inherit"] });
+    children.push(p);
+    let out = "";
+    p.stdout.on("data", (d) => { out += d; const m = out.match(/device: (\S+)/); if (m) resolve({ proc: p, device: m[1] }); });
+    p.on("exit", (code) => { if (!out.includes("device:")) reject(new Error(`simulate-live exited ${code}`)); });
+  });
+}
+
+// source: ["--simulate", "nav-fog", "--seed", SEED] or ["--device", PATH, "--imu", "nav-fog"].
+function serve(dir, source) {
+  return new Promise((resolve, reject) => {
+    const p = spawn(cli, ["serve", ...source, "--speed", "30", "--dwell", String(DWELL),
                           "--workdir", dir, "--store", path.join(work, "store")], { stdio: ["ignore", "pipe", "pipe"] });
     children.push(p);
     let out = "", err = "";
@@ -59,11 +73,13 @@ async function waitState(page, pred, what, timeout = 60000) {
   }
 }
 
-// Places the unit at positions from..to-1 and waits for each capture; kill: a callback in position 3.
-async function walk(page, from, to, shots, onFourth) {
+// Places the unit at positions from..to-1 (place(k): the operator's hand, or the page's button
+// for the simulator inside the server) and waits for each capture; onFourth: called in position 4.
+const clickPlace = (page) => async () => page.click("#place");
+async function walk(page, from, to, shots, onFourth, place = clickPlace(page)) {
   for (let k = from; k < to; ++k) {
     await waitState(page, (s) => s.current === k, `position ${k + 1} to be next`);
-    await page.click("#place");
+    await place(k);
     if (k === 3 && onFourth) {
       await waitState(page, (s) => s.current === 3 && s.capturing && s.captured_s > 5, "the 4th capture under way");
       await page.screenshot({ path: path.join(work, `${shots}-pos4-capturing.png`), fullPage: true });
@@ -108,17 +124,21 @@ function errorSigmas(obj, out = []) {
   });
   let pageErrors = [];
   try {
-    // 1. The uninterrupted walk, with a page reload in the second position.
-    const dirA = path.join(work, "walk"), srvA = await serve(dirA);
+    // 1. The uninterrupted walk, with a page reload in the second position: the unit is moved by
+    //    hand (stdin of simulate-live); the page recognises each attitude and captures by itself.
+    const dirA = path.join(work, "walk"), truthA = path.join(work, "walk-truth.json");
+    const imu = await liveImu(truthA);
+    const hand = async (k) => { imu.proc.stdin.write(`place ${k + 1}\n`); };
+    const srvA = await serve(dirA, ["--device", imu.device, "--imu", "nav-fog"]);
     const page = await context.newPage();
     pageErrors.push(watch(page, srvA.url, "walk"));
     await page.goto(srvA.url);
     await waitState(page, (s) => s.samples > 0, "samples");
     await page.screenshot({ path: path.join(work, "walk-0-start.png"), fullPage: true });
-    await walk(page, 0, 2, "walk");
+    await walk(page, 0, 2, "walk", null, hand);
     await page.reload();
     await waitState(page, (s) => s.current === 2, "the state after a reload");
-    await walk(page, 2, 6, "walk");
+    await walk(page, 2, 6, "walk", null, hand);
     const a = await calibrateAndSave(page, "walk", "NAV-FOG-11");
     const latency = (await page.evaluate(() => window.strapcalLatency)).slice().sort((x, y) => x - y);
     const pct = (p) => latency[Math.min(latency.length - 1, Math.floor(p * latency.length))];
@@ -133,23 +153,24 @@ function errorSigmas(obj, out = []) {
     await rep.close();
     // Against truth.
     const cmp = path.join(work, "walk-compare.json");
-    execFileSync(cli, ["compare", a.saved.saved, "--truth", path.join(dirA, "truth.json"), "--json", cmp, "--quiet", "--force"]);
+    execFileSync(cli, ["compare", a.saved.saved, "--truth", truthA, "--json", cmp, "--quiet", "--force"]);
     const sig = errorSigmas(JSON.parse(fs.readFileSync(cmp, "utf8")));
     const worst = sig.reduce((w, s) => (Math.abs(s[1]) > Math.abs(w[1]) ? s : w), ["none", 0]);
     console.log(`walk: ${sig.length} errors against truth, largest ${worst[1].toFixed(2)} sigma (${worst[0]})`);
     if (sig.length < 12) problems.push(`walk: only ${sig.length} errors against truth`);
     for (const [k, v] of sig) if (Math.abs(v) > 3.5) problems.push(`walk: ${k} = ${v.toFixed(2)} sigma from truth (> 3.5)`);
     // A stream that stops is shown on the page as an error; the samples stay.
-    await page.evaluate((u) => fetch(u, { method: "POST", body: JSON.stringify({ paused: true }) }),
-                        new URL("/api/sim/pause" + new URL(srvA.url).search, srvA.url).href);
+    imu.proc.stdin.write("pause\n");
     await page.waitForFunction(() => /the stream stopped/.test(document.getElementById("errors").textContent), null, { timeout: 20000 });
     await page.screenshot({ path: path.join(work, "walk-stream-stopped.png"), fullPage: true });
     await page.close();
     srvA.proc.kill("SIGTERM");
+    imu.proc.stdin.end("quit\n");
 
-    // 2. The same walk, kill -9 in the middle of the fourth position, then resumed.
-    const dirB = path.join(work, "resume");
-    let srvB = await serve(dirB);
+    // 2. The same unit simulated inside the server (the page's button places it), kill -9 in the
+    //    middle of the fourth position, then resumed: the simulator resumes with the placement.
+    const dirB = path.join(work, "resume"), sim = ["--simulate", "nav-fog", "--seed", SEED];
+    let srvB = await serve(dirB, sim);
     const pb = await context.newPage();
     const wb = watch(pb, srvB.url, "before kill");
     await pb.goto(srvB.url);
@@ -158,7 +179,7 @@ function errorSigmas(obj, out = []) {
     wb.active = false;  // the old page loses its server: its connection errors are expected
     pageErrors.push({ errors: wb.errors });
     await pb.close();
-    srvB = await serve(dirB);
+    srvB = await serve(dirB, sim);
     const pc = await context.newPage();
     pageErrors.push(watch(pc, srvB.url, "resumed"));
     await pc.goto(srvB.url);
