@@ -174,9 +174,16 @@ function errorSigmas(obj, out = []) {
     const pb = await context.newPage();
     const wb = watch(pb, srvB.url, "before kill");
     await pb.goto(srvB.url);
-    await walk(pb, 0, 6, "resume", async () => { srvB.proc.kill("SIGKILL"); });
-    await new Promise((r) => srvB.proc.once("exit", r));
-    wb.active = false;  // the old page loses its server: its connection errors are expected
+    await walk(pb, 0, 6, "resume", async () => {
+      // Hold the stream so that the capture cannot end before the kill lands, however loaded the machine.
+      await pb.evaluate((u) => fetch(u, { method: "POST", body: JSON.stringify({ paused: true }) }),
+                        new URL("/api/sim/pause" + new URL(srvB.url).search, srvB.url).href);
+      const s = await pb.evaluate((u) => fetch(u).then((r) => r.json()), new URL("/api/status" + new URL(srvB.url).search, srvB.url).href);
+      if (s.current !== 3) problems.push(`resume: the 4th capture ended before the kill (next ${s.current + 1})`);
+      wb.active = false;  // the old page loses its server: its connection errors are expected
+      srvB.proc.kill("SIGKILL");
+    });
+    await new Promise((r) => (srvB.proc.exitCode !== null || srvB.proc.signalCode !== null ? r() : srvB.proc.once("exit", r)));
     pageErrors.push({ errors: wb.errors });
     await pb.close();
     srvB = await serve(dirB, sim);
