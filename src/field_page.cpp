@@ -10,6 +10,7 @@ constexpr const char* kStyle = R"css(
 body{font-family:system-ui,sans-serif;margin:0;background:#f6f7f9;color:#222}
 header{background:#1f3b57;color:#fff;padding:8px 16px}
 header h1{font-size:18px;margin:0}
+header .small{color:#cfd8e3}
 main{display:grid;grid-template-columns:minmax(520px,1fr) 420px;gap:12px;padding:12px}
 section{background:#fff;border:1px solid #d8dce2;border-radius:6px;padding:10px;margin-bottom:12px}
 h2{font-size:15px;margin:0 0 8px 0}
