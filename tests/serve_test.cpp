@@ -177,8 +177,12 @@ TEST(Serve, ShowsGarbageAStoppedStreamAndADisappearingDeviceAsErrorsAndKeepsTheS
   for (int i = 0; i < 100; ++i) good += fmt::format("{:.3f},1,2,3,4,5,18600\n", i * 0.005);
   s.Write(good);
   s.Write("0.600,1,2,three,4,5,6\n");
-  std::this_thread::sleep_for(std::chrono::milliseconds(1200));  // > --stream-timeout 0.5
-  json st = s.Status();
+  // Then nothing for longer than --stream-timeout 0.5 s.
+  json st;
+  for (int i = 0; i < 200 && !(st.is_object() && st["stalled"].get<bool>()); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    st = s.Status();
+  }
   ASSERT_TRUE(st.is_object());
   EXPECT_EQ(st["samples"], 100);
   EXPECT_EQ(st["bad_lines"], 1);
@@ -186,8 +190,10 @@ TEST(Serve, ShowsGarbageAStoppedStreamAndADisappearingDeviceAsErrorsAndKeepsTheS
   EXPECT_NE(st["errors"][0].get<std::string>().find("stream line 101"), std::string::npos) << st["errors"][0];
   EXPECT_NE(st["errors"][1].get<std::string>().find("the stream stopped"), std::string::npos) << st["errors"][1];
   s.Unplug();
-  std::this_thread::sleep_for(std::chrono::milliseconds(500));
-  st = s.Status();  // the server is still there
+  for (int i = 0; i < 200 && !(st.is_object() && st["source_failed"].get<bool>()); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    st = s.Status();  // the server is still there
+  }
   ASSERT_TRUE(st.is_object());
   EXPECT_NE(st["errors"].back().get<std::string>().find("disappeared"), std::string::npos) << st.dump();
   auto rec = s.Client().Get(s.Q("/file/imu.csv").c_str());
