@@ -28,6 +28,8 @@ int Main(int argc, char** argv) {
   AddReport(app);
   AddDetect(app);
   AddApply(app);
+  AddServe(app);
+  AddSimulateLive(app);
   std::string sub = "strapcal";
   try {
     app.parse(argc, argv);
