@@ -25,5 +25,6 @@ void AddAllan(CLI::App& app);
 void AddReport(CLI::App& app);
 void AddDetect(CLI::App& app);
 void AddApply(CLI::App& app);
+void AddBatch(CLI::App& app);
 
 }  // namespace strapcal::cli

@@ -28,6 +28,7 @@ int Main(int argc, char** argv) {
   AddReport(app);
   AddDetect(app);
   AddApply(app);
+  AddBatch(app);
   std::string sub = "strapcal";
   try {
     app.parse(argc, argv);

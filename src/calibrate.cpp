@@ -1,6 +1,7 @@
 #include "strapcal/calibrate.hpp"
 
 #include <cmath>
+#include <filesystem>
 #include <iterator>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
@@ -303,8 +304,9 @@ const char* ToString(GyroMethod m) {
 
 GyroMethod ParseGyroMethod(const std::string& s) { return enum_words::Parse(s, kGyroMethods, "gyro method"); }
 
-Prior LoadPrior(const std::string& file) {
-  const std::string text = ReadFile(file);
+Prior LoadPrior(const std::string& file) { return PriorFromJsonText(ReadFile(file), file); }
+
+Prior PriorFromJsonText(const std::string& text, const std::string& file) {
   const ImuModel m = ImuModelFromJsonText(text, file);  // validates, names file and field
   const nlohmann::json j = nlohmann::json::parse(text);
   Prior p;
@@ -392,6 +394,47 @@ CalibrationResult CalibrateSession(const std::string& session_path, const Calibr
       ReadRecording(SessionRecordingFiles(session_path, session), reader ? *reader : SessionReaderOptions(session));
   CalibrationResult r = Calibrate(session, rec, options, prior);
   r.source = session_path;
+  return r;
+}
+
+namespace {
+bool IsSessionInput(const std::vector<std::string>& in) {
+  if (in.size() != 1) return false;
+  const std::filesystem::path p(in[0]);
+  return std::filesystem::is_directory(p) || p.extension() == ".json";
+}
+}  // namespace
+
+CalibrationResult CalibrateInput(const std::vector<std::string>& input, const std::string& session_file,
+                                 const CalibrateOptions& options, const Prior& prior, const ReaderOverride& reader) {
+  if (const std::string e = options.Validate(); !e.empty()) throw UsageError(e);
+  if (input.empty() || input.size() > 2)
+    throw UsageError(fmt::format("{} inputs; expected a session directory or session.json, or one or two recording "
+                                 "files (a table, or the imu_tk pair: accel file, gyro file)", input.size()));
+  for (const auto& in : input)
+    if (!std::filesystem::exists(in))
+      throw Error(in + ": cannot open the file: No such file or directory (expected a session directory or a recording file)");
+  if (!session_file.empty() && IsSessionInput(input) && std::filesystem::is_directory(input[0]))
+    throw UsageError("--session FILE goes with recording files; " + input[0] +
+                     " is a session directory (calibrate it without --session)");
+  auto resolve = [&](const ReaderOptions& base) { return reader ? reader(base) : base; };
+  if (!session_file.empty()) {  // recording files and the user's session
+    const Session s = LoadSession(session_file);
+    ReadReport rep;
+    const Recording rec = ReadRecording(input, resolve(ReaderOptions{}), &rep);
+    CalibrationResult r = Calibrate(s, rec, options, prior);
+    if (rep.skipped) r.warnings.push_back(rep.Summary());
+    return r;
+  }
+  if (IsSessionInput(input)) {  // a session with its own recording
+    std::optional<ReaderOptions> ro;
+    if (reader) ro = reader(SessionReaderOptions(LoadSession(input[0])));
+    return CalibrateSession(input[0], options, prior, ro);
+  }
+  ReadReport rep;
+  const Recording rec = ReadRecording(input, resolve(ReaderOptions{}), &rep);
+  CalibrationResult r = Calibrate(rec, options, prior);
+  if (rep.skipped) r.warnings.push_back(rep.Summary());
   return r;
 }
 

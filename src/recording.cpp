@@ -8,6 +8,20 @@
 
 namespace strapcal {
 
+// A view of (n, 3) doubles as Eigen::Vector3d needs their layouts to agree.
+static_assert(sizeof(Eigen::Vector3d) == 3 * sizeof(double), "Eigen::Vector3d is not 3 packed doubles");
+static_assert(alignof(Eigen::Vector3d) <= alignof(double), "Eigen::Vector3d needs more than double alignment");
+
+Recording ViewRecording(const double* t, const double* gyro, const double* accel, std::size_t n,
+                        std::shared_ptr<const void> keep, std::string source) {
+  Recording r;
+  r.t = Column<double>::View(t, n, keep);
+  r.gyro = Column<Eigen::Vector3d>::View(reinterpret_cast<const Eigen::Vector3d*>(gyro), n, keep);
+  r.accel = Column<Eigen::Vector3d>::View(reinterpret_cast<const Eigen::Vector3d*>(accel), n, keep);
+  r.source = std::move(source);
+  return r;
+}
+
 std::size_t Recording::LowerIndex(double t_s) const {
   return static_cast<std::size_t>(std::lower_bound(t.begin(), t.end(), t_s) - t.begin());
 }

@@ -36,7 +36,7 @@ std::string StaticDetection::BriefReport() const {
                      accel_fit.dof > 0 ? accel_fit.chi2 / accel_fit.dof : 0.0, init_variance);
 }
 
-std::vector<double> MovingVarianceNorm(const std::vector<Eigen::Vector3d>& x, int window_samples) {
+std::vector<double> MovingVarianceNorm(std::span<const Eigen::Vector3d> x, int window_samples) {
   const std::size_t n = x.size();
   const std::size_t h = static_cast<std::size_t>(window_samples / 2);
   std::vector<double> s(n, std::numeric_limits<double>::infinity());

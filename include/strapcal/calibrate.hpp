@@ -29,6 +29,7 @@
 /// names its flag: the option's name with dashes, less a unit suffix
 /// (accept_weak_design ↔ --accept-weak-design, gravity_mps2 ↔ --gravity), so a
 /// front end maps the advice to its own control mechanically.
+#include <functional>
 #include <optional>
 #include <string>
 #include <vector>
@@ -89,6 +90,8 @@ struct Prior {
 /// Reads a prior: a JSON file with "gyro" and/or "accel" objects like those of
 /// truth.json (scale_factor and bias required). Throws Error naming the file and field.
 Prior LoadPrior(const std::string& file);
+/// The same on the text of a prior; `file` names it in messages (and is its source).
+Prior PriorFromJsonText(const std::string& text, const std::string& file);
 
 /// Options of Calibrate(). Each names its CLI flag.
 struct CalibrateOptions {
@@ -136,5 +139,20 @@ CalibrationResult Calibrate(const Recording& recording, const CalibrateOptions& 
 /// SessionReaderOptions(session): strapcal's imu.csv).
 CalibrationResult CalibrateSession(const std::string& session_path, const CalibrateOptions& options,
                                    const Prior& prior = {}, const std::optional<ReaderOptions>& reader = std::nullopt);
+
+/// How a front end's reader flags change the reader's defaults for an input
+/// (the session's imu.csv preset, or the general defaults); empty: none given.
+using ReaderOverride = std::function<ReaderOptions(const ReaderOptions& base)>;
+
+/// What `strapcal calibrate INPUT... [--session FILE]` does with its inputs,
+/// for every front end: one session directory or session.json (with its own
+/// recording: CalibrateSession), recording files with `session_file`, or
+/// recording files alone (rests detected). Lines the reader skipped become a
+/// warning. Throws Error for an input that does not exist ("cannot open the
+/// file ... (expected a session directory or a recording file)"), UsageError
+/// for `session_file` with a session directory, and what Calibrate() throws.
+CalibrationResult CalibrateInput(const std::vector<std::string>& input, const std::string& session_file,
+                                 const CalibrateOptions& options, const Prior& prior = {},
+                                 const ReaderOverride& reader = {});
 
 }  // namespace strapcal

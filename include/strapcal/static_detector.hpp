@@ -22,6 +22,7 @@
 /// Also here: the JSON of a detection ("strapcal-intervals") and the session
 /// template a detection gives (`strapcal detect --write-session`).
 #include <optional>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -70,7 +71,7 @@ struct StaticDetection {
 
 /// Moving variance norm s(i) of the accelerometer outputs (unit²); entries
 /// closer than h to either end are +inf.
-std::vector<double> MovingVarianceNorm(const std::vector<Eigen::Vector3d>& x, int window_samples);
+std::vector<double> MovingVarianceNorm(std::span<const Eigen::Vector3d> x, int window_samples);
 
 /// Intervals where s < threshold, trimmed and filtered (no choice of k).
 std::vector<StaticInterval> IntervalsBelow(const Recording& rec, const std::vector<double>& s, double threshold,
