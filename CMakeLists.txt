@@ -110,10 +110,17 @@ if(STRAPCAL_TOP_LEVEL)
           DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/strapcal)
 endif()
 
+# The Python module (python/CMakeLists.txt): built when pybind11 and this Python are found.
+option(STRAPCAL_BUILD_PYTHON "Build the Python module when pybind11 and Python are found" ${STRAPCAL_TOP_LEVEL})
+set(STRAPCAL_PYTHON /usr/bin/python3 CACHE FILEPATH "Python the module is built for (it needs numpy)")
+
 if(STRAPCAL_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
   add_subdirectory(examples)
+endif()
+if(STRAPCAL_BUILD_PYTHON AND NOT STRAPCAL_FUZZ AND NOT STRAPCAL_SANITIZE AND NOT STRAPCAL_TSAN)
+  add_subdirectory(python)
 endif()
 if(STRAPCAL_FUZZ)
   add_subdirectory(fuzz)

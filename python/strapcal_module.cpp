@@ -1,0 +1,500 @@
+// The Python module strapcal._strapcal: thin bindings of the library (docs/python.md).
+// It only converts: numpy arrays to Recording views (no copy for C-contiguous
+// float64), keyword arguments to settings (settings.hpp: the CLI's names and
+// messages), library exceptions to the strapcal.Error hierarchy. The work is
+// the library's; the GIL is released while it runs.
+#include <fmt/format.h>
+#include <pybind11/functional.h>
+#include <pybind11/numpy.h>
+#include <pybind11/pybind11.h>
+#include <pybind11/stl.h>
+
+#include <cmath>
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "strapcal/allan.hpp"
+#include "strapcal/batch.hpp"
+#include "strapcal/calibrate.hpp"
+#include "strapcal/calibration_result.hpp"
+#include "strapcal/compare.hpp"
+#include "strapcal/error.hpp"
+#include "strapcal/reader.hpp"
+#include "strapcal/recording.hpp"
+#include "strapcal/session.hpp"
+#include "strapcal/settings.hpp"
+#include "strapcal/simulator.hpp"
+#include "strapcal/static_detector.hpp"
+
+namespace py = pybind11;
+using namespace strapcal;
+
+namespace {
+
+PyObject* g_error = nullptr;        // strapcal.Error
+PyObject* g_usage_error = nullptr;  // strapcal.UsageError(Error)
+
+void Raise(PyObject* type, const Error& e) {
+  py::object exc = py::reinterpret_borrow<py::object>(type)(e.what());
+  exc.attr("exit_code") = static_cast<int>(e.code());
+  exc.attr("file") = e.file();
+  exc.attr("line") = e.line();
+  exc.attr("column") = e.column();
+  PyErr_SetObject(type, exc.ptr());
+}
+
+// Keeps a Python object alive from C++; the last owner may be a thread without the GIL.
+std::shared_ptr<const void> Keep(py::object o) {
+  auto* p = new py::object(std::move(o));
+  return std::shared_ptr<const void>(p, [](const void* q) {
+    py::gil_scoped_acquire gil;
+    delete static_cast<const py::object*>(q);
+  });
+}
+
+using CArray = py::array_t<double, py::array::c_style | py::array::forcecast>;
+
+// A C-contiguous float64 array of `h`: the same object when it is one, else one copy.
+CArray AsCArray(py::handle h, const std::string& name) {
+  if (h.is_none()) throw UsageError(fmt::format("{}: expected an array, got None", name));
+  CArray a = CArray::ensure(h);
+  if (!a) {
+    PyErr_Clear();
+    throw UsageError(fmt::format("{}: expected an array of numbers, got {}", name,
+                                 py::str(py::type::handle_of(h).attr("__name__")).cast<std::string>()));
+  }
+  return a;
+}
+
+CArray AsTriad(py::handle h, const std::string& name, std::size_t n) {
+  CArray a = AsCArray(h, name);
+  if (a.ndim() != 2 || a.shape(1) != 3 || static_cast<std::size_t>(a.shape(0)) != n)
+    throw UsageError(fmt::format("{}: expected shape ({}, 3) (samples x axes x, y, z), got {}", name, n,
+                                 py::str(py::tuple(py::cast(std::vector<py::ssize_t>(a.shape(), a.shape() + a.ndim())))).cast<std::string>()));
+  return a;
+}
+
+// A Recording viewing the arrays t (n,), gyro (n, 3), accel (n, 3); checked.
+std::shared_ptr<Recording> RecordingOfArrays(py::handle t, py::handle gyro, py::handle accel, const std::string& source) {
+  CArray ta = AsCArray(t, "t");
+  if (ta.ndim() != 1) throw UsageError(fmt::format("t: expected a 1-D array of times (s), got {} dimensions", ta.ndim()));
+  const std::size_t n = static_cast<std::size_t>(ta.shape(0));
+  CArray g = AsTriad(gyro, "gyro", n), a = AsTriad(accel, "accel", n);
+  py::tuple owners = py::make_tuple(ta, g, a);
+  auto r = std::make_shared<Recording>(ViewRecording(ta.data(), g.data(), a.data(), n, Keep(owners), source));
+  CheckRecording(*r);
+  return r;
+}
+
+// Read-only numpy views of a recording's columns, kept alive by `owner`.
+py::array ColumnArray(const double* data, std::size_t n, std::size_t cols, py::handle owner) {
+  std::vector<py::ssize_t> shape = {static_cast<py::ssize_t>(n)};
+  if (cols > 1) shape.push_back(static_cast<py::ssize_t>(cols));
+  py::array a(py::dtype::of<double>(), shape, {}, data ? data : nullptr, owner);
+  a.attr("flags").attr("writeable") = false;
+  return a;
+}
+
+std::string JsonOf(const py::object& o) {
+  if (o.is_none()) return "{}";
+  return py::module_::import("json").attr("dumps")(o).cast<std::string>();
+}
+
+// Splits keyword arguments into reader settings and the rest.
+void SplitReader(const py::kwargs& kw, py::dict* reader, py::dict* rest) {
+  const auto names = ReaderSettingNames();
+  for (auto item : kw) {
+    const std::string k = py::str(item.first);
+    if (std::find(names.begin(), names.end(), k) != names.end()) (*reader)[item.first] = item.second;
+    else (*rest)[item.first] = item.second;
+  }
+}
+
+Prior PriorOf(const py::object& p) {
+  if (p.is_none()) return {};
+  if (py::isinstance<py::str>(p) || py::hasattr(p, "__fspath__")) return LoadPrior(py::str(p).cast<std::string>());
+  return PriorFromJsonText(JsonOf(p), "prior");
+}
+
+std::string PathOf(const py::handle& h) {
+  return py::str(py::module_::import("os").attr("fspath")(h)).cast<std::string>();
+}
+bool IsPath(const py::handle& h) { return py::isinstance<py::str>(h) || py::hasattr(h, "__fspath__"); }
+
+std::vector<std::string> PathsOf(const py::handle& h) {
+  if (IsPath(h)) return {PathOf(h)};
+  std::vector<std::string> v;
+  for (auto x : h) v.push_back(PathOf(x));
+  return v;
+}
+
+py::array Vec(const Eigen::Vector3d& v) {
+  py::array_t<double> a(3);
+  for (int i = 0; i < 3; ++i) a.mutable_at(i) = v(i);
+  return a;
+}
+py::array Mat(const Eigen::Matrix3d& m) {
+  py::array_t<double> a({3, 3});
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) a.mutable_at(i, j) = m(i, j);
+  return a;
+}
+
+py::object TriadDict(const std::optional<TriadCalibration>& c) {
+  if (!c) return py::none();
+  py::dict d;
+  d["sensor"] = ToString(c->sensor);
+  d["model"] = c->model;
+  d["status"] = ToString(c->status);
+  d["message"] = c->message;
+  d["scale_factor"] = Vec(c->scale_factor);
+  d["scale_factor_sd"] = Vec(c->scale_factor_sd);
+  d["bias"] = Vec(c->bias);
+  d["bias_sd"] = Vec(c->bias_sd);
+  d["misalignment"] = c->misalignment ? py::object(Mat(*c->misalignment)) : py::object(py::none());
+  d["misalignment_sd"] = c->misalignment_sd ? py::object(Mat(*c->misalignment_sd)) : py::object(py::none());
+  d["second_order"] = c->second_order ? py::object(Vec(*c->second_order)) : py::object(py::none());
+  d["iterations"] = c->iterations;
+  d["termination"] = c->termination;
+  d["chi2"] = c->chi2;
+  d["dof"] = c->dof;
+  d["chi2_p_value"] = c->chi2_p_value;
+  d["model_rejected"] = c->model_rejected;
+  d["condition_number"] = c->condition_number;
+  d["warnings"] = c->warnings;
+  return d;
+}
+
+py::object TraceDict(const std::optional<TriadCalibration>& c) {
+  if (!c) return py::none();
+  const std::size_t k = c->trace.size();
+  py::array_t<double> lam({k, std::size_t{3}}), mu({k, std::size_t{3}}), rms(k);
+  for (std::size_t i = 0; i < k; ++i) {
+    for (int a = 0; a < 3; ++a) {
+      lam.mutable_at(i, a) = c->trace[i].lambda(a);
+      mu.mutable_at(i, a) = c->trace[i].mu(a);
+    }
+    rms.mutable_at(i) = c->trace[i].rms_norm_error;
+  }
+  py::dict d;
+  d["lambda"] = lam;
+  d["mu"] = mu;
+  d["rms_norm_error"] = rms;
+  return d;
+}
+
+// The calibrated input of every row of an (n, 3) array (rad/s or m/s^2).
+py::array ApplyTriad(const TriadCalibration& c, py::handle samples, const std::string& name) {
+  CArray y = AsCArray(samples, name);
+  if (y.ndim() != 2 || y.shape(1) != 3)
+    throw UsageError(fmt::format("{}: expected shape (n, 3) (samples x axes x, y, z)", name));
+  const std::size_t n = static_cast<std::size_t>(y.shape(0));
+  py::array_t<double> out({n, std::size_t{3}});
+  const double* in = y.data();
+  double* o = out.mutable_data();
+  {
+    py::gil_scoped_release nogil;
+    for (std::size_t i = 0; i < n; ++i) {
+      const Eigen::Vector3d u = CalibratedInput(c, Eigen::Vector3d(in[3 * i], in[3 * i + 1], in[3 * i + 2]));
+      o[3 * i] = u(0);
+      o[3 * i + 1] = u(1);
+      o[3 * i + 2] = u(2);
+    }
+  }
+  return out;
+}
+
+struct Simulation {
+  std::shared_ptr<Recording> recording;
+  std::shared_ptr<Session> session;
+  std::string truth_json;
+};
+
+py::dict CurveDict(const AllanCurve& c) {
+  py::dict d;
+  d["name"] = c.name;
+  d["unit"] = c.unit;
+  d["tau_s"] = py::array(py::cast(c.tau_s));
+  d["adev"] = py::array(py::cast(c.adev));
+  d["adev_low"] = py::array(py::cast(c.adev_low));
+  d["adev_high"] = py::array(py::cast(c.adev_high));
+  d["edf"] = py::array(py::cast(c.edf));
+  d["n_clusters"] = py::array(py::cast(c.n_clusters));
+  py::dict terms;
+  const std::pair<const char*, const AllanTerm*> ts[] = {
+      {"quantization", &c.terms.quantization},         {"white_noise_density", &c.terms.white_noise_density},
+      {"bias_instability", &c.terms.bias_instability}, {"random_walk", &c.terms.random_walk},
+      {"rate_ramp", &c.terms.rate_ramp}};
+  for (const auto& [name, t] : ts)
+    terms[name] = py::dict(py::arg("value") = t->value, py::arg("sd") = t->sd, py::arg("tau_min_s") = t->tau_min_s,
+                           py::arg("tau_max_s") = t->tau_max_s, py::arg("unit") = t->unit);
+  d["terms"] = terms;
+  return d;
+}
+
+}  // namespace
+
+PYBIND11_MODULE(_strapcal, m) {
+  m.doc() = "strapcal: calibration of strapdown IMUs (the compiled part; use the package `strapcal`)";
+
+  g_error = PyErr_NewExceptionWithDoc(
+      "strapcal.Error",
+      "Bad input data or a calibration that could not be done (the CLI's exit code 1). The message is the "
+      "CLI's; exit_code, file, line and column (0 when unknown) locate it.",
+      PyExc_Exception, nullptr);
+  g_usage_error = PyErr_NewExceptionWithDoc(
+      "strapcal.UsageError", "Bad options or arguments (the CLI's exit code 2); a subclass of Error.", g_error,
+      nullptr);
+  m.attr("Error") = py::handle(g_error);
+  m.attr("UsageError") = py::handle(g_usage_error);
+  py::register_exception_translator([](std::exception_ptr p) {
+    try {
+      if (p) std::rethrow_exception(p);
+    } catch (const UsageError& e) {
+      Raise(g_usage_error, e);
+    } catch (const Error& e) {
+      Raise(g_error, e);
+    }
+  });
+
+  py::class_<Recording, std::shared_ptr<Recording>>(m, "Recording", py::dynamic_attr(),
+                                                      "Time-stamped raw outputs of both triads. t (s); gyro and accel "
+                                                      "(n, 3) in the recording's unit (counts, or rad/s and m/s^2).")
+      .def(py::init([](py::handle t, py::handle gyro, py::handle accel, const std::string& source) {
+             return RecordingOfArrays(t, gyro, accel, source);
+           }),
+           py::arg("t"), py::arg("gyro"), py::arg("accel"), py::arg("source") = "",
+           "From arrays: t (n,) times (s), strictly increasing; gyro, accel (n, 3) outputs (counts or SI). "
+           "C-contiguous float64 arrays are used without a copy (kept alive by the Recording); others are "
+           "copied once. Raises UsageError for bad shapes, Error for non-finite values or time not increasing.")
+      .def_property_readonly("t", [](py::object self) {
+        const auto& r = self.cast<const Recording&>();
+        return ColumnArray(r.t.data(), r.size(), 1, self);
+      }, "Times (s), read-only view (n,)")
+      .def_property_readonly("gyro", [](py::object self) {
+        const auto& r = self.cast<const Recording&>();
+        return ColumnArray(r.gyro.data() ? r.gyro.data()->data() : nullptr, r.size(), 3, self);
+      }, "Gyro outputs (n, 3), read-only view (the recording's unit)")
+      .def_property_readonly("accel", [](py::object self) {
+        const auto& r = self.cast<const Recording&>();
+        return ColumnArray(r.accel.data() ? r.accel.data()->data() : nullptr, r.size(), 3, self);
+      }, "Accelerometer outputs (n, 3), read-only view (the recording's unit)")
+      .def_property_readonly("source", [](const Recording& r) { return r.source; })
+      .def_property_readonly("is_view", [](const Recording& r) { return r.t.is_view(); },
+                             "True when the samples are the caller's arrays (no copy was made)")
+      .def("__len__", [](const Recording& r) { return r.size(); });
+
+  py::class_<Session, std::shared_ptr<Session>>(m, "Session",
+                                                  "Where a recording's positions and rotations are (docs/session.md)")
+      .def_static("load", [](py::handle p) { return std::make_shared<Session>(LoadSession(PathOf(p))); },
+                  py::arg("path"), "Reads session.json (the file or its directory)")
+      .def_static("from_json", [](const std::string& text, const std::string& name) {
+        return std::make_shared<Session>(SessionFromJsonText(text, name));
+      }, py::arg("text"), py::arg("name") = "session.json")
+      .def("to_json", [](const Session& s) { return ToJson(s); })
+      .def("save", [](const Session& s, py::handle p) { SaveSession(s, PathOf(p)); }, py::arg("path"))
+      .def_property_readonly("positions", [](const Session& s) {
+        py::list l;
+        for (const auto& p : s.positions) l.append(py::make_tuple(p.label, p.start_s, p.end_s));
+        return l;
+      }, "(label, start (s), end (s)) of each static position")
+      .def_property_readonly("rotations", [](const Session& s) {
+        py::list l;
+        for (const auto& r : s.rotations) l.append(py::make_tuple(r.label, r.start_s, r.end_s));
+        return l;
+      }, "(label, start (s), end (s)) of each rotation")
+      .def_property_readonly("sample_rate_hz", [](const Session& s) { return s.sample_rate_hz; })
+      .def_property_readonly("source", [](const Session& s) { return s.source; });
+
+  py::class_<Simulation>(m, "Simulation", "A simulated session: its recording (counts) and the truth")
+      .def_readonly("recording", &Simulation::recording)
+      .def_readonly("session", &Simulation::session)
+      .def_readonly("truth_json", &Simulation::truth_json, "truth.json of `strapcal simulate`");
+
+  m.def("simulate", [](py::kwargs kw) {
+    SimulationSpec spec;
+    ApplySimulationSettings(JsonOf(kw), "", &spec);
+    Simulation s;
+    s.recording = std::make_shared<Recording>();
+    SimulationTruth truth;
+    {
+      py::gil_scoped_release nogil;
+      s.session = std::make_shared<Session>(SimulateRecording(spec, s.recording.get(), &truth));
+    }
+    s.truth_json = TruthToJson(truth, spec.ResolveProcedure().name);
+    return s;
+  });
+
+  m.def("read", [](py::handle paths, py::kwargs kw) {
+    ReaderOptions o;
+    ApplyReaderSettings(JsonOf(kw), "", &o);
+    const auto files = PathsOf(paths);
+    auto r = std::make_shared<Recording>();
+    ReadReport rep;
+    {
+      py::gil_scoped_release nogil;
+      *r = ReadRecording(files, o, &rep);
+    }
+    return py::make_tuple(r, rep.skipped, rep.Summary());
+  });
+
+  m.def("detect", [](std::shared_ptr<Recording> rec, py::kwargs kw) {
+    CalibrateOptions o;
+    ApplyCalibrateSettings(JsonOf(kw), "", &o);
+    if (o.gravity_mps2) o.detector.reference = *o.gravity_mps2;
+    StaticDetection d;
+    {
+      py::gil_scoped_release nogil;
+      d = DetectStatic(*rec, o.detector);
+    }
+    py::list iv;
+    for (const auto& i : d.intervals) iv.append(py::make_tuple(i.mean.start_s, i.mean.end_s, i.i0, i.i1));
+    py::dict out;
+    out["intervals"] = iv;
+    out["multiplier"] = d.multiplier;
+    out["threshold"] = d.threshold;
+    out["init_variance"] = d.init_variance;
+    out["report"] = d.BriefReport();
+    out["json"] = ToJson(d, rec->source, ValueUnit::kCounts, ValueUnit::kCounts);
+    out["session"] = std::make_shared<Session>(SessionTemplate(*rec, d));
+    return out;
+  });
+
+  py::class_<CalibrationResult, std::shared_ptr<CalibrationResult>>(m, "Result", "A calibration's result")
+      .def_static("load", [](py::handle p) { return std::make_shared<CalibrationResult>(LoadCalibration(PathOf(p))); })
+      .def_static("from_json", [](const std::string& t, const std::string& name) {
+        return std::make_shared<CalibrationResult>(CalibrationFromJson(t, name));
+      }, py::arg("text"), py::arg("name") = "result.json")
+      .def_property_readonly("status", [](const CalibrationResult& r) { return std::string(ToString(r.status)); })
+      .def_property_readonly("converged", [](const CalibrationResult& r) { return r.status == CalibrationStatus::kConverged; })
+      .def_property_readonly("message", [](const CalibrationResult& r) { return r.message; })
+      .def_property_readonly("method", [](const CalibrationResult& r) { return r.method; })
+      .def_property_readonly("source", [](const CalibrationResult& r) { return r.source; })
+      .def_property_readonly("warnings", [](const CalibrationResult& r) { return r.warnings; })
+      .def_property_readonly("positions", [](const CalibrationResult& r) { return r.positions; })
+      .def_property_readonly("gyro", [](const CalibrationResult& r) { return TriadDict(r.gyro); })
+      .def_property_readonly("accel", [](const CalibrationResult& r) { return TriadDict(r.accel); })
+      .def("trace", [](const CalibrationResult& r, const std::string& sensor) {
+        if (sensor != "gyro" && sensor != "accel")
+          throw UsageError(fmt::format("unknown sensor \"{}\"; expected gyro or accel", sensor));
+        return TraceDict(sensor == "gyro" ? r.gyro : r.accel);
+      }, py::arg("sensor"))
+      .def("brief_report", [](const CalibrationResult& r) { return r.BriefReport(); })
+      .def("full_report", [](const CalibrationResult& r) { return r.FullReport(); })
+      .def("to_json", [](const CalibrationResult& r) { return ToJson(r); })
+      .def("apply_triad", [](const CalibrationResult& r, const std::string& sensor, py::handle samples) {
+        const auto& c = sensor == "gyro" ? r.gyro : sensor == "accel" ? r.accel : std::optional<TriadCalibration>{};
+        if (sensor != "gyro" && sensor != "accel")
+          throw UsageError(fmt::format("unknown sensor \"{}\"; expected gyro or accel", sensor));
+        if (!c || !c->converged())
+          throw Error(fmt::format("the result has no {} calibration to apply", sensor == "gyro" ? "gyro" : "accelerometer"));
+        return ApplyTriad(*c, samples, sensor);
+      });
+
+  m.def("calibrate_recording", [](std::shared_ptr<Recording> rec, std::shared_ptr<Session> session,
+                                  py::object prior, py::dict settings) {
+    CalibrateOptions o;
+    ApplyCalibrateSettings(JsonOf(settings), "", &o);
+    const Prior p = PriorOf(prior);
+    auto r = std::make_shared<CalibrationResult>();
+    py::gil_scoped_release nogil;
+    *r = session ? Calibrate(*session, *rec, o, p) : Calibrate(*rec, o, p);
+    return r;
+  });
+
+  m.def("calibrate_input", [](py::handle input, py::object session, py::object prior, py::kwargs kw) {
+    py::dict reader, rest;
+    SplitReader(kw, &reader, &rest);
+    CalibrateOptions o;
+    ApplyCalibrateSettings(JsonOf(rest), "", &o);
+    const std::string reader_json = JsonOf(reader);
+    ReaderOverride ro;
+    if (reader_json != "{}")
+      ro = [reader_json](const ReaderOptions& base) {
+        ReaderOptions x = base;
+        ApplyReaderSettings(reader_json, "", &x);
+        return x;
+      };
+    const Prior p = PriorOf(prior);
+    const auto in = PathsOf(input);
+    const std::string sf = session.is_none() ? "" : PathOf(session);
+    auto r = std::make_shared<CalibrationResult>();
+    py::gil_scoped_release nogil;
+    *r = CalibrateInput(in, sf, o, p, ro);
+    return r;
+  });
+
+  m.def("recording_of_arrays", &RecordingOfArrays, py::arg("t"), py::arg("gyro"), py::arg("accel"),
+        py::arg("source") = "");
+
+  m.def("allan", [](py::handle samples, double rate_hz, const std::string& taus, const std::string& unit,
+                    std::vector<std::string> names) {
+    CArray a = AsCArray(samples, "samples");
+    if (a.ndim() != 1 && a.ndim() != 2) throw UsageError("samples: expected a 1-D array or an (n, channels) array");
+    const std::size_t n = static_cast<std::size_t>(a.shape(0)), k = a.ndim() == 1 ? 1 : static_cast<std::size_t>(a.shape(1));
+    AllanOptions o;
+    o.sample_rate_hz = rate_hz;
+    o.taus = ParseTauSelection(taus, &o.taus_per_decade);
+    std::vector<AllanInput> ch(k);
+    const double* d = a.data();
+    for (std::size_t c = 0; c < k; ++c) {  // one copy per channel: Allan() works in place
+      ch[c].name = c < names.size() ? names[c] : k == 1 ? "x" : std::string(1, "xyzuvw"[c % 6]);
+      ch[c].unit = unit;
+      ch[c].samples.resize(n);
+      for (std::size_t i = 0; i < n; ++i) ch[c].samples[i] = d[i * k + c];
+    }
+    AllanResult r;
+    {
+      py::gil_scoped_release nogil;
+      r = Allan(std::move(ch), o);
+    }
+    py::list out;
+    for (const auto& c : r.channels) out.append(CurveDict(c));
+    return out;
+  });
+
+  m.def("compare", [](std::vector<std::shared_ptr<CalibrationResult>> results, std::vector<std::string> labels,
+                      py::object truth_json) {
+    std::vector<CalibrationResult> rs;
+    for (const auto& r : results) rs.push_back(*r);
+    std::optional<ImuModel> truth;
+    if (!truth_json.is_none()) truth = ImuModelFromJsonText(truth_json.cast<std::string>(), "truth");
+    const Comparison c = Compare(rs, labels, truth);
+    return py::make_tuple(c.Table(), c.ToJson(), c.ToCsv());
+  });
+
+  m.def("calibrate_many", [](py::object manifest, const std::string& out, int jobs, bool retry_failed,
+                             py::object progress) {
+    Manifest mf;
+    if (IsPath(manifest)) mf = LoadManifest(PathOf(manifest));
+    else mf = ManifestFromJsonText(JsonOf(manifest), "<manifest>", std::filesystem::current_path().string());
+    BatchOptions o;
+    o.out_dir = out;
+    o.jobs = jobs;
+    o.retry_failed = retry_failed;
+    o.keep_results = true;
+    if (!progress.is_none())
+      o.progress = [progress](const BatchProgress& p) {
+        py::gil_scoped_acquire gil;
+        try {
+          progress(p.done, p.total, p.failed, p.elapsed_s);
+        } catch (py::error_already_set& e) {
+          e.discard_as_unraisable("strapcal.calibrate_many progress callback");
+        }
+      };
+    BatchSummary s;
+    {
+      py::gil_scoped_release nogil;
+      s = RunBatch(mf, o);
+    }
+    py::list results;
+    for (const auto& u : s.units) results.append(u.result_json);
+    return py::make_tuple(s.ToJson(), s.ToCsv(), results);
+  });
+
+  m.def("reader_setting_names", &ReaderSettingNames);
+  m.def("calibrate_setting_names", &CalibrateSettingNames);
+  m.def("simulation_setting_names", &SimulationSettingNames);
+}
