@@ -466,10 +466,11 @@ PYBIND11_MODULE(_strapcal, m) {
   });
 
   m.def("calibrate_many", [](py::object manifest, const std::string& out, int jobs, bool retry_failed,
-                             py::object progress) {
+                             py::object progress, const std::string& base_dir) {
     Manifest mf;
     if (IsPath(manifest)) mf = LoadManifest(PathOf(manifest));
-    else mf = ManifestFromJsonText(JsonOf(manifest), "<manifest>", std::filesystem::current_path().string());
+    else mf = ManifestFromJsonText(JsonOf(manifest), "<manifest>",
+                                   base_dir.empty() ? std::filesystem::current_path().string() : base_dir);
     BatchOptions o;
     o.out_dir = out;
     o.jobs = jobs;

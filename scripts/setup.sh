@@ -8,7 +8,8 @@
 set -euo pipefail
 pkgs=(cmake g++ make ccache pkg-config ca-certificates libeigen3-dev libcli11-dev nlohmann-json3-dev
       libfmt-dev libgtest-dev libgmock-dev libbenchmark-dev libfast-float-dev librapidcheck-dev
-      python3-numpy)
+      python3-numpy python3-dev pybind11-dev python3-pandas python3-pytest python3-matplotlib python3-dask
+      python3-distributed)
 # Packages wanted only when their command is missing: node and npm may come from elsewhere
 # (e.g. a nodesource nodejs that bundles npm and conflicts with Debian's npm package).
 cmds=(node:nodejs npm:npm)

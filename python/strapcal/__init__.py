@@ -348,15 +348,18 @@ class BatchSummary(dict):
 
 def calibrate_many(manifest: Union[PathLike, dict], out: Optional[PathLike] = None, jobs: int = 0,
                    retry_failed: bool = False,
-                   progress: Optional[Callable[[int, int, int, float], None]] = None) -> BatchSummary:
+                   progress: Optional[Callable[[int, int, int, float], None]] = None,
+                   base_dir: Optional[PathLike] = None) -> BatchSummary:
     """Calibrates a production batch (``strapcal batch``, docs/batch.md) on ``jobs`` threads (0: all cores).
 
-    manifest: a manifest file or its dict (relative paths from the current directory).
+    manifest: a manifest file (relative paths from its directory) or its dict (relative paths from
+    base_dir, default the current directory).
     out: the output directory (results, summary.csv, summary.json; units done there are skipped);
     None: nothing written. progress(done, total, not_passed, elapsed_s) is called after each unit.
     """
     js, csv, results = _strapcal.calibrate_many(manifest, "" if out is None else _os.fspath(out), jobs,
-                                                retry_failed, progress)
+                                                retry_failed, progress,
+                                                "" if base_dir is None else _os.fspath(base_dir))
     s = BatchSummary(_json.loads(js))
     s.csv = csv
     s.results = list(results)
