@@ -45,6 +45,7 @@ def main():
     p.add_argument("--dwell", type=float, default=300)
     p.add_argument("--max-cores", type=int, default=os.cpu_count())
     p.add_argument("--skip-dask", action="store_true")
+    p.add_argument("--only-mc", action="store_true", help="only the Monte Carlo trials/s")
     a = p.parse_args()
     cli = os.path.join(a.build, "strapcal")
     example = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "python", "examples", "dask_batch.py")
@@ -57,7 +58,7 @@ def main():
         with open(mpath, "w") as f:
             json.dump(manifest(a.units, a.dwell), f)
         base = None
-        for j in cores:
+        for j in ([] if a.only_mc else cores):
             out = os.path.join(tmp, f"batch{j}")
             c0, t0 = child_cpu(), time.perf_counter()
             r = subprocess.run([cli, "batch", mpath, "--out", out, "--jobs", str(j), "--quiet"],
@@ -69,7 +70,7 @@ def main():
             base = base or wall
             print(f"strapcal batch --jobs {j}: {a.units / wall:7.2f} units/s  (wall {wall:6.1f} s, "
                   f"speed-up {base / wall:4.2f}, CPU {cpu / a.units * 1e3:5.1f} ms/unit)")
-        if not a.skip_dask:
+        if not a.skip_dask and not a.only_mc:
             for w in cores:
                 out = os.path.join(tmp, f"dask{w}")
                 t0 = time.perf_counter()
