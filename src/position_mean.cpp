@@ -13,7 +13,7 @@ namespace strapcal {
 namespace {
 
 // Mean, sample std and batch-means standard error of each axis of a triad.
-void Stats(const Column<Eigen::Vector3d>& x, std::size_t i0, std::size_t i1, std::size_t batches,
+void Stats(const SampleColumn<Eigen::Vector3d>& x, std::size_t i0, std::size_t i1, std::size_t batches,
            Eigen::Vector3d* mean, Eigen::Vector3d* sd, Eigen::Vector3d* sem) {
   std::vector<double> axis(i1 - i0);
   for (int a = 0; a < 3; ++a) {

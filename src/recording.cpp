@@ -15,9 +15,9 @@ static_assert(alignof(Eigen::Vector3d) <= alignof(double), "Eigen::Vector3d need
 Recording ViewRecording(const double* t, const double* gyro, const double* accel, std::size_t n,
                         std::shared_ptr<const void> keep, std::string source) {
   Recording r;
-  r.t = Column<double>::View(t, n, keep);
-  r.gyro = Column<Eigen::Vector3d>::View(reinterpret_cast<const Eigen::Vector3d*>(gyro), n, keep);
-  r.accel = Column<Eigen::Vector3d>::View(reinterpret_cast<const Eigen::Vector3d*>(accel), n, keep);
+  r.t = SampleColumn<double>::View(t, n, keep);
+  r.gyro = SampleColumn<Eigen::Vector3d>::View(reinterpret_cast<const Eigen::Vector3d*>(gyro), n, keep);
+  r.accel = SampleColumn<Eigen::Vector3d>::View(reinterpret_cast<const Eigen::Vector3d*>(accel), n, keep);
   r.source = std::move(source);
   return r;
 }

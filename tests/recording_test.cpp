@@ -1,4 +1,4 @@
-// Recording columns that view a caller's memory (recording.hpp Column, ViewRecording): read in
+// Recording columns that view a caller's memory (recording.hpp SampleColumn, ViewRecording): read in
 // place, copied before any write, the owner's memory never changed, kept alive by the handle.
 #include "strapcal/recording.hpp"
 
@@ -18,12 +18,12 @@ namespace {
 
 TEST(RecordingColumn, AViewReadsTheOwnersMemoryAndCopiesItBeforeAWrite) {
   auto owner = std::make_shared<std::vector<double>>(std::vector<double>{1, 2, 3, 4});
-  Column<double> c = Column<double>::View(owner->data(), owner->size(), owner);
+  SampleColumn<double> c = SampleColumn<double>::View(owner->data(), owner->size(), owner);
   EXPECT_TRUE(c.is_view());
-  EXPECT_EQ(static_cast<const Column<double>&>(c).data(), owner->data());
-  Column<double> copy = c;  // a copy of a view is a view of the same memory
+  EXPECT_EQ(static_cast<const SampleColumn<double>&>(c).data(), owner->data());
+  SampleColumn<double> copy = c;  // a copy of a view is a view of the same memory
   EXPECT_TRUE(copy.is_view());
-  EXPECT_EQ(static_cast<const Column<double>&>(copy).data(), owner->data());
+  EXPECT_EQ(static_cast<const SampleColumn<double>&>(copy).data(), owner->data());
   c[1] = 20;  // a write: its own storage first
   EXPECT_FALSE(c.is_view());
   EXPECT_EQ((*owner)[1], 2);

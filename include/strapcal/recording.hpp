@@ -19,19 +19,19 @@ namespace strapcal {
 /// a view into storage of its own: the owner's memory is never changed.
 /// An (N, 3) C-contiguous float64 array is exactly N Eigen::Vector3d.
 template <typename T>
-class Column {
+class SampleColumn {
  public:
   using value_type = T;
   using size_type = std::size_t;
   using iterator = T*;
   using const_iterator = const T*;
 
-  Column() = default;
-  Column(std::vector<T> v) : own_(std::move(v)) { Sync(); }  // NOLINT: a vector is a column
-  Column(std::initializer_list<T> v) : own_(v) { Sync(); }
-  Column(const Column& o) { *this = o; }
-  Column(Column&& o) noexcept { *this = std::move(o); }
-  Column& operator=(const Column& o) {
+  SampleColumn() = default;
+  SampleColumn(std::vector<T> v) : own_(std::move(v)) { Sync(); }  // NOLINT: a vector is a column
+  SampleColumn(std::initializer_list<T> v) : own_(v) { Sync(); }
+  SampleColumn(const SampleColumn& o) { *this = o; }
+  SampleColumn(SampleColumn&& o) noexcept { *this = std::move(o); }
+  SampleColumn& operator=(const SampleColumn& o) {
     if (this == &o) return *this;
     keep_ = o.keep_;
     if (keep_) {
@@ -44,7 +44,7 @@ class Column {
     }
     return *this;
   }
-  Column& operator=(Column&& o) noexcept {
+  SampleColumn& operator=(SampleColumn&& o) noexcept {
     if (this == &o) return *this;
     keep_ = std::move(o.keep_);
     own_ = std::move(o.own_);
@@ -54,17 +54,17 @@ class Column {
     o.Sync();
     return *this;
   }
-  Column& operator=(std::vector<T> v) {
+  SampleColumn& operator=(std::vector<T> v) {
     keep_.reset();
     own_ = std::move(v);
     Sync();
     return *this;
   }
-  Column& operator=(std::initializer_list<T> v) { return *this = std::vector<T>(v); }
+  SampleColumn& operator=(std::initializer_list<T> v) { return *this = std::vector<T>(v); }
 
   /// A view of `n` elements at `data`, alive as long as `keep` (or a copy of the column) is.
-  static Column View(const T* data, std::size_t n, std::shared_ptr<const void> keep) {
-    Column c;
+  static SampleColumn View(const T* data, std::size_t n, std::shared_ptr<const void> keep) {
+    SampleColumn c;
     c.keep_ = keep ? std::move(keep) : std::make_shared<int>(0);
     c.ptr_ = data;
     c.n_ = n;
@@ -154,11 +154,11 @@ class Column {
 
 /// Samples in columns. `t` in s, `gyro` and `accel` in counts (or whatever
 /// unit the source had: see the reader that filled it). Each column owns its
-/// samples or views a caller's memory (Column).
+/// samples or views a caller's memory (SampleColumn).
 struct Recording {
-  Column<double> t;                ///< time (s), strictly increasing
-  Column<Eigen::Vector3d> gyro;    ///< gyro outputs (counts)
-  Column<Eigen::Vector3d> accel;   ///< accelerometer outputs (counts)
+  SampleColumn<double> t;                ///< time (s), strictly increasing
+  SampleColumn<Eigen::Vector3d> gyro;    ///< gyro outputs (counts)
+  SampleColumn<Eigen::Vector3d> accel;   ///< accelerometer outputs (counts)
   std::string source;              ///< where it came from, for messages ("" when built in memory)
   std::size_t size() const { return t.size(); }
   /// Index of the first sample with t >= t_s (size() if none).
