@@ -27,5 +27,6 @@ void AddDetect(CLI::App& app);
 void AddApply(CLI::App& app);
 void AddServe(CLI::App& app);
 void AddSimulateLive(CLI::App& app);
+void AddBatch(CLI::App& app);
 
 }  // namespace strapcal::cli

@@ -30,6 +30,7 @@ int Main(int argc, char** argv) {
   AddApply(app);
   AddServe(app);
   AddSimulateLive(app);
+  AddBatch(app);
   std::string sub = "strapcal";
   try {
     app.parse(argc, argv);
