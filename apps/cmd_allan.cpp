@@ -279,9 +279,11 @@ std::string KalibrYaml(const AllanResult& r) {
 }
 
 void Run(const AllanArgs& a) {
-  RefuseExisting(a.out, a.force);
-  RefuseExisting(a.kalibr, a.force);
   if (a.out.empty()) throw UsageError("--out is required");
+  OutputSet outs(a.force);
+  DeclareInputs(outs, a.inputs, "the recording");
+  outs.Output(a.out, "--out");
+  outs.Output(a.kalibr, "--kalibr");
   if (!(a.jitter_tolerance > 0)) throw UsageError("--jitter-tolerance must be > 0");
   AllanOptions o;
   o.taus = ParseTauSelection(a.taus, &o.taus_per_decade);
@@ -297,6 +299,7 @@ void Run(const AllanArgs& a) {
   if (!a.kalibr.empty()) kalibr = KalibrYaml(r);
   WriteFileAtomic(a.out, ToJson(r, a).dump(1) + "\n");
   if (!a.kalibr.empty()) WriteFileAtomic(a.kalibr, kalibr);
+  outs.Commit();
   std::fputs(Table(r).c_str(), stdout);
 }
 

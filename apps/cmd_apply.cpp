@@ -6,6 +6,7 @@
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/error.hpp"
+#include "strapcal/parameter_check.hpp"
 #include "strapcal/reader.hpp"
 
 namespace strapcal::cli {
@@ -28,11 +29,13 @@ void AddApply(CLI::App& app) {
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
   cmd->callback([a] {
     const ReaderOptions ro = a->reader.Resolve(ReaderOptions{});
-    RefuseExisting(a->out, a->force);
+    OutputSet outs(a->force);
+    outs.Input(a->calibration, "--calibration");
+    DeclareInputs(outs, a->files, "the recording");
+    outs.Output(a->out, "--out");
     const CalibrationResult cal = LoadCalibration(a->calibration);
-    if (!cal.gyro || !cal.accel)
-      throw Error(fmt::format("{}: holds no {} calibration; apply needs both triads", a->calibration,
-                              !cal.gyro ? "gyro" : "accelerometer"));
+    const TriadCalibration& gyro = UsableTriad(cal, Sensor::kGyro, a->calibration, "apply");
+    const TriadCalibration& accel = UsableTriad(cal, Sensor::kAccel, a->calibration, "apply");
     RecordingReader reader(a->files, ro);
     AtomicFile out(a->out, true);
     std::string buf;
@@ -40,8 +43,12 @@ void AddApply(CLI::App& app) {
     buf += "t,gx,gy,gz,ax,ay,az\n";
     Sample s;
     while (reader.Next(&s)) {
-      const Eigen::Vector3d w = CalibratedInput(*cal.gyro, s.gyro);
-      const Eigen::Vector3d f = CalibratedInput(*cal.accel, s.accel);
+      const Eigen::Vector3d w = CalibratedInput(gyro, s.gyro);
+      const Eigen::Vector3d f = CalibratedInput(accel, s.accel);
+      if (!w.allFinite() || !f.allFinite())
+        throw Error(fmt::format("{}: the sample at t = {} s has no finite calibrated value (gyro {} {} {}, accel {} {} {}: "
+                                "outside the range the calibration can be inverted over?)",
+                                reader.source(), s.t, s.gyro(0), s.gyro(1), s.gyro(2), s.accel(0), s.accel(1), s.accel(2)));
       fmt::format_to(std::back_inserter(buf), "{},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g}\n", s.t, w(0), w(1), w(2),
                      f(0), f(1), f(2));
       if (buf.size() > (1 << 20) - 256) {
@@ -54,6 +61,7 @@ void AddApply(CLI::App& app) {
                               reader.report().skipped ? "; " + reader.report().Summary() : ""));
     out.Write(buf);
     out.Commit();
+    outs.Commit();
     if (reader.report().skipped) fmt::print(stderr, "warning: {}\n", reader.report().Summary());
     if (!a->quiet) fmt::print("{} samples calibrated: {}\n", reader.report().samples, a->out);
   });

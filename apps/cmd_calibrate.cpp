@@ -7,6 +7,8 @@
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/calibrate.hpp"
 #include "strapcal/error.hpp"
+#include "strapcal/parameter_check.hpp"
+#include "strapcal/paths.hpp"
 
 namespace strapcal::cli {
 namespace {
@@ -45,8 +47,7 @@ CalibrateOptions Options(const Args& a) {
   o.detector = a.det;
   if (!a.accel_calibration.empty()) {
     const CalibrationResult prev = LoadCalibration(a.accel_calibration);
-    if (!prev.accel) throw Error(a.accel_calibration + ": holds no accel calibration; --accel-calibration needs one");
-    o.accel_calibration = *prev.accel;
+    o.accel_calibration = UsableTriad(prev, Sensor::kAccel, a.accel_calibration, "--accel-calibration");
   }
   if (const std::string e = o.Validate(); !e.empty()) throw UsageError(e);
   return o;
@@ -151,11 +152,14 @@ void AddCalibrate(CLI::App& app) {
   AddDetectorOptions(cmd, &a->det);
   cmd->callback([a] {
     const CalibrateOptions o = Options(*a);
-    RefuseExisting(a->out, a->force);
-    RefuseExisting(a->failure_out, a->force);
-    for (const auto& in : a->inputs)
-      if (!std::filesystem::exists(in))
-        throw Error(in + ": cannot open the file: No such file or directory (expected a session directory or a recording file)");
+    OutputSet outs(a->force);
+    for (const auto& in : a->inputs) CheckInputPath(in, PathKind::kFileOrDirectory, "a session directory or a recording file");
+    DeclareInputs(outs, a->inputs);
+    DeclareSessionInputs(outs, a->session);
+    outs.Input(a->prior, "--prior");
+    outs.Input(a->accel_calibration, "--accel-calibration");
+    outs.Output(a->out, "--out");
+    outs.Output(a->failure_out, "--report-failure");
     if (!a->session.empty() && IsSessionInput(a->inputs) && std::filesystem::is_directory(a->inputs[0]))
       throw UsageError("--session FILE goes with recording files; " + a->inputs[0] +
                        " is a session directory (calibrate it without --session)");
@@ -163,16 +167,23 @@ void AddCalibrate(CLI::App& app) {
     try {
       r = Run(*a, o);
     } catch (const Error& e) {
-      if (!a->failure_out.empty()) WriteFailureRecord(*a, e.what(), CalibrationStatus::kFailed, {});
+      if (!a->failure_out.empty()) {
+        WriteFailureRecord(*a, e.what(), CalibrationStatus::kFailed, {});
+        outs.Commit();
+      }
       throw;
     }
     const bool kept = a->keep_unconverged && r.status == CalibrationStatus::kNoConvergence;
     if (r.status != CalibrationStatus::kConverged && !kept) {
-      if (!a->failure_out.empty()) WriteFailureRecord(*a, r.message, r.status, r.positions);
+      if (!a->failure_out.empty()) {
+        WriteFailureRecord(*a, r.message, r.status, r.positions);
+        outs.Commit();
+      }
       throw Error(r.message);
     }
     if (kept) r.warnings.push_back("kept unconverged: " + r.message);
     WriteFileAtomic(a->out, ToJson(r));
+    outs.Commit();
     for (const auto& t : {r.gyro, r.accel})
       if (t)
         for (const auto& w : t->warnings) fmt::print(stderr, "warning: {} {}\n", ToString(t->sensor), w);

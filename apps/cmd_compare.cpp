@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include "commands.hpp"
+#include "strapcal/parameter_check.hpp"
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/compare.hpp"
@@ -35,10 +36,17 @@ void AddCompare(CLI::App& app) {
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
   cmd->add_flag("--force", a->force, "Overwrite existing output files");
   cmd->callback([a] {
-    RefuseExisting(a->out_json, a->force);
-    RefuseExisting(a->out_csv, a->force);
+    OutputSet outs(a->force);
+    DeclareInputs(outs, a->files, "a result");
+    outs.Input(a->truth, "--truth");
+    outs.Output(a->out_json, "--json");
+    outs.Output(a->out_csv, "--csv");
     std::vector<CalibrationResult> rs;
-    for (const auto& f : a->files) rs.push_back(LoadCalibration(f));
+    for (const auto& f : a->files) {
+      rs.push_back(LoadCalibration(f));
+      for (Sensor s : {Sensor::kGyro, Sensor::kAccel})
+        if (s == Sensor::kGyro ? rs.back().gyro.has_value() : rs.back().accel.has_value()) UsableTriad(rs.back(), s, f, "compare");
+    }
     std::vector<std::string> labels = a->labels;
     if (labels.empty())
       for (std::size_t i = 0; i < rs.size(); ++i) {
@@ -55,6 +63,7 @@ void AddCompare(CLI::App& app) {
     const Comparison c = Compare(rs, labels, truth, co);
     if (!a->out_json.empty()) WriteFileAtomic(a->out_json, c.ToJson());
     if (!a->out_csv.empty()) WriteFileAtomic(a->out_csv, c.ToCsv());
+    outs.Commit();
     if (!a->quiet) fmt::print("{}", c.Table());
   });
 }

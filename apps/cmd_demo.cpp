@@ -12,6 +12,7 @@
 #include "strapcal/calibrate.hpp"
 #include "strapcal/compare.hpp"
 #include "strapcal/error.hpp"
+#include "strapcal/paths.hpp"
 #include "strapcal/report.hpp"
 #include "strapcal/simulator.hpp"
 #include "strapcal/units.hpp"
@@ -23,14 +24,29 @@ void AddDemo(CLI::App& app) {
   struct Args {
     std::string out = "out/demo";
     std::uint64_t seed = 2024;
+    bool force = false;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("--out,-o", a->out, "Output directory")->capture_default_str();
   cmd->add_option("--seed", a->seed, "Random seed")->capture_default_str();
+  cmd->add_flag("--force", a->force, "Overwrite the files of an earlier demo in the output directory");
   cmd->callback([a] {
     namespace fs = std::filesystem;
     const auto t0 = std::chrono::steady_clock::now();
-    fs::create_directories(a->out);
+    std::string shown = a->out;
+    while (shown.size() > 1 && shown.back() == '/') shown.pop_back();
+    // Everything is written in a temporary directory beside the output (the
+    // demo reads back its sessions), then moved into place all at once.
+    OutputSet outs(a->force);
+    CheckOutputDirectory(shown);
+    if (!a->force && IsDirectory(shown) && !fs::is_empty(shown))
+      throw UsageError(shown + ": exists already and is not empty; use --force to overwrite the demo's files in it");
+    const std::string out = outs.StageDirectory(shown);
+    // What the files say: the final names, not the temporary directory's.
+    auto final_names = [&](std::string s) {
+      for (std::size_t q = s.find(out); q != std::string::npos; q = s.find(out, q + shown.size())) s.replace(q, out.size(), shown);
+      return s;
+    };
     const Site site = Site::At(43.88, 220.0);
     const ImuPreset imu = MakeImuPreset("paper-fog", a->seed);
     fmt::print("strapcal demo: the paper's FOG IMU (true K, B = its Tables 1 and 2) at {:.2f} N, {:.0f} m, g = {:.6f} m/s^2\n\n",
@@ -57,7 +73,7 @@ void AddDemo(CLI::App& app) {
       const Procedure p = r.procedure == "rate" ? ProcedurePreset("rate", site.latitude_deg, units::DegToRad(10), 5)
                                                 : ProcedurePreset(r.procedure, site.latitude_deg);
       SimulationTruth tr;
-      const Session ses = SimulateToDirectory(imu, p, site, o, a->out + "/" + r.name, &tr);
+      const Session ses = SimulateToDirectory(imu, p, site, o, out + "/" + r.name, &tr);
       if (r.name == "field") {
         session_s = ses.positions.back().end_s - ses.positions.front().start_s;
         // Truth for the comparison: the field session's bias (turn-on + its mean drift).
@@ -67,8 +83,8 @@ void AddDemo(CLI::App& app) {
       }
       fmt::print("  simulated {:<8} {}\n", r.name, r.what);
     }
-    if (fs::exists(a->out + "/truth.json")) fs::remove(a->out + "/truth.json");
-    fs::copy_file(a->out + "/field/truth.json", a->out + "/truth.json");
+    if (fs::exists(out + "/truth.json")) fs::remove(out + "/truth.json");
+    fs::copy_file(out + "/field/truth.json", out + "/truth.json");
 
     struct Cal {
       std::string dir, method, sensor, file, label;
@@ -83,9 +99,10 @@ void AddDemo(CLI::App& app) {
       CalibrateOptions o;
       o.method = ParseMethod(c.method);
       o.sensor = ParseSensorChoice(c.sensor);
-      CalibrationResult r = CalibrateSession(a->out + "/" + c.dir, o);
-      if (r.status != CalibrationStatus::kConverged) throw Error(r.message);
-      WriteFileAtomic(a->out + "/" + c.file, ToJson(r));
+      CalibrationResult r = CalibrateSession(out + "/" + c.dir, o);
+      if (r.status != CalibrationStatus::kConverged) throw Error(final_names(r.message));
+      r.source = final_names(r.source);
+      WriteFileAtomic(out + "/" + c.file, ToJson(r));
       fmt::print("{}", r.BriefReport());
       results.push_back(std::move(r));
     }
@@ -93,20 +110,20 @@ void AddDemo(CLI::App& app) {
     CalibrationResult trad;
     trad.method = "traditional";
     trad.site = site;
-    trad.source = a->out + "/rate + " + a->out + "/paper24";
+    trad.source = shown + "/rate + " + shown + "/paper24";
     trad.gyro = results[0].gyro;
     trad.accel = results[1].accel;
-    WriteFileAtomic(a->out + "/traditional.json", ToJson(trad));
+    WriteFileAtomic(out + "/traditional.json", ToJson(trad));
     // Sessions an hour apart see different bias: the bias instability's drift over a
     // session (1-sigma, from the IMU's noise specification) enters the combined sigma.
     CompareOptions co;
     co.gyro_bias_repeatability_radps = BiasInstabilityWindowSd(imu.nominal.gyro.bias_instability(0), session_s);
     co.accel_bias_repeatability_mps2 = BiasInstabilityWindowSd(imu.nominal.accel.bias_instability(0), session_s);
-    co.truth_source = a->out + "/field";
+    co.truth_source = shown + "/field";
     const Comparison cmp =
         Compare({trad, results[2], results[3]}, {"traditional", "norm-iterative", "tilt-aided"}, field_truth, co);
-    WriteFileAtomic(a->out + "/comparison.json", cmp.ToJson());
-    WriteFileAtomic(a->out + "/comparison.csv", cmp.ToCsv());
+    WriteFileAtomic(out + "/comparison.json", cmp.ToJson());
+    WriteFileAtomic(out + "/comparison.csv", cmp.ToCsv());
     fmt::print("\nTraditional (rate test + 24 positions) against the field norm methods, and each against truth:\n{}", cmp.Table());
 
     // Verdict: do the field results agree with the traditional ones within their combined sigma?
@@ -131,17 +148,18 @@ void AddDemo(CLI::App& app) {
     rin.labels = {"traditional", "norm-iterative", "tilt-aided"};
     rin.truth = field_truth;
     rin.compare = co;
-    for (const Run& r : runs) rin.sessions.push_back(a->out + "/" + r.name);
+    for (const Run& r : runs) rin.sessions.push_back(out + "/" + r.name);
     ReportStats rst;
-    WriteFileAtomic(a->out + "/report.html", ReportHtml(rin, {}, &rst));
+    WriteFileAtomic(out + "/report.html", final_names(ReportHtml(rin, {}, &rst)));
     const double rsecs = std::chrono::duration<double>(std::chrono::steady_clock::now() - tr0).count();
-    fmt::print("report: {}/report.html ({:.1f} kB, {} charts, {:.2f} s)\n", a->out, rst.bytes / 1e3, rst.charts, rsecs);
+    fmt::print("report: {}/report.html ({:.1f} kB, {} charts, {:.2f} s)\n", shown, rst.bytes / 1e3, rst.charts, rsecs);
 
+    outs.Commit();
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     fmt::print("wrote {}/: rate/, paper24/, field/ (sessions), rate.json, pos24.json, traditional.json, "
                "field-norm-iterative.json, field-tilt-aided.json, comparison.json, comparison.csv, truth.json, "
                "report.html ({:.1f} s)\n",
-               a->out, secs);
+               shown, secs);
   });
 }
 

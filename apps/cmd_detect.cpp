@@ -52,8 +52,11 @@ void AddDetect(CLI::App& app) {
     if (a->out.empty() && a->session.empty()) throw UsageError("give --out FILE (intervals) and/or --write-session FILE");
     const ReaderOptions ro = a->reader.Resolve(ReaderOptions{});
     if (const std::string e = a->det.Validate(); !e.empty()) throw UsageError(e);
-    RefuseExisting(a->out, a->force);
-    RefuseExisting(a->session, a->force);
+    OutputSet outs(a->force);
+    DeclareInputs(outs, a->files, "the recording");
+    outs.Input(a->prior, "--prior");
+    outs.Output(a->out, "--out");
+    outs.Output(a->session, "--write-session");
     const Prior prior = a->prior.empty() ? Prior{} : LoadPrior(a->prior);
     ReadReport rep;
     const Recording rec = ReadRecording(a->files, ro, &rep);
@@ -71,6 +74,7 @@ void AddDetect(CLI::App& app) {
     }
     if (!a->out.empty()) WriteFileAtomic(a->out, ToJson(d, rec.source, ro.gyro_unit, ro.accel_unit));
     if (!a->session.empty()) SaveSession(tmpl, a->session);
+    outs.Commit();
     if (rep.skipped) fmt::print(stderr, "warning: {}\n", rep.Summary());
     if (a->quiet) return;
     fmt::print("{}\n", d.BriefReport());

@@ -41,7 +41,12 @@ void AddReport(CLI::App& app) {
   AddReaderOptions(cmd, &a->reader, ImuCsvReaderOptions());
   cmd->callback([a] {
     const auto t0 = std::chrono::steady_clock::now();
-    RefuseExisting(a->out, a->force);
+    OutputSet outs(a->force);
+    DeclareInputs(outs, a->files, "a result");
+    outs.Input(a->truth, "--truth");
+    outs.Input(a->allan, "--allan");
+    for (const auto& s : a->sessions) DeclareSessionInputs(outs, s);
+    outs.Output(a->out, "--out");
     ReportInput in;
     in.title = a->title;
     std::vector<std::string> result_files;
@@ -74,6 +79,7 @@ void AddReport(CLI::App& app) {
     ReportStats st;
     const std::string html = ReportHtml(in, o, &st);
     WriteFileAtomic(a->out, html);
+    outs.Commit();
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!a->quiet)
       fmt::print("report: {} ({:.1f} kB, {} charts, {} samples per channel drawn as {} points, {:.2f} s)\n", a->out,

@@ -5,6 +5,7 @@
 
 #include "commands.hpp"
 #include "strapcal/error.hpp"
+#include "strapcal/paths.hpp"
 #include "strapcal/simulator.hpp"
 #include "strapcal/units.hpp"
 
@@ -48,7 +49,11 @@ void AddSimulate(CLI::App& app) {
   cmd->add_option("--out,-o", a->out, "Output directory")->required();
   cmd->callback([a] {
     const auto t0 = std::chrono::steady_clock::now();
-    for (const char* f : {"/imu.csv", "/truth.json", "/session.json"}) RefuseExisting(a->out + f, a->force);
+    OutputSet outs(a->force);
+    if (a->procedure.find(".json") != std::string::npos) outs.Input(a->procedure, "--procedure");
+    if (PathExists(a->imu)) outs.Input(a->imu, "--imu");
+    outs.OutputDirectory(a->out);
+    for (const char* f : {"/imu.csv", "/truth.json", "/session.json"}) outs.Output(a->out + f, "--out");
     const Site site = Site::At(a->latitude, a->height, a->gravity);
     Procedure proc;
     if (a->procedure == "rate")
@@ -72,6 +77,7 @@ void AddSimulate(CLI::App& app) {
     opt.output = ParseSampleOutput(a->output);
     if (const std::string err = opt.Validate(); !err.empty()) throw UsageError(err);
     const Session s = SimulateToDirectory(imu, proc, site, opt, a->out);
+    outs.Commit();
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!a->quiet) {
       const double duration = s.positions.empty() && s.rotations.empty()

@@ -5,17 +5,19 @@
 #include <filesystem>
 #include <string>
 
+#include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
 
 namespace strapcal::cli {
 
 int Main(int argc, char** argv);
 
-/// No data loss: an existing output file is kept unless --force was given.
-inline void RefuseExisting(const std::string& path, bool force) {
-  if (!force && !path.empty() && std::filesystem::exists(path))
-    throw UsageError(path + ": exists already; use --force to overwrite it");
-}
+/// Declares the files a session (its directory or its session.json) is read
+/// from as inputs of `outs`: the session file and its recording, when they
+/// can be found (a session that cannot be read fails later, with its reason).
+void DeclareSessionInputs(OutputSet& outs, const std::string& session);
+/// Declares each of `files` as an input of `outs` (a session directory: its files).
+void DeclareInputs(OutputSet& outs, const std::vector<std::string>& files, const std::string& what = "an input");
 
 void AddSimulate(CLI::App& app);
 void AddCalibrate(CLI::App& app);

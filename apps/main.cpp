@@ -7,16 +7,8 @@
 #include "strapcal/error.hpp"
 
 namespace strapcal::cli {
-namespace {
-void OnSigint(int) {
-  RemovePendingTemporaries();
-  std::_Exit(130);
-}
-}  // namespace
-
 int Main(int argc, char** argv) {
-  std::signal(SIGINT, OnSigint);
-  std::signal(SIGTERM, OnSigint);
+  InstallSignalCleanup();
   CLI::App app{"strapcal: calibration of strapdown IMUs (FOG, quartz, MEMS)", "strapcal"};
   app.require_subcommand(1);
   app.set_version_flag("--version", "strapcal 0.1.0");

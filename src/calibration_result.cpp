@@ -1,3 +1,4 @@
+#include "strapcal/parameter_check.hpp"
 #include "strapcal/calibration_result.hpp"
 
 #include <fmt/format.h>
@@ -230,6 +231,7 @@ struct Reader {
       t.covariance = cv.empty() ? Eigen::MatrixXd() : Matrix(cv, p + "covariance", n > 0 ? n : -1, n > 0 ? n : -1);
     }
     t.warnings = Strings(j, p, "warnings");
+    if (const auto pr = CheckTriadCalibration(t, t.converged())) Fail(p + pr->field, pr->what);
     return t;
   }
 };
@@ -415,6 +417,7 @@ CalibrationResult CalibrationFromJson(const std::string& text, const std::string
   r.site.gravity_mps2 = rd.Number(site, "site.", "gravity_mps2");
   if (site.contains("earth_rate_radps")) r.site.earth_rate_radps = rd.Number(site, "site.", "earth_rate_radps");
   if (site.contains("gravity_measured")) r.site.gravity_measured = rd.Bool(site, "site.", "gravity_measured");
+  if (const auto pr = CheckSite(r.site)) rd.Fail("site." + pr->field, pr->what);
   if (j.contains("gyro")) r.gyro = rd.Triad(j["gyro"], "gyro");
   if (j.contains("accel")) r.accel = rd.Triad(j["accel"], "accel");
   r.warnings = rd.Strings(j, "", "warnings");

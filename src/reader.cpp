@@ -1,3 +1,4 @@
+#include "strapcal/paths.hpp"
 #include "strapcal/reader.hpp"
 
 #include <fast_float/fast_float.h>
@@ -220,6 +221,7 @@ std::string ReadReport::Summary() const {
 TableReader::TableReader(const std::string& file, Delimiter delimiter, std::optional<bool> header,
                          const std::string& comment_chars, std::size_t chunk_bytes)
     : file_(file), buf_(std::max<std::size_t>(chunk_bytes, 4096)), comment_(comment_chars) {
+  CheckInputPath(file, PathKind::kFile);
   f_ = std::fopen(file.c_str(), "rb");
   if (f_ == nullptr) throw Error(file, 0, 0, fmt::format("cannot open the file: {}", std::strerror(errno)));
   Sniff(delimiter, header);
@@ -339,6 +341,11 @@ bool TableReader::NextLine(std::string_view* line) {
       ++line_;
       return true;
     }
+    if (end_ - begin_ > kMaxLineBytes)
+      throw Error(file_, line_ + 1, 0,
+                  fmt::format("a line longer than {} MiB, the most strapcal reads as one line; a recording's lines are "
+                              "a few dozen bytes: is this a binary file or a device?",
+                              kMaxLineBytes >> 20));
     if (!Fill()) {
       if (begin_ == end_) return false;
       std::size_t len = end_ - begin_;

@@ -1,3 +1,4 @@
+#include "strapcal/parameter_check.hpp"
 #include "strapcal/sensor_model.hpp"
 
 #include <Eigen/Dense>
@@ -97,10 +98,6 @@ ImuModel ImuModelFromJsonText(const std::string& text, const std::string& file, 
     for (const char* req : {"scale_factor", "bias"})
       if (!t.contains(req)) throw Error(fmt::format("{}: missing \"{}\"", where, req));
     tm.scale_factor = Vector3(t["scale_factor"], where + ".scale_factor");
-    for (int i = 0; i < 3; ++i)
-      if (tm.scale_factor(i) == 0.0)
-        throw Error(fmt::format("{}.scale_factor[{}] is zero; a scale factor must be non-zero (counts per {})", where,
-                                i, std::string(key) == "gyro" ? "rad/s" : "m/s^2"));
     tm.bias = Vector3(t["bias"], where + ".bias");
     if (t.contains("misalignment")) tm.misalignment = Mat(t["misalignment"], where + ".misalignment");
     if (t.contains("second_order")) tm.second_order = Vector3(t["second_order"], where + ".second_order");
@@ -111,6 +108,8 @@ ImuModel ImuModelFromJsonText(const std::string& text, const std::string& file, 
     if (t.contains("random_walk")) tm.random_walk = Vector3(t["random_walk"], where + ".random_walk");
     if (t.contains("quantization_counts"))
       tm.quantization_counts = Vector3(t["quantization_counts"], where + ".quantization_counts");
+    if (const auto p = CheckTriadModel(tm, std::string(key) == "gyro" ? Sensor::kGyro : Sensor::kAccel))
+      throw Error(fmt::format("{}.{} = {}", where, p->field, p->what));
   }
   if (!any) throw Error(file + ": holds neither a \"gyro\" nor an \"accel\" object");
   return m;

@@ -92,8 +92,8 @@ TEST(CalibrateCli, RefusesAPriorWithAZeroScaleFactor) {
   const auto r = RunCli("calibrate " + d + " -m norm-lm --prior " + dir + "/prior.json --out " + dir + "/r.json");
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_EQ(FirstLine(r.err), "strapcal calibrate: " + dir +
-                                  "/prior.json: accel.scale_factor[0] is zero; a scale factor must be non-zero "
-                                  "(counts per m/s^2)");
+                                  "/prior.json: accel.scale_factor[0] = 0 (counts per m/s^2); a scale factor must be "
+                                  "non-zero");
   EXPECT_FALSE(fs::exists(dir + "/r.json"));
 }
 

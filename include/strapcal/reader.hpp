@@ -120,6 +120,10 @@ struct TableRow {
 };
 
 /// Streaming reader of one delimited text table. Not copyable.
+/// The longest line a table may have (bytes): a longer one is refused (a binary
+/// file, /dev/zero through a pipe), never read into memory whole.
+inline constexpr std::size_t kMaxLineBytes = std::size_t{4} << 20;
+
 class TableReader {
  public:
   /// Opens the file (Error naming the file when it cannot be opened or is
