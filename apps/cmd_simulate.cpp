@@ -1,5 +1,6 @@
 // strapcal simulate: a recording with known truth (imu.csv, truth.json, session.json).
 #include <chrono>
+#include <cmath>
 #include <filesystem>
 #include <fmt/format.h>
 
@@ -17,7 +18,7 @@ void AddSimulate(CLI::App& app) {
     std::string procedure = "best6", imu = "paper-fog", out, output = "rates";
     std::uint64_t seed = 1;
     double latitude = 43.88, height = 220, dwell = 300, rate = 200, placement = 5.0 / 3600.0;
-    double turn_rate = 10, turns = 5;
+    double turn_rate = 10, turns = 5, max_size_gb = 20;
     std::optional<double> gravity;
     bool temperature = false, quiet = false, force = false;
   };
@@ -43,6 +44,9 @@ void AddSimulate(CLI::App& app) {
                   "interval t,dtheta_x..dv_z (counts*s), as a pulse-output FOG gives")
       ->check(CLI::IsMember({"rates", "increments"}))
       ->capture_default_str();
+  cmd->add_option("--max-size-gb", a->max_size_gb,
+                  "Refuse to start when imu.csv would be larger than this (GB, estimated from the procedure)")
+      ->capture_default_str();
   cmd->add_flag("--temperature", a->temperature, "Add a temp_c column (deg C)");
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
   cmd->add_flag("--force", a->force, "Overwrite an existing session in the output directory");
@@ -56,6 +60,11 @@ void AddSimulate(CLI::App& app) {
     for (const char* f : {"/imu.csv", "/truth.json", "/session.json"}) outs.Output(a->out + f, "--out");
     const Site site = Site::At(a->latitude, a->height, a->gravity);
     Procedure proc;
+    if (!(a->turns > 0) || !std::isfinite(a->turns))
+      throw UsageError(fmt::format("invalid option: turns = {} (1); expected a finite number > 0", a->turns));
+    if (!(std::abs(a->turn_rate) > 0) || !std::isfinite(a->turn_rate))
+      throw UsageError(fmt::format("invalid option: turn rate = {} (deg/s); expected a finite non-zero number", a->turn_rate));
+    if (!(a->max_size_gb > 0)) throw UsageError(fmt::format("invalid option: max size = {} (GB); expected > 0", a->max_size_gb));
     if (a->procedure == "rate")
       proc = ProcedurePreset("rate", a->latitude, units::DegToRad(a->turn_rate), a->turns);
     else
@@ -76,6 +85,12 @@ void AddSimulate(CLI::App& app) {
     opt.temperature = a->temperature;
     opt.output = ParseSampleOutput(a->output);
     if (const std::string err = opt.Validate(); !err.empty()) throw UsageError(err);
+    // The size before the work: about 80 bytes a line (8 numbers).
+    const double seconds = EstimatedDuration(proc, opt), gb = seconds * opt.rate_hz * 80 / 1e9;
+    if (!(gb <= a->max_size_gb))
+      throw UsageError(fmt::format("{}/imu.csv would be about {:.3g} GB ({:.3g} s at {:g} Hz), more than --max-size-gb {:g}; "
+                                   "give a shorter --dwell, fewer --turns or a lower --rate, or raise --max-size-gb",
+                                   a->out, gb, seconds, opt.rate_hz, a->max_size_gb));
     const Session s = SimulateToDirectory(imu, proc, site, opt, a->out);
     outs.Commit();
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();

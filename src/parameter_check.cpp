@@ -60,9 +60,8 @@ Problem Estimates(const Eigen::Vector3d& k, const Eigen::Vector3d& b, const Eige
   const Eigen::JacobiSVD<Eigen::Matrix3d> svd(Eigen::Matrix3d::Identity() + e);
   const Eigen::Vector3d sv = svd.singularValues();
   if (!(sv(2) > 1e-6 * sv(0)))
-    return Bad("misalignment", fmt::format("I + E is singular (singular values {:.3g}, {:.3g}, {:.3g}); it must be "
-                                           "invertible to turn outputs into inputs",
-                                           sv(0), sv(1), sv(2)));
+    return Bad("misalignment", "I + E is singular (condition number above 1e6); it must be invertible to turn "
+                               "outputs into inputs");
   if (auto p = Finite(k2, "second_order")) return p;
   // x + K2 x^2 is monotonic, so invertible, over |x| <= R when |K2| < 1/(2R).
   const double r = SensorRange(s), limit = 1 / (2 * r);

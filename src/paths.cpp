@@ -143,8 +143,7 @@ void CheckInputPath(const std::string& path, PathKind kind, const std::string& e
   if (kind == PathKind::kFile && dir) Fail(path, "is a directory; expected a file");
   if (kind == PathKind::kDirectory && !dir) Fail(path, fmt::format("is {}; expected a directory", TypeName(st.st_mode)));
   if (!dir && !S_ISREG(st.st_mode) && !S_ISFIFO(st.st_mode))
-    Fail(path, fmt::format("is {}, not a file{}", TypeName(st.st_mode),
-                           S_ISCHR(st.st_mode) ? " (a terminal or a device such as /dev/zero); give a file or a pipe" : ""));
+    Fail(path, fmt::format("is {}, not a file; give a file or a pipe", TypeName(st.st_mode)));
   if (::access(path.c_str(), dir ? (R_OK | X_OK) : R_OK) != 0)
     Fail(path, "cannot open the file: " + PathErrorCause(path, errno));
 }

@@ -361,8 +361,12 @@ Segment TurnSegment(const ProcedureTurn& pt, double t, const Eigen::Matrix3d& cu
 }  // namespace
 
 std::string SimulationOptions::Validate() const {
-  if (!(dwell_s > 0)) return fmt::format("invalid option: dwell = {} (s); expected > 0", dwell_s);
-  if (!(rate_hz > 0) || rate_hz > 100000) return fmt::format("invalid option: rate = {} (Hz); expected 0 < rate <= 100000", rate_hz);
+  if (!(dwell_s > 0) || !std::isfinite(dwell_s)) return fmt::format("invalid option: dwell = {} (s); expected a finite number > 0", dwell_s);
+  if (!(rate_hz >= 0.01) || rate_hz > 100000)
+    return fmt::format("invalid option: rate = {} (Hz); expected 0.01 <= rate <= 100000", rate_hz);
+  if (dwell_s * rate_hz < 2)
+    return fmt::format("invalid option: dwell = {} (s) at rate = {} (Hz) holds {:.3g} samples; expected at least 2",
+                       dwell_s, rate_hz, dwell_s * rate_hz);
   if (!(slew_rate_deg_s > 0)) return fmt::format("invalid option: slew rate = {} (deg/s); expected > 0", slew_rate_deg_s);
   if (!(placement_error_deg >= 0) || placement_error_deg > 30)
     return fmt::format("invalid option: placement error = {} (deg); expected 0 to 30", placement_error_deg);
@@ -641,6 +645,19 @@ Session SimulateToDirectory(const ImuPreset& imu, const Procedure& procedure, co
   csv.Commit();
   if (truth_out) *truth_out = truth;
   return s;
+}
+
+double EstimatedDuration(const Procedure& procedure, const SimulationOptions& options) {
+  double t = 0;
+  for (const auto& st : procedure.steps) {
+    if (st.kind == ProcedureStep::Kind::kRotate)
+      t += std::abs(st.turns) * 2 * units::kPi / std::max(std::abs(st.rate_radps), 1e-300) + 2 * options.spin_up_s;
+    else
+      t += st.duration_s > 0 ? st.duration_s : options.dwell_s;
+    if (st.turn) t += st.turn->duration_s;
+    t += std::max(options.min_slew_s, 180.0 / options.slew_rate_deg_s);  // the longest slew to it
+  }
+  return t;
 }
 
 }  // namespace strapcal

@@ -300,6 +300,7 @@ TEST(Apply, InvertsTheErrorModelOnSimulatedData) {
     TriadCalibration c;
     c.sensor = s;
     c.model = "full";
+    c.status = CalibrationStatus::kConverged;  // the truth, as if estimated
     c.scale_factor = m.scale_factor;
     c.bias = m.bias;
     c.misalignment = m.misalignment;

@@ -234,7 +234,7 @@ TEST(SimulateCli, RejectsANegativeDwell) {
   const std::string d = test::TempDir("negdwell");
   const auto r = test::RunCli("simulate --dwell -5 --out " + d + "/out");
   EXPECT_EQ(r.exit_code, 2);
-  EXPECT_EQ(r.err, "strapcal simulate: invalid option: dwell = -5 (s); expected > 0\n");
+  EXPECT_EQ(r.err, "strapcal simulate: invalid option: dwell = -5 (s); expected a finite number > 0\n");
   EXPECT_FALSE(fs::exists(d + "/out"));
 }
 
@@ -243,7 +243,7 @@ TEST(SimulateCli, RejectsAnUnwritableOutputDirectory) {
   WriteFileAtomic(d + "/file", "x");
   const auto r = test::RunCli("simulate --dwell 5 --out " + d + "/file/sub");
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(r.err.find("cannot create the output directory"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find(d + "/file is a file, not a directory"), std::string::npos) << r.err;
   EXPECT_EQ(std::count(r.err.begin(), r.err.end(), '\n'), 1);
 }
 

@@ -98,4 +98,8 @@ std::vector<GaussMarkovComponent> BiasInstabilityComponents(double bias_instabil
 /// correlated over more than the window does not average out.
 double BiasInstabilityWindowSd(double bias_instability, double window_s);
 
+/// An upper bound of the recording's length (s) that Simulate() would give:
+/// every step with its longest slew, for a size check before writing.
+double EstimatedDuration(const Procedure& procedure, const SimulationOptions& options);
+
 }  // namespace strapcal
