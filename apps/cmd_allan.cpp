@@ -17,6 +17,7 @@
 
 #include "commands.hpp"
 #include "recording_options.hpp"
+#include "strapcal/parameter_check.hpp"
 #include "strapcal/allan.hpp"
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
@@ -165,6 +166,20 @@ Loaded ReadChannels(const AllanArgs& a, Progress& progress) {
   if (reader.report().skipped) fmt::print(stderr, "warning: {}\n", reader.report().Summary());
   if (n < 3) throw Error(fmt::format("{}: record too short: {} samples; need at least 3", reader.source(), n));
 
+  // A unit it cannot know: values no sensor gives in the unit assumed are counts or another unit.
+  for (std::size_t i = 0; i < wanted.size(); ++i) {
+    const bool gyro = wanted[i] <= 3;
+    if ((gyro ? ro.gyro_unit : ro.accel_unit) == ValueUnit::kCounts) continue;
+    double mean = 0;
+    for (double x : out.channels[i].samples) mean += x / static_cast<double>(n);
+    const double range = SensorRange(gyro ? Sensor::kGyro : Sensor::kAccel);
+    if (!(std::abs(mean) <= range))
+      throw Error(fmt::format("{}: column {}: its mean, {:.6g}, is beyond any {}'s range ({:g} {}); the recording is in "
+                              "counts or another unit: give it with {} (counts, {})",
+                              reader.source(), out.channels[i].name, mean, gyro ? "gyro" : "accelerometer", range,
+                              gyro ? "rad/s" : "m/s^2", gyro ? "--gyro-unit" : "--accel-unit",
+                              gyro ? "deg/s, deg/h, rad/s" : "g, mg, m/s^2"));
+  }
   const double interval = (t_prev - t_first) / static_cast<double>(n - 1);
   const double jitter = std::max(max_dt - interval, interval - min_dt);
   const bool uniform = jitter <= a.jitter_tolerance * interval;

@@ -154,7 +154,10 @@ void AddCalibrate(CLI::App& app) {
     const CalibrateOptions o = Options(*a);
     OutputSet outs(a->force);
     for (const auto& in : a->inputs) CheckInputPath(in, PathKind::kFileOrDirectory, "a session directory or a recording file");
-    DeclareInputs(outs, a->inputs);
+    if (IsSessionInput(a->inputs))
+      DeclareSessionInputs(outs, a->inputs[0]);
+    else
+      DeclareInputs(outs, a->inputs);
     DeclareSessionInputs(outs, a->session);
     outs.Input(a->prior, "--prior");
     outs.Input(a->accel_calibration, "--accel-calibration");

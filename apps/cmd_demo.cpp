@@ -28,7 +28,7 @@ void AddDemo(CLI::App& app) {
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("--out,-o", a->out, "Output directory")->capture_default_str();
-  cmd->add_option("--seed", a->seed, "Random seed")->capture_default_str();
+  cmd->add_option("--seed", a->seed, "Random seed")->check(WholeNumber(~0ULL))->capture_default_str();
   cmd->add_flag("--force", a->force, "Overwrite the files of an earlier demo in the output directory");
   cmd->callback([a] {
     namespace fs = std::filesystem;

@@ -33,6 +33,7 @@ void AddReport(CLI::App& app) {
   cmd->add_option("--session", a->sessions, "Session (directory or session.json) whose recording to plot (repeatable)");
   cmd->add_option("--title", a->title, "Page title")->capture_default_str();
   cmd->add_option("--max-points", a->max_points, "Longer recordings are drawn as a min/max envelope of this many points")
+      ->check(WholeNumber(100'000'000))
       ->capture_default_str();
   cmd->add_option("--out,-o", a->out, "Output HTML file")->required();
   cmd->add_flag("--force", a->force, "Overwrite an existing output file");

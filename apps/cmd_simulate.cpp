@@ -29,7 +29,9 @@ void AddSimulate(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--imu,-i", a->imu, "IMU preset (paper-fog, nav-fog, tactical-fog, mems) or a JSON parameter file")
       ->capture_default_str();
-  cmd->add_option("--seed", a->seed, "Random seed: the same seed gives the same bytes")->capture_default_str();
+  cmd->add_option("--seed", a->seed, "Random seed: the same seed gives the same bytes")
+      ->check(WholeNumber(~0ULL))
+      ->capture_default_str();
   cmd->add_option("--latitude", a->latitude, "Geodetic latitude (deg)")->capture_default_str();
   cmd->add_option("--height", a->height, "Height above the ellipsoid (m)")->capture_default_str();
   cmd->add_option("--gravity", a->gravity, "Local gravity (m/s^2), instead of WGS-84 normal gravity");

@@ -19,6 +19,19 @@ void DeclareSessionInputs(OutputSet& outs, const std::string& session);
 /// Declares each of `files` as an input of `outs` (a session directory: its files).
 void DeclareInputs(OutputSet& outs, const std::vector<std::string>& files, const std::string& what = "an input");
 
+/// Counts and seeds do not wrap: "-1" is refused, not read as 2^64 - 1; so is a
+/// value beyond `max`. For CLI11 `->check(WholeNumber())`.
+inline CLI::Validator WholeNumber(unsigned long long max = 1'000'000'000'000ULL) {
+  return CLI::Validator(
+      [max](std::string& s) -> std::string {
+        if (s.empty() || s.find_first_not_of("0123456789") != std::string::npos)
+          return "expected a whole number >= 0, found \"" + s.substr(0, 40) + "\"";
+        if (s.size() > 19 || std::stoull(s) > max) return "expected a whole number up to " + std::to_string(max) + ", found " + s.substr(0, 40);
+        return {};
+      },
+      "UINT");
+}
+
 void AddSimulate(CLI::App& app);
 void AddCalibrate(CLI::App& app);
 void AddCompare(CLI::App& app);

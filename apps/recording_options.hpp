@@ -73,7 +73,9 @@ inline void AddDetectorOptions(CLI::App* cmd, StaticDetectorOptions* o) {
   cmd->add_option("--multipliers", o->multipliers, "Thresholds tried, times the initial variance")->delimiter(',');
   cmd->add_option("--min-duration", o->min_duration_s, "Shortest static interval kept (s)")->capture_default_str();
   cmd->add_option("--edge-trim", o->trim_s, "Time dropped at each end of a static interval (s)")->capture_default_str();
-  cmd->add_option("--min-intervals", o->min_intervals, "Fewest static intervals accepted")->capture_default_str();
+  cmd->add_option("--min-intervals", o->min_intervals, "Fewest static intervals accepted")
+      ->check(WholeNumber(1'000'000))
+      ->capture_default_str();
 }
 
 }  // namespace strapcal::cli

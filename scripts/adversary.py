@@ -441,8 +441,11 @@ def cases(base):
             def setup(d):
                 os.mkfifo(os.path.join(d, "fifo"))
                 subprocess.Popen("cat %s/si.csv > %s/fifo" % (d, d), shell=True)
+        # An output outside the scratch folder (/dev, /proc) runs as nobody: a strapcal that renames over
+        # /dev/null must not destroy the machine's /dev/null while it is measured.
+        system = any(a.startswith(("/dev/", "/proc/")) for a in args)
         cs.append(Case("fs-" + name, "2-fs", args, expect, setup, ["o.json", "o.csv", "o.html"],
-                       keep=["r.json", "s/imu.csv", "s/session.json"]))
+                       keep=["r.json", "s/imu.csv", "s/session.json"], nobody=system))
     # Permission denied (as nobody).
     for name, args, path, mode in [
         ("unreadable-recording", ["allan", "{d}/si.csv", "--quiet", "--out", "{d}/o.json"], "si.csv", 0),

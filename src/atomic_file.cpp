@@ -192,8 +192,15 @@ AtomicFile::AtomicFile(std::string path, bool overwrite) : path_(std::move(path)
   const bool in_stage = set && set->InStage(path_);
   overwrite_ = set && !in_stage ? set->overwrite() && overwrite : overwrite;
   CheckOutputPath(path_);
-  RemoveStaleTemporaries(path_);
   if (!overwrite_ && !in_stage && PathExists(path_)) throw UsageError(ExistsMessage(path_));
+  // A symbolic link to a file: the file is replaced, not the link (/dev/stdout stays a link).
+  struct stat st;
+  char real[PATH_MAX];
+  if (::lstat(path_.c_str(), &st) == 0 && S_ISLNK(st.st_mode) && ::realpath(path_.c_str(), real) != nullptr) {
+    path_ = real;
+    CheckOutputPath(path_);
+  }
+  RemoveStaleTemporaries(path_);
   f_ = OpenTemporary(path_, &tmp_);
   slot_ = Register(tmp_, 1);
 }

@@ -360,6 +360,7 @@ CalibrationResult Calibrate(const Session& session, const Recording& recording, 
   CheckRecording(recording);
   Session resolved = session;  // sample windows as times, for every method alike
   ResolveWindows(&resolved, recording);
+  CheckSessionWindows(resolved, recording);
   Run run{recording, &resolved, {}, ResolveSite(session.site, options), options, {}, {}, false, {}};
   ResolvePrior(run, session.nominal, prior);
   if (options.method != Method::kRate)

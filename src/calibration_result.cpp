@@ -1,4 +1,3 @@
-#include "strapcal/parameter_check.hpp"
 #include "strapcal/calibration_result.hpp"
 
 #include <fmt/format.h>
@@ -12,6 +11,7 @@
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/units.hpp"
+#include "strapcal/parameter_check.hpp"
 #include "enum_words.hpp"
 #include "json_text.hpp"
 

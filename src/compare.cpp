@@ -71,6 +71,12 @@ Comparison Compare(const std::vector<CalibrationResult>& results, const std::vec
         e.bias_eng = ToEng(s, t.bias(a) / K);
         e.bias_sd_eng = std::abs(ToEng(s, t.bias_sd(a) / K));
         e.scale_factor_error_ppm = e.scale_factor_error_sigma = e.bias_error_eng = e.bias_error_sigma = kNaN;
+        // Signs first: a reversed axis is not a small ppm difference.
+        const double Kref = tm ? tm->scale_factor(a) : (ch.entries.empty() ? K : ch.entries[0].scale_factor);
+        if ((K > 0) != (Kref > 0))
+          throw Error(fmt::format("{} {} scale factor: {} has {:.7g}, {} has {:.7g}: opposite signs, a reversed axis (a "
+                                  "sign or mounting error), not a small difference; check the axis before comparing",
+                                  ToString(s), "xyz"[a], e.method, K, tm ? "truth" : ch.entries[0].method, Kref));
         if (tm) {
           const double Kt = tm->scale_factor(a);
           // Positive: a larger |K| than truth (the paper's sign convention).

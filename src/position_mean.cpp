@@ -49,6 +49,10 @@ std::vector<StaticInterval> AverageSessionWindows(const Recording& rec, const Se
     const auto [start_s, end_s] = WindowTimes(rec, sp);
     const std::size_t i0 = rec.LowerIndex(start_s + trim_s);
     const std::size_t i1 = rec.LowerIndex(end_s - trim_s);
+    if (end_s - start_s <= 2 * trim_s)
+      throw Error(fmt::format("position \"{}\" lasts {} s, no more than twice --trim ({} s dropped at each end); give a "
+                              "smaller --trim",
+                              sp.label, end_s - start_s, trim_s));
     if (i1 < i0 + min_samples)
       throw Error(fmt::format(
           "position \"{}\" ({} s to {} s) holds {} samples in the recording; need at least {} (is the recording "

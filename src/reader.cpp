@@ -1,4 +1,3 @@
-#include "strapcal/paths.hpp"
 #include "strapcal/reader.hpp"
 
 #include <fast_float/fast_float.h>
@@ -14,6 +13,7 @@
 
 #include "strapcal/error.hpp"
 #include "strapcal/printable.hpp"
+#include "strapcal/paths.hpp"
 
 namespace strapcal {
 namespace {

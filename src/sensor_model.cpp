@@ -1,4 +1,3 @@
-#include "strapcal/parameter_check.hpp"
 #include "strapcal/sensor_model.hpp"
 
 #include <Eigen/Dense>
@@ -8,6 +7,7 @@
 
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
+#include "strapcal/parameter_check.hpp"
 #include "json_text.hpp"
 
 namespace strapcal {

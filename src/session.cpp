@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <algorithm>
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 
@@ -9,6 +10,7 @@
 #include "strapcal/error.hpp"
 #include "strapcal/orientation.hpp"
 #include "strapcal/recording.hpp"
+#include "strapcal/printable.hpp"
 #include "json_text.hpp"
 
 namespace strapcal {
@@ -188,6 +190,9 @@ Session SessionFromJsonText(const std::string& text, const std::string& file) {
   Session s;
   s.source = file;
   try {
+    if (j.contains("version") && !(j["version"].is_number_integer() && j["version"].get<long long>() == 1))
+      throw Error(fmt::format("{}: \"version\" is {}; this strapcal reads version 1", file,
+                              Printable(j["version"].dump(), 40)));
     if (j.contains("format") && j["format"] != "strapcal-session")
       throw Error(fmt::format("{}: \"format\" is {}; expected \"strapcal-session\"", file, j["format"].dump()));
     if (j.contains("site")) {
@@ -313,6 +318,44 @@ std::pair<double, double> WindowTimes(const Recording& rec, const SessionWindow&
                             *w.start_sample, *w.end_sample, n));
   const double dt = n > 1 ? rec.t[n - 1] - rec.t[n - 2] : 1.0;
   return {rec.t[*w.start_sample], *w.end_sample < n ? rec.t[*w.end_sample] : rec.t[n - 1] + dt};
+}
+
+void CheckSessionWindows(const Session& s, const Recording& rec) {
+  const std::string file = s.source.empty() ? "session" : s.source;
+  const std::size_t n = rec.size();
+  if (n < 2) return;
+  const double dt = (rec.t[n - 1] - rec.t[0]) / static_cast<double>(n - 1);
+  const double t0 = rec.t[0], t1 = rec.t[n - 1] + dt;
+  auto check = [&](const SessionWindow& w, const std::string& label, const char* kind) {
+    if (!(w.end_s > w.start_s))
+      throw Error(fmt::format("{}: {} \"{}\" ends ({} s) before it starts ({} s)", file, kind, label, w.end_s, w.start_s));
+    if (w.start_s < t0 - dt || w.end_s > t1 + dt)
+      throw Error(fmt::format("{}: {} \"{}\" ({} s to {} s) reaches outside the recording ({} s to {} s); a window is "
+                              "never cut silently: fix the session or give the whole recording",
+                              file, kind, label, w.start_s, w.end_s, t0, t1));
+  };
+  for (const auto& p : s.positions) check(p, p.label, "position");
+  for (const auto& r : s.rotations) check(r, r.label, "rotation");
+  std::vector<const SessionPosition*> order;
+  for (const auto& p : s.positions) order.push_back(&p);
+  std::sort(order.begin(), order.end(), [](auto* a, auto* b) { return a->start_s < b->start_s; });
+  for (std::size_t i = 1; i < order.size(); ++i) {
+    const SessionPosition& a = *order[i - 1];
+    const SessionPosition& b = *order[i];
+    if (b.start_s == a.start_s && b.end_s == a.end_s)
+      throw Error(fmt::format("{}: positions \"{}\" and \"{}\" are the same window ({} s to {} s); its samples would "
+                              "count twice and shrink the sigmas as if they were new data",
+                              file, a.label, b.label, a.start_s, a.end_s));
+    if (b.start_s < a.end_s)
+      throw Error(fmt::format("{}: positions \"{}\" ({} s to {} s) and \"{}\" ({} s to {} s) overlap by {:.6g} s; each "
+                              "position needs samples of its own",
+                              file, a.label, a.start_s, a.end_s, b.label, b.start_s, b.end_s,
+                              std::min(a.end_s, b.end_s) - b.start_s));
+  }
+  if (s.sample_rate_hz > 0 && s.time_unit != TimeUnit::kSamples && std::abs(1 / dt - s.sample_rate_hz) > 0.01 * s.sample_rate_hz)
+    throw Error(fmt::format("{}: sample_rate_hz = {} (Hz), but the recording's times give {:.6g} Hz; fix or remove "
+                            "sample_rate_hz",
+                            file, s.sample_rate_hz, 1 / dt));
 }
 
 void ResolveWindows(Session* s, const Recording& rec) {

@@ -52,9 +52,17 @@ std::string Slurp(const fs::path& f) {
 // A file's content: a string, or {"text": prefix, "repeat": s, "times": n,
 // "hex": "00ff..", "suffix": t}, or {"from": file in the case's directory,
 // "scale_columns": [4, 5, 6], "factor": 1000} (a CSV with those 0-based
-// columns multiplied, header kept).
+// columns multiplied, header kept), or {"from": a JSON file, "negate":
+// ["gyro", "scale_factor"]} (that JSON with the numbers at the path negated).
 std::string Content(const json& f, const std::string& dir) {
   if (f.is_string()) return f.get<std::string>();
+  if (f.contains("from") && f.contains("negate")) {
+    json j = json::parse(Slurp(fs::path(dir) / f.at("from").get<std::string>()));
+    json* v = &j;
+    for (const auto& key : f.at("negate")) v = &v->at(key.get<std::string>());
+    for (auto& x : *v) x = -x.get<double>();
+    return j.dump(1) + "\n";
+  }
   if (f.contains("from")) {
     std::stringstream in(Slurp(fs::path(dir) / f.at("from").get<std::string>()));
     std::string line, out;

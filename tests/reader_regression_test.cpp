@@ -79,7 +79,7 @@ TEST(ReaderTextOverloads, ParseTheSameAsTheFileReaders) {
 // out_of_range.406, which no reader caught: "internal error" (exit 3).
 TEST(ReaderRegression, ANumberTooLargeForADoubleIsInvalidJsonInEveryJsonReader) {
   const std::string big = "1e999";
-  const std::string want = "x.json: not valid JSON: [json.exception.out_of_range.406] number overflow parsing '1e999'";
+  const std::string want = "x.json: not valid JSON: a number too large for a double (beyond 1.8e308)";
   EXPECT_EQ(ErrorOf([&] { SessionFromJsonText("{\"sample_rate_hz\": " + big + "}", "x.json"); }), want);
   EXPECT_EQ(ErrorOf([&] { ImuModelFromJsonText("{\"accel\": {\"bias\": [" + big + "]}}", "x.json"); }), want);
   EXPECT_EQ(ErrorOf([&] { ProcedureFromJsonText("{\"steps\": [{\"duration_s\": " + big + "}]}", "x.json"); }), want);

@@ -106,5 +106,11 @@ std::pair<double, double> WindowTimes(const Recording& rec, const W& w) {
 }
 /// Sets start_s and end_s of every sample window from the recording's times.
 void ResolveWindows(Session* s, const Recording& rec);
+/// Checks a resolved session against its recording; throws Error naming the
+/// session file and the windows: a window that ends before it starts, one
+/// outside the recording (by more than a sample interval), two positions that
+/// overlap or are the same window (their samples would count twice), and a
+/// `sample_rate_hz` that disagrees with the recording's times by more than 1 %.
+void CheckSessionWindows(const Session& s, const Recording& rec);
 
 }  // namespace strapcal
