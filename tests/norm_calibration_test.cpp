@@ -853,7 +853,7 @@ TEST(CalibrationResult, ParserNamesTheFileAndTheField) {
               CalibrationFromJson("{\"format\": \"strapcal-calibration\", \"version\": 2}", "cal.json");
             }),
             "cal.json: field \"version\": unsupported version 2; expected 1");
-  EXPECT_PRED2(Contains, ThrownMessage([] { CalibrationFromJson("{oops", "cal.json"); }), "cal.json: not valid JSON");
+  EXPECT_PRED2(Contains, ThrownMessage([] { CalibrationFromJson("{oops", "cal.json"); }), "cal.json:1:2: not valid JSON");
 }
 
 TEST(CalibrationResult, ReportsShowConvergenceUnitsAndModelCheck) {

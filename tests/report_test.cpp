@@ -41,7 +41,7 @@ const Fixture& Calibrated() {
     EXPECT_EQ(r.exit_code, 0) << r.err;
     r = RunCli("calibrate " + x.session + " --method norm-iterative --quiet --out " + x.result);
     EXPECT_EQ(r.exit_code, 0) << r.err;
-    r = RunCli("allan " + x.session + "/imu.csv --channels gx,ax --quiet --out " + x.allan);
+    r = RunCli("allan " + x.session + "/imu.csv --channels gx,ax --gyro-unit counts --accel-unit counts --quiet --out " + x.allan);
     EXPECT_EQ(r.exit_code, 0) << r.err;
     return x;
   }();
