@@ -51,7 +51,8 @@ void Release(int slot) {
   if (slot >= 0) g_slots[slot].state.store(0);
 }
 
-OutputSet* g_current = nullptr;
+// Per thread: a server running commands in threads gives each its own set.
+thread_local OutputSet* g_current = nullptr;
 
 std::string Parent(const std::string& path) {
   const std::size_t slash = path.rfind('/');

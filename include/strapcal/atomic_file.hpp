@@ -84,7 +84,7 @@ class OutputSet {
   /// an output that exists) and leaves no output of this set.
   void Commit();
 
-  /// The set open now, or nullptr.
+  /// The set open now in this thread, or nullptr.
   static OutputSet* Current();
   /// Used by AtomicFile: takes over a written temporary (its stream stays open, keeping its lock).
   void Adopt(std::FILE* f, int slot, const std::string& tmp, const std::string& path, bool overwrite);
