@@ -33,6 +33,7 @@ void AddReport(CLI::App& app) {
   cmd->add_option("--session", a->sessions, "Session (directory or session.json) whose recording to plot (repeatable)");
   cmd->add_option("--title", a->title, "Page title")->capture_default_str();
   cmd->add_option("--max-points", a->max_points, "Longer recordings are drawn as a min/max envelope of this many points")
+      ->check(WholeNumber(100'000'000))
       ->capture_default_str();
   cmd->add_option("--out,-o", a->out, "Output HTML file")->required();
   cmd->add_flag("--force", a->force, "Overwrite an existing output file");
@@ -41,7 +42,12 @@ void AddReport(CLI::App& app) {
   AddReaderOptions(cmd, &a->reader, ImuCsvReaderOptions());
   cmd->callback([a] {
     const auto t0 = std::chrono::steady_clock::now();
-    RefuseExisting(a->out, a->force);
+    OutputSet outs(a->force);
+    DeclareInputs(outs, a->files, "a result");
+    outs.Input(a->truth, "--truth");
+    outs.Input(a->allan, "--allan");
+    for (const auto& s : a->sessions) DeclareSessionInputs(outs, s);
+    outs.Output(a->out, "--out");
     ReportInput in;
     in.title = a->title;
     std::vector<std::string> result_files;
@@ -74,6 +80,7 @@ void AddReport(CLI::App& app) {
     ReportStats st;
     const std::string html = ReportHtml(in, o, &st);
     WriteFileAtomic(a->out, html);
+    outs.Commit();
     const double secs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
     if (!a->quiet)
       fmt::print("report: {} ({:.1f} kB, {} charts, {} samples per channel drawn as {} points, {:.2f} s)\n", a->out,

@@ -5,16 +5,31 @@
 #include <filesystem>
 #include <string>
 
+#include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
 
 namespace strapcal::cli {
 
 int Main(int argc, char** argv);
 
-/// No data loss: an existing output file is kept unless --force was given.
-inline void RefuseExisting(const std::string& path, bool force) {
-  if (!force && !path.empty() && std::filesystem::exists(path))
-    throw UsageError(path + ": exists already; use --force to overwrite it");
+/// Declares the files a session (its directory or its session.json) is read
+/// from as inputs of `outs`: the session file and its recording, when they
+/// can be found (a session that cannot be read fails later, with its reason).
+void DeclareSessionInputs(OutputSet& outs, const std::string& session);
+/// Declares each of `files` as an input of `outs` (a session directory: its files).
+void DeclareInputs(OutputSet& outs, const std::vector<std::string>& files, const std::string& what = "an input");
+
+/// Counts and seeds do not wrap: "-1" is refused, not read as 2^64 - 1; so is a
+/// value beyond `max`. For CLI11 `->check(WholeNumber())`.
+inline CLI::Validator WholeNumber(unsigned long long max = 1'000'000'000'000ULL) {
+  return CLI::Validator(
+      [max](std::string& s) -> std::string {
+        if (s.empty() || s.find_first_not_of("0123456789") != std::string::npos)
+          return "expected a whole number >= 0, found \"" + s.substr(0, 40) + "\"";
+        if (s.size() > 19 || std::stoull(s) > max) return "expected a whole number up to " + std::to_string(max) + ", found " + s.substr(0, 40);
+        return {};
+      },
+      "UINT");
 }
 
 void AddSimulate(CLI::App& app);
