@@ -14,7 +14,8 @@ namespace {
 struct Args {
   std::vector<std::string> inputs;
   std::string session, method, sensor = "auto", model, prior, out, failure_out, accel_calibration;
-  std::string gyro_method = "auto", gyro_bias = "rest-interpolated";
+  std::string gyro_method = "auto", gyro_bias = "rest-interpolated", procedure;
+  double turn_heading_sd_deg = 0.1;
   std::optional<double> gravity, latitude, height;
   double trim_s = 2.0;
   int max_iterations = 0;
@@ -31,7 +32,18 @@ bool IsSessionInput(const std::vector<std::string>& in) {
 
 CalibrateOptions Options(const Args& a) {
   CalibrateOptions o;
-  o.method = ParseMethod(a.method);
+  if (a.method.empty() && a.procedure.empty())
+    throw UsageError("give --method (norm-iterative, norm-lm, tilt-aided, rate, known-attitude, six-position, pos24), "
+                     "or --procedure auto for a recording to let the procedure decide");
+  if (!a.method.empty()) o.method = ParseMethod(a.method);
+  if (!a.procedure.empty()) {
+    if (!a.session.empty() || IsSessionInput(a.inputs))
+      throw UsageError("--procedure is for recordings without a session; a session's windows say what was recorded "
+                       "(drop --procedure, or drop the session)");
+    o.procedure = ParseRecordedProcedure(a.procedure);
+  }
+  o.turn_heading_sd_deg = a.turn_heading_sd_deg;
+  o.gyro_in_radps = a.reader.gyro_unit && ParseValueUnit(*a.reader.gyro_unit) != ValueUnit::kCounts;
   o.sensor = ParseSensorChoice(a.sensor);
   o.model = a.model;
   o.gyro_method = ParseGyroMethod(a.gyro_method);
@@ -111,7 +123,16 @@ void AddCalibrate(CLI::App& app) {
   cmd->add_option("--session", a->session,
                   "The positions and rotations of the recording(s) given (session.json, docs/session.md): no detection");
   cmd->add_option("--method,-m", a->method,
-                  "norm-iterative, norm-lm, tilt-aided, rate, known-attitude, six-position, pos24")->required();
+                  "norm-iterative, norm-lm, tilt-aided, rate, known-attitude, six-position, pos24 (with --procedure: "
+                  "optional, default norm-lm where the procedure uses a norm method)");
+  cmd->add_option("--procedure", a->procedure,
+                  "Recordings without a session: auto (recognised from the rests and motions), ferraris (six faces and "
+                  "a whole turn about each axis), multi-pose (imu_tk), six-rest (the paper's six FOG rests); the "
+                  "procedure decides the methods and the result says which")
+      ->check(CLI::IsMember({"auto", "ferraris", "multi-pose", "six-rest"}));
+  cmd->add_option("--turn-heading-sd", a->turn_heading_sd_deg,
+                  "Ferraris: 1-sigma of how far a whole turn ends from its start about the vertical (deg)")
+      ->capture_default_str();
   cmd->add_option("--sensor,-s", a->sensor, "gyro, accel or both (default: both; rate: gyro)")
       ->check(CLI::IsMember({"auto", "gyro", "accel", "both"}));
   cmd->add_option("--model", a->model,

@@ -23,7 +23,7 @@ void AddSimulate(CLI::App& app) {
   auto a = std::make_shared<Args>();
   cmd->add_option("--procedure,-p", a->procedure,
                   "Preset (classic6, best6, paper-table3, cube24, paper24, tilted12, polar6, rate, sys19, "
-                  "hand-sequence) or a JSON file")
+                  "hand-sequence, ferraris, multi-pose, six-rest) or a JSON file")
       ->capture_default_str();
   cmd->add_option("--imu,-i", a->imu, "IMU preset (paper-fog, nav-fog, tactical-fog, mems) or a JSON parameter file")
       ->capture_default_str();

@@ -8,6 +8,8 @@
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/known_attitude.hpp"
+#include "strapcal/orientation.hpp"
+#include "strapcal/procedure.hpp"
 #include "strapcal/norm_calibration.hpp"
 #include "strapcal/position_mean.hpp"
 #include "strapcal/rate_table.hpp"
@@ -249,6 +251,50 @@ CalibrationResult Finish(Run& run) {
   return run.r;
 }
 
+// Ferraris: accelerometers by known attitude on the faces found from the data
+// (only the up axis matters to them), gyros by rotation integration with the
+// whole turns' headings known.
+void RunFerraris(Run& run, const ProcedureRecognition& pr, ProcedureReport* rep) {
+  const CalibrateOptions& o = run.o;
+  std::vector<PositionMean> faces = run.Means();
+  for (std::size_t k = 0; k < faces.size(); ++k)
+    faces[k].c_b_n = OrientationFromLetters(AxisUpLetters(pr.faces[k].axis, pr.faces[k].up));
+  const bool want_gyro = o.sensor != SensorChoice::kAccel && o.gyro_method != GyroMethod::kNone;
+  const bool want_accel = o.sensor != SensorChoice::kGyro;
+  TriadCalibration acc;
+  if (o.accel_calibration) {
+    acc = *o.accel_calibration;
+    rep->accel_method = "given (--accel-calibration)";
+  } else {
+    KnownAttitudeOptions ko;
+    ko.sensor = Sensor::kAccel;
+    ko.model = o.model.empty() ? KnownAttitudeModel::kSecondOrder : ParseKnownAttitudeModel(o.model);
+    acc = KnownAttitudeCalibrate(faces, run.site.site, ko).calibration;
+    rep->accel_method = fmt::format("known-attitude, model {}, on the {} faces found from the specific force",
+                                    ToString(ko.model), faces.size());
+    if (!want_accel) rep->accel_method += " (for the gravity directions only)";
+    if (!Keep(run, acc) || !want_gyro) {
+      if (!want_accel) run.r.accel.reset();
+      return;
+    }
+    if (!want_accel) run.r.accel.reset();
+  }
+  if (!want_gyro) return;
+  RotationIntegrationOptions ro;
+  ro.bias = o.gyro_bias;
+  ro.min_transitions = 6;
+  ro.turn_heading_sd_deg = o.turn_heading_sd_deg;
+  for (const auto& m : pr.motions) ro.whole_turns.push_back(m.whole_turns);
+  const auto& gp = run.PriorOf(Sensor::kGyro);
+  Keep(run, RotationIntegrationGyro(run.rec, run.intervals, acc, ro, gp ? &*gp : nullptr));
+  rep->gyro_method = fmt::format("rotation integration ({} bias) with {} whole turns of known heading (1-sigma {:g} deg)",
+                                 ToString(o.gyro_bias), pr.whole_turns, o.turn_heading_sd_deg);
+  rep->left_out.push_back("gyro g-sensitivity: not modelled (a gyro bias that changes with the face beyond its noise "
+                          "would show as a chi2 above its dof)");
+  rep->left_out.push_back("accelerometer second-order terms: need more than two rests per axis (tilted rests, e.g. "
+                          "the multi-pose procedure)");
+}
+
 void ResolvePrior(Run& run, const std::optional<ImuModel>& nominal, const Prior& prior) {
   run.prior[0] = prior.gyro ? prior.gyro : nominal ? std::optional<TriadModel>(nominal->gyro) : std::nullopt;
   run.prior[1] = prior.accel ? prior.accel : nominal ? std::optional<TriadModel>(nominal->accel) : std::nullopt;
@@ -351,6 +397,8 @@ std::string CalibrateOptions::Validate() const {
   if (accel_calibration && accel_calibration->sensor != Sensor::kAccel)
     return "invalid option: accel_calibration holds a gyro calibration; expected the accelerometers'";
   if (const std::string e = detector.Validate(); !e.empty()) return e;
+  if (!(turn_heading_sd_deg > 0) || !std::isfinite(turn_heading_sd_deg))
+    return fmt::format("invalid option: turn_heading_sd = {} (deg); expected > 0", turn_heading_sd_deg);
   return {};
 }
 
@@ -367,8 +415,87 @@ CalibrationResult Calibrate(const Session& session, const Recording& recording, 
   return Finish(run);
 }
 
+// A recording calibrated by procedure (options.procedure): detection without
+// a long first rest, recognition, then the procedure's methods.
+CalibrationResult CalibrateByProcedure(const Recording& recording, const CalibrateOptions& options, const Prior& prior) {
+  CheckRecording(recording);
+  Run run{recording, nullptr, {}, ResolveSite(std::nullopt, options), options, {}, {}, true, {}};
+  if (!run.site.gravity) throw UsageError(fmt::format("calibrate RECORDING... needs the local gravity: {}", kGravityAdvice));
+  ResolvePrior(run, std::nullopt, prior);
+  StaticDetectorOptions det = options.detector;
+  det.reference = run.site.site.gravity_mps2;
+  det.init_s = 0;
+  det.criterion_model = "m6";
+  det.min_intervals = std::min<std::size_t>(det.min_intervals, 6);
+  run.intervals = TrimToGyroRest(recording, DetectStatic(recording, det).intervals);
+  if (prior.gyro || prior.accel) AddFlickerFloor(&run.intervals, run.spec);
+
+  ProcedureRecognitionOptions po;
+  if (run.prior[0]) {
+    const TriadModel& g = *run.prior[0];
+    po.gyro_scale = (Eigen::Matrix3d::Identity() + g.misalignment).inverse() * g.scale_factor.cwiseInverse().asDiagonal();
+  } else if (options.gyro_in_radps) {
+    po.gyro_scale = Eigen::Matrix3d::Identity();
+  }
+  if (run.prior[1]) po.accel_prior = *run.prior[1];
+  const ProcedureRecognition pr = RecognizeProcedure(recording, run.intervals, po);
+  ProcedureReport rep;
+  rep.recognized = *options.procedure == RecordedProcedure::kAuto;
+  RecordedProcedure p = *options.procedure;
+  if (rep.recognized) {
+    if (pr.procedure == RecordedProcedure::kAuto)
+      throw Error(fmt::format("{}: the procedure was not recognised: {}; name it with --procedure, or give --session "
+                              "FILE", recording.source.empty() ? "the recording" : recording.source, pr.reason));
+    p = pr.procedure;
+    rep.reason = pr.reason;
+  } else {
+    rep.reason = fmt::format("named with --procedure; detection found: {}", pr.reason);
+  }
+  rep.name = ToString(p);
+  if (const std::string bad = CheckProcedure(pr, p); !bad.empty())
+    throw Error(fmt::format("{}: {}", recording.source.empty() ? "the recording" : recording.source, bad));
+
+  if (p == RecordedProcedure::kMultiPose) {
+    CalibrateOptions o2 = options;
+    o2.procedure.reset();
+    CalibrationResult r;
+    try {
+      r = Calibrate(recording, o2, prior);
+    } catch (const Error&) {
+      // Today's detection needs a long first rest: keep the procedure's rests.
+      run.r.method = ToString(options.method);
+      r = Finish(run);
+    }
+    rep.accel_method = r.accel ? r.accel->model + " norm (" + r.method + ") on the detected rests" : "";
+    rep.gyro_method = r.gyro ? std::string("rotation integration (") + ToString(options.gyro_bias) + " bias)" : "";
+    rep.left_out.push_back("gyro g-sensitivity and the accelerometer-gyro time offset: not modelled yet; a chi2 above "
+                           "its dof in the gyro fit is what they would explain");
+    r.procedure = rep;
+    return r;
+  }
+  if (p == RecordedProcedure::kSixRest) {
+    run.detected = false;  // long quiet rests: the session path (m6 by default, gyros by the method itself)
+    CalibrationResult r = Finish(run);
+    rep.accel_method = r.accel ? r.accel->model + " " + r.method : "";
+    rep.gyro_method = r.gyro ? r.gyro->model + " " + r.method + " (Earth rate)" : "";
+    r.procedure = rep;
+    return r;
+  }
+  // Ferraris.
+  run.r.method = "ferraris";
+  run.r.site = run.site.site;
+  run.r.source = run.Source();
+  run.r.status = CalibrationStatus::kConverged;
+  run.r.message.clear();
+  for (const auto& iv : run.intervals) run.r.positions.push_back(iv.mean.label);
+  RunFerraris(run, pr, &rep);
+  run.r.procedure = rep;
+  return run.r;
+}
+
 CalibrationResult Calibrate(const Recording& recording, const CalibrateOptions& options, const Prior& prior) {
   if (const std::string e = options.Validate(); !e.empty()) throw UsageError(e);
+  if (options.procedure) return CalibrateByProcedure(recording, options, prior);
   if (!IsNormMethod(options.method))
     throw UsageError(fmt::format("method {} needs the commanded attitudes of a session; on a recording without one, "
                                  "use a norm method (norm-lm, norm-iterative, tilt-aided), or give --session FILE with "

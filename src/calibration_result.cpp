@@ -82,6 +82,16 @@ json TriadToJson(const TriadCalibration& t) {
   j["condition_number"] = Num(t.condition_number);
   j["parameter_names"] = t.parameter_names;
   j["covariance"] = Mat(t.covariance);
+  if (!t.turns.empty()) {
+    json turns = json::array();
+    for (const TurnCheck& c : t.turns)
+      turns.push_back({{"label", c.label},
+                       {"whole_turns", c.whole_turns},
+                       {"axis", Vec(c.axis)},
+                       {"angle_deg", Num(c.angle_rad / units::kDeg)},
+                       {"angle_sd_deg", Num(c.angle_sd_rad / units::kDeg)}});
+    j["turns"] = turns;
+  }
   j["warnings"] = t.warnings;
   return j;
 }
@@ -373,7 +383,19 @@ std::string CalibrationResult::FullReport() const {
   s += fmt::format("site: latitude {:.6f} deg, height {:.1f} m, g {:.7f} m/s^2{}, Earth rate {:.8g} rad/s\n",
                    site.latitude_deg, site.height_m, site.gravity_mps2, site.gravity_measured ? " (measured)" : "",
                    site.earth_rate_radps);
+  if (procedure) {
+    s += fmt::format("procedure: {} ({}): {}\n", procedure->name, procedure->recognized ? "recognised" : "named",
+                     procedure->reason);
+    if (!procedure->accel_method.empty()) s += "  accelerometers: " + procedure->accel_method + "\n";
+    if (!procedure->gyro_method.empty()) s += "  gyros: " + procedure->gyro_method + "\n";
+    for (const std::string& l : procedure->left_out) s += "  left out: " + l + "\n";
+  }
   if (gyro) s += TriadReport(method, *gyro);
+  if (gyro)
+    for (const TurnCheck& c : gyro->turns)
+      s += fmt::format("  whole turn {}: {} x 360 deg, calibrated {:.3f} +- {:.3f} deg about [{:.3f} {:.3f} {:.3f}]\n",
+                       c.label, c.whole_turns, c.angle_rad / units::kDeg, c.angle_sd_rad / units::kDeg, c.axis(0),
+                       c.axis(1), c.axis(2));
   if (accel) s += TriadReport(method, *accel);
   for (const std::string& w : warnings) s += "warning: " + w + "\n";
   return s;
@@ -395,6 +417,10 @@ std::string ToJson(const CalibrationResult& r) {
   j["warnings"] = r.warnings;
   j["status"] = ToString(r.status);
   if (!r.positions.empty()) j["positions"] = r.positions;
+  if (r.procedure)
+    j["procedure"] = {{"name", r.procedure->name},          {"recognized", r.procedure->recognized},
+                      {"reason", r.procedure->reason},      {"accel_method", r.procedure->accel_method},
+                      {"gyro_method", r.procedure->gyro_method}, {"left_out", r.procedure->left_out}};
   return j.dump(2) + "\n";
 }
 

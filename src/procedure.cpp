@@ -8,6 +8,7 @@
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/orientation.hpp"
+#include "strapcal/rng.hpp"
 #include "strapcal/units.hpp"
 #include "json_text.hpp"
 
@@ -173,6 +174,79 @@ Procedure HandSequence() {
   return p;
 }
 
+// Ferraris et al. (1995) by hand: the six faces, and one whole turn about
+// each body axis while that axis is up (a hand's rate profile: bell-shaped,
+// uneven, wobbling by a degree about the other axes, ending within a few
+// tenths of a degree of where it began). Rests of 8 s: about 100 s in all.
+Procedure Ferraris() {
+  Procedure p{"ferraris", {}};
+  constexpr double kRest = 8;
+  for (int axis : {2, 0, 1}) {
+    ProcedureStep up = Static(AxisUpLetters(axis, true));
+    up.label = fmt::format("{}up", "xyz"[axis]);
+    up.duration_s = kRest;
+    p.steps.push_back(up);
+    ProcedureTurn t;
+    t.frame = "body";
+    t.axis = Eigen::Vector3d::Unit(axis);
+    t.angle_rad = 2 * units::kPi;
+    t.duration_s = 6;
+    t.profile = "bell";
+    t.angle_error_deg = 0.1;
+    t.heading_only = true;
+    t.wobble_deg = 1.0;
+    t.rate_irregularity = 0.3;
+    ProcedureStep turned = up;
+    turned.turn = t;
+    turned.label = fmt::format("{}up-turned", "xyz"[axis]);
+    p.steps.push_back(turned);
+    ProcedureStep down = Static(AxisUpLetters(axis, false));
+    down.label = fmt::format("{}down", "xyz"[axis]);
+    down.duration_s = kRest;
+    p.steps.push_back(down);
+  }
+  return p;
+}
+
+// imu_tk's procedure: poses set by hand, each reached by a general motion
+// (a bell-shaped turn about an arbitrary axis, with wobble), 36 rests of 4 s.
+// The axes and angles come from a fixed generator, not the simulation seed.
+Procedure MultiPose() {
+  Procedure p{"multi-pose", {}};
+  Rng g(0x6d756c7469ULL);
+  ProcedureStep s = Static("ENU");
+  s.label = "p01";
+  s.duration_s = 10;  // first rest longer: the bias
+  p.steps.push_back(s);
+  for (int i = 1; i < 36; ++i) {
+    ProcedureTurn t;
+    t.frame = "body";
+    Eigen::Vector3d a(g.Gaussian(), g.Gaussian(), g.Gaussian());
+    t.axis = a.normalized();
+    t.angle_rad = units::DegToRad(60 + 90 * g.Uniform()) * (g.Uniform() < 0.5 ? -1 : 1);
+    t.duration_s = 1.5 + 1.5 * g.Uniform();
+    t.profile = "bell";
+    t.angle_error_deg = 2.0;
+    t.wobble_deg = 2.0;
+    t.rate_irregularity = 0.3;
+    ProcedureStep st;
+    st.c_b_n = Turned(p.steps.back().c_b_n, t);
+    st.turn = t;
+    st.duration_s = 4;
+    st.label = fmt::format("p{:02d}", i + 1);
+    p.steps.push_back(st);
+  }
+  return p;
+}
+
+// The paper's six positions (paper-table3) as a FOG user records them by
+// hand: long quiet rests of 120 s, slow moves, nothing recorded as a turn.
+Procedure SixRest() {
+  Procedure p = FromLetters("six-rest", {"ENU", "UNW", "SDE", "DES", "NWU", "NUE"});
+  for (auto& st : p.steps) st.duration_s = 120;
+  return p;
+}
+
 ProcedureTurn ParseTurn(const nlohmann::json& r, const std::string& where) {
   ProcedureTurn t;
   t.frame = r.value("frame", "body");
@@ -199,6 +273,7 @@ ProcedureTurn ParseTurn(const nlohmann::json& r, const std::string& where) {
   t.profile = r.value("profile", "trapezoid");
   t.ramp_s = r.value("ramp_s", 0.5);
   t.angle_error_deg = r.value("angle_error_deg", 0.0);
+  t.heading_only = r.value("heading_only", false);
   t.wobble_deg = r.value("wobble_deg", 0.0);
   t.rate_irregularity = r.value("rate_irregularity", 0.0);
   t.lift_m = r.value("lift_m", 0.0);
@@ -262,7 +337,7 @@ std::vector<Eigen::Matrix3d> StaticAttitudes(const Procedure& p) {
 
 std::vector<std::string> ProcedurePresetNames() {
   return {"classic6", "best6", "paper-table3", "cube24", "paper24", "tilted12", "polar6", "rate", "sys19",
-          "hand-sequence"};
+          "hand-sequence", "ferraris", "multi-pose", "six-rest"};
 }
 
 Procedure ProcedurePreset(const std::string& name, double latitude_deg, double rate_radps, double turns) {
@@ -295,6 +370,9 @@ Procedure ProcedurePreset(const std::string& name, double latitude_deg, double r
   if (name == "polar6") return Polar6(latitude_deg);
   if (name == "sys19") return Sys19();
   if (name == "hand-sequence") return HandSequence();
+  if (name == "ferraris") return Ferraris();
+  if (name == "multi-pose") return MultiPose();
+  if (name == "six-rest") return SixRest();
   if (name == "rate") {
     if (!(rate_radps > 0) || !(turns >= 1))
       throw Error(fmt::format("rate procedure: rate {} rad/s and turns {} must be positive, turns >= 1", rate_radps, turns));

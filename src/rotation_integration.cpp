@@ -52,6 +52,7 @@ struct Transition {
   Vector3d b0, b1;               // gyro rest means before and after (counts)
   double sigma = 0;              // predicted 1-sigma of one residual component from white noise (rad)
   std::string label;
+  int whole_turns = 0;           // N > 0: a whole turn back to the start, its angle about the vertical known
 };
 
 struct Problem {
@@ -60,7 +61,22 @@ struct Problem {
   bool fit_bias = false;
   bool local_bias = false;       // bias interpolated between the rests around each motion
   int n = 9;
+  double w_heading = 0;          // weight of a whole turn's heading residual (1): sigma_gravity / sigma_heading
 };
+
+// Inverse right Jacobian of SO(3) at phi.
+Matrix3d JrInv(const Vector3d& phi) {
+  const double th = phi.norm();
+  const Matrix3d K = Hat(phi);
+  if (th < 1e-6) return Matrix3d::Identity() + 0.5 * K + K * K / 12.0;
+  return Matrix3d::Identity() + 0.5 * K + (1.0 / (th * th) - (1 + std::cos(th)) / (2 * th * std::sin(th))) * K * K;
+}
+
+// Log of a rotation near the identity (rad).
+Vector3d LogSO3(const Matrix3d& R) {
+  const Eigen::AngleAxisd aa(R);
+  return aa.angle() * aa.axis();
+}
 
 void Unpack(const VectorXd& p, const Vector3d& b_fixed, bool fit_bias, Matrix3d* M, Vector3d* b) {
   for (int i = 0; i < 3; ++i)
@@ -91,16 +107,22 @@ Matrix3d Integrate(const Recording& rec, std::size_t from, std::size_t to, const
 }
 
 // Residuals (3 per transition) and optionally the Jacobian (3T x n).
+// Rows: 3 per transition (gravity direction), then 1 per whole turn in
+// `which` (its rotation about the vertical, weighted by w_heading).
 void Evaluate(const Problem& pb, const Matrix3d& M, const Vector3d& b, const std::vector<std::size_t>& which,
-              VectorXd* r, MatrixXd* J) {
-  r->resize(3 * static_cast<Eigen::Index>(which.size()));
+              VectorXd* r, MatrixXd* J, std::vector<Eigen::RowVectorXd>* heading_rows = nullptr) {
+  Eigen::Index turns = 0;
+  for (std::size_t k : which) turns += pb.tr[k].whole_turns > 0;
+  r->resize(3 * static_cast<Eigen::Index>(which.size()) + turns);
   if (J) J->setZero(r->size(), pb.n);
+  Eigen::Index hrow = 3 * static_cast<Eigen::Index>(which.size());
   for (std::size_t w = 0; w < which.size(); ++w) {
     const Transition& T = pb.tr[which[w]];
     Eigen::Matrix<double, 3, 12> S = Eigen::Matrix<double, 3, 12>::Zero();
     const Matrix3d R = Integrate(*pb.rec, T.from, T.to, M, pb.local_bias ? T.b0 : b, pb.local_bias ? T.b1 : b,
-                                 J != nullptr, [&](const Matrix3d& Rj, const Matrix3d& jr, double dt, const Vector3d& yb) {
-                                   if (!J) return;
+                                 J != nullptr || heading_rows != nullptr,
+                                 [&](const Matrix3d& Rj, const Matrix3d& jr, double dt, const Vector3d& yb) {
+                                   if (!J && !heading_rows) return;
                                    const Matrix3d Q = Rj * jr * dt;
                                    for (int a = 0; a < 3; ++a) S.block<3, 3>(0, 3 * a) += Q.col(a) * yb.transpose();
                                    if (pb.fit_bias) S.block<3, 3>(0, 9) -= Q * M;
@@ -108,6 +130,18 @@ void Evaluate(const Problem& pb, const Matrix3d& M, const Vector3d& b, const std
     const Vector3d vh = R.transpose() * T.v0;
     r->segment<3>(3 * static_cast<Eigen::Index>(w)) = vh - T.v1;
     if (J) J->block(3 * static_cast<Eigen::Index>(w), 0, 3, pb.n) = Hat(vh) * R.transpose() * S.leftCols(pb.n);
+    if (T.whole_turns > 0) {
+      // N x 360 deg is the identity: what is left is the miss, seen by gravity
+      // except about the vertical, where it is known to turn_heading_sd.
+      const Vector3d phi = LogSO3(R);
+      (*r)(hrow) = pb.w_heading * T.v0.dot(phi);
+      if (J || heading_rows) {
+        const Eigen::RowVectorXd row = T.v0.transpose() * JrInv(phi) * R.transpose() * S.leftCols(pb.n);
+        if (J) J->row(hrow) = pb.w_heading * row;
+        if (heading_rows) heading_rows->push_back(row);
+      }
+      ++hrow;
+    }
   }
 }
 
@@ -156,6 +190,10 @@ std::string RotationIntegrationOptions::Validate() const {
   if (!(cost_tolerance >= 0)) return fmt::format("invalid option: cost_tolerance = {} (1); expected >= 0", cost_tolerance);
   if (min_transitions < 3) return fmt::format("invalid option: min_transitions = {}; expected >= 3", min_transitions);
   if (!(min_rotation_deg >= 0)) return fmt::format("invalid option: min_rotation_deg = {} (deg); expected >= 0", min_rotation_deg);
+  if (!(turn_heading_sd_deg > 0) || !std::isfinite(turn_heading_sd_deg))
+    return fmt::format("invalid option: turn_heading_sd_deg = {} (deg); expected > 0", turn_heading_sd_deg);
+  for (int n : whole_turns)
+    if (n < 0) return fmt::format("invalid option: whole_turns holds {}; expected N >= 0 (0: not a whole turn)", n);
   return {};
 }
 
@@ -223,16 +261,37 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
     T.label = iv[k].mean.label + "-" + iv[k + 1].mean.label;
     // Direction noise of the two means; the angle random walk of the integral is added after the fit.
     T.sigma = std::sqrt(sv[k] * sv[k] + sv[k + 1] * sv[k + 1]);
+    if (!o.whole_turns.empty()) T.whole_turns = o.whole_turns[k];
     for (std::size_t j = T.from; j <= T.to; j += 4) mags.push_back((rec.gyro[j] - b_rest).norm());
     if (std::acos(std::clamp(T.v0.dot(T.v1), -1.0, 1.0)) > o.min_rotation_deg * units::kDeg) ++big;
     pb.tr.push_back(T);
   }
+  if (!o.whole_turns.empty() && o.whole_turns.size() != pb.tr.size())
+    throw UsageError(fmt::format("rotation integration: whole_turns has {} entries for {} transitions",
+                                 o.whole_turns.size(), pb.tr.size()));
+  int n_turns = 0;
+  for (const auto& T : pb.tr) n_turns += T.whole_turns > 0;
   if (big < 3)
     throw Error(fmt::format("gyro rotation integration: only {} of {} transitions turn the gravity direction by more "
                             "than {} deg; need at least 3 real rotations between the poses",
                             big, pb.tr.size(), o.min_rotation_deg));
   std::vector<std::size_t> all(pb.tr.size());
   for (std::size_t k = 0; k < all.size(); ++k) all[k] = k;
+
+  // Whole turns: the heading row is weighted by the predicted gravity-direction
+  // noise (the direction noise of the means and the angle random walk of a
+  // typical transition) over the heading sd, so one s^2 serves both.
+  auto predicted_sigma = [&](double mnorm) {
+    double acc = 0;
+    for (const auto& T : pb.tr) {
+      const double dur = rec.t[T.to] - rec.t[T.from];
+      const double dt = dur / static_cast<double>(T.to - T.from);
+      const double s_theta = white * mnorm * std::sqrt(dt * dur);
+      acc += T.sigma * T.sigma + s_theta * s_theta;
+    }
+    return std::sqrt(acc / static_cast<double>(pb.tr.size()));
+  };
+  const double heading_sd = o.turn_heading_sd_deg * units::kDeg;
 
   Matrix3d M0;
   Vector3d b0 = b_rest;
@@ -264,6 +323,7 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
     M0 = Mbest;
   }
 
+  if (n_turns > 0) pb.w_heading = predicted_sigma(M0.diagonal().cwiseAbs().mean()) / heading_sd;
   // Levenberg-Marquardt (levenberg_marquardt.hpp) on p = [M row-major (9), B (3) if fitted].
   VectorXd p0(pb.n);
   for (int i = 0; i < 3; ++i)
@@ -316,7 +376,7 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
 
   // Covariance s²(J^T J)^-1 (p), mapped to the reported parameters.
   const int T = static_cast<int>(pb.tr.size());
-  const int dof = 2 * T - pb.n;
+  const int dof = 2 * T + n_turns - pb.n;
   const double s2 = dof > 0 ? cost / dof : cost;
   VectorXd D = J.colwise().norm().transpose();
   for (int i = 0; i < pb.n; ++i) D(i) = D(i) > 0 ? 1.0 / D(i) : 1.0;
@@ -387,6 +447,39 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
     pr.extra = std::acos(std::clamp(tr.v0.dot(tr.v1), -1.0, 1.0));
     chi2 += r.segment<3>(3 * w).squaredNorm() / (sig * sig);
     c.residuals.push_back(pr);
+  }
+  if (n_turns > 0) {
+    // Each whole turn, calibrated: its angle about the main axis and 1-sigma
+    // from the covariance of M (and B) plus the angle random walk over it.
+    VectorXd rr;
+    std::vector<Eigen::RowVectorXd> rows;
+    Evaluate(pb, M, b, all, &rr, nullptr, &rows);
+    std::size_t h = 0;
+    for (int w = 0; w < T; ++w) {
+      const Transition& tr = pb.tr[w];
+      if (tr.whole_turns <= 0) continue;
+      const Matrix3d R = Integrate(rec, tr.from, tr.to, M, pb.local_bias ? tr.b0 : b, pb.local_bias ? tr.b1 : b, false,
+                                   [](const Matrix3d&, const Matrix3d&, double, const Vector3d&) {});
+      Vector3d sum = Vector3d::Zero();
+      for (std::size_t j = tr.from; j < tr.to; ++j) {
+        const double f = (0.5 * (rec.t[j] + rec.t[j + 1]) - rec.t[tr.from]) / (rec.t[tr.to] - rec.t[tr.from]);
+        const Vector3d bj = pb.local_bias ? Vector3d(tr.b0 + f * (tr.b1 - tr.b0)) : b;
+        sum += M * (0.5 * (rec.gyro[j] + rec.gyro[j + 1]) - bj) * (rec.t[j + 1] - rec.t[j]);
+      }
+      TurnCheck tc;
+      tc.label = tr.label;
+      tc.whole_turns = tr.whole_turns;
+      tc.axis = sum.normalized();
+      const Vector3d phi = LogSO3(R);
+      tc.angle_rad = tr.whole_turns * 2 * units::kPi + tc.axis.dot(phi);
+      // The heading row's sensitivity maps the parameter covariance to the angle about the vertical.
+      const double dur = rec.t[tr.to] - rec.t[tr.from];
+      const double s_theta = white * mnorm * std::sqrt(dur * dur / static_cast<double>(tr.to - tr.from));
+      const double from_fit = (rows[h] * Cp * rows[h].transpose())(0, 0);
+      tc.angle_sd_rad = std::sqrt(std::max(0.0, from_fit) + s_theta * s_theta);
+      ++h;
+      c.turns.push_back(tc);
+    }
   }
   c.chi2 = chi2;
   c.dof = dof;

@@ -346,6 +346,12 @@ Segment TurnSegment(const ProcedureTurn& pt, double t, const Eigen::Matrix3d& cu
   m.ramp_frac = m.bell ? 0.0 : pt.ramp_s / pt.duration_s;
   const double miss = units::DegToRad(pt.angle_error_deg > 0 ? pt.angle_error_deg : placement_error_deg);
   for (int j = 0; j < 3; ++j) m.end_error(j) = miss * rng.Gaussian();
+  if (pt.heading_only) {  // the end error is a body-frame rotation: keep its part about the vertical
+    const Eigen::Matrix3d c_end = pt.frame == "body" ? Eigen::Matrix3d(cur * Eigen::AngleAxisd(pt.angle_rad, pt.axis))
+                                                     : Eigen::Matrix3d(Eigen::AngleAxisd(pt.angle_rad, pt.axis) * cur);
+    const Eigen::Vector3d up_b = c_end.transpose() * Eigen::Vector3d::UnitZ();
+    m.end_error = up_b.dot(m.end_error) * up_b;
+  }
   m.rho = pt.rate_irregularity;
   m.warp_m = 1 + static_cast<int>(rng.Uniform() * 2.0);
   m.warp_phase = 2 * units::kPi * rng.Uniform();

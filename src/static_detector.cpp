@@ -17,7 +17,9 @@
 namespace strapcal {
 
 std::string StaticDetectorOptions::Validate() const {
-  if (!(init_s > 0)) return fmt::format("invalid option: init_s = {} (s); expected > 0", init_s);
+  if (!(init_s >= 0)) return fmt::format("invalid option: init_s = {} (s); expected >= 0 (0: base level from the quietest part)", init_s);
+  if (criterion_model != "m6" && criterion_model != "m9")
+    return fmt::format("invalid option: criterion_model = \"{}\"; expected m6 or m9", criterion_model);
   if (window_samples < 11 || window_samples % 2 == 0)
     return fmt::format("invalid option: window_samples = {}; expected odd and >= 11", window_samples);
   if (multipliers.empty()) return "invalid option: multipliers is empty; expected at least one (e.g. 2..10)";
@@ -212,22 +214,30 @@ StaticDetection DetectStatic(const Recording& rec, const StaticDetectorOptions& 
                             "of {} s (option init) and a window of {} samples",
                             n, n ? rec.t.back() - rec.t.front() : 0.0, o.init_s, o.window_samples));
   const std::size_t i_init = rec.LowerIndex(rec.t.front() + o.init_s);
-  if (i_init < static_cast<std::size_t>(o.window_samples))
+  if (o.init_s > 0 && i_init < static_cast<std::size_t>(o.window_samples))
     throw Error(fmt::format("the initial rest period of {} s holds {} samples; need at least the window ({})", o.init_s,
                             i_init, o.window_samples));
   // Base level: variance norm over the initial rest period.
   StaticDetection d;
-  {
+  std::vector<double> s_quiet;
+  if (o.init_s > 0) {
     const PositionMean m0 = AverageWindow(rec, 0, i_init);
     d.init_variance = m0.accel_sd.cwiseAbs2().norm();
+  } else {
+    s_quiet = MovingVarianceNorm(rec.accel, o.window_samples);
+    std::vector<double> fin;
+    for (double v : s_quiet)
+      if (std::isfinite(v)) fin.push_back(v);
+    std::nth_element(fin.begin(), fin.begin() + static_cast<long>(fin.size() / 10), fin.end());
+    d.init_variance = fin[fin.size() / 10];
   }
   if (!std::isfinite(d.init_variance))
     throw Error("the accelerometer variance over the initial rest period is not finite (NaN or Inf in the data)");
   if (!(d.init_variance > 0))
     throw Error(fmt::format("the accelerometer outputs do not vary at all over the initial {} s; a variance threshold "
                             "cannot be set (quantized or synthetic data without noise?)", o.init_s));
-  const std::vector<double> s = MovingVarianceNorm(rec.accel, o.window_samples);
-  CheckInitialRest(rec, s, i_init, d.init_variance, o);
+  const std::vector<double> s = o.init_s > 0 ? MovingVarianceNorm(rec.accel, o.window_samples) : s_quiet;
+  if (o.init_s > 0) CheckInitialRest(rec, s, i_init, d.init_variance, o);
 
   double best = std::numeric_limits<double>::infinity();
   std::size_t most = 0, fitted = 0;
@@ -250,7 +260,7 @@ StaticDetection DetectStatic(const Recording& rec, const StaticDetectorOptions& 
     for (const auto& x : iv) means.push_back(x.mean);
     try {
       NormOptions no;
-      no.model = NormModel::kM9;
+      no.model = o.criterion_model == "m6" ? NormModel::kM6 : NormModel::kM9;
       const TriadModel prior = EllipsoidPrior(Sensor::kAccel, means, o.reference);
       TriadCalibration fit = NormLM(Sensor::kAccel, means, o.reference, prior, no);
       if (!fit.converged()) {

@@ -35,6 +35,7 @@
 
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/error.hpp"
+#include "strapcal/procedure_recognition.hpp"
 #include "strapcal/reader.hpp"
 #include "strapcal/recording.hpp"
 #include "strapcal/rotation_integration.hpp"
@@ -110,6 +111,23 @@ struct CalibrateOptions {
   /// integration the gravity directions, from this accelerometer calibration
   /// instead of calibrating the accelerometers in this run.
   std::optional<TriadCalibration> accel_calibration;
+  /// --procedure (recordings without a session): unset = the multi-pose path
+  /// of before (m9 on detected rests, rotation integration); auto = recognised
+  /// from the rests and motions (procedure_recognition.hpp); or named. The
+  /// procedure then decides the methods (ferraris: known-attitude on the
+  /// faces found, rotation integration with whole turns; six-rest: `method`
+  /// as on a session, m6, gyros by Earth rate; multi-pose: as unset), and
+  /// result.procedure says what was recognised, why, and what was used.
+  /// Detection then takes its base level from the quietest part of the
+  /// recording (no long first rest needed) and chooses the threshold by m6.
+  std::optional<RecordedProcedure> procedure;
+  /// The recording's gyro column is in rad/s (read with --gyro-unit): whole
+  /// turns are then measured (N = nearest multiple of 360 deg) instead of
+  /// taken as one turn each.
+  bool gyro_in_radps = false;
+  /// --turn-heading-sd: 1-sigma of how far a whole turn ends from its start
+  /// about the vertical (deg); see RotationIntegrationOptions.
+  double turn_heading_sd_deg = 0.1;
   /// --init, --window, --multipliers, --min-duration, --edge-trim, --min-intervals:
   /// static detection of a recording without a session (its `reference` is set from the site).
   StaticDetectorOptions detector;

@@ -45,6 +45,16 @@ struct PositionResidual {
   double extra = 0;         ///< method-specific second residual (tilt-aided: horizontal), (unit)
 };
 
+/// A whole turn of a recording after calibration (rotation integration with
+/// whole turns): the calibrated rate integrated over the motion.
+struct TurnCheck {
+  std::string label;            ///< the motion, e.g. "s03-s04"
+  int whole_turns = 0;          ///< N: the turn was taken as N x 360 deg
+  Eigen::Vector3d axis = Eigen::Vector3d::UnitZ();  ///< main rotation axis, body frame (1)
+  double angle_rad = 0;         ///< calibrated angle about `axis` (rad)
+  double angle_sd_rad = 0;      ///< 1-sigma: the calibration's covariance and the gyro noise over the turn (rad)
+};
+
 /// Calibration of one triad.
 struct TriadCalibration {
   Sensor sensor = Sensor::kAccel;
@@ -57,6 +67,7 @@ struct TriadCalibration {
   std::optional<Eigen::Matrix3d> misalignment_sd;  ///< 1-sigma (rad)
   std::optional<Eigen::Vector3d> second_order;     ///< K2 (1/unit)
   std::optional<Eigen::Vector3d> second_order_sd;
+  std::vector<TurnCheck> turns;         ///< rotation integration with whole turns: each turn, calibrated
   CalibrationStatus status = CalibrationStatus::kNotRun;
   std::string message;                  ///< why status is not kConverged; "" when it is
   int iterations = 0;
@@ -83,6 +94,18 @@ struct TriadCalibration {
 /// rad/s or m/s^2).
 Eigen::Vector3d CalibratedInput(const TriadCalibration& c, const Eigen::Vector3d& y);
 
+/// Which procedure a recording was calibrated as, and why (calibrate.hpp,
+/// docs/procedure_recognition.md).
+struct ProcedureReport {
+  std::string name;             ///< "ferraris", "multi-pose", "six-rest"
+  bool recognized = false;      ///< true: recognised from the data (--procedure auto); false: named by the user
+  std::string reason;           ///< what detection found that decided it
+  std::string accel_method;     ///< what calibrated the accelerometers ("" = not calibrated)
+  std::string gyro_method;      ///< what calibrated the gyros ("" = not calibrated)
+  /// Model terms left out, each with why and what to record to get it.
+  std::vector<std::string> left_out;
+};
+
 /// Result of a calibration run, both triads optional.
 struct CalibrationResult {
   std::string method;                   ///< "norm-iterative", "norm-lm", "tilt-aided", "rate", ...
@@ -96,6 +119,7 @@ struct CalibrationResult {
   CalibrationStatus status = CalibrationStatus::kNotRun;
   std::string message = "Calibrate() was not called.";
   std::vector<std::string> positions;   ///< labels of the static windows used, in order
+  std::optional<ProcedureReport> procedure;  ///< recordings calibrated by procedure (CalibrateOptions::procedure)
 
   /// One line per triad, like Ceres' BriefReport.
   std::string BriefReport() const;

@@ -27,6 +27,9 @@ struct ProcedureTurn {
   double wobble_deg = 0;       ///< amplitude of the wobble about the body axes during the turn (deg)
   double rate_irregularity = 0;  ///< relative ripple of the rate during the turn (1), in [0, 0.9]
   double lift_m = 0;           ///< height by which the body is lifted and put down during the turn (m)
+  /// The miss is about the vertical only: a box put back down on its face
+  /// ends level, turned by a little (the ferraris preset).
+  bool heading_only = false;
 };
 
 /// One step of a procedure.
@@ -66,7 +69,9 @@ std::vector<Eigen::Matrix3d> StaticAttitudes(const Procedure& p);
 /// Names of the built-in presets, for messages and --help.
 std::vector<std::string> ProcedurePresetNames();
 /// A preset by name: classic6, best6, paper-table3, cube24, paper24,
-/// tilted12, polar6, rate, sys19, hand-sequence. `latitude_deg` is needed by polar6 (Earth's axis);
+/// tilted12, polar6, rate, sys19, hand-sequence, ferraris (six faces and a whole turn about each
+/// body axis by hand), multi-pose (36 hand-set poses, general motions), six-rest (the paper's six
+/// positions with 120 s rests). `latitude_deg` is needed by polar6 (Earth's axis);
 /// `rate_radps` and `turns` by rate. Throws Error naming the known presets.
 Procedure ProcedurePreset(const std::string& name, double latitude_deg, double rate_radps = 0.17453292519943295,
                           double turns = 5);

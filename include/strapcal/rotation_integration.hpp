@@ -58,6 +58,15 @@ struct RotationIntegrationOptions {
   /// little information about the scale; they are kept, but when fewer than
   /// 3 transitions exceed it the design is refused (deg).
   double min_rotation_deg = 20.0;
+  /// Transitions k (rest k to rest k+1) that are whole turns (N x 360 deg,
+  /// back to the attitude they started from; 0 = not a whole turn), one entry
+  /// per transition or empty. A turn about the vertical does not move the
+  /// gravity direction: its rotation about the vertical is constrained to
+  /// the start's instead (docs/rotation_integration.md#whole-turns).
+  std::vector<int> whole_turns;
+  /// 1-sigma of how far a whole turn ends from its start about the vertical
+  /// (deg): 0.1 for a box turned by hand against a stop.
+  double turn_heading_sd_deg = 0.1;
   std::string Validate() const;   ///< empty when valid
 };
 
@@ -73,6 +82,10 @@ struct RotationIntegrationOptions {
 /// not fitted, from the scatter of the interval means. `residuals` hold one
 /// entry per transition: norm_before/norm_after = angle (rad) with the start
 /// and the estimate, sigma = s (rad), extra = the rotation angle (rad).
+/// Whole turns (options.whole_turns) add one row each, their rotation about
+/// the vertical over turn_heading_sd, weighted against the predicted
+/// gravity-direction noise; `turns` then reports each with its calibrated
+/// angle and 1-sigma.
 /// Status: kConverged, kNoConvergence (the last iterate is kept), kFailed for
 /// a singular fitted matrix. Throws Error for fewer than min_transitions
 /// transitions, too few real rotations, a missing accelerometer calibration,

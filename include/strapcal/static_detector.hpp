@@ -35,7 +35,10 @@ namespace strapcal {
 
 /// Options of DetectStatic.
 struct StaticDetectorOptions {
-  double init_s = 30.0;            ///< initial rest period that sets the base level (s)
+  /// Initial rest period that sets the base level (s); 0: the base level is
+  /// the 10th percentile of the moving variance over the whole recording
+  /// (recordings without a long first rest, e.g. six faces by hand).
+  double init_s = 30.0;
   int window_samples = 101;        ///< variance window (samples), odd, >= 11
   std::vector<double> multipliers = {2, 3, 4, 5, 6, 7, 8, 9, 10};  ///< thresholds tried, times s_init (1)
   double min_duration_s = 1.0;     ///< shortest interval kept, after trimming (s)
@@ -44,6 +47,9 @@ struct StaticDetectorOptions {
   /// Reference magnitude for the norm fit of the criterion (m/s^2 or the
   /// data's unit); chi2/dof does not depend on it.
   double reference = 9.80665;
+  /// Norm model of the criterion's fit: "m9" (general poses) or "m6" (axis-
+  /// aligned faces, where m9 is weak).
+  std::string criterion_model = "m9";
   std::string Validate() const;    ///< empty when valid
 };
 

@@ -1,0 +1,156 @@
+// Tests of procedure recognition (procedure_recognition.hpp) and of the
+// calibration of recordings by procedure (calibrate.hpp, options.procedure),
+// against the simulator's truth.
+#include "strapcal/procedure_recognition.hpp"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <fmt/format.h>
+
+#include "strapcal/calibrate.hpp"
+#include "strapcal/simulator.hpp"
+#include "strapcal/units.hpp"
+
+namespace strapcal {
+namespace {
+
+struct Sim {
+  Recording rec;
+  SimulationTruth truth;
+  Session session;
+};
+
+Sim SimulateProcedure(const std::string& procedure, const std::string& imu, std::uint64_t seed, double rate_hz = 100) {
+  Sim s;
+  SimulationOptions o;
+  o.seed = seed;
+  o.rate_hz = rate_hz;
+  const Site site = Site::At(45, 100);
+  s.session = Simulate(MakeImuPreset(imu, seed), ProcedurePreset(procedure, 45), site, o,
+                       [&](double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
+                         s.rec.t.push_back(t);
+                         s.rec.gyro.push_back(g);
+                         s.rec.accel.push_back(a);
+                       },
+                       &s.truth);
+  return s;
+}
+
+CalibrateOptions ByProcedure(RecordedProcedure p = RecordedProcedure::kAuto) {
+  CalibrateOptions o;
+  o.procedure = p;
+  o.latitude_deg = 45;
+  o.height_m = 100;
+  return o;
+}
+
+// Counts how many of the checks fall outside k reported sigma.
+struct SigmaChecks {
+  int n = 0, outside = 0;
+  double worst = 0;
+  std::string worst_name;
+  void Check(const std::string& name, double est, double truth, double sd, double k = 3.5) {
+    ++n;
+    const double z = sd > 0 ? std::abs(est - truth) / sd : std::numeric_limits<double>::infinity();
+    if (z > worst) worst = z, worst_name = name;
+    if (z > k) {
+      ++outside;
+      ADD_FAILURE() << name << ": estimate " << est << ", truth " << truth << ", " << z << " sigma (sd " << sd << ")";
+    }
+  }
+};
+
+TEST(ProcedureRecognition, RecognisesASimulatedFerrarisRecording) {
+  const Sim s = SimulateProcedure("ferraris", "mems", 1);
+  const CalibrationResult r = Calibrate(s.rec, ByProcedure());
+  ASSERT_TRUE(r.procedure);
+  EXPECT_EQ(r.procedure->name, "ferraris");
+  EXPECT_TRUE(r.procedure->recognized);
+  EXPECT_NE(r.procedure->reason.find("6 of the 6 faces"), std::string::npos) << r.procedure->reason;
+  EXPECT_EQ(r.method, "ferraris");
+  ASSERT_TRUE(r.gyro && r.accel);
+  EXPECT_EQ(r.gyro->turns.size(), 3u);
+}
+
+TEST(ProcedureRecognition, RecognisesASimulatedMultiPoseRecording) {
+  const Sim s = SimulateProcedure("multi-pose", "mems", 2);
+  const CalibrationResult r = Calibrate(s.rec, ByProcedure());
+  ASSERT_TRUE(r.procedure);
+  EXPECT_EQ(r.procedure->name, "multi-pose") << r.procedure->reason;
+  ASSERT_TRUE(r.gyro && r.accel);
+  EXPECT_TRUE(r.gyro->converged()) << r.gyro->message;
+}
+
+TEST(ProcedureRecognition, RecognisesTheSixRestsOfASimulatedFog) {
+  const Sim s = SimulateProcedure("six-rest", "paper-fog", 3, 50);
+  StaticDetectorOptions det;
+  det.init_s = 0;
+  det.criterion_model = "m6";
+  det.min_intervals = 6;
+  det.reference = s.truth.site.gravity_mps2;
+  const auto rests = TrimToGyroRest(s.rec, DetectStatic(s.rec, det).intervals);
+  const ProcedureRecognition pr = RecognizeProcedure(s.rec, rests);
+  EXPECT_EQ(pr.procedure, RecordedProcedure::kSixRest) << pr.BriefReport();
+  EXPECT_EQ(pr.faces.size(), 6u);
+}
+
+// Ferraris on a simulated MEMS: every parameter within 3.5 reported sigma of
+// truth over several seeds, and each whole turn, calibrated, within 3 sigma
+// of the angle it really turned.
+TEST(FerrarisCalibration, RecoversEveryParameterOfSimulatedMemsImusWithinTheirReportedSigma) {
+  SigmaChecks c;
+  int turns = 0, turns_outside = 0;
+  for (std::uint64_t seed : {1, 2, 3, 4, 5}) {
+    const Sim s = SimulateProcedure("ferraris", "mems", seed);
+    // The datasheet values: their noise specification gives each rest's mean
+    // the flicker floor that 8 s of batch means cannot see (position_mean.hpp).
+    const ImuPreset preset = MakeImuPreset("mems", seed);
+    const Prior prior{preset.nominal.gyro, preset.nominal.accel, "mems datasheet"};
+    const CalibrationResult r = Calibrate(s.rec, ByProcedure(RecordedProcedure::kFerraris), prior);
+    ASSERT_EQ(r.status, CalibrationStatus::kConverged) << r.message;
+    ASSERT_TRUE(r.gyro && r.accel);
+    const TriadModel& ta = s.truth.imu.accel;
+    const TriadModel& tg = s.truth.imu.gyro;
+    const TriadCalibration& a = *r.accel;
+    const TriadCalibration& g = *r.gyro;
+    for (int i = 0; i < 3; ++i) {
+      const std::string ax(1, "xyz"[i]);
+      c.Check(fmt::format("seed {} accel K_{}", seed, ax), a.scale_factor(i), ta.scale_factor(i), a.scale_factor_sd(i));
+      c.Check(fmt::format("seed {} accel B_{}", seed, ax), a.bias(i), s.truth.accel_session_bias(i), a.bias_sd(i));
+      ASSERT_TRUE(a.second_order && a.second_order_sd);
+      c.Check(fmt::format("seed {} accel K2_{}", seed, ax), (*a.second_order)(i), ta.second_order(i),
+              (*a.second_order_sd)(i));
+      c.Check(fmt::format("seed {} gyro K_{}", seed, ax), g.scale_factor(i), tg.scale_factor(i), g.scale_factor_sd(i));
+      for (int j = 0; j < 3; ++j) {
+        if (i == j) continue;
+        c.Check(fmt::format("seed {} accel E_{}{}", seed, ax, "xyz"[j]), (*a.misalignment)(i, j), ta.misalignment(i, j),
+                (*a.misalignment_sd)(i, j));
+        c.Check(fmt::format("seed {} gyro E_{}{}", seed, ax, "xyz"[j]), (*g.misalignment)(i, j), tg.misalignment(i, j),
+                (*g.misalignment_sd)(i, j));
+      }
+    }
+    // The rests are the procedure's nine static steps, in order; a whole turn
+    // joins step k to k+1 and really turned 360 deg plus its miss.
+    ASSERT_EQ(r.positions.size(), s.truth.c_b_n_true.size());
+    for (const TurnCheck& t : g.turns) {
+      const int k = std::stoi(t.label.substr(1, 2)) - 1;
+      const Eigen::AngleAxisd miss(Eigen::Matrix3d(s.truth.c_b_n_true[k].transpose() * s.truth.c_b_n_true[k + 1]));
+      const double truth = 2 * units::kPi * t.whole_turns + t.axis.dot(miss.angle() * miss.axis());
+      ++turns;
+      const double z = std::abs(t.angle_rad - truth) / t.angle_sd_rad;
+      std::printf("seed %d turn %s: calibrated %.4f deg, true %.4f deg, sd %.4f deg (%.2f sigma)\n",
+                  static_cast<int>(seed), t.label.c_str(), t.angle_rad / units::kDeg, truth / units::kDeg,
+                  t.angle_sd_rad / units::kDeg, z);
+      if (z > 3) ++turns_outside;
+    }
+  }
+  std::printf("%d parameter checks, %d outside 3.5 sigma; worst %.2f sigma (%s); %d turns, %d outside 3 sigma\n", c.n,
+              c.outside, c.worst, c.worst_name.c_str(), turns, turns_outside);
+  EXPECT_EQ(turns, 15);
+  EXPECT_EQ(turns_outside, 0);
+}
+
+}  // namespace
+}  // namespace strapcal
