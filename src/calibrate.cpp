@@ -285,14 +285,37 @@ void RunFerraris(Run& run, const ProcedureRecognition& pr, ProcedureReport* rep)
   ro.min_transitions = 6;
   ro.turn_heading_sd_deg = o.turn_heading_sd_deg;
   for (const auto& m : pr.motions) ro.whole_turns.push_back(m.whole_turns);
+  // g-sensitivity from the faces, used when the bias differs between them more than its noise explains.
+  const GSensitivityFit gs = GyroGSensitivityFromRests(run.intervals, acc);
+  if (gs.significant) ro.g_sensitivity_counts = gs.g;
   const auto& gp = run.PriorOf(Sensor::kGyro);
-  Keep(run, RotationIntegrationGyro(run.rec, run.intervals, acc, ro, gp ? &*gp : nullptr));
-  rep->gyro_method = fmt::format("rotation integration ({} bias) with {} whole turns of known heading (1-sigma {:g} deg)",
-                                 ToString(o.gyro_bias), pr.whole_turns, o.turn_heading_sd_deg);
-  rep->left_out.push_back("gyro g-sensitivity: not modelled (a gyro bias that changes with the face beyond its noise "
-                          "would show as a chi2 above its dof)");
-  rep->left_out.push_back("accelerometer second-order terms: need more than two rests per axis (tilted rests, e.g. "
-                          "the multi-pose procedure)");
+  TriadCalibration gyro = RotationIntegrationGyro(run.rec, run.intervals, acc, ro, gp ? &*gp : nullptr);
+  if (gs.significant && gyro.converged()) {
+    // Reported in (rad/s)/(m/s^2) through the fitted gyro map.
+    const Eigen::Matrix3d M = (Eigen::Matrix3d::Identity() + *gyro.misalignment).inverse() *
+                              gyro.scale_factor.cwiseInverse().asDiagonal();
+    gyro.g_sensitivity = M * gs.g;
+    Eigen::Matrix3d sd;
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) sd(i, j) = gs.g_sd(i, j) / std::abs(gyro.scale_factor(i));
+    gyro.g_sensitivity_sd = sd;
+  }
+  Keep(run, std::move(gyro));
+  rep->gyro_method = fmt::format("rotation integration ({} bias{}) with {} whole turns of known heading (1-sigma {:g} deg)",
+                                 ToString(o.gyro_bias), gs.significant ? ", g-sensitive through the motions" : "",
+                                 pr.whole_turns, o.turn_heading_sd_deg);
+  if (gs.significant)
+    rep->left_out.push_back(fmt::format(
+        "gyro g-sensitivity is estimated from the faces (chi2 of the rest biases {:.1f} for {} dof without it, {:.1f} "
+        "for {} with) and used through the motions, but `apply` does not apply it yet", gs.chi2_without,
+        gs.dof_without, gs.chi2_with, gs.dof_with));
+  else
+    rep->left_out.push_back(fmt::format(
+        "gyro g-sensitivity: fitting it to the faces' gyro biases does not lower their chi2 significantly ({:.1f} for "
+        "{} dof without, {:.1f} for {} with), so it is left out; longer rests on each face would show a smaller one",
+        gs.chi2_without, gs.dof_without, gs.chi2_with, gs.dof_with));
+  rep->left_out.push_back("accelerometer terms beyond second order (cubic, cross-quadratic): need tilted rests, e.g. "
+                          "the multi-pose procedure");
 }
 
 void ResolvePrior(Run& run, const std::optional<ImuModel>& nominal, const Prior& prior) {
@@ -427,7 +450,14 @@ CalibrationResult CalibrateByProcedure(const Recording& recording, const Calibra
   det.init_s = 0;
   det.criterion_model = "m6";
   det.min_intervals = std::min<std::size_t>(det.min_intervals, 6);
-  run.intervals = TrimToGyroRest(recording, DetectStatic(recording, det).intervals);
+  StaticDetection found;
+  try {
+    found = DetectStatic(recording, det);
+  } catch (const Error&) {
+    det.criterion_model = "stable";  // six rests leave a norm fit no degrees of freedom
+    found = DetectStatic(recording, det);
+  }
+  run.intervals = TrimToGyroRest(recording, found.intervals);
   if (prior.gyro || prior.accel) AddFlickerFloor(&run.intervals, run.spec);
 
   ProcedureRecognitionOptions po;

@@ -82,6 +82,8 @@ json TriadToJson(const TriadCalibration& t) {
   j["condition_number"] = Num(t.condition_number);
   j["parameter_names"] = t.parameter_names;
   j["covariance"] = Mat(t.covariance);
+  if (t.g_sensitivity) j["g_sensitivity_radps_per_mps2"] = Mat(*t.g_sensitivity);
+  if (t.g_sensitivity_sd) j["g_sensitivity_sd_radps_per_mps2"] = Mat(*t.g_sensitivity_sd);
   if (!t.turns.empty()) {
     json turns = json::array();
     for (const TurnCheck& c : t.turns)

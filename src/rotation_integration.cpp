@@ -53,6 +53,8 @@ struct Transition {
   double sigma = 0;              // predicted 1-sigma of one residual component from white noise (rad)
   std::string label;
   int whole_turns = 0;           // N > 0: a whole turn back to the start, its angle about the vertical known
+  // g-sensitivity: per step, G (f_j - f interpolated between the rests) (counts); empty when not modelled.
+  std::vector<Vector3d> dbias;
 };
 
 struct Problem {
@@ -90,7 +92,7 @@ void Unpack(const VectorXd& p, const Vector3d& b_fixed, bool fit_bias, Matrix3d*
 // sees each step's accumulated R, right Jacobian and rate input (for the Jacobian).
 template <typename F>
 Matrix3d Integrate(const Recording& rec, std::size_t from, std::size_t to, const Matrix3d& M, const Vector3d& b0,
-                   const Vector3d& b1, bool want_jr, F&& per_step) {
+                   const Vector3d& b1, bool want_jr, F&& per_step, const std::vector<Vector3d>* dbias = nullptr) {
   const auto& t = rec.t;
   const auto& y = rec.gyro;
   Matrix3d R = Matrix3d::Identity();
@@ -99,7 +101,8 @@ Matrix3d Integrate(const Recording& rec, std::size_t from, std::size_t to, const
   for (std::size_t j = from; j < to; ++j) {
     const double dt = t[j + 1] - t[j];
     const Vector3d bj = b0 + (0.5 * (t[j] + t[j + 1]) - t0) / span * (b1 - b0);
-    const Vector3d yb = 0.5 * (y[j] + y[j + 1]) - bj;
+    Vector3d yb = 0.5 * (y[j] + y[j + 1]) - bj;
+    if (dbias && !dbias->empty()) yb -= (*dbias)[j - from];
     R = R * ExpSO3(M * yb * dt, want_jr ? &jr : nullptr);
     per_step(R, jr, dt, yb);
   }
@@ -126,7 +129,8 @@ void Evaluate(const Problem& pb, const Matrix3d& M, const Vector3d& b, const std
                                    const Matrix3d Q = Rj * jr * dt;
                                    for (int a = 0; a < 3; ++a) S.block<3, 3>(0, 3 * a) += Q.col(a) * yb.transpose();
                                    if (pb.fit_bias) S.block<3, 3>(0, 9) -= Q * M;
-                                 });
+                                 },
+                                 &T.dbias);
     const Vector3d vh = R.transpose() * T.v0;
     r->segment<3>(3 * static_cast<Eigen::Index>(w)) = vh - T.v1;
     if (J) J->block(3 * static_cast<Eigen::Index>(w), 0, 3, pb.n) = Hat(vh) * R.transpose() * S.leftCols(pb.n);
@@ -197,6 +201,49 @@ std::string RotationIntegrationOptions::Validate() const {
   return {};
 }
 
+GSensitivityFit GyroGSensitivityFromRests(const std::vector<StaticInterval>& rests, const TriadCalibration& accel) {
+  const int n = static_cast<int>(rests.size());
+  if (n < 5) throw Error(fmt::format("gyro g-sensitivity: {} rests; need at least 5 (six faces)", n));
+  GSensitivityFit fit;
+  MatrixXd A(n, 4);
+  for (int k = 0; k < n; ++k) {
+    A(k, 0) = 1;
+    A.block<1, 3>(k, 1) = CalibratedInput(accel, rests[k].mean.accel).transpose();
+  }
+  double without = 0, with = 0;
+  for (int i = 0; i < 3; ++i) {
+    VectorXd y(n), w(n);
+    for (int k = 0; k < n; ++k) {
+      y(k) = rests[k].mean.gyro(i);
+      const double sem = rests[k].mean.gyro_sem(i);
+      w(k) = sem > 0 ? 1.0 / (sem * sem) : 1.0;
+    }
+    const MatrixXd N = A.transpose() * w.asDiagonal() * A;
+    Eigen::FullPivLU<MatrixXd> lu(N);
+    if (lu.rank() < 4)
+      throw Error("gyro g-sensitivity: the rests' specific forces do not span three axes; record the six faces");
+    const VectorXd x = lu.solve(A.transpose() * w.asDiagonal() * y);
+    const VectorXd r = y - A * x;
+    const double mean = (w.array() * y.array()).sum() / w.sum();
+    without += (w.array() * (y.array() - mean).square()).sum();
+    const double c = (w.array() * r.array().square()).sum();
+    with += c;
+    const MatrixXd C = lu.inverse() * std::max(1.0, n > 4 ? c / (n - 4) : 1.0);
+    fit.b0(i) = x(0);
+    for (int j = 0; j < 3; ++j) {
+      fit.g(i, j) = x(1 + j);
+      fit.g_sd(i, j) = std::sqrt(std::max(0.0, C(1 + j, 1 + j)));
+    }
+  }
+  fit.chi2_without = without;
+  fit.chi2_with = with;
+  fit.dof_without = 3 * (n - 1);
+  fit.dof_with = 3 * (n - 4);
+  const double scale = fit.dof_with > 0 ? std::max(1.0, with / fit.dof_with) : 1.0;
+  fit.significant = Chi2PValue((without - with) / scale, 9) < 0.01;
+  return fit;
+}
+
 Eigen::Matrix3d IntegrateRotation(const Recording& rec, std::size_t from, std::size_t to, const Eigen::Matrix3d& M,
                                   const Eigen::Vector3d& b0, const Eigen::Vector3d& b1) {
   if (!(to > from) || to >= rec.size())
@@ -262,6 +309,17 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
     // Direction noise of the two means; the angle random walk of the integral is added after the fit.
     T.sigma = std::sqrt(sv[k] * sv[k] + sv[k + 1] * sv[k + 1]);
     if (!o.whole_turns.empty()) T.whole_turns = o.whole_turns[k];
+    if (o.g_sensitivity_counts) {
+      // The bias follows the specific force through the motion; the rests' means already hold G f at the rests.
+      const Vector3d f0 = CalibratedInput(accel, iv[k].mean.accel), f1 = CalibratedInput(accel, iv[k + 1].mean.accel);
+      const double t0 = rec.t[T.from], span = rec.t[T.to] - t0;
+      T.dbias.reserve(T.to - T.from);
+      for (std::size_t j = T.from; j < T.to; ++j) {
+        const double x = (0.5 * (rec.t[j] + rec.t[j + 1]) - t0) / span;
+        const Vector3d f = CalibratedInput(accel, 0.5 * (rec.accel[j] + rec.accel[j + 1]));
+        T.dbias.push_back(*o.g_sensitivity_counts * (f - (f0 + x * (f1 - f0))));
+      }
+    }
     for (std::size_t j = T.from; j <= T.to; j += 4) mags.push_back((rec.gyro[j] - b_rest).norm());
     if (std::acos(std::clamp(T.v0.dot(T.v1), -1.0, 1.0)) > o.min_rotation_deg * units::kDeg) ++big;
     pb.tr.push_back(T);
@@ -459,12 +517,13 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
       const Transition& tr = pb.tr[w];
       if (tr.whole_turns <= 0) continue;
       const Matrix3d R = Integrate(rec, tr.from, tr.to, M, pb.local_bias ? tr.b0 : b, pb.local_bias ? tr.b1 : b, false,
-                                   [](const Matrix3d&, const Matrix3d&, double, const Vector3d&) {});
+                                   [](const Matrix3d&, const Matrix3d&, double, const Vector3d&) {}, &tr.dbias);
       Vector3d sum = Vector3d::Zero();
       for (std::size_t j = tr.from; j < tr.to; ++j) {
         const double f = (0.5 * (rec.t[j] + rec.t[j + 1]) - rec.t[tr.from]) / (rec.t[tr.to] - rec.t[tr.from]);
         const Vector3d bj = pb.local_bias ? Vector3d(tr.b0 + f * (tr.b1 - tr.b0)) : b;
-        sum += M * (0.5 * (rec.gyro[j] + rec.gyro[j + 1]) - bj) * (rec.t[j + 1] - rec.t[j]);
+        const Vector3d dj = tr.dbias.empty() ? Vector3d::Zero() : tr.dbias[j - tr.from];
+        sum += M * (0.5 * (rec.gyro[j] + rec.gyro[j + 1]) - bj - dj) * (rec.t[j + 1] - rec.t[j]);
       }
       TurnCheck tc;
       tc.label = tr.label;

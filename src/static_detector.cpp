@@ -18,8 +18,8 @@ namespace strapcal {
 
 std::string StaticDetectorOptions::Validate() const {
   if (!(init_s >= 0)) return fmt::format("invalid option: init_s = {} (s); expected >= 0 (0: base level from the quietest part)", init_s);
-  if (criterion_model != "m6" && criterion_model != "m9")
-    return fmt::format("invalid option: criterion_model = \"{}\"; expected m6 or m9", criterion_model);
+  if (criterion_model != "m6" && criterion_model != "m9" && criterion_model != "stable")
+    return fmt::format("invalid option: criterion_model = \"{}\"; expected m6, m9 or stable", criterion_model);
   if (window_samples < 11 || window_samples % 2 == 0)
     return fmt::format("invalid option: window_samples = {}; expected odd and >= 11", window_samples);
   if (multipliers.empty()) return "invalid option: multipliers is empty; expected at least one (e.g. 2..10)";
@@ -239,6 +239,37 @@ StaticDetection DetectStatic(const Recording& rec, const StaticDetectorOptions& 
   const std::vector<double> s = o.init_s > 0 ? MovingVarianceNorm(rec.accel, o.window_samples) : s_quiet;
   if (o.init_s > 0) CheckInitialRest(rec, s, i_init, d.init_variance, o);
 
+  if (o.criterion_model == "stable") {
+    // No fit: the middle of the longest run of multipliers that give the same
+    // number of intervals (at least min_intervals): rests that do not depend on the threshold.
+    std::vector<std::vector<StaticInterval>> sets;
+    for (double k : o.multipliers) sets.push_back(IntervalsBelow(rec, s, k * d.init_variance, o));
+    std::size_t best0 = 0, best_len = 0;
+    for (std::size_t i = 0; i < sets.size();) {
+      std::size_t j = i;
+      while (j + 1 < sets.size() && sets[j + 1].size() == sets[i].size()) ++j;
+      if (sets[i].size() >= o.min_intervals && j - i + 1 > best_len) best0 = i, best_len = j - i + 1;
+      i = j + 1;
+    }
+    for (std::size_t i = 0; i < sets.size(); ++i) {
+      ThresholdCandidate c;
+      c.multiplier = o.multipliers[i];
+      c.threshold = c.multiplier * d.init_variance;
+      c.intervals = sets[i].size();
+      c.usable = sets[i].size() >= o.min_intervals;
+      c.chi2_per_dof = std::numeric_limits<double>::quiet_NaN();
+      if (!c.usable) c.note = fmt::format("fewer than {} (--min-intervals)", o.min_intervals);
+      d.candidates.push_back(c);
+    }
+    if (best_len == 0)
+      throw Error(fmt::format("static detection failed: no threshold gives {} rests (--min-intervals); the most was {}",
+                              o.min_intervals, [&] { std::size_t m = 0; for (auto& x : sets) m = std::max(m, x.size()); return m; }()));
+    const std::size_t pick = best0 + (best_len - 1) / 2;
+    d.multiplier = o.multipliers[pick];
+    d.threshold = d.multiplier * d.init_variance;
+    d.intervals = std::move(sets[pick]);
+    return d;
+  }
   double best = std::numeric_limits<double>::infinity();
   std::size_t most = 0, fitted = 0;
   std::string first_refusal;  // the full message of the first refused fit, for its advice

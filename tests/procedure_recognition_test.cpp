@@ -90,6 +90,7 @@ TEST(ProcedureRecognition, RecognisesTheSixRestsOfASimulatedFog) {
   det.criterion_model = "m6";
   det.min_intervals = 6;
   det.reference = s.truth.site.gravity_mps2;
+  det.criterion_model = "stable";
   const auto rests = TrimToGyroRest(s.rec, DetectStatic(s.rec, det).intervals);
   const ProcedureRecognition pr = RecognizeProcedure(s.rec, rests);
   EXPECT_EQ(pr.procedure, RecordedProcedure::kSixRest) << pr.BriefReport();

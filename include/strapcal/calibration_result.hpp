@@ -68,6 +68,10 @@ struct TriadCalibration {
   std::optional<Eigen::Vector3d> second_order;     ///< K2 (1/unit)
   std::optional<Eigen::Vector3d> second_order_sd;
   std::vector<TurnCheck> turns;         ///< rotation integration with whole turns: each turn, calibrated
+  /// Gyros (ferraris): g-sensitivity G ((rad/s)/(m/s^2)) estimated from the
+  /// faces and used through the motions; not applied by CalibratedInput.
+  std::optional<Eigen::Matrix3d> g_sensitivity;
+  std::optional<Eigen::Matrix3d> g_sensitivity_sd;  ///< 1-sigma ((rad/s)/(m/s^2))
   CalibrationStatus status = CalibrationStatus::kNotRun;
   std::string message;                  ///< why status is not kConverged; "" when it is
   int iterations = 0;

@@ -24,6 +24,7 @@
 /// analytic Jacobian (right-perturbation of the product, right Jacobian of
 /// SO(3) per step). |r_k| is the angle (rad) between the predicted and the
 /// measured gravity direction.
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -67,6 +68,11 @@ struct RotationIntegrationOptions {
   /// 1-sigma of how far a whole turn ends from its start about the vertical
   /// (deg): 0.1 for a box turned by hand against a stop.
   double turn_heading_sd_deg = 0.1;
+  /// Gyro g-sensitivity (counts per m/s^2), when known (e.g. from the rests
+  /// of six faces, GyroGSensitivityFromRests): during each motion the bias
+  /// then follows G (f(t) - f interpolated between the rests), f the
+  /// calibrated specific force at each sample.
+  std::optional<Eigen::Matrix3d> g_sensitivity_counts;
   std::string Validate() const;   ///< empty when valid
 };
 
@@ -93,6 +99,24 @@ struct RotationIntegrationOptions {
 TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector<StaticInterval>& intervals,
                                          const TriadCalibration& accel, const RotationIntegrationOptions& options,
                                          const TriadModel* prior = nullptr);
+
+/// Gyro bias against specific force over the rests: b_k = B0 + G f_k per
+/// axis by least squares weighted by the rests' gyro SEM (counts), f_k the
+/// rests' specific force through `accel` (m/s^2). Six faces identify G
+/// (column j from the +j and -j faces).
+struct GSensitivityFit {
+  Eigen::Matrix3d g = Eigen::Matrix3d::Zero();     ///< G (counts per m/s^2)
+  Eigen::Matrix3d g_sd = Eigen::Matrix3d::Zero();  ///< 1-sigma (counts per m/s^2)
+  Eigen::Vector3d b0 = Eigen::Vector3d::Zero();    ///< bias at zero specific force (counts)
+  double chi2_without = 0;  ///< chi2 of the rests' gyro means about their weighted mean (G = 0) (1)
+  double chi2_with = 0;     ///< chi2 with G fitted (1)
+  int dof_without = 0, dof_with = 0;
+  /// True when G lowers chi2 significantly (F test at 1 %): the bias differs
+  /// between the faces more than its noise explains.
+  bool significant = false;
+};
+/// Throws Error for fewer than 5 rests or a design that does not identify G.
+GSensitivityFit GyroGSensitivityFromRests(const std::vector<StaticInterval>& rests, const TriadCalibration& accel);
 
 /// The body rotation over samples [from, to] of `rec` (from the attitude at
 /// t[from] to that at t[to], as a DCM whose columns are the later body axes in

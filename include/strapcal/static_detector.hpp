@@ -48,7 +48,9 @@ struct StaticDetectorOptions {
   /// data's unit); chi2/dof does not depend on it.
   double reference = 9.80665;
   /// Norm model of the criterion's fit: "m9" (general poses) or "m6" (axis-
-  /// aligned faces, where m9 is weak).
+  /// aligned faces, where m9 is weak); or "stable": no fit, the middle of the
+  /// longest run of multipliers that give the same number of intervals (six
+  /// rests, too few for a norm fit to have degrees of freedom).
   std::string criterion_model = "m9";
   std::string Validate() const;    ///< empty when valid
 };
