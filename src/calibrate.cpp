@@ -483,7 +483,7 @@ CalibrationResult CalibrateByProcedure(const Recording& recording, const Calibra
   }
   rep.name = ToString(p);
   if (const std::string bad = CheckProcedure(pr, p); !bad.empty())
-    throw Error(fmt::format("{}: {}", recording.source.empty() ? "the recording" : recording.source, bad));
+    throw Error(recording.source.empty() ? bad : fmt::format("{}: {}", recording.source, bad));
 
   if (p == RecordedProcedure::kMultiPose) {
     CalibrateOptions o2 = options;

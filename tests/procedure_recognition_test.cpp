@@ -8,6 +8,7 @@
 #include <Eigen/Geometry>
 #include <cmath>
 #include <fmt/format.h>
+#include <functional>
 
 #include "strapcal/calibrate.hpp"
 #include "strapcal/simulator.hpp"
@@ -151,6 +152,57 @@ TEST(FerrarisCalibration, RecoversEveryParameterOfSimulatedMemsImusWithinTheirRe
               c.outside, c.worst, c.worst_name.c_str(), turns, turns_outside);
   EXPECT_EQ(turns, 15);
   EXPECT_EQ(turns_outside, 0);
+}
+
+// A ferraris recording changed by `edit`, calibrated with the datasheet prior
+// (so the gyro scale, and with it each turn's angle, is known): the message of
+// the Error it must raise.
+std::string FerrarisError(const std::function<void(Procedure*)>& edit) {
+  Procedure p = ProcedurePreset("ferraris", 45);
+  edit(&p);
+  Recording rec;
+  SimulationOptions o;
+  o.seed = 7;
+  o.rate_hz = 100;
+  SimulationTruth truth;
+  const ImuPreset imu = MakeImuPreset("mems", 7);
+  Simulate(imu, p, Site::At(45, 100), o,
+           [&](double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
+             rec.t.push_back(t);
+             rec.gyro.push_back(g);
+             rec.accel.push_back(a);
+           },
+           &truth);
+  const Prior prior{imu.nominal.gyro, imu.nominal.accel, "mems datasheet"};
+  try {
+    Calibrate(rec, ByProcedure(RecordedProcedure::kFerraris), prior);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+TEST(FerrarisCalibration, RefusesFiveFacesNamingTheMissingOne) {
+  const std::string m = FerrarisError([](Procedure* p) { p->steps.pop_back(); });  // no -y up
+  EXPECT_NE(m.find("missing: -y up"), std::string::npos) << m;
+}
+
+TEST(FerrarisCalibration, RefusesATurnOf270DegreesNamingItsAngle) {
+  const std::string m = FerrarisError([](Procedure* p) {
+    for (auto& st : p->steps)
+      if (st.turn && st.turn->axis.x() == 1) st.turn->angle_rad = 1.5 * units::kPi;
+  });
+  // 270 deg through the datasheet scale factor (the unit's own differs by a percent or so).
+  EXPECT_NE(m.find("the turn about x integrates to 2"), std::string::npos) << m;
+  EXPECT_NE(m.find("deg, not a whole number of turns"), std::string::npos) << m;
+}
+
+TEST(FerrarisCalibration, RefusesATurnAboutTwoAxesAtOnce) {
+  const std::string m = FerrarisError([](Procedure* p) {
+    for (auto& st : p->steps)
+      if (st.turn && st.turn->axis.z() == 1) st.turn->axis = Eigen::Vector3d(1, 0, 1).normalized();
+  });
+  EXPECT_NE(m.find("a turn about two axes at once"), std::string::npos) << m;
 }
 
 }  // namespace
