@@ -239,10 +239,12 @@ Procedure MultiPose() {
   return p;
 }
 
-// The paper's six positions (paper-table3) as a FOG user records them by
-// hand: long quiet rests of 120 s, slow moves, nothing recorded as a turn.
+// Six positions as a FOG user records them by hand for the paper's method:
+// long quiet rests of 120 s, slow moves, nothing recorded as a turn. The
+// attitudes are best6's: paper-table3's legible rows never put z down, which
+// leaves the m6 accelerometer design singular.
 Procedure SixRest() {
-  Procedure p = FromLetters("six-rest", {"ENU", "UNW", "SDE", "DES", "NWU", "NUE"});
+  Procedure p = FromLetters("six-rest", {"ENU", "ESD", "NUE", "SDE", "UEN", "DES"});
   for (auto& st : p.steps) st.duration_s = 120;
   return p;
 }

@@ -212,7 +212,7 @@ TEST(SimulateCli, RejectsAnUnknownPresetWithOneClearMessageAndWritesNothing) {
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_EQ(r.err,
             "strapcal simulate: unknown procedure \"cube25\"; expected one of classic6, best6, paper-table3, cube24, "
-            "paper24, tilted12, polar6, rate, sys19, hand-sequence or a JSON file\n");
+            "paper24, tilted12, polar6, rate, sys19, hand-sequence, ferraris, multi-pose, six-rest or a JSON file\n");
   EXPECT_FALSE(fs::exists(d));
   const auto r2 = test::RunCli("simulate --imu fog9000 --out " + d);
   EXPECT_EQ(r2.exit_code, 2);

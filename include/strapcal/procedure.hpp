@@ -70,8 +70,8 @@ std::vector<Eigen::Matrix3d> StaticAttitudes(const Procedure& p);
 std::vector<std::string> ProcedurePresetNames();
 /// A preset by name: classic6, best6, paper-table3, cube24, paper24,
 /// tilted12, polar6, rate, sys19, hand-sequence, ferraris (six faces and a whole turn about each
-/// body axis by hand), multi-pose (36 hand-set poses, general motions), six-rest (the paper's six
-/// positions with 120 s rests). `latitude_deg` is needed by polar6 (Earth's axis);
+/// body axis by hand), multi-pose (36 hand-set poses, general motions), six-rest (six FOG
+/// positions, best6's attitudes, with 120 s rests). `latitude_deg` is needed by polar6 (Earth's axis);
 /// `rate_radps` and `turns` by rate. Throws Error naming the known presets.
 Procedure ProcedurePreset(const std::string& name, double latitude_deg, double rate_radps = 0.17453292519943295,
                           double turns = 5);
