@@ -30,18 +30,24 @@ void AddApply(CLI::App& app) {
     const ReaderOptions ro = a->reader.Resolve(ReaderOptions{});
     RefuseExisting(a->out, a->force);
     const CalibrationResult cal = LoadCalibration(a->calibration);
-    if (!cal.gyro || !cal.accel)
-      throw Error(fmt::format("{}: holds no {} calibration; apply needs both triads", a->calibration,
-                              !cal.gyro ? "gyro" : "accelerometer"));
+    if (!cal.gyro && !cal.accel) throw Error(fmt::format("{}: holds no calibration of either triad", a->calibration));
+    // A result of one triad: the other passes through as read, and its columns say so (gx_raw ...).
+    const char* passed = !cal.gyro ? "gyro" : !cal.accel ? "accel" : nullptr;
+    if (passed)
+      fmt::print(stderr,
+                 "warning: {} holds no {} calibration: the {} columns pass through as read (named {} in the "
+                 "output header)\n",
+                 a->calibration, passed, passed, passed[0] == 'g' ? "gx_raw,gy_raw,gz_raw" : "ax_raw,ay_raw,az_raw");
     RecordingReader reader(a->files, ro);
     AtomicFile out(a->out, true);
     std::string buf;
     buf.reserve(1 << 20);
-    buf += "t,gx,gy,gz,ax,ay,az\n";
+    buf += !cal.gyro ? "t,gx_raw,gy_raw,gz_raw,ax,ay,az\n" : !cal.accel ? "t,gx,gy,gz,ax_raw,ay_raw,az_raw\n"
+                     : "t,gx,gy,gz,ax,ay,az\n";
     Sample s;
     while (reader.Next(&s)) {
-      const Eigen::Vector3d w = CalibratedInput(*cal.gyro, s.gyro);
-      const Eigen::Vector3d f = CalibratedInput(*cal.accel, s.accel);
+      const Eigen::Vector3d w = cal.gyro ? CalibratedInput(*cal.gyro, s.gyro) : s.gyro;
+      const Eigen::Vector3d f = cal.accel ? CalibratedInput(*cal.accel, s.accel) : s.accel;
       fmt::format_to(std::back_inserter(buf), "{},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g},{:.9g}\n", s.t, w(0), w(1), w(2),
                      f(0), f(1), f(2));
       if (buf.size() > (1 << 20) - 256) {

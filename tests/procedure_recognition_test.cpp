@@ -8,11 +8,13 @@
 #include <Eigen/Geometry>
 #include <cmath>
 #include <fmt/format.h>
+#include <fstream>
 #include <functional>
 
 #include "strapcal/calibrate.hpp"
 #include "strapcal/simulator.hpp"
 #include "strapcal/units.hpp"
+#include "test_util.hpp"
 
 namespace strapcal {
 namespace {
@@ -203,6 +205,31 @@ TEST(FerrarisCalibration, RefusesATurnAboutTwoAxesAtOnce) {
       if (st.turn && st.turn->axis.z() == 1) st.turn->axis = Eigen::Vector3d(1, 0, 1).normalized();
   });
   EXPECT_NE(m.find("a turn about two axes at once"), std::string::npos) << m;
+}
+
+TEST(ApplyCli, PassesTheOtherTriadThroughAResultOfOneAndSaysSo) {
+  using test::CliResult;
+  using test::RunCli;
+  using test::TempDir;
+  const std::string d = TempDir("apply_one_triad");
+  ASSERT_EQ(RunCli(fmt::format("simulate -p ferraris -i mems --rate 100 -q -o {}/s", d)).exit_code, 0);
+  const CliResult c = RunCli(fmt::format(
+      "calibrate {0}/s/imu.csv --procedure ferraris --sensor accel --latitude 45 -q -o {0}/acc.json", d));
+  ASSERT_EQ(c.exit_code, 0) << c.err;
+  const CliResult a = RunCli(fmt::format("apply --calibration {0}/acc.json {0}/s/imu.csv -q -o {0}/out.csv", d));
+  ASSERT_EQ(a.exit_code, 0) << a.err;
+  EXPECT_NE(a.err.find("holds no gyro calibration: the gyro columns pass through as read"), std::string::npos) << a.err;
+  std::ifstream in(d + "/out.csv");
+  std::string header, first;
+  std::getline(in, header);
+  std::getline(in, first);
+  EXPECT_EQ(header, "t,gx_raw,gy_raw,gz_raw,ax,ay,az");
+  std::ifstream raw(d + "/s/imu.csv");
+  std::string rh, r1;
+  std::getline(raw, rh);
+  std::getline(raw, r1);
+  // The gyro counts are the recording's own (integers as read).
+  EXPECT_EQ(first.substr(first.find(',') + 1, 10).substr(0, 3), r1.substr(r1.find(',') + 1, 3));
 }
 
 }  // namespace
