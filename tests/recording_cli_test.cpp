@@ -343,19 +343,19 @@ TEST(Apply, WritesOneRowPerXsensSampleAndStaticNormsAreG) {
   EXPECT_LT(std::hypot(v[1], v[2], v[3]), 0.03);
 }
 
-TEST(Apply, RefusesAnExistingOutputAndACalibrationWithoutGyro) {
+// A result of one triad passes the other through (procedure_recognition_test.cpp); one of neither is refused.
+TEST(Apply, RefusesAnExistingOutputAndACalibrationOfNeitherTriad) {
   const std::string d = test::TempDir("apply_refuse");
   std::ofstream(d + "/out.csv") << "keep";
   CalibrationResult cal;
   cal.method = "x";
   cal.site = Site::At(0, 0);
-  cal.accel = TriadCalibration{};
   std::ofstream(d + "/cal.json") << ToJson(cal);
   auto r = test::RunCli(fmt::format("apply -c {0}/cal.json {1} {2} --out {0}/out.csv", d, kXsensAcc, kXsensGyro));
   EXPECT_EQ(r.exit_code, 2);
   r = test::RunCli(fmt::format("apply -c {0}/cal.json {1} {2} --out {0}/new.csv", d, kXsensAcc, kXsensGyro));
   EXPECT_EQ(r.exit_code, 1);
-  EXPECT_NE(r.err.find("holds no gyro calibration"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("holds no calibration of either triad"), std::string::npos) << r.err;
   EXPECT_FALSE(std::filesystem::exists(d + "/new.csv"));
 }
 
