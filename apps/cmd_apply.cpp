@@ -34,17 +34,27 @@ void AddApply(CLI::App& app) {
     DeclareInputs(outs, a->files, "the recording");
     outs.Output(a->out, "--out");
     const CalibrationResult cal = LoadCalibration(a->calibration);
-    const TriadCalibration& gyro = UsableTriad(cal, Sensor::kGyro, a->calibration, "apply");
-    const TriadCalibration& accel = UsableTriad(cal, Sensor::kAccel, a->calibration, "apply");
+    if (!cal.gyro && !cal.accel) throw Error(fmt::format("{}: holds no calibration of either triad", a->calibration));
+    // A result of one triad: the other passes through as read, and its columns say so (gx_raw ...).
+    // A triad that is present must be usable (converged, valid numbers).
+    const TriadCalibration* gyro = cal.gyro ? &UsableTriad(cal, Sensor::kGyro, a->calibration, "apply") : nullptr;
+    const TriadCalibration* accel = cal.accel ? &UsableTriad(cal, Sensor::kAccel, a->calibration, "apply") : nullptr;
+    const char* passed = !gyro ? "gyro" : !accel ? "accel" : nullptr;
+    if (passed)
+      fmt::print(stderr,
+                 "warning: {} holds no {} calibration: the {} columns pass through as read (named {} in the "
+                 "output header)\n",
+                 a->calibration, passed, passed, passed[0] == 'g' ? "gx_raw,gy_raw,gz_raw" : "ax_raw,ay_raw,az_raw");
     RecordingReader reader(a->files, ro);
     AtomicFile out(a->out, true);
     std::string buf;
     buf.reserve(1 << 20);
-    buf += "t,gx,gy,gz,ax,ay,az\n";
+    buf += !cal.gyro ? "t,gx_raw,gy_raw,gz_raw,ax,ay,az\n" : !cal.accel ? "t,gx,gy,gz,ax_raw,ay_raw,az_raw\n"
+                     : "t,gx,gy,gz,ax,ay,az\n";
     Sample s;
     while (reader.Next(&s)) {
-      const Eigen::Vector3d w = CalibratedInput(gyro, s.gyro);
-      const Eigen::Vector3d f = CalibratedInput(accel, s.accel);
+      const Eigen::Vector3d w = gyro ? CalibratedInput(*gyro, s.gyro) : s.gyro;
+      const Eigen::Vector3d f = accel ? CalibratedInput(*accel, s.accel) : s.accel;
       if (!w.allFinite() || !f.allFinite())
         throw Error(fmt::format("{}: the sample at t = {} s has no finite calibrated value (gyro {} {} {}, accel {} {} {}: "
                                 "outside the range the calibration can be inverted over?)",

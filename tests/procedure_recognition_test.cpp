@@ -1,0 +1,236 @@
+// Tests of procedure recognition (procedure_recognition.hpp) and of the
+// calibration of recordings by procedure (calibrate.hpp, options.procedure),
+// against the simulator's truth.
+#include "strapcal/procedure_recognition.hpp"
+
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <cmath>
+#include <fmt/format.h>
+#include <fstream>
+#include <functional>
+
+#include "strapcal/calibrate.hpp"
+#include "strapcal/simulator.hpp"
+#include "strapcal/units.hpp"
+#include "test_util.hpp"
+
+namespace strapcal {
+namespace {
+
+struct Sim {
+  Recording rec;
+  SimulationTruth truth;
+  Session session;
+};
+
+Sim SimulateProcedure(const std::string& procedure, const std::string& imu, std::uint64_t seed, double rate_hz = 100) {
+  Sim s;
+  SimulationOptions o;
+  o.seed = seed;
+  o.rate_hz = rate_hz;
+  const Site site = Site::At(45, 100);
+  s.session = Simulate(MakeImuPreset(imu, seed), ProcedurePreset(procedure, 45), site, o,
+                       [&](double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
+                         s.rec.t.push_back(t);
+                         s.rec.gyro.push_back(g);
+                         s.rec.accel.push_back(a);
+                       },
+                       &s.truth);
+  return s;
+}
+
+CalibrateOptions ByProcedure(RecordedProcedure p = RecordedProcedure::kAuto) {
+  CalibrateOptions o;
+  o.procedure = p;
+  o.latitude_deg = 45;
+  o.height_m = 100;
+  return o;
+}
+
+// Counts how many of the checks fall outside k reported sigma.
+struct SigmaChecks {
+  int n = 0, outside = 0;
+  double worst = 0;
+  std::string worst_name;
+  void Check(const std::string& name, double est, double truth, double sd, double k = 3.5) {
+    ++n;
+    const double z = sd > 0 ? std::abs(est - truth) / sd : std::numeric_limits<double>::infinity();
+    if (z > worst) worst = z, worst_name = name;
+    if (z > k) {
+      ++outside;
+      ADD_FAILURE() << name << ": estimate " << est << ", truth " << truth << ", " << z << " sigma (sd " << sd << ")";
+    }
+  }
+};
+
+TEST(ProcedureRecognition, RecognisesASimulatedFerrarisRecording) {
+  const Sim s = SimulateProcedure("ferraris", "mems", 1);
+  const CalibrationResult r = Calibrate(s.rec, ByProcedure());
+  ASSERT_TRUE(r.procedure);
+  EXPECT_EQ(r.procedure->name, "ferraris");
+  EXPECT_TRUE(r.procedure->recognized);
+  EXPECT_NE(r.procedure->reason.find("6 of the 6 faces"), std::string::npos) << r.procedure->reason;
+  EXPECT_EQ(r.method, "ferraris");
+  ASSERT_TRUE(r.gyro && r.accel);
+  EXPECT_EQ(r.gyro->turns.size(), 3u);
+}
+
+TEST(ProcedureRecognition, RecognisesASimulatedMultiPoseRecording) {
+  const Sim s = SimulateProcedure("multi-pose", "mems", 2);
+  const CalibrationResult r = Calibrate(s.rec, ByProcedure());
+  ASSERT_TRUE(r.procedure);
+  EXPECT_EQ(r.procedure->name, "multi-pose") << r.procedure->reason;
+  ASSERT_TRUE(r.gyro && r.accel);
+  EXPECT_TRUE(r.gyro->converged()) << r.gyro->message;
+}
+
+TEST(ProcedureRecognition, RecognisesTheSixRestsOfASimulatedFog) {
+  const Sim s = SimulateProcedure("six-rest", "paper-fog", 3, 50);
+  StaticDetectorOptions det;
+  det.init_s = 0;
+  det.criterion_model = "m6";
+  det.min_intervals = 6;
+  det.reference = s.truth.site.gravity_mps2;
+  det.criterion_model = "stable";
+  const auto rests = TrimToGyroRest(s.rec, DetectStatic(s.rec, det).intervals);
+  const ProcedureRecognition pr = RecognizeProcedure(s.rec, rests);
+  EXPECT_EQ(pr.procedure, RecordedProcedure::kSixRest) << pr.BriefReport();
+  EXPECT_EQ(pr.faces.size(), 6u);
+}
+
+// Ferraris on a simulated MEMS: every parameter within 3.5 reported sigma of
+// truth over several seeds, and each whole turn, calibrated, within 3 sigma
+// of the angle it really turned.
+TEST(FerrarisCalibration, RecoversEveryParameterOfSimulatedMemsImusWithinTheirReportedSigma) {
+  SigmaChecks c;
+  int turns = 0, turns_outside = 0;
+  for (std::uint64_t seed : {1, 2, 3, 4, 5}) {
+    const Sim s = SimulateProcedure("ferraris", "mems", seed);
+    // The datasheet values: their noise specification gives each rest's mean
+    // the flicker floor that 8 s of batch means cannot see (position_mean.hpp).
+    const ImuPreset preset = MakeImuPreset("mems", seed);
+    const Prior prior{preset.nominal.gyro, preset.nominal.accel, "mems datasheet"};
+    const CalibrationResult r = Calibrate(s.rec, ByProcedure(RecordedProcedure::kFerraris), prior);
+    ASSERT_EQ(r.status, CalibrationStatus::kConverged) << r.message;
+    ASSERT_TRUE(r.gyro && r.accel);
+    const TriadModel& ta = s.truth.imu.accel;
+    const TriadModel& tg = s.truth.imu.gyro;
+    const TriadCalibration& a = *r.accel;
+    const TriadCalibration& g = *r.gyro;
+    for (int i = 0; i < 3; ++i) {
+      const std::string ax(1, "xyz"[i]);
+      c.Check(fmt::format("seed {} accel K_{}", seed, ax), a.scale_factor(i), ta.scale_factor(i), a.scale_factor_sd(i));
+      c.Check(fmt::format("seed {} accel B_{}", seed, ax), a.bias(i), s.truth.accel_session_bias(i), a.bias_sd(i));
+      ASSERT_TRUE(a.second_order && a.second_order_sd);
+      c.Check(fmt::format("seed {} accel K2_{}", seed, ax), (*a.second_order)(i), ta.second_order(i),
+              (*a.second_order_sd)(i));
+      c.Check(fmt::format("seed {} gyro K_{}", seed, ax), g.scale_factor(i), tg.scale_factor(i), g.scale_factor_sd(i));
+      for (int j = 0; j < 3; ++j) {
+        if (i == j) continue;
+        c.Check(fmt::format("seed {} accel E_{}{}", seed, ax, "xyz"[j]), (*a.misalignment)(i, j), ta.misalignment(i, j),
+                (*a.misalignment_sd)(i, j));
+        c.Check(fmt::format("seed {} gyro E_{}{}", seed, ax, "xyz"[j]), (*g.misalignment)(i, j), tg.misalignment(i, j),
+                (*g.misalignment_sd)(i, j));
+      }
+    }
+    // The rests are the procedure's nine static steps, in order; a whole turn
+    // joins step k to k+1 and really turned 360 deg plus its miss.
+    ASSERT_EQ(r.positions.size(), s.truth.c_b_n_true.size());
+    for (const TurnCheck& t : g.turns) {
+      const int k = std::stoi(t.label.substr(1, 2)) - 1;
+      const Eigen::AngleAxisd miss(Eigen::Matrix3d(s.truth.c_b_n_true[k].transpose() * s.truth.c_b_n_true[k + 1]));
+      const double truth = 2 * units::kPi * t.whole_turns + t.axis.dot(miss.angle() * miss.axis());
+      ++turns;
+      const double z = std::abs(t.angle_rad - truth) / t.angle_sd_rad;
+      std::printf("seed %d turn %s: calibrated %.4f deg, true %.4f deg, sd %.4f deg (%.2f sigma)\n",
+                  static_cast<int>(seed), t.label.c_str(), t.angle_rad / units::kDeg, truth / units::kDeg,
+                  t.angle_sd_rad / units::kDeg, z);
+      if (z > 3) ++turns_outside;
+    }
+  }
+  std::printf("%d parameter checks, %d outside 3.5 sigma; worst %.2f sigma (%s); %d turns, %d outside 3 sigma\n", c.n,
+              c.outside, c.worst, c.worst_name.c_str(), turns, turns_outside);
+  EXPECT_EQ(turns, 15);
+  EXPECT_EQ(turns_outside, 0);
+}
+
+// A ferraris recording changed by `edit`, calibrated with the datasheet prior
+// (so the gyro scale, and with it each turn's angle, is known): the message of
+// the Error it must raise.
+std::string FerrarisError(const std::function<void(Procedure*)>& edit) {
+  Procedure p = ProcedurePreset("ferraris", 45);
+  edit(&p);
+  Recording rec;
+  SimulationOptions o;
+  o.seed = 7;
+  o.rate_hz = 100;
+  SimulationTruth truth;
+  const ImuPreset imu = MakeImuPreset("mems", 7);
+  Simulate(imu, p, Site::At(45, 100), o,
+           [&](double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
+             rec.t.push_back(t);
+             rec.gyro.push_back(g);
+             rec.accel.push_back(a);
+           },
+           &truth);
+  const Prior prior{imu.nominal.gyro, imu.nominal.accel, "mems datasheet"};
+  try {
+    Calibrate(rec, ByProcedure(RecordedProcedure::kFerraris), prior);
+  } catch (const Error& e) {
+    return e.what();
+  }
+  return "no error";
+}
+
+TEST(FerrarisCalibration, RefusesFiveFacesNamingTheMissingOne) {
+  const std::string m = FerrarisError([](Procedure* p) { p->steps.pop_back(); });  // no -y up
+  EXPECT_NE(m.find("missing: -y up"), std::string::npos) << m;
+}
+
+TEST(FerrarisCalibration, RefusesATurnOf270DegreesNamingItsAngle) {
+  const std::string m = FerrarisError([](Procedure* p) {
+    for (auto& st : p->steps)
+      if (st.turn && st.turn->axis.x() == 1) st.turn->angle_rad = 1.5 * units::kPi;
+  });
+  // 270 deg through the datasheet scale factor (the unit's own differs by a percent or so).
+  EXPECT_NE(m.find("the turn about x integrates to 2"), std::string::npos) << m;
+  EXPECT_NE(m.find("deg, not a whole number of turns"), std::string::npos) << m;
+}
+
+TEST(FerrarisCalibration, RefusesATurnAboutTwoAxesAtOnce) {
+  const std::string m = FerrarisError([](Procedure* p) {
+    for (auto& st : p->steps)
+      if (st.turn && st.turn->axis.z() == 1) st.turn->axis = Eigen::Vector3d(1, 0, 1).normalized();
+  });
+  EXPECT_NE(m.find("a turn about two axes at once"), std::string::npos) << m;
+}
+
+TEST(ApplyCli, PassesTheOtherTriadThroughAResultOfOneAndSaysSo) {
+  using test::CliResult;
+  using test::RunCli;
+  using test::TempDir;
+  const std::string d = TempDir("apply_one_triad");
+  ASSERT_EQ(RunCli(fmt::format("simulate -p ferraris -i mems --rate 100 -q -o {}/s", d)).exit_code, 0);
+  const CliResult c = RunCli(fmt::format(
+      "calibrate {0}/s/imu.csv --procedure ferraris --sensor accel --latitude 45 -q -o {0}/acc.json", d));
+  ASSERT_EQ(c.exit_code, 0) << c.err;
+  const CliResult a = RunCli(fmt::format("apply --calibration {0}/acc.json {0}/s/imu.csv -q -o {0}/out.csv", d));
+  ASSERT_EQ(a.exit_code, 0) << a.err;
+  EXPECT_NE(a.err.find("holds no gyro calibration: the gyro columns pass through as read"), std::string::npos) << a.err;
+  std::ifstream in(d + "/out.csv");
+  std::string header, first;
+  std::getline(in, header);
+  std::getline(in, first);
+  EXPECT_EQ(header, "t,gx_raw,gy_raw,gz_raw,ax,ay,az");
+  std::ifstream raw(d + "/s/imu.csv");
+  std::string rh, r1;
+  std::getline(raw, rh);
+  std::getline(raw, r1);
+  // The gyro counts are the recording's own (integers as read).
+  EXPECT_EQ(first.substr(first.find(',') + 1, 10).substr(0, 3), r1.substr(r1.find(',') + 1, 3));
+}
+
+}  // namespace
+}  // namespace strapcal
