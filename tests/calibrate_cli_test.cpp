@@ -17,12 +17,10 @@ namespace {
 
 // One simulated session per (procedure, imu) shared by the tests of this file.
 std::string Session(const std::string& procedure, const std::string& imu = "paper-fog", const std::string& extra = "") {
-  const std::string dir = fs::temp_directory_path().string() + "/strapcal_cal_" + procedure + "_" + imu;
-  if (!fs::exists(dir + "/imu.csv")) {
-    const auto r = RunCli("simulate -p " + procedure + " -i " + imu + " --dwell 60 --rate 20 -q --force " + extra +
-                          " --out " + dir);
-    EXPECT_EQ(r.exit_code, 0) << r.err;
-  }
+  // Made by this process (test_util.hpp FreshSession), never one left by an earlier run.
+  const std::string dir = strapcal::test::FreshSession(
+      "cal_" + procedure + "_" + imu, "-p " + procedure + " -i " + imu + " --dwell 60 --rate 20 -q --force " + extra);
+  EXPECT_TRUE(fs::exists(dir + "/imu.csv")) << dir;
   return dir;
 }
 

@@ -20,12 +20,10 @@ namespace fs = std::filesystem;
 
 // A simulated session shared by the tests of this file (one per procedure and IMU).
 std::string Simulated(const std::string& procedure, const std::string& imu, const std::string& extra = "") {
-  const std::string dir = fs::temp_directory_path().string() + "/strapcal_calibrate_" + procedure + "_" + imu;
-  if (!fs::exists(dir + "/session.json")) {
-    const auto r = test::RunCli("simulate -p " + procedure + " -i " + imu + " --dwell 60 --rate 20 -q --force " +
-                                extra + " --out " + dir);
-    EXPECT_EQ(r.exit_code, 0) << r.err;
-  }
+  // Made by this process (test_util.hpp FreshSession), never one left by an earlier run.
+  const std::string dir = test::FreshSession("calibrate_" + procedure + "_" + imu,
+                                             "-p " + procedure + " -i " + imu + " --dwell 60 --rate 20 -q --force " + extra);
+  EXPECT_TRUE(fs::exists(dir + "/session.json")) << dir;
   return dir;
 }
 

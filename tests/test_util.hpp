@@ -2,7 +2,9 @@
 // Helpers shared by the tests: temporary directories, running the CLI, the
 // one Gaussian generator, and a plain overlapping Allan deviation by direct summation.
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <cstdint>
 #include <numbers>
 #include <random>
@@ -18,6 +20,8 @@
 
 namespace strapcal::test {
 
+/// A fresh, empty temporary directory <TMPDIR>/strapcal_test_<name> (any
+/// earlier one is removed first: a test never sees an older binary's files).
 inline std::string TempDir(const std::string& name) {
   const auto p = std::filesystem::temp_directory_path() / ("strapcal_test_" + name);
   std::filesystem::remove_all(p);
@@ -25,6 +29,34 @@ inline std::string TempDir(const std::string& name) {
   return p.string();
 }
 
+
+/// The two-sided nσ bound for `checks` independent checks of one test, so
+/// that the whole test fails with probability `family_alpha` when the code
+/// is right (Bonferroni): P(|z| > nσ) = family_alpha / checks.
+inline double SigmaBound(int checks, double family_alpha = 1e-3) {
+  const double p = family_alpha / std::max(checks, 1);
+  double lo = 0, hi = 40;  // erfc(z/√2) = p, by bisection
+  for (int i = 0; i < 200; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (std::erfc(mid / std::sqrt(2.0)) > p ? lo : hi) = mid;
+  }
+  return hi;
+}
+
+/// Monte Carlo trial count: STRAPCAL_MC_TRIALS when set (make test-long sets
+/// it, >= 300), else `short_default` (make test).
+inline int McTrials(int short_default) {
+  if (const char* e = std::getenv("STRAPCAL_MC_TRIALS"); e && std::atoi(e) > 0) return std::atoi(e);
+  return short_default;
+}
+
+/// Relative 1σ of a standard-deviation estimate from n Gaussian samples,
+/// ≈ 1/√(2(n−1)): the spread of an MC scatter/reported-σ ratio.
+inline double RatioSigma(int n) { return 1.0 / std::sqrt(2.0 * (n - 1)); }
+
+/// A simulated session made for this test process only (fresh, never reused
+/// from an earlier run or another binary): `strapcal simulate <args> --out DIR`.
+/// Returns DIR, or "" after an ADD_FAILURE with the CLI's message.
 struct CliResult {
   int exit_code = -1;
   std::string out, err;
@@ -86,6 +118,29 @@ class Normal {
   bool have_ = false;
   double spare_ = 0.0;
 };
+
+/// A simulated session made by this test process (`strapcal simulate <args>
+/// --out DIR`), shared by the tests of one process and removed when it exits:
+/// never a session cached by an earlier run, which could make a test pass
+/// against an older binary. DIR is <TMPDIR>/strapcal_<name>_<pid>.
+inline std::string FreshSession(const std::string& name, const std::string& args) {
+  struct Made {
+    std::vector<std::string> dirs;
+    ~Made() {
+      std::error_code ec;
+      for (const auto& d : dirs) std::filesystem::remove_all(d, ec);
+    }
+  };
+  static Made made;
+  const std::string dir =
+      (std::filesystem::temp_directory_path() / ("strapcal_" + name + "_" + std::to_string(::getpid()))).string();
+  if (std::find(made.dirs.begin(), made.dirs.end(), dir) != made.dirs.end()) return dir;
+  std::filesystem::remove_all(dir);
+  made.dirs.push_back(dir);
+  const auto r = RunCli("simulate " + args + " --out " + dir);
+  if (r.exit_code != 0) return "simulate failed: " + r.err;
+  return dir;
+}
 
 /// Overlapping Allan deviation at cluster size m of a rate series x with
 /// sample time dt, by direct summation over the integrated signal.
