@@ -5,7 +5,7 @@ BUILD ?= build
 JOBS ?= $(shell nproc)
 CMAKE_FLAGS ?=
 
-.PHONY: all setup configure build demo test bench install clean sanitize tsan fuzz
+.PHONY: all setup configure build demo test test-long mutate bench install clean sanitize tsan fuzz
 
 all: build
 
@@ -30,6 +30,20 @@ test: build
 	@rm -f $(abspath $(BUILD))/ctest-junit.xml
 	@rc=0; cd $(BUILD) && ctest --output-on-failure -j $(JOBS) --output-junit $(abspath $(BUILD))/ctest-junit.xml \
 	  || rc=$$?; sh $(CURDIR)/scripts/test-summary.sh $(abspath $(BUILD))/ctest-junit.xml; exit $$rc
+
+# The Monte Carlo checks of every reported sigma and the CLI truth loop with many
+# trials and seeds (docs/testing.md): outside `make test`, which runs them short.
+MC_TRIALS ?= 2000
+TRUTH_SEEDS ?= 20
+test-long: build
+	cd $(BUILD) && STRAPCAL_MC_TRIALS=$(MC_TRIALS) STRAPCAL_TRUTH_SEEDS=$(TRUTH_SEEDS) TMPDIR=$(abspath $(BUILD))/test_tmp \
+	  tests/strapcal_tests --gtest_filter='SigmaMonteCarlo.*:TruthLoop.*'
+
+# Mutation testing (outside CI): the mutants of tests/mutants.json applied one by one to a copy
+# of the tree in build-mutate/, rebuilt with ccache, each against its tests (docs/testing.md).
+# MUTATE_ARGS="--only ID,ID" runs some of them.
+mutate:
+	/usr/bin/python3 scripts/mutate.py --jobs $(JOBS) $(MUTATE_ARGS)
 
 bench: build
 	@for b in $(BUILD)/bench/*_benchmark; do echo "== $$b"; $$b; done
@@ -79,4 +93,4 @@ install: build
 	cmake --install $(BUILD)
 
 clean:
-	rm -rf $(BUILD) build-asan build-tsan build-fuzz
+	rm -rf $(BUILD) build-asan build-tsan build-fuzz build-mutate
