@@ -363,5 +363,36 @@ TEST(SigmaMonteCarlo, AllanIntervalsCoverTheTrueDeviationForFlickerNoise) {
   });
 }
 
+
+// KNOWN GAP (docs/testing.md): the term σ are those of a weighted fit that
+// treats the Allan variances at different τ as independent; they are not
+// (overlapping clusters share samples), and the scatter of N is about 2x its
+// reported σ (K about 1.3x). Disabled until the fit uses their covariance;
+// run it with --gtest_also_run_disabled_tests.
+TEST(SigmaMonteCarlo, DISABLED_AllanWhiteNoiseAndRandomWalkTermSigmaMatchesTheScatter) {
+  // White rate noise N plus rate random walk K: the fitted terms' reported σ
+  // against their scatter over independent records.
+  const int n = test::McTrials(400);
+  const double rate = 50.0, N = 1e-3, K = 2e-4, dt = 1 / rate;
+  Scatter s;
+  test::Normal g(81);
+  AllanOptions o;
+  o.sample_rate_hz = rate;
+  o.num_threads = 1;
+  for (int k = 0; k < n; ++k) {
+    std::vector<double> y(1 << 15);
+    double rw = 0;
+    for (double& v : y) {
+      v = N / std::sqrt(dt) * g() + rw;
+      rw += K * std::sqrt(dt) * g();
+    }
+    const AllanCurve c = Allan(y, o);
+    ASSERT_TRUE(std::isfinite(c.terms.white_noise_density.sd)) << k;
+    s.Add("N", c.terms.white_noise_density.value, c.terms.white_noise_density.sd);
+    if (std::isfinite(c.terms.random_walk.sd)) s.Add("K", c.terms.random_walk.value, c.terms.random_walk.sd);
+  }
+  s.Expect("Allan terms");
+}
+
 }  // namespace
 }  // namespace strapcal
