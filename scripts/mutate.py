@@ -58,22 +58,44 @@ def load(path):
 
 
 def copy_tree():
-    # The working tree as it is (committed or not), without builds and git;
-    # copy2 keeps the times, so an unchanged file is not rebuilt.
+    # The working tree as it is (committed or not), without builds and git.
+    # A file is copied only when its bytes differ, and then gets the current
+    # time: never older than an object built from an earlier copy.
+    skip = lambda name: name.startswith("build") or name in (".git", "out", ".cache", "__pycache__")
     os.makedirs(TREE, exist_ok=True)
-    skip = lambda name: name.startswith("build") or name in (".git", "out", ".cache")
-    for name in os.listdir(TREE):
-        if not skip(name):
-            p = os.path.join(TREE, name)
-            shutil.rmtree(p) if os.path.isdir(p) and not os.path.islink(p) else os.remove(p)
-    for name in os.listdir(ROOT):
-        if skip(name):
-            continue
-        s, d = os.path.join(ROOT, name), os.path.join(TREE, name)
-        if os.path.isdir(s):
-            shutil.copytree(s, d, symlinks=True)
+    wanted = set()
+    for dirpath, dirnames, filenames in os.walk(ROOT):
+        rel = os.path.relpath(dirpath, ROOT)
+        if rel == ".":
+            dirnames[:] = [d for d in dirnames if not skip(d)]
         else:
-            shutil.copy2(s, d)
+            dirnames[:] = [d for d in dirnames if d not in (".git", "__pycache__")]
+        os.makedirs(os.path.join(TREE, rel), exist_ok=True)
+        for f in filenames:
+            if rel == "." and skip(f):
+                continue
+            r = os.path.normpath(os.path.join(rel, f))
+            wanted.add(r)
+            src, dst = os.path.join(ROOT, r), os.path.join(TREE, r)
+            if os.path.islink(src):
+                continue
+            with open(src, "rb") as a:
+                data = a.read()
+            if os.path.exists(dst):
+                with open(dst, "rb") as b:
+                    if b.read() == data:
+                        continue
+            with open(dst, "wb") as b:
+                b.write(data)
+            shutil.copymode(src, dst)
+    for dirpath, dirnames, filenames in os.walk(TREE):
+        rel = os.path.relpath(dirpath, TREE)
+        if rel == ".":
+            dirnames[:] = [d for d in dirnames if not skip(d)]
+        for f in filenames:
+            r = os.path.normpath(os.path.join(rel, f))
+            if not (rel == "." and skip(f)) and r not in wanted:
+                os.remove(os.path.join(TREE, r))
 
 
 def run(cmd, timeout, env=None, log=None):

@@ -12,6 +12,7 @@
 #include "strapcal/earth.hpp"
 #include "strapcal/known_attitude.hpp"
 #include "strapcal/norm_calibration.hpp"
+#include "strapcal/position_mean.hpp"
 #include "strapcal/rng.hpp"
 #include "strapcal/rotation_integration.hpp"
 #include "strapcal/simulator.hpp"
@@ -74,6 +75,26 @@ TEST(Independence, KnownAttitudeOnSixHandMadePositionsGivesTheClosedFormScaleFac
   for (int i = 0; i < 3; ++i) {
     EXPECT_NEAR(r.calibration.scale_factor(i), K, 1e-9 * std::abs(K)) << i;
     EXPECT_NEAR(r.calibration.bias(i), B, 1e-9) << i;
+  }
+}
+
+TEST(Independence, FlickerFloorIsAddedInQuadratureAsDocumentedTimes1Point38Times0Point664B) {
+  // docs/theory.md §10: floor = 1.38 · 0.664 · B · |K| (counts), added in quadrature to each SEM.
+  ImuModel spec;
+  spec.gyro.scale_factor = Eigen::Vector3d(2e7, -2e7, 1e7);
+  spec.gyro.bias_instability = Eigen::Vector3d(1e-8, 2e-8, 3e-8);
+  spec.accel.scale_factor = Eigen::Vector3d(-1900, 1900, 2000);
+  spec.accel.bias_instability = Eigen::Vector3d::Constant(5e-5);
+  std::vector<StaticInterval> iv(1);
+  iv[0].mean.gyro_sem = Eigen::Vector3d(0.3, 0.4, 0.0);
+  iv[0].mean.accel_sem = Eigen::Vector3d(0.1, 0.0, 0.2);
+  AddFlickerFloor(&iv, spec);
+  for (int i = 0; i < 3; ++i) {
+    const double fg = 1.38 * 0.664 * spec.gyro.bias_instability(i) * std::abs(spec.gyro.scale_factor(i));
+    const double fa = 1.38 * 0.664 * 5e-5 * std::abs(spec.accel.scale_factor(i));
+    const double g0[3] = {0.3, 0.4, 0.0}, a0[3] = {0.1, 0.0, 0.2};
+    EXPECT_NEAR(iv[0].mean.gyro_sem(i), std::hypot(g0[i], fg), 1e-12) << i;
+    EXPECT_NEAR(iv[0].mean.accel_sem(i), std::hypot(a0[i], fa), 1e-12) << i;
   }
 }
 
