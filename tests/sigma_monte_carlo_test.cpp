@@ -393,6 +393,32 @@ TEST(SigmaMonteCarlo, AllanIntervalsCoverTheTrueDeviationForFlickerNoise) {
 }
 
 
+TEST(SigmaMonteCarlo, AllanBiasInstabilitySigmaMatchesTheScatter) {
+  // Flicker FM (the bank of first-order Markov processes above) plus white
+  // noise: B = min σ / 0.664 over the flat range, σ_B = B/√(2 edf) at that τ.
+  const int n = test::McTrials(400);
+  Scatter s;
+  test::Normal g(91);
+  AllanOptions o;
+  o.sample_rate_hz = 1.0;
+  o.num_threads = 1;
+  const int octaves = 13;
+  for (int k = 0; k < n; ++k) {
+    std::vector<double> state(octaves), phi(octaves), q(octaves);
+    for (int j = 0; j < octaves; ++j)
+      phi[j] = std::exp(-1.0 / std::pow(2.0, j)), q[j] = std::sqrt(1 - phi[j] * phi[j]), state[j] = g();
+    std::vector<double> y(1 << 14);
+    for (double& v : y) {
+      v = 3 * g();
+      for (int j = 0; j < octaves; ++j) v += (state[j] = phi[j] * state[j] + q[j] * g());
+    }
+    const AllanCurve c = Allan(y, o);
+    if (std::isfinite(c.terms.bias_instability.sd))
+      s.Add("B", c.terms.bias_instability.value, c.terms.bias_instability.sd);
+  }
+  s.Expect("Allan bias instability");
+}
+
 // KNOWN GAP (docs/testing.md): the term σ are those of a weighted fit that
 // treats the Allan variances at different τ as independent; they are not
 // (overlapping clusters share samples), and the scatter of N is about 2x its
