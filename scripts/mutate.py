@@ -26,6 +26,13 @@ TREE = os.path.join(WORK, "tree")
 BUILD = os.path.join(TREE, "build")
 
 
+def set_work(name):
+    global WORK, TREE, BUILD
+    WORK = os.path.join(ROOT, name)
+    TREE = os.path.join(WORK, "tree")
+    BUILD = os.path.join(TREE, "build")
+
+
 def fail(msg, code=2):
     print("mutate: " + msg, file=sys.stderr)
     sys.exit(code)
@@ -135,8 +142,12 @@ def main():
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--timeout", type=int, default=600, help="per mutant test run (s)")
     ap.add_argument("--list", action="store_true")
+    ap.add_argument("--work", default="build-mutate", help="work folder under the tree (build-*): a second one runs in parallel")
     ap.add_argument("--skip-baseline", action="store_true", help="do not run the unmutated tests first")
     a = ap.parse_args()
+    if not a.work.startswith("build"):
+        fail("--work must be a folder name starting with build (it is kept out of the copy)")
+    set_work(a.work)
     mutants = load(a.mutants)
     if a.only:
         keep = set(a.only.split(","))
