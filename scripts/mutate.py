@@ -154,7 +154,8 @@ def main():
         unknown = keep - {m["id"] for m in mutants}
         if unknown:
             fail("unknown mutant ids: " + ", ".join(sorted(unknown)))
-        mutants = [m for m in mutants if m["id"] in keep]
+        by_id = {m["id"]: m for m in mutants}
+        mutants = [by_id[i] for i in dict.fromkeys(a.only.split(","))]  # in the order given
     if a.list:
         for m in mutants:
             print(f"{m['id']:28s} {m['file']:32s} {m['why']}")
