@@ -255,15 +255,23 @@ TEST(RotationIntegrationJacobian, ReportedSigmaEqualsTheFiniteDifferenceCovarian
     G.col(i) = (reported(pp) - reported(pm)) / (2 * h);
   }
   const Eigen::MatrixXd Cq = G * Cp * G.transpose();
-  for (int i = 0; i < 3; ++i)
-    EXPECT_NEAR(g.scale_factor_sd(i), std::sqrt(Cq(i, i)), 0.01 * std::sqrt(Cq(i, i))) << "K " << i;
+  // Central differences agree to ~1e-8 here (7.6e-9); the analytic Jacobian must match to 1e-5
+  // (a factor-order error in the per-step chain rule, R·Jr vs Jr·R, is small at 100 Hz).
+  const double tol = 1e-5;
+  double worst = 0;
+  for (int i = 0; i < 3; ++i) {
+    worst = std::max(worst, std::abs(g.scale_factor_sd(i) / std::sqrt(Cq(i, i)) - 1));
+    EXPECT_NEAR(g.scale_factor_sd(i), std::sqrt(Cq(i, i)), tol * std::sqrt(Cq(i, i))) << "K " << i;
+  }
   int k = 3;
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j)
       if (i != j) {
-        EXPECT_NEAR((*g.misalignment_sd)(i, j), std::sqrt(Cq(k, k)), 0.01 * std::sqrt(Cq(k, k))) << "E " << i << j;
+        worst = std::max(worst, std::abs((*g.misalignment_sd)(i, j) / std::sqrt(Cq(k, k)) - 1));
+        EXPECT_NEAR((*g.misalignment_sd)(i, j), std::sqrt(Cq(k, k)), tol * std::sqrt(Cq(k, k))) << "E " << i << j;
         ++k;
       }
+  std::printf("largest relative difference of the reported sigma from the finite-difference one: %.2e\n", worst);
   // The fit is at the minimum: the finite-difference gradient Jᵀr vanishes relative to |J||r|.
   EXPECT_LT((J.transpose() * r0).norm(), 1e-3 * J.norm() * r0.norm());
 }
