@@ -67,24 +67,9 @@ CalibrateOptions Options(const Args& a) {
 
 CalibrationResult Run(const Args& a, const CalibrateOptions& o) {
   const Prior prior = a.prior.empty() ? Prior{} : LoadPrior(a.prior);
-  if (!a.session.empty()) {  // a recording and the user's session
-    const Session s = LoadSession(a.session);
-    ReadReport rep;
-    const Recording rec = ReadRecording(a.inputs, a.reader.Resolve(ReaderOptions{}), &rep);
-    CalibrationResult r = Calibrate(s, rec, o, prior);
-    if (rep.skipped) r.warnings.push_back(rep.Summary());
-    return r;
-  }
-  if (IsSessionInput(a.inputs)) {  // a session directory or session.json with its own recording
-    std::optional<ReaderOptions> ro;
-    if (a.reader.Given()) ro = a.reader.Resolve(SessionReaderOptions(LoadSession(a.inputs[0])));
-    return CalibrateSession(a.inputs[0], o, prior, ro);
-  }
-  ReadReport rep;
-  const Recording rec = ReadRecording(a.inputs, a.reader.Resolve(ReaderOptions{}), &rep);
-  CalibrationResult r = Calibrate(rec, o, prior);
-  if (rep.skipped) r.warnings.push_back(rep.Summary());
-  return r;
+  ReaderOverride reader;
+  if (a.reader.Given()) reader = [&a](const ReaderOptions& base) { return a.reader.Resolve(base); };
+  return CalibrateInput(a.inputs, a.session, o, prior, reader);
 }
 
 // The failure record of `calibrate --report-failure`: what was asked, the error, and the
