@@ -249,27 +249,31 @@ Procedure SixRest() {
   return p;
 }
 
+// A rotation axis of a procedure file: one ENU letter (frame "nav"), x/y/z (frame "body"), or a
+// vector [x, y, z] (normalized). `what` names the step in messages ("turn " or "").
+Eigen::Vector3d ParseAxis(const nlohmann::json& ax, const std::string& frame, const std::string& where,
+                          const std::string& what) {
+  if (ax.is_string()) {
+    const std::string a = ax.get<std::string>();
+    if (frame == "nav") {
+      if (a.size() != 1) throw Error(where + ": " + what + "\"axis\" must be one ENU letter or [x, y, z]");
+      return EnuAxis(a[0]);
+    }
+    const std::string names = "xyz";
+    if (a.size() != 1 || names.find(a[0]) == std::string::npos)
+      throw Error(where + ": body " + what + "\"axis\" must be x, y, z or [x, y, z]");
+    return Eigen::Vector3d::Unit(static_cast<int>(names.find(a[0])));
+  }
+  Eigen::Vector3d v(ax.at(0).get<double>(), ax.at(1).get<double>(), ax.at(2).get<double>());
+  if (!(v.norm() > 0) || !v.allFinite()) throw Error(where + ": " + what + "\"axis\" is zero");
+  return v.normalized();
+}
+
 ProcedureTurn ParseTurn(const nlohmann::json& r, const std::string& where) {
   ProcedureTurn t;
   t.frame = r.value("frame", "body");
   if (t.frame != "nav" && t.frame != "body") throw Error(where + ": turn \"frame\" must be \"nav\" or \"body\"");
-  const auto& ax = r.at("axis");
-  if (ax.is_string()) {
-    const std::string a = ax.get<std::string>();
-    if (t.frame == "nav") {
-      if (a.size() != 1) throw Error(where + ": turn \"axis\" must be one ENU letter or [x, y, z]");
-      t.axis = EnuAxis(a[0]);
-    } else {
-      const std::string names = "xyz";
-      if (a.size() != 1 || names.find(a[0]) == std::string::npos)
-        throw Error(where + ": body turn \"axis\" must be x, y, z or [x, y, z]");
-      t.axis = Eigen::Vector3d::Unit(static_cast<int>(names.find(a[0])));
-    }
-  } else {
-    t.axis = Eigen::Vector3d(ax.at(0).get<double>(), ax.at(1).get<double>(), ax.at(2).get<double>());
-    if (!(t.axis.norm() > 0) || !t.axis.allFinite()) throw Error(where + ": turn \"axis\" is zero");
-    t.axis.normalize();
-  }
+  t.axis = ParseAxis(r.at("axis"), t.frame, where, "turn ");
   t.angle_rad = units::DegToRad(r.at("angle_deg").get<double>());
   t.duration_s = r.at("duration_s").get<double>();
   t.profile = r.value("profile", "trapezoid");
@@ -409,23 +413,7 @@ Procedure ProcedureFromJsonText(const std::string& text, const std::string& file
         st.c_b_n = ParseAttitude(r.at("start"), where);
         st.frame = r.value("frame", "nav");
         if (st.frame != "nav" && st.frame != "body") throw Error(where + ": \"frame\" must be \"nav\" or \"body\"");
-        const auto& ax = r.at("axis");
-        if (ax.is_string()) {
-          const std::string a = ax.get<std::string>();
-          if (st.frame == "nav") {
-            if (a.size() != 1) throw Error(where + ": \"axis\" must be one ENU letter or [x, y, z]");
-            st.axis = EnuAxis(a[0]);
-          } else {
-            const std::string names = "xyz";
-            if (a.size() != 1 || names.find(a[0]) == std::string::npos)
-              throw Error(where + ": body \"axis\" must be x, y, z or [x, y, z]");
-            st.axis = Eigen::Vector3d::Unit(static_cast<int>(names.find(a[0])));
-          }
-        } else {
-          st.axis = Eigen::Vector3d(ax.at(0).get<double>(), ax.at(1).get<double>(), ax.at(2).get<double>());
-          if (!(st.axis.norm() > 0)) throw Error(where + ": \"axis\" is zero");
-          st.axis.normalize();
-        }
+        st.axis = ParseAxis(r.at("axis"), st.frame, where, "");
         st.rate_radps = units::DegToRad(r.at("rate_deg_s").get<double>());
         st.turns = r.at("turns").get<double>();
         if (!(std::abs(st.rate_radps) > 0) || !(st.turns > 0))
