@@ -565,7 +565,11 @@ void RecordingReader::MapTableColumns() {
                     fmt::format("expected a column \"{}\" in the header, found {}; map it with --columns {}=NAME{}",
                                 kChannelNames[c], Quoted(h),
                                 kChannelNames[c],
-                                c == 0 ? ", or give --rate HZ for a recording without time" : ""));
+                                c != 0 ? ""
+                                : o_.time_unit == TimeUnit::kSamples
+                                    ? " (the sample counter that --time-unit samples reads), or drop --time-unit "
+                                      "samples: --rate alone numbers the rows"
+                                    : ", or give --rate HZ for a recording without time"));
     } else {
       idx = static_cast<int>(timed ? c : c - 1);
       if (static_cast<std::size_t>(idx) >= a_->fields()) {

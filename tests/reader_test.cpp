@@ -198,6 +198,17 @@ TEST(Reader, ColumnsNotMappedAreNeverParsedSoTextColumnsCannotBreakAFile) {
   EXPECT_EQ(rg.gyro[1], Eigen::Vector3d(1, 2, 3));
 }
 
+TEST(Reader, ASampleCounterUnitWithoutItsColumnSaysToMapTheCounterNotToGiveTheRate) {
+  const std::string d = test::TempDir("reader_counter");
+  const std::string f = Write(d, "r.csv", "n,gx,gy,gz,ax,ay,az\n1,1,2,3,4,5,6\n2,1,2,3,4,5,6\n");
+  ReaderOptions o;
+  o.rate_hz = 100;
+  o.time_unit = TimeUnit::kSamples;
+  EXPECT_EQ(ErrorOf({f}, o), f + ":1: expected a column \"t\" in the header, found \"n, gx, gy, gz, ax, ay, az\"; map "
+                                 "it with --columns t=NAME (the sample counter that --time-unit samples reads), or drop "
+                                 "--time-unit samples: --rate alone numbers the rows");
+}
+
 TEST(Reader, ARecordingWithoutTimeGetsTheSampleIndexOverTheRate) {
   const std::string d = test::TempDir("reader_rate");
   const std::string f = Write(d, "r.csv", "gx,gy,gz,ax,ay,az\n1,2,3,4,5,6\n1,2,3,4,5,6\n1,2,3,4,5,6\n");
