@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <fmt/format.h>
 
 #include "strapcal/error.hpp"
@@ -74,10 +75,17 @@ std::vector<StaticInterval> TrimToGyroRest(const Recording& rec, const std::vect
     Eigen::Vector3d med, mad;
     std::vector<double> v(n);
     for (int a = 0; a < 3; ++a) {
-      for (std::size_t j = 0; j < n; ++j) v[j] = rec.gyro[iv.i0 + j](a);
+      // The output's quantum, in the recording's unit (1 for counts; rad/s after a unit
+      // conversion): the smallest step between samples. The spread is at least half of it, so
+      // that a quantized output whose MAD is 0 is not flagged at every step.
+      double quantum = std::numeric_limits<double>::infinity();
+      for (std::size_t j = 0; j < n; ++j) {
+        v[j] = rec.gyro[iv.i0 + j](a);
+        if (j > 0 && v[j] != v[j - 1]) quantum = std::min(quantum, std::abs(v[j] - v[j - 1]));
+      }
       med(a) = Median(v);
       for (std::size_t j = 0; j < n; ++j) v[j] = std::abs(v[j] - med(a));
-      mad(a) = std::max(1.4826 * Median(v), 0.5);  // at least half a count: quantized outputs
+      mad(a) = std::max(1.4826 * Median(v), std::isfinite(quantum) ? 0.5 * quantum : 0.0);
     }
     const Eigen::Vector3d limit = k_sigma * mad / std::sqrt(static_cast<double>(smooth));
     // Quiet flags of the moving mean centred on each sample.

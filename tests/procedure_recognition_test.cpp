@@ -184,6 +184,27 @@ std::string FerrarisError(const std::function<void(Procedure*)>& edit) {
   return "no error";
 }
 
+TEST(ProcedureRecognition, TrimsTheEndOfATurnFromARestInRadiansPerSecondAsInCounts) {
+  // A rest of 400 samples whose last 40 hold the end of a turn (0.05 rad/s): the trim must cut
+  // them whatever the unit, here rad/s as the reader gives it for a recording in deg/s.
+  test::Normal g(11);
+  Recording rec;
+  for (std::size_t i = 0; i < 400; ++i) {
+    rec.t.push_back(0.01 * static_cast<double>(i));
+    const double turn = i >= 360 ? 0.05 : 0.0;
+    rec.gyro.push_back(Eigen::Vector3d(1e-4 * g(), 1e-4 * g(), turn + 1e-4 * g()));
+    rec.accel.push_back(Eigen::Vector3d(0, 0, 9.8));
+  }
+  StaticInterval iv;
+  iv.i0 = 0;
+  iv.i1 = 400;
+  const std::vector<StaticInterval> out = TrimToGyroRest(rec, {iv});
+  ASSERT_EQ(out.size(), 1u);
+  EXPECT_LE(out[0].i0, 5u);  // the moving mean of 11 samples starts at its half-width
+  EXPECT_LE(out[0].i1, 360u);
+  EXPECT_GE(out[0].i1, 350u);
+}
+
 TEST(FerrarisCalibration, RefusesFiveFacesNamingTheMissingOne) {
   const std::string m = FerrarisError([](Procedure* p) { p->steps.pop_back(); });  // no -y up
   EXPECT_NE(m.find("missing: -y up"), std::string::npos) << m;
