@@ -45,6 +45,11 @@ void AddApply(CLI::App& app) {
                  "warning: {} holds no {} calibration: the {} columns pass through as read (named {} in the "
                  "output header)\n",
                  a->calibration, passed, passed, passed[0] == 'g' ? "gx_raw,gy_raw,gz_raw" : "ax_raw,ay_raw,az_raw");
+    if (gyro && gyro->g_sensitivity && !accel)
+      throw Error(fmt::format("{}: the gyro calibration has a g-sensitivity (field \"gyro.g_sensitivity_radps_per_mps2\"), "
+                              "which needs the calibrated specific force, but the file holds no accelerometer "
+                              "calibration; calibrate both triads together",
+                              a->calibration));
     RecordingReader reader(a->files, ro);
     AtomicFile out(a->out, true);
     std::string buf;
@@ -53,8 +58,8 @@ void AddApply(CLI::App& app) {
                      : "t,gx,gy,gz,ax,ay,az\n";
     Sample s;
     while (reader.Next(&s)) {
-      const Eigen::Vector3d w = gyro ? CalibratedInput(*gyro, s.gyro) : s.gyro;
-      const Eigen::Vector3d f = accel ? CalibratedInput(*accel, s.accel) : s.accel;
+      Eigen::Vector3d w, f;
+      ApplyCalibration(gyro, accel, s.gyro, s.accel, &w, &f);
       if (!w.allFinite() || !f.allFinite())
         throw Error(fmt::format("{}: the sample at t = {} s has no finite calibrated value (gyro {} {} {}, accel {} {} {}: "
                                 "outside the range the calibration can be inverted over?)",

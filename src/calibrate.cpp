@@ -300,6 +300,9 @@ void RunFerraris(Run& run, const ProcedureRecognition& pr, ProcedureReport* rep)
     for (int i = 0; i < 3; ++i)
       for (int j = 0; j < 3; ++j) sd(i, j) = gs.g_sd(i, j) / std::abs(gyro.scale_factor(i));
     gyro.g_sensitivity_sd = sd;
+    // The file's bias is then the bias at zero specific force: apply subtracts G f itself.
+    gyro.bias = gs.b0;
+    gyro.bias_sd = gs.b0_sd;
   }
   Keep(run, std::move(gyro));
   rep->gyro_method = fmt::format("rotation integration ({} bias{}) with {} whole turns of known heading (1-sigma {:g} deg)",

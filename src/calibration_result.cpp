@@ -242,6 +242,30 @@ struct Reader {
       const int n = static_cast<int>(t.parameter_names.size());
       t.covariance = cv.empty() ? Eigen::MatrixXd() : Matrix(cv, p + "covariance", n > 0 ? n : -1, n > 0 ? n : -1);
     }
+    if (j.contains("g_sensitivity_radps_per_mps2"))
+      t.g_sensitivity = Eigen::Matrix3d(Matrix(j["g_sensitivity_radps_per_mps2"], p + "g_sensitivity_radps_per_mps2", 3, 3));
+    if (j.contains("g_sensitivity_sd_radps_per_mps2"))
+      t.g_sensitivity_sd =
+          Eigen::Matrix3d(Matrix(j["g_sensitivity_sd_radps_per_mps2"], p + "g_sensitivity_sd_radps_per_mps2", 3, 3));
+    if (j.contains("turns")) {
+      const json& ts = j["turns"];
+      if (!ts.is_array()) Fail(p + "turns", "expected an array");
+      for (std::size_t i = 0; i < ts.size(); ++i) {
+        const std::string q = fmt::format("{}turns[{}].", p, i);
+        TurnCheck c;
+        c.label = String(ts[i], q, "label");
+        c.whole_turns = Int(ts[i], q, "whole_turns");
+        if (c.whole_turns < 1) Fail(q + "whole_turns", fmt::format("{}; expected N >= 1 (N x 360 deg)", c.whole_turns));
+        c.axis = Vec3(ts[i], q, "axis");
+        c.angle_rad = Number(ts[i], q, "angle_deg") * units::kDeg;
+        c.angle_sd_rad = Number(ts[i], q, "angle_sd_deg") * units::kDeg;
+        if (!c.axis.allFinite() || !std::isfinite(c.angle_rad))
+          Fail(q + (c.axis.allFinite() ? "angle_deg" : "axis"), "expected finite numbers");
+        if (!(c.angle_sd_rad >= 0) && !std::isnan(c.angle_sd_rad))
+          Fail(q + "angle_sd_deg", fmt::format("{:.6g} (deg); expected >= 0", c.angle_sd_rad / units::kDeg));
+        t.turns.push_back(c);
+      }
+    }
     t.warnings = Strings(j, p, "warnings");
     if (const auto pr = CheckTriadCalibration(t, t.converged())) Fail(p + pr->field, pr->what);
     return t;
@@ -373,6 +397,15 @@ Eigen::Vector3d CalibratedInput(const TriadCalibration& c, const Eigen::Vector3d
   return x;
 }
 
+void ApplyCalibration(const TriadCalibration* gyro, const TriadCalibration* accel, const Eigen::Vector3d& y_gyro,
+                      const Eigen::Vector3d& y_accel, Eigen::Vector3d* rate, Eigen::Vector3d* specific_force) {
+  const Eigen::Vector3d f = accel ? CalibratedInput(*accel, y_accel) : y_accel;
+  Eigen::Vector3d w = gyro ? CalibratedInput(*gyro, y_gyro) : y_gyro;
+  if (gyro && gyro->g_sensitivity) w -= *gyro->g_sensitivity * f;
+  *rate = w;
+  *specific_force = f;
+}
+
 std::string CalibrationResult::BriefReport() const {
   std::string s;
   if (gyro) s += BriefLine(method, *gyro) + "\n";
@@ -450,6 +483,18 @@ CalibrationResult CalibrationFromJson(const std::string& text, const std::string
   if (j.contains("accel")) r.accel = rd.Triad(j["accel"], "accel");
   r.warnings = rd.Strings(j, "", "warnings");
   r.positions = rd.Strings(j, "", "positions");
+  if (j.contains("procedure")) {
+    const json& pj = j["procedure"];
+    if (!pj.is_object()) rd.Fail("procedure", "expected an object");
+    ProcedureReport pr;
+    pr.name = rd.String(pj, "procedure.", "name");
+    pr.recognized = rd.Bool(pj, "procedure.", "recognized");
+    pr.reason = rd.String(pj, "procedure.", "reason");
+    pr.accel_method = rd.String(pj, "procedure.", "accel_method");
+    pr.gyro_method = rd.String(pj, "procedure.", "gyro_method");
+    pr.left_out = rd.Strings(pj, "procedure.", "left_out");
+    r.procedure = pr;
+  }
   if (j.contains("status")) {
     try {
       r.status = ParseCalibrationStatus(rd.String(j, "", "status"));

@@ -74,7 +74,7 @@ ImuPreset Draw(const std::string& name, const Grade& g, std::uint64_t seed) {
 
 }  // namespace
 
-std::vector<std::string> ImuPresetNames() { return {"paper-fog", "nav-fog", "tactical-fog", "mems"}; }
+std::vector<std::string> ImuPresetNames() { return {"paper-fog", "nav-fog", "tactical-fog", "mems", "consumer"}; }
 
 ImuPreset MakeImuPreset(const std::string& name, std::uint64_t seed) {
   if (name == "paper-fog") {
@@ -121,6 +121,13 @@ ImuPreset MakeImuPreset(const std::string& name, std::uint64_t seed) {
     return Draw(name, {131.0 / units::kDeg, 16384.0 / units::kStandardGravity, 0.3 * kDegPerSqrtHour,
                        5 * kDegPerHour, 0.0, 150 * kMicroG, 300 * kMicroG, 0.0, 0.5 * units::kDeg,
                        30000 * kMicroG, 0.01, 0.3 * units::kDeg, 1e-4, 0.01 * units::kDeg / units::kStandardGravity},
+                seed);
+  if (name == "consumer")
+    // A phone-grade MEMS part (+-500 deg/s, +-4 g): 65.5 LSB per deg/s, 8192 LSB per g, with the
+    // g-sensitivity such parts specify, 0.1 (deg/s)/g per entry.
+    return Draw(name, {65.5 / units::kDeg, 8192.0 / units::kStandardGravity, 0.5 * kDegPerSqrtHour,
+                       10 * kDegPerHour, 0.0, 300 * kMicroG, 500 * kMicroG, 0.0, 1.0 * units::kDeg,
+                       40000 * kMicroG, 0.02, 0.5 * units::kDeg, 2e-4, 0.1 * units::kDeg / units::kStandardGravity},
                 seed);
   std::string known;
   for (const auto& n : ImuPresetNames()) known += (known.empty() ? "" : ", ") + n;

@@ -113,6 +113,18 @@ std::optional<ParameterProblem> CheckTriadCalibration(const TriadCalibration& c,
     if (auto p = NonNegative(*c.misalignment_sd, "misalignment_sd", "rad", true)) return p;
   if (c.second_order_sd)
     if (auto p = NonNegative(*c.second_order_sd, "second_order_sd", "1/(" + Unit(c.sensor) + ")", true)) return p;
+  if (c.g_sensitivity_sd)
+    if (auto p = NonNegative(*c.g_sensitivity_sd, "g_sensitivity_sd_radps_per_mps2", "(rad/s)/(m/s^2)", true)) return p;
+  if (c.g_sensitivity) {
+    if (c.sensor != Sensor::kGyro)
+      return Bad("g_sensitivity_radps_per_mps2", "is a gyro term; an accelerometer calibration cannot hold it");
+    if (auto p = Finite(*c.g_sensitivity, "g_sensitivity_radps_per_mps2")) return p;
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j)
+        if (std::abs((*c.g_sensitivity)(i, j)) >= 1)
+          return Bad(fmt::format("g_sensitivity_radps_per_mps2[{}][{}]", i, j),
+                     fmt::format("{:.6g} ((rad/s)/(m/s^2)); expected a magnitude below 1", (*c.g_sensitivity)(i, j)));
+  }
   if (!estimates) return {};
   if (auto p = Estimates(c.scale_factor, c.bias, c.misalignment.value_or(Eigen::Matrix3d::Zero()),
                          c.second_order.value_or(Eigen::Vector3d::Zero()), c.sensor))

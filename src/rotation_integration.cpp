@@ -230,6 +230,7 @@ GSensitivityFit GyroGSensitivityFromRests(const std::vector<StaticInterval>& res
     with += c;
     const MatrixXd C = lu.inverse() * std::max(1.0, n > 4 ? c / (n - 4) : 1.0);
     fit.b0(i) = x(0);
+    fit.b0_sd(i) = std::sqrt(std::max(0.0, C(0, 0)));
     for (int j = 0; j < 3; ++j) {
       fit.g(i, j) = x(1 + j);
       fit.g_sd(i, j) = std::sqrt(std::max(0.0, C(1 + j, 1 + j)));

@@ -68,8 +68,10 @@ struct TriadCalibration {
   std::optional<Eigen::Vector3d> second_order;     ///< K2 (1/unit)
   std::optional<Eigen::Vector3d> second_order_sd;
   std::vector<TurnCheck> turns;         ///< rotation integration with whole turns: each turn, calibrated
-  /// Gyros (ferraris): g-sensitivity G ((rad/s)/(m/s^2)) estimated from the
-  /// faces and used through the motions; not applied by CalibratedInput.
+  /// Gyros: g-sensitivity G ((rad/s)/(m/s^2)), chosen by the data (the rests'
+  /// bias against their specific force). With it, `bias` is the bias at zero
+  /// specific force and the calibrated rate is CalibratedInput(y) - G f, f the
+  /// calibrated specific force of the same sample (ApplyCalibration).
   std::optional<Eigen::Matrix3d> g_sensitivity;
   std::optional<Eigen::Matrix3d> g_sensitivity_sd;  ///< 1-sigma ((rad/s)/(m/s^2))
   CalibrationStatus status = CalibrationStatus::kNotRun;
@@ -97,6 +99,15 @@ struct TriadCalibration {
 /// x + K2∘x∘x = (y - B)/K is inverted first; then u = (I + E)^-1 x (unit:
 /// rad/s or m/s^2).
 Eigen::Vector3d CalibratedInput(const TriadCalibration& c, const Eigen::Vector3d& y);
+
+/// One raw sample of an IMU, calibrated (what `strapcal apply` writes): the
+/// specific force f = CalibratedInput(accel, y_accel) (m/s^2), or y_accel as
+/// given when `accel` is null; the rate w = CalibratedInput(gyro, y_gyro) -
+/// G f (rad/s) with the gyro's g-sensitivity G when it has one, or y_gyro as
+/// given when `gyro` is null. A gyro with G and no accelerometer calibration
+/// takes y_accel as m/s^2.
+void ApplyCalibration(const TriadCalibration* gyro, const TriadCalibration* accel, const Eigen::Vector3d& y_gyro,
+                      const Eigen::Vector3d& y_accel, Eigen::Vector3d* rate, Eigen::Vector3d* specific_force);
 
 /// Which procedure a recording was calibrated as, and why (calibrate.hpp,
 /// docs/procedure_recognition.md).

@@ -108,6 +108,7 @@ struct GSensitivityFit {
   Eigen::Matrix3d g = Eigen::Matrix3d::Zero();     ///< G (counts per m/s^2)
   Eigen::Matrix3d g_sd = Eigen::Matrix3d::Zero();  ///< 1-sigma (counts per m/s^2)
   Eigen::Vector3d b0 = Eigen::Vector3d::Zero();    ///< bias at zero specific force (counts)
+  Eigen::Vector3d b0_sd = Eigen::Vector3d::Zero(); ///< 1-sigma of b0 (counts)
   double chi2_without = 0;  ///< chi2 of the rests' gyro means about their weighted mean (G = 0) (1)
   double chi2_with = 0;     ///< chi2 with G fitted (1)
   int dof_without = 0, dof_with = 0;
