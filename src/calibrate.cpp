@@ -141,13 +141,45 @@ bool AccelForGyro(Run& run, const std::vector<PositionMean>& means, const NormOp
   return Keep(run, std::move(c));
 }
 
+// A gyro g-sensitivity G (counts per m/s^2) into the result, in (rad/s)/(m/s^2)
+// through the fitted gyro map; the file's bias becomes the bias at zero
+// specific force, since apply subtracts G f itself.
+void SetGSensitivity(TriadCalibration* gyro, const GSensitivityFit& gs) {
+  const Eigen::Matrix3d M =
+      (Eigen::Matrix3d::Identity() + *gyro->misalignment).inverse() * gyro->scale_factor.cwiseInverse().asDiagonal();
+  gyro->g_sensitivity = M * gs.g;
+  Eigen::Matrix3d sd;
+  for (int i = 0; i < 3; ++i)
+    for (int j = 0; j < 3; ++j) sd(i, j) = gs.g_sd(i, j) / std::abs(gyro->scale_factor(i));
+  gyro->g_sensitivity_sd = sd;
+  gyro->bias = gs.b0;
+  gyro->bias_sd = gs.b0_sd;
+}
+
+// What the file gives when applied, next to the fitted residual (issue: accuracy that survives apply).
+void SetAppliedResidual(const Run& run, TriadCalibration* gyro, const TriadCalibration& acc) {
+  if (!gyro->converged()) return;
+  double s = 0;
+  const std::vector<double> r = AppliedGravityResiduals(run.rec, run.intervals, *gyro, acc);
+  for (double x : r) s += x * x;
+  if (!r.empty()) gyro->applied_residual_rms_rad = std::sqrt(s / static_cast<double>(r.size()));
+}
+
 void RunRotationIntegration(Run& run, const std::vector<PositionMean>& means, const NormOptions& no) {
   TriadCalibration acc;
   if (!AccelForGyro(run, means, no, &acc)) return;
   RotationIntegrationOptions ro;
   ro.bias = run.o.gyro_bias;
+  // g-sensitivity, when the rests identify it and a hold-out confirms it.
+  const std::optional<GSensitivityChoice> gs = ChooseGyroGSensitivity(run.intervals, acc);
+  if (gs && gs->used) ro.g_sensitivity_counts = gs->fit.g;
   const auto& gp = run.PriorOf(Sensor::kGyro);
-  Keep(run, RotationIntegrationGyro(run.rec, run.intervals, acc, ro, gp ? &*gp : nullptr));
+  TriadCalibration gyro = RotationIntegrationGyro(run.rec, run.intervals, acc, ro, gp ? &*gp : nullptr);
+  if (gs && gs->used && gyro.converged()) SetGSensitivity(&gyro, gs->fit);
+  gyro.model_notes.push_back(gs ? gs->reason : "gyro g-sensitivity left out: fewer than 10 rests, or rests not spanning "
+                                               "three axes, cannot identify it");
+  SetAppliedResidual(run, &gyro, acc);
+  Keep(run, std::move(gyro));
 }
 
 void RunKnownAttitude(Run& run, bool gyro, bool accel) {
@@ -291,19 +323,8 @@ void RunFerraris(Run& run, const ProcedureRecognition& pr, ProcedureReport* rep)
   if (gs.significant) ro.g_sensitivity_counts = gs.g;
   const auto& gp = run.PriorOf(Sensor::kGyro);
   TriadCalibration gyro = RotationIntegrationGyro(run.rec, run.intervals, acc, ro, gp ? &*gp : nullptr);
-  if (gs.significant && gyro.converged()) {
-    // Reported in (rad/s)/(m/s^2) through the fitted gyro map.
-    const Eigen::Matrix3d M = (Eigen::Matrix3d::Identity() + *gyro.misalignment).inverse() *
-                              gyro.scale_factor.cwiseInverse().asDiagonal();
-    gyro.g_sensitivity = M * gs.g;
-    Eigen::Matrix3d sd;
-    for (int i = 0; i < 3; ++i)
-      for (int j = 0; j < 3; ++j) sd(i, j) = gs.g_sd(i, j) / std::abs(gyro.scale_factor(i));
-    gyro.g_sensitivity_sd = sd;
-    // The file's bias is then the bias at zero specific force: apply subtracts G f itself.
-    gyro.bias = gs.b0;
-    gyro.bias_sd = gs.b0_sd;
-  }
+  if (gs.significant && gyro.converged()) SetGSensitivity(&gyro, gs);
+  SetAppliedResidual(run, &gyro, acc);
   Keep(run, std::move(gyro));
   rep->gyro_method = fmt::format("rotation integration ({} bias{}) with {} whole turns of known heading (1-sigma {:g} deg)",
                                  ToString(o.gyro_bias), gs.significant ? ", g-sensitive through the motions" : "",
@@ -503,9 +524,14 @@ CalibrationResult CalibrateByProcedure(const Recording& recording, const Calibra
       r = Finish(run);
     }
     rep.accel_method = r.accel ? r.accel->model + " norm (" + r.method + ") on the detected rests" : "";
-    rep.gyro_method = r.gyro ? std::string("rotation integration (") + ToString(options.gyro_bias) + " bias)" : "";
-    rep.left_out.push_back("gyro g-sensitivity and the accelerometer-gyro time offset: not modelled yet; a chi2 above "
-                           "its dof in the gyro fit is what they would explain");
+    rep.gyro_method = r.gyro ? std::string("rotation integration (") + ToString(options.gyro_bias) + " bias" +
+                                   (r.gyro->g_sensitivity ? ", g-sensitivity from the rests" : "") + ")"
+                             : "";
+    if (r.gyro)
+      for (const std::string& n : r.gyro->model_notes)
+        if (n.find("left out") != std::string::npos) rep.left_out.push_back(n);
+    rep.left_out.push_back("the accelerometer-gyro time offset: not modelled (rest-to-rest integration starts and ends "
+                           "at rest, where a shift of the gyro channel changes little)");
     r.procedure = rep;
     return r;
   }

@@ -85,6 +85,8 @@ json TriadToJson(const TriadCalibration& t) {
   j["covariance"] = Mat(t.covariance);
   if (t.g_sensitivity) j["g_sensitivity_radps_per_mps2"] = Mat(*t.g_sensitivity);
   if (t.g_sensitivity_sd) j["g_sensitivity_sd_radps_per_mps2"] = Mat(*t.g_sensitivity_sd);
+  if (t.applied_residual_rms_rad) j["applied_residual_rms_deg"] = Num(*t.applied_residual_rms_rad / units::kDeg);
+  if (!t.model_notes.empty()) j["model_notes"] = t.model_notes;
   if (!t.turns.empty()) {
     json turns = json::array();
     for (const TurnCheck& c : t.turns)
@@ -247,6 +249,12 @@ struct Reader {
     if (j.contains("g_sensitivity_sd_radps_per_mps2"))
       t.g_sensitivity_sd =
           Eigen::Matrix3d(Matrix(j["g_sensitivity_sd_radps_per_mps2"], p + "g_sensitivity_sd_radps_per_mps2", 3, 3));
+    t.model_notes = Strings(j, p, "model_notes");
+    if (j.contains("applied_residual_rms_deg")) {
+      t.applied_residual_rms_rad = Number(j, p, "applied_residual_rms_deg") * units::kDeg;
+      if (!(*t.applied_residual_rms_rad >= 0) && !std::isnan(*t.applied_residual_rms_rad))
+        Fail(p + "applied_residual_rms_deg", "expected a number >= 0 (deg)");
+    }
     if (j.contains("turns")) {
       const json& ts = j["turns"];
       if (!ts.is_array()) Fail(p + "turns", "expected an array");
@@ -359,7 +367,22 @@ std::string TriadReport(const std::string& method, const TriadCalibration& t) {
     for (const PositionResidual& r : t.residuals)
       s += fmt::format("{:<10} {:>14.4g} {:>14.4g} {:>12.4g} {:>12.3g}\n", r.label, r.norm_before * f, r.norm_after * f,
                        r.sigma * f, r.sigma > 0 ? r.norm_after / r.sigma : 0.0);
+    if (t.applied_residual_rms_rad)
+      s += fmt::format("gravity-direction residual rms: fitted {:.4g} deg, from the file (its constant bias{}) {:.4g} deg\n",
+                       RmsAfter(t) / units::kDeg, t.g_sensitivity ? " and g-sensitivity" : "",
+                       *t.applied_residual_rms_rad / units::kDeg);
   }
+  if (t.g_sensitivity) {
+    s += "g-sensitivity G ((deg/h)/(m/s^2), rate = model(y) - G f; sd in brackets):\n";
+    for (int i = 0; i < 3; ++i) {
+      s += "  ";
+      for (int j = 0; j < 3; ++j)
+        s += fmt::format("{:>10.3f} [{:>7.3f}]", (*t.g_sensitivity)(i, j) / units::kDegPerHour,
+                         t.g_sensitivity_sd ? (*t.g_sensitivity_sd)(i, j) / units::kDegPerHour : 0.0);
+      s += "\n";
+    }
+  }
+  for (const std::string& n : t.model_notes) s += "model: " + n + "\n";
   for (const std::string& w : t.warnings) s += "warning: " + w + "\n";
   return s;
 }

@@ -245,6 +245,70 @@ GSensitivityFit GyroGSensitivityFromRests(const std::vector<StaticInterval>& res
   return fit;
 }
 
+std::optional<GSensitivityChoice> ChooseGyroGSensitivity(const std::vector<StaticInterval>& rests,
+                                                         const TriadCalibration& accel) {
+  if (rests.size() < 10) return std::nullopt;
+  GSensitivityChoice c;
+  const std::size_t h = rests.size() / 2;
+  const std::vector<StaticInterval> first(rests.begin(), rests.begin() + static_cast<long>(h));
+  GSensitivityFit f1;
+  try {
+    c.fit = GyroGSensitivityFromRests(rests, accel);
+    f1 = GyroGSensitivityFromRests(first, accel);
+  } catch (const Error&) {
+    return std::nullopt;
+  }
+  // The first half's constant bias: the SEM-weighted mean, per axis.
+  Vector3d mean = Vector3d::Zero(), wsum = Vector3d::Zero();
+  auto weight = [](const StaticInterval& x, int i) {
+    const double s = x.mean.gyro_sem(i);
+    return s > 0 ? 1.0 / (s * s) : 1.0;
+  };
+  for (const auto& x : first)
+    for (int i = 0; i < 3; ++i) mean(i) += weight(x, i) * x.mean.gyro(i), wsum(i) += weight(x, i);
+  mean = mean.cwiseQuotient(wsum);
+  for (std::size_t k = h; k < rests.size(); ++k) {
+    const Vector3d f = CalibratedInput(accel, rests[k].mean.accel);
+    const Vector3d pred = f1.b0 + f1.g * f;
+    for (int i = 0; i < 3; ++i) {
+      c.holdout_ss_without += weight(rests[k], i) * std::pow(rests[k].mean.gyro(i) - mean(i), 2);
+      c.holdout_ss_with += weight(rests[k], i) * std::pow(rests[k].mean.gyro(i) - pred(i), 2);
+    }
+  }
+  c.used = c.fit.significant && c.holdout_ss_with < c.holdout_ss_without;
+  c.reason = fmt::format(
+      "gyro g-sensitivity {}: chi2 of the {} rests' gyro means {:.1f} for {} dof without it, {:.1f} for {} dof with it "
+      "(F test at 1 %: {}); fitted on the first {} rests it {} the other {} (sum of squares {:.1f} against {:.1f} for "
+      "a constant bias)",
+      c.used ? "used" : "left out", rests.size(), c.fit.chi2_without, c.fit.dof_without, c.fit.chi2_with,
+      c.fit.dof_with, c.fit.significant ? "significant" : "not significant", h,
+      c.holdout_ss_with < c.holdout_ss_without ? "predicts better" : "does not predict better",
+      rests.size() - h, c.holdout_ss_with, c.holdout_ss_without);
+  return c;
+}
+
+std::vector<double> AppliedGravityResiduals(const Recording& rec, const std::vector<StaticInterval>& rests,
+                                            const TriadCalibration& gyro, const TriadCalibration& accel) {
+  std::vector<double> out;
+  for (std::size_t k = 0; k + 1 < rests.size(); ++k) {
+    const std::size_t from = rests[k].i1 - 1, to = rests[k + 1].i0;
+    if (!(to > from) || to >= rec.size()) throw Error("applied gravity residual: rests overlap or are out of order");
+    Matrix3d R = Matrix3d::Identity();
+    Vector3d w0, f;
+    ApplyCalibration(&gyro, &accel, rec.gyro[from], rec.accel[from], &w0, &f);
+    for (std::size_t j = from; j < to; ++j) {
+      Vector3d w1;
+      ApplyCalibration(&gyro, &accel, rec.gyro[j + 1], rec.accel[j + 1], &w1, &f);
+      R = R * ExpSO3(0.5 * (w0 + w1) * (rec.t[j + 1] - rec.t[j]), nullptr);
+      w0 = w1;
+    }
+    const Vector3d v0 = CalibratedInput(accel, rests[k].mean.accel).normalized();
+    const Vector3d v1 = CalibratedInput(accel, rests[k + 1].mean.accel).normalized();
+    out.push_back(std::acos(std::clamp((R.transpose() * v0).dot(v1), -1.0, 1.0)));
+  }
+  return out;
+}
+
 Eigen::Matrix3d IntegrateRotation(const Recording& rec, std::size_t from, std::size_t to, const Eigen::Matrix3d& M,
                                   const Eigen::Vector3d& b0, const Eigen::Vector3d& b1) {
   if (!(to > from) || to >= rec.size())

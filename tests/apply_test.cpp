@@ -9,9 +9,11 @@
 #include <fmt/format.h>
 #include <map>
 
+#include "strapcal/atomic_file.hpp"
 #include "strapcal/calibrate.hpp"
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/error.hpp"
+#include "strapcal/reader.hpp"
 #include "strapcal/simulator.hpp"
 #include "strapcal/units.hpp"
 #include "test_util.hpp"
@@ -136,6 +138,115 @@ TEST(ApplyCalibration, RemovesTheGyroGSensitivityOfASimulatedConsumerImu) {
               outside_with, outside_without);
   EXPECT_EQ(outside_with, 0);
   EXPECT_GT(outside_without, checks / 2);
+}
+
+}  // namespace
+}  // namespace strapcal
+
+namespace strapcal {
+namespace {
+
+// imu_tk's interval rule, written again here so that the check does not share
+// strapcal's detector: the base level is the norm of the per-axis variance of
+// the first 50 s of the raw accelerometer; a rest is where the same norm over
+// a window of 101 samples stays below 6 times the base, at least 100 samples.
+std::vector<std::pair<std::size_t, std::size_t>> ImuTkIntervals(const Recording& rec) {
+  const std::size_t n = rec.size(), h = 50;
+  auto var_norm = [&](std::size_t a, std::size_t b) {  // samples [a, b]
+    Eigen::Vector3d s = Eigen::Vector3d::Zero(), s2 = Eigen::Vector3d::Zero();
+    for (std::size_t i = a; i <= b; ++i) s += rec.accel[i], s2 += rec.accel[i].cwiseAbs2();
+    const double m = static_cast<double>(b - a + 1);
+    return ((s2 - s.cwiseAbs2() / m) / (m - 1)).norm();
+  };
+  std::size_t init_end = 0;
+  while (init_end + 1 < n && rec.t[init_end + 1] < rec.t[0] + 50) ++init_end;
+  const double th = 6 * var_norm(0, init_end);
+  std::vector<std::pair<std::size_t, std::size_t>> out;
+  bool inside = false;
+  std::size_t start = 0;
+  for (std::size_t i = h; i + h < n; ++i) {
+    const bool still = var_norm(i - h, i + h) < th;
+    if (still && !inside) start = i, inside = true;
+    if (!still && inside) {
+      inside = false;
+      if (i - start >= 100) out.emplace_back(start, i - 1);
+    }
+  }
+  if (inside && n - h - start >= 100) out.emplace_back(start, n - h - 1);
+  return out;
+}
+
+struct AppliedCheck {
+  std::size_t intervals = 0;
+  std::vector<double> motion_deg;  // per motion: gravity-direction residual (deg)
+  double accel_rms = 0;            // rms over the intervals of | |mean f| - g | (m/s^2)
+  double Rms(std::size_t from, std::size_t to) const {
+    double s = 0;
+    for (std::size_t k = from; k < to; ++k) s += motion_deg[k] * motion_deg[k];
+    return std::sqrt(s / static_cast<double>(to - from));
+  }
+};
+
+// The calibration file applied (ApplyCalibration) and checked as imu_tk
+// checks itself: each motion integrated with the applied rate (midpoint,
+// exact exponential), the gravity direction after it against the one before.
+AppliedCheck CheckApplied(const Recording& raw, const CalibrationResult& file, double g) {
+  std::vector<Eigen::Vector3d> w(raw.size()), f(raw.size());
+  for (std::size_t i = 0; i < raw.size(); ++i)
+    ApplyCalibration(&*file.gyro, &*file.accel, raw.gyro[i], raw.accel[i], &w[i], &f[i]);
+  const auto iv = ImuTkIntervals(raw);
+  AppliedCheck c;
+  c.intervals = iv.size();
+  std::vector<Eigen::Vector3d> mean;
+  double s2 = 0;
+  for (const auto& [a, b] : iv) {
+    Eigen::Vector3d m = Eigen::Vector3d::Zero();
+    for (std::size_t i = a; i <= b; ++i) m += f[i];
+    mean.push_back(m / static_cast<double>(b - a + 1));
+    s2 += std::pow(mean.back().norm() - g, 2);
+  }
+  c.accel_rms = std::sqrt(s2 / static_cast<double>(iv.size()));
+  for (std::size_t k = 0; k + 1 < iv.size(); ++k) {
+    Eigen::Matrix3d R = Eigen::Matrix3d::Identity();
+    for (std::size_t j = iv[k].second; j < iv[k + 1].first; ++j) {
+      const Eigen::Vector3d phi = 0.5 * (w[j] + w[j + 1]) * (raw.t[j + 1] - raw.t[j]);
+      if (phi.norm() > 0) R = R * Eigen::AngleAxisd(phi.norm(), phi.normalized()).toRotationMatrix();
+    }
+    const double c0 = (R.transpose() * mean[k].normalized()).dot(mean[k + 1].normalized());
+    c.motion_deg.push_back(std::acos(std::clamp(c0, -1.0, 1.0)) / units::kDeg);
+  }
+  return c;
+}
+
+// Issue 17's applied check on the imu_tk Xsens pair: the file, applied, keeps
+// the accuracy the fit reports for it (applied_residual_rms_rad), and it is
+// no worse than before these terms (0.485 deg over 37 motions, 0.00101 m/s^2).
+// The terms are chosen on the first half of the rests; the second half's
+// motions are reported apart.
+TEST(ApplyCalibration, XsensFileKeepsItsAccuracyOnImuTksOwnCheck) {
+  const std::string dir = std::string(STRAPCAL_TEST_DATA_DIR) + "/imu_tk_xsens/";
+  const Recording raw = ReadRecording({dir + "xsens_acc.mat", dir + "xsens_gyro.mat"}, {});
+  const double g = 9.81744;
+  CalibrateOptions o;
+  o.gravity_mps2 = g;
+  const CalibrationResult r = Calibrate(raw, o);
+  ASSERT_EQ(r.status, CalibrationStatus::kConverged) << r.message;
+  const std::string file = test::TempDir("apply_xsens") + "/result.json";
+  WriteFileAtomic(file, ToJson(r));
+  const CalibrationResult back = LoadCalibration(file);
+  ASSERT_TRUE(back.gyro && back.accel && back.gyro->applied_residual_rms_rad);
+  const AppliedCheck c = CheckApplied(raw, back, g);
+  const std::size_t m = c.motion_deg.size(), half = m / 2;
+  std::printf("xsens applied: %zu intervals, %zu motions, gyro rms %.4f deg (first half %.4f, second half %.4f); "
+              "accel rms %.6f m/s^2; the result says %.4f deg from the file, %s g-sensitivity\n",
+              c.intervals, m, c.Rms(0, m), c.Rms(0, half), c.Rms(half, m), c.accel_rms,
+              *back.gyro->applied_residual_rms_rad / units::kDeg, back.gyro->g_sensitivity ? "with" : "without");
+  for (const std::string& n : back.gyro->model_notes) std::printf("  model: %s\n", n.c_str());
+  EXPECT_EQ(c.intervals, 38u);
+  EXPECT_LE(c.Rms(0, m), 0.485);
+  EXPECT_LE(c.accel_rms, 0.00103);
+  // The figure the result reports for its file is the one the independent check finds (other rests, same scale).
+  EXPECT_NEAR(*back.gyro->applied_residual_rms_rad / units::kDeg, c.Rms(0, m), 0.1);
 }
 
 }  // namespace

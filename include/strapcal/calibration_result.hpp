@@ -74,6 +74,13 @@ struct TriadCalibration {
   /// calibrated specific force of the same sample (ApplyCalibration).
   std::optional<Eigen::Matrix3d> g_sensitivity;
   std::optional<Eigen::Matrix3d> g_sensitivity_sd;  ///< 1-sigma ((rad/s)/(m/s^2))
+  /// Rotation integration: the rms gravity-direction residual over the
+  /// transitions (rad) that the file gives when applied (its one constant
+  /// bias and its g-sensitivity, ApplyCalibration), next to the fitted one in
+  /// `residuals` (whose bias may follow the rests, which no file can carry).
+  std::optional<double> applied_residual_rms_rad;
+  /// Optional model terms the data chose or left out, and why (one sentence each).
+  std::vector<std::string> model_notes;
   CalibrationStatus status = CalibrationStatus::kNotRun;
   std::string message;                  ///< why status is not kConverged; "" when it is
   int iterations = 0;

@@ -119,6 +119,30 @@ struct GSensitivityFit {
 /// Throws Error for fewer than 5 rests or a design that does not identify G.
 GSensitivityFit GyroGSensitivityFromRests(const std::vector<StaticInterval>& rests, const TriadCalibration& accel);
 
+/// Chooses the gyro g-sensitivity of a recording by the data: G from the
+/// rests (GyroGSensitivityFromRests) when it is significant on all of them and,
+/// fitted on the first half of the rests in time, predicts the gyro means of
+/// the second half better than their constant bias does (a hold-out: drift
+/// between the rests cannot pass for G). nullopt when the rests cannot
+/// identify G (fewer than 10, or not spanning three axes).
+struct GSensitivityChoice {
+  GSensitivityFit fit;           ///< on all the rests
+  bool used = false;             ///< significant and confirmed by the hold-out
+  double holdout_ss_without = 0; ///< second half: weighted sum of squares about the first half's mean bias (1)
+  double holdout_ss_with = 0;    ///< second half: about the first half's b0 + G f (1)
+  std::string reason;            ///< one sentence for the report
+};
+std::optional<GSensitivityChoice> ChooseGyroGSensitivity(const std::vector<StaticInterval>& rests,
+                                                         const TriadCalibration& accel);
+
+/// Per transition k -> k+1, the angle (rad) between the gravity direction of
+/// rest k carried over the motion by the applied gyro rate (ApplyCalibration:
+/// the file's constant bias and its g-sensitivity) and that of rest k+1: what
+/// a user gets from the calibration file, with nothing interpolated between
+/// the rests.
+std::vector<double> AppliedGravityResiduals(const Recording& rec, const std::vector<StaticInterval>& rests,
+                                            const TriadCalibration& gyro, const TriadCalibration& accel);
+
 /// The body rotation over samples [from, to] of `rec` (from the attitude at
 /// t[from] to that at t[to], as a DCM whose columns are the later body axes in
 /// the earlier body frame): the product of Exp(M (ȳ_j - b_j) dt_j) with the
