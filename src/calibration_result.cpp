@@ -87,6 +87,8 @@ json TriadToJson(const TriadCalibration& t) {
   if (t.g_sensitivity_sd) j["g_sensitivity_sd_radps_per_mps2"] = Mat(*t.g_sensitivity_sd);
   if (t.applied_residual_rms_rad) j["applied_residual_rms_deg"] = Num(*t.applied_residual_rms_rad / units::kDeg);
   if (!t.model_notes.empty()) j["model_notes"] = t.model_notes;
+  if (t.time_offset_s) j["time_offset_s"] = Num(*t.time_offset_s);
+  if (t.time_offset_sd_s) j["time_offset_sd_s"] = Num(*t.time_offset_sd_s);
   if (!t.turns.empty()) {
     json turns = json::array();
     for (const TurnCheck& c : t.turns)
@@ -250,6 +252,12 @@ struct Reader {
       t.g_sensitivity_sd =
           Eigen::Matrix3d(Matrix(j["g_sensitivity_sd_radps_per_mps2"], p + "g_sensitivity_sd_radps_per_mps2", 3, 3));
     t.model_notes = Strings(j, p, "model_notes");
+    if (j.contains("time_offset_s")) t.time_offset_s = Number(j, p, "time_offset_s");
+    if (j.contains("time_offset_sd_s")) {
+      t.time_offset_sd_s = Number(j, p, "time_offset_sd_s");
+      if (!(*t.time_offset_sd_s >= 0) && !std::isnan(*t.time_offset_sd_s))
+        Fail(p + "time_offset_sd_s", fmt::format("{:.6g} (s); expected >= 0", *t.time_offset_sd_s));
+    }
     if (j.contains("applied_residual_rms_deg")) {
       t.applied_residual_rms_rad = Number(j, p, "applied_residual_rms_deg") * units::kDeg;
       if (!(*t.applied_residual_rms_rad >= 0) && !std::isnan(*t.applied_residual_rms_rad))

@@ -171,6 +171,30 @@ VectorXd Reported(const VectorXd& p, const Vector3d& b_fixed, bool fit_bias) {
   return q;
 }
 
+// The recording with the gyro channel moved earlier by tau (s): gyro sample j
+// becomes the gyro at t_j + tau, linear between samples (held at the ends).
+// A gyro that lags the accelerometers by tau is aligned by it.
+Recording ShiftGyro(const Recording& rec, double tau) {
+  Recording out = rec;
+  const auto& t = rec.t;
+  const std::size_t n = rec.size();
+  std::size_t k = 0;
+  for (std::size_t j = 0; j < n; ++j) {
+    const double tj = t[j] + tau;
+    while (k + 1 < n && t[k + 1] <= tj) ++k;
+    while (k > 0 && t[k] > tj) --k;
+    if (tj <= t[0]) {
+      out.gyro[j] = rec.gyro[0];
+    } else if (k + 1 >= n) {
+      out.gyro[j] = rec.gyro[n - 1];
+    } else {
+      const double x = (tj - t[k]) / (t[k + 1] - t[k]);
+      out.gyro[j] = rec.gyro[k] + x * (rec.gyro[k + 1] - rec.gyro[k]);
+    }
+  }
+  return out;
+}
+
 }  // namespace
 
 const char* ToString(GyroBiasMode m) {
@@ -604,6 +628,53 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
       ++h;
       c.turns.push_back(tc);
     }
+  }
+  {
+    // Time offset of the gyro channel behind the accelerometers (s), at the
+    // fitted map: its Jacobian column by central differences over one sample,
+    // then one Gauss-Newton step with every parameter free and its marginal
+    // 1-sigma (docs/rotation_integration.md#time-offset).
+    std::vector<double> dts;
+    for (std::size_t j = 1; j < rec.size(); j += std::max<std::size_t>(1, rec.size() / 1000)) dts.push_back(rec.t[j] - rec.t[j - 1]);
+    std::nth_element(dts.begin(), dts.begin() + static_cast<long>(dts.size() / 2), dts.end());
+    const double h = dts[dts.size() / 2];
+    VectorXd rp, rm;
+    const Recording ahead = ShiftGyro(rec, h), behind = ShiftGyro(rec, -h);
+    Problem pp = pb, pm = pb;
+    pp.rec = &ahead;
+    pm.rec = &behind;
+    Evaluate(pp, M, b, all, &rp, nullptr);
+    Evaluate(pm, M, b, all, &rm, nullptr);
+    const VectorXd jt = (rp - rm) / (2 * h);
+    MatrixXd Ja(J.rows(), pb.n + 1);
+    Ja << J, jt;
+    VectorXd Da = Ja.colwise().norm().transpose();
+    for (int i = 0; i < Da.size(); ++i) Da(i) = Da(i) > 0 ? 1.0 / Da(i) : 1.0;
+    const MatrixXd Jan = Ja * Da.asDiagonal();
+    const MatrixXd An = Jan.transpose() * Jan;
+    Eigen::SelfAdjointEigenSolver<MatrixXd> ea(An);
+    const double lmin = ea.eigenvalues().minCoeff(), lmax = ea.eigenvalues().maxCoeff();
+    c.time_offset_s = 0.0;
+    c.time_offset_sd_s = std::numeric_limits<double>::infinity();
+    std::string note;
+    if (jt.norm() > 0 && lmin > 1e-12 * lmax) {
+      const MatrixXd Ainv = An.inverse();
+      const VectorXd step = -(Da.asDiagonal() * (Ainv * (Jan.transpose() * r)));
+      const double var = s2 * Da(pb.n) * Da(pb.n) * Ainv(pb.n, pb.n);
+      c.time_offset_s = step(pb.n);
+      c.time_offset_sd_s = std::sqrt(std::max(0.0, var));
+    }
+    const double z = *c.time_offset_sd_s > 0 ? std::abs(*c.time_offset_s) / *c.time_offset_sd_s : 0.0;
+    const bool significant = std::isfinite(z) && z > 2.576;  // chi2(1) at 1 %
+    c.model_notes.push_back(fmt::format(
+        "accelerometer-gyro time offset (gyro behind) {:.3g} +- {:.3g} ms, {:.2f} sigma: {}", *c.time_offset_s * 1e3,
+        *c.time_offset_sd_s * 1e3, z,
+        significant ? "significant; not corrected: align the channels (shift the gyro column) and calibrate again"
+                    : "left out (not significant at 1 %)"));
+    if (significant)
+      c.warnings.push_back(fmt::format("the gyro channel lags the accelerometers by {:.3g} +- {:.3g} ms; strapcal does "
+                                       "not correct it: shift the gyro column by that much and calibrate again",
+                                       *c.time_offset_s * 1e3, *c.time_offset_sd_s * 1e3));
   }
   c.chi2 = chi2;
   c.dof = dof;

@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 #include <fstream>
 
+#include "strapcal/calibrate.hpp"
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/norm_calibration.hpp"
@@ -204,6 +205,83 @@ TEST(CalibrateRecording, CalibratesASimulatedMemsCsvWithLatitudeAndHeight) {
     EXPECT_NEAR(c.gyro->scale_factor(i), truth.imu.gyro.scale_factor(i), 2e-3 * std::abs(truth.imu.gyro.scale_factor(i)));
     EXPECT_NEAR(c.accel->scale_factor(i), TriangularEquivalent(truth.imu.accel).scale_factor(i),
                 1e-3 * std::abs(truth.imu.accel.scale_factor(i)));
+  }
+}
+
+}  // namespace
+}  // namespace strapcal
+
+namespace strapcal {
+namespace {
+
+// The multi-pose preset (imu_tk's procedure), its gyro column delayed by
+// `lag_samples` whole samples: the gyro at t shows the rate of t - lag.
+Sim SimulateMultiPose(const std::string& imu, std::uint64_t seed, int lag_samples) {
+  Sim s;
+  SimulationOptions o;
+  o.seed = seed;
+  o.rate_hz = 100;
+  std::vector<Eigen::Vector3d> gyro;
+  Simulate(MakeImuPreset(imu, seed), ProcedurePreset("multi-pose", 45), Site::At(45, 100), o,
+           [&](double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
+             s.rec.t.push_back(t);
+             gyro.push_back(g);
+             s.rec.accel.push_back(a);
+           },
+           &s.truth);
+  for (std::size_t i = 0; i < gyro.size(); ++i)
+    s.rec.gyro.push_back(gyro[i >= static_cast<std::size_t>(lag_samples) ? i - lag_samples : 0]);
+  return s;
+}
+
+CalibrateOptions AtTheSimulatedSite() {
+  CalibrateOptions o;
+  o.latitude_deg = 45;
+  o.height_m = 100;
+  return o;
+}
+
+// The time offset of the gyro channel (issue 12): on simulated poses with the
+// gyro 0 and 20 ms behind, its estimate is within SigmaBound of its reported
+// sigma of the truth, over 5 seeds.
+TEST(RotationIntegration, EstimatesTheGyroLagOfSimulatedPosesWithinItsSigma) {
+  const double bound = test::SigmaBound(10);
+  int n = 0;
+  for (std::uint64_t seed : {1, 2, 3, 4, 5})
+    for (int lag : {0, 2}) {
+      const Sim s = SimulateMultiPose("mems", seed, lag);
+      const CalibrationResult r = Calibrate(s.rec, AtTheSimulatedSite());
+      ASSERT_TRUE(r.gyro && r.gyro->converged()) << r.message;
+      ASSERT_TRUE(r.gyro->time_offset_s && r.gyro->time_offset_sd_s);
+      const double truth = 0.01 * lag, est = *r.gyro->time_offset_s, sd = *r.gyro->time_offset_sd_s;
+      std::printf("seed %d lag %.3f s: estimate %.5f +- %.5f s (%.2f sigma)\n", static_cast<int>(seed), truth, est, sd,
+                  (est - truth) / sd);
+      EXPECT_LE(std::abs(est - truth), bound * sd) << "seed " << seed << " lag " << lag;
+      ++n;
+    }
+  EXPECT_EQ(n, 10);
+}
+
+// Gyro g-sensitivity on many poses (issue 12): a consumer IMU (0.1 (deg/s)/g)
+// has it chosen, and each entry is within SigmaBound of its sigma of the
+// truth ((I + E)^-1 G, the calibrated frame), over 5 seeds; the mems preset's
+// 0.01 (deg/s)/g, below what its rests resolve, is left out or agrees too.
+TEST(RotationIntegration, ChoosesAndRecoversTheGyroGSensitivityOfSimulatedPoses) {
+  const double bound = test::SigmaBound(45);
+  for (std::uint64_t seed : {1, 2, 3, 4, 5}) {
+    const Sim s = SimulateMultiPose("consumer", seed, 0);
+    const CalibrationResult r = Calibrate(s.rec, AtTheSimulatedSite());
+    ASSERT_TRUE(r.gyro && r.gyro->converged()) << r.message;
+    ASSERT_TRUE(r.gyro->g_sensitivity && r.gyro->g_sensitivity_sd)
+        << "seed " << seed << ": " << fmt::format("{}", fmt::join(r.gyro->model_notes, "; "));
+    const TriadModel& tg = s.truth.imu.gyro;
+    const Eigen::Matrix3d truth = (Eigen::Matrix3d::Identity() + tg.misalignment).inverse() * tg.g_sensitivity;
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) {
+        const double est = (*r.gyro->g_sensitivity)(i, j), sd = (*r.gyro->g_sensitivity_sd)(i, j);
+        EXPECT_LE(std::abs(est - truth(i, j)), bound * sd)
+            << fmt::format("seed {} G[{}][{}]: {:.4g} against {:.4g}, sd {:.3g}", seed, i, j, est, truth(i, j), sd);
+      }
   }
 }
 

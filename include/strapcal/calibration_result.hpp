@@ -79,6 +79,10 @@ struct TriadCalibration {
   /// bias and its g-sensitivity, ApplyCalibration), next to the fitted one in
   /// `residuals` (whose bias may follow the rests, which no file can carry).
   std::optional<double> applied_residual_rms_rad;
+  /// Rotation integration: the time by which the gyro channel lags the
+  /// accelerometer channel (s) and its 1-sigma, estimated at the fitted gyro
+  /// map (docs/rotation_integration.md#time-offset). Reported, not applied.
+  std::optional<double> time_offset_s, time_offset_sd_s;
   /// Optional model terms the data chose or left out, and why (one sentence each).
   std::vector<std::string> model_notes;
   CalibrationStatus status = CalibrationStatus::kNotRun;
