@@ -179,12 +179,14 @@ std::vector<std::pair<std::size_t, std::size_t>> ImuTkIntervals(const Recording&
 struct AppliedCheck {
   std::size_t intervals = 0;
   std::vector<double> motion_deg;  // per motion: gravity-direction residual (deg)
+  std::vector<double> accel_err;   // per interval: |mean f| - g (m/s^2)
   double accel_rms = 0;            // rms over the intervals of | |mean f| - g | (m/s^2)
-  double Rms(std::size_t from, std::size_t to) const {
+  static double Rms(const std::vector<double>& x, std::size_t from, std::size_t to) {
     double s = 0;
-    for (std::size_t k = from; k < to; ++k) s += motion_deg[k] * motion_deg[k];
+    for (std::size_t k = from; k < to; ++k) s += x[k] * x[k];
     return std::sqrt(s / static_cast<double>(to - from));
   }
+  double Rms(std::size_t from, std::size_t to) const { return Rms(motion_deg, from, to); }
 };
 
 // The calibration file applied (ApplyCalibration) and checked as imu_tk
@@ -204,6 +206,7 @@ AppliedCheck CheckApplied(const Recording& raw, const CalibrationResult& file, d
     for (std::size_t i = a; i <= b; ++i) m += f[i];
     mean.push_back(m / static_cast<double>(b - a + 1));
     s2 += std::pow(mean.back().norm() - g, 2);
+    c.accel_err.push_back(mean.back().norm() - g);
   }
   c.accel_rms = std::sqrt(s2 / static_cast<double>(iv.size()));
   for (std::size_t k = 0; k + 1 < iv.size(); ++k) {
@@ -247,6 +250,28 @@ TEST(ApplyCalibration, XsensFileKeepsItsAccuracyOnImuTksOwnCheck) {
   EXPECT_LE(c.accel_rms, 0.00103);
   // The figure the result reports for its file is the one the independent check finds (other rests, same scale).
   EXPECT_NEAR(*back.gyro->applied_residual_rms_rad / units::kDeg, c.Rms(0, m), 0.1);
+
+  // Out of sample: calibrated on the first half of the recording only (imu_tk's first 19 rests and the motions
+  // between them; the terms chosen there), applied to all of it, checked on the second half's rests and motions.
+  const auto iv = ImuTkIntervals(raw);
+  ASSERT_EQ(iv.size(), 38u);
+  const std::size_t cut = (iv[18].second + iv[19].first) / 2;
+  Recording first;
+  for (std::size_t i = 0; i < cut; ++i) {
+    first.t.push_back(raw.t[i]);
+    first.gyro.push_back(raw.gyro[i]);
+    first.accel.push_back(raw.accel[i]);
+  }
+  const CalibrationResult h = Calibrate(first, o);
+  ASSERT_EQ(h.status, CalibrationStatus::kConverged) << h.message;
+  const AppliedCheck ch = CheckApplied(raw, CalibrationFromJson(ToJson(h), "first-half.json"), g);
+  const double gyro_out = ch.Rms(19, m), accel_out = AppliedCheck::Rms(ch.accel_err, 19, ch.accel_err.size());
+  std::printf("xsens, calibrated on the first half (%s g-sensitivity): second half's %zu motions %.4f deg, %zu rests "
+              "accel rms %.6f m/s^2 (first half's: %.4f deg, %.6f m/s^2)\n",
+              h.gyro->g_sensitivity ? "with" : "without", m - 19, gyro_out, ch.accel_err.size() - 19, accel_out,
+              ch.Rms(0, 18), AppliedCheck::Rms(ch.accel_err, 0, 19));
+  EXPECT_LE(gyro_out, 0.40);
+  EXPECT_LE(accel_out, 0.0020);  // measured 0.00169: 19 rests fit m9 less well than 38 (in sample 0.00094)
 }
 
 }  // namespace

@@ -214,15 +214,19 @@ TEST(CalibrateRecording, CalibratesASimulatedMemsCsvWithLatitudeAndHeight) {
 namespace strapcal {
 namespace {
 
-// The multi-pose preset (imu_tk's procedure), its gyro column delayed by
-// `lag_samples` whole samples: the gyro at t shows the rate of t - lag.
+// Random hand-set poses (imu_tk's procedure, a 40 s first rest), the gyro
+// column delayed by `lag_samples` whole samples: the gyro at t shows the rate
+// of t - lag.
 Sim SimulateMultiPose(const std::string& imu, std::uint64_t seed, int lag_samples) {
   Sim s;
   SimulationOptions o;
   o.seed = seed;
   o.rate_hz = 100;
+  o.slew_rate_deg_s = 60;
+  o.min_slew_s = 3;
+  o.placement_error_deg = 1.0;
   std::vector<Eigen::Vector3d> gyro;
-  Simulate(MakeImuPreset(imu, seed), ProcedurePreset("multi-pose", 45), Site::At(45, 100), o,
+  Simulate(MakeImuPreset(imu, seed), RandomPoses(30, seed), Site::At(45, 100), o,
            [&](double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
              s.rec.t.push_back(t);
              gyro.push_back(g);
