@@ -530,8 +530,6 @@ CalibrationResult CalibrateByProcedure(const Recording& recording, const Calibra
     if (r.gyro)
       for (const std::string& n : r.gyro->model_notes)
         if (n.find("left out") != std::string::npos) rep.left_out.push_back(n);
-    rep.left_out.push_back("the accelerometer-gyro time offset: not modelled (rest-to-rest integration starts and ends "
-                           "at rest, where a shift of the gyro channel changes little)");
     r.procedure = rep;
     return r;
   }
