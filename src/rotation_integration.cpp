@@ -175,7 +175,11 @@ VectorXd Reported(const VectorXd& p, const Vector3d& b_fixed, bool fit_bias) {
 // becomes the gyro at t_j + tau, linear between samples (held at the ends).
 // A gyro that lags the accelerometers by tau is aligned by it.
 Recording ShiftGyro(const Recording& rec, double tau) {
-  Recording out = rec;
+  // Time and accelerometers are viewed (rec outlives the result), only the gyro is new.
+  Recording out;
+  out.t = SampleColumn<double>::View(rec.t.data(), rec.size(), nullptr);
+  out.accel = SampleColumn<Eigen::Vector3d>::View(rec.accel.data(), rec.size(), nullptr);
+  out.gyro.resize(rec.size());
   const auto& t = rec.t;
   const std::size_t n = rec.size();
   std::size_t k = 0;
