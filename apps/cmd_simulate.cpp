@@ -27,7 +27,7 @@ void AddSimulate(CLI::App& app) {
                   "Preset (classic6, best6, paper-table3, cube24, paper24, tilted12, polar6, rate, sys19, "
                   "hand-sequence, ferraris, multi-pose, six-rest) or a JSON file")
       ->capture_default_str();
-  cmd->add_option("--imu,-i", a->imu, "IMU preset (paper-fog, nav-fog, tactical-fog, mems) or a JSON parameter file")
+  cmd->add_option("--imu,-i", a->imu, "IMU preset (paper-fog, nav-fog, tactical-fog, mems, consumer) or a JSON parameter file")
       ->capture_default_str();
   cmd->add_option("--seed", a->seed, "Random seed: the same seed gives the same bytes")
       ->check(WholeNumber(~0ULL))

@@ -216,7 +216,7 @@ TEST(SimulateCli, RejectsAnUnknownPresetWithOneClearMessageAndWritesNothing) {
   EXPECT_FALSE(fs::exists(d));
   const auto r2 = test::RunCli("simulate --imu fog9000 --out " + d);
   EXPECT_EQ(r2.exit_code, 2);
-  EXPECT_EQ(r2.err, "strapcal simulate: unknown IMU \"fog9000\"; expected one of paper-fog, nav-fog, tactical-fog, mems or a JSON file\n");
+  EXPECT_EQ(r2.err, "strapcal simulate: unknown IMU \"fog9000\"; expected one of paper-fog, nav-fog, tactical-fog, mems, consumer or a JSON file\n");
 }
 
 TEST(SimulateCli, RejectsALeftHandedOrientationInAProcedureFile) {
