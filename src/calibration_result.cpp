@@ -85,6 +85,10 @@ json TriadToJson(const TriadCalibration& t) {
   j["covariance"] = Mat(t.covariance);
   if (t.g_sensitivity) j["g_sensitivity_radps_per_mps2"] = Mat(*t.g_sensitivity);
   if (t.g_sensitivity_sd) j["g_sensitivity_sd_radps_per_mps2"] = Mat(*t.g_sensitivity_sd);
+  if (t.applied_residual_rms_rad) j["applied_residual_rms_deg"] = Num(*t.applied_residual_rms_rad / units::kDeg);
+  if (!t.model_notes.empty()) j["model_notes"] = t.model_notes;
+  if (t.time_offset_s) j["time_offset_s"] = Num(*t.time_offset_s);
+  if (t.time_offset_sd_s) j["time_offset_sd_s"] = Num(*t.time_offset_sd_s);
   if (!t.turns.empty()) {
     json turns = json::array();
     for (const TurnCheck& c : t.turns)
@@ -242,6 +246,42 @@ struct Reader {
       const int n = static_cast<int>(t.parameter_names.size());
       t.covariance = cv.empty() ? Eigen::MatrixXd() : Matrix(cv, p + "covariance", n > 0 ? n : -1, n > 0 ? n : -1);
     }
+    if (j.contains("g_sensitivity_radps_per_mps2"))
+      t.g_sensitivity = Eigen::Matrix3d(Matrix(j["g_sensitivity_radps_per_mps2"], p + "g_sensitivity_radps_per_mps2", 3, 3));
+    if (j.contains("g_sensitivity_sd_radps_per_mps2"))
+      t.g_sensitivity_sd =
+          Eigen::Matrix3d(Matrix(j["g_sensitivity_sd_radps_per_mps2"], p + "g_sensitivity_sd_radps_per_mps2", 3, 3));
+    t.model_notes = Strings(j, p, "model_notes");
+    if (j.contains("time_offset_s")) t.time_offset_s = Number(j, p, "time_offset_s");
+    if (j.contains("time_offset_sd_s")) {
+      t.time_offset_sd_s = Number(j, p, "time_offset_sd_s");
+      if (!(*t.time_offset_sd_s >= 0) && !std::isnan(*t.time_offset_sd_s))
+        Fail(p + "time_offset_sd_s", fmt::format("{:.6g} (s); expected >= 0", *t.time_offset_sd_s));
+    }
+    if (j.contains("applied_residual_rms_deg")) {
+      t.applied_residual_rms_rad = Number(j, p, "applied_residual_rms_deg") * units::kDeg;
+      if (!(*t.applied_residual_rms_rad >= 0) && !std::isnan(*t.applied_residual_rms_rad))
+        Fail(p + "applied_residual_rms_deg", "expected a number >= 0 (deg)");
+    }
+    if (j.contains("turns")) {
+      const json& ts = j["turns"];
+      if (!ts.is_array()) Fail(p + "turns", "expected an array");
+      for (std::size_t i = 0; i < ts.size(); ++i) {
+        const std::string q = fmt::format("{}turns[{}].", p, i);
+        TurnCheck c;
+        c.label = String(ts[i], q, "label");
+        c.whole_turns = Int(ts[i], q, "whole_turns");
+        if (c.whole_turns < 1) Fail(q + "whole_turns", fmt::format("{}; expected N >= 1 (N x 360 deg)", c.whole_turns));
+        c.axis = Vec3(ts[i], q, "axis");
+        c.angle_rad = Number(ts[i], q, "angle_deg") * units::kDeg;
+        c.angle_sd_rad = Number(ts[i], q, "angle_sd_deg") * units::kDeg;
+        if (!c.axis.allFinite() || !std::isfinite(c.angle_rad))
+          Fail(q + (c.axis.allFinite() ? "angle_deg" : "axis"), "expected finite numbers");
+        if (!(c.angle_sd_rad >= 0) && !std::isnan(c.angle_sd_rad))
+          Fail(q + "angle_sd_deg", fmt::format("{:.6g} (deg); expected >= 0", c.angle_sd_rad / units::kDeg));
+        t.turns.push_back(c);
+      }
+    }
     t.warnings = Strings(j, p, "warnings");
     if (const auto pr = CheckTriadCalibration(t, t.converged())) Fail(p + pr->field, pr->what);
     return t;
@@ -335,7 +375,22 @@ std::string TriadReport(const std::string& method, const TriadCalibration& t) {
     for (const PositionResidual& r : t.residuals)
       s += fmt::format("{:<10} {:>14.4g} {:>14.4g} {:>12.4g} {:>12.3g}\n", r.label, r.norm_before * f, r.norm_after * f,
                        r.sigma * f, r.sigma > 0 ? r.norm_after / r.sigma : 0.0);
+    if (t.applied_residual_rms_rad)
+      s += fmt::format("gravity-direction residual rms: fitted {:.4g} deg, from the file (its constant bias{}) {:.4g} deg\n",
+                       RmsAfter(t) / units::kDeg, t.g_sensitivity ? " and g-sensitivity" : "",
+                       *t.applied_residual_rms_rad / units::kDeg);
   }
+  if (t.g_sensitivity) {
+    s += "g-sensitivity G ((deg/h)/(m/s^2), rate = model(y) - G f; sd in brackets):\n";
+    for (int i = 0; i < 3; ++i) {
+      s += "  ";
+      for (int j = 0; j < 3; ++j)
+        s += fmt::format("{:>10.3f} [{:>7.3f}]", (*t.g_sensitivity)(i, j) / units::kDegPerHour,
+                         t.g_sensitivity_sd ? (*t.g_sensitivity_sd)(i, j) / units::kDegPerHour : 0.0);
+      s += "\n";
+    }
+  }
+  for (const std::string& n : t.model_notes) s += "model: " + n + "\n";
   for (const std::string& w : t.warnings) s += "warning: " + w + "\n";
   return s;
 }
@@ -371,6 +426,15 @@ Eigen::Vector3d CalibratedInput(const TriadCalibration& c, const Eigen::Vector3d
   }
   if (c.misalignment) return (Eigen::Matrix3d::Identity() + *c.misalignment).partialPivLu().solve(x);
   return x;
+}
+
+void ApplyCalibration(const TriadCalibration* gyro, const TriadCalibration* accel, const Eigen::Vector3d& y_gyro,
+                      const Eigen::Vector3d& y_accel, Eigen::Vector3d* rate, Eigen::Vector3d* specific_force) {
+  const Eigen::Vector3d f = accel ? CalibratedInput(*accel, y_accel) : y_accel;
+  Eigen::Vector3d w = gyro ? CalibratedInput(*gyro, y_gyro) : y_gyro;
+  if (gyro && gyro->g_sensitivity) w -= *gyro->g_sensitivity * f;
+  *rate = w;
+  *specific_force = f;
 }
 
 std::string CalibrationResult::BriefReport() const {
@@ -450,6 +514,18 @@ CalibrationResult CalibrationFromJson(const std::string& text, const std::string
   if (j.contains("accel")) r.accel = rd.Triad(j["accel"], "accel");
   r.warnings = rd.Strings(j, "", "warnings");
   r.positions = rd.Strings(j, "", "positions");
+  if (j.contains("procedure")) {
+    const json& pj = j["procedure"];
+    if (!pj.is_object()) rd.Fail("procedure", "expected an object");
+    ProcedureReport pr;
+    pr.name = rd.String(pj, "procedure.", "name");
+    pr.recognized = rd.Bool(pj, "procedure.", "recognized");
+    pr.reason = rd.String(pj, "procedure.", "reason");
+    pr.accel_method = rd.String(pj, "procedure.", "accel_method");
+    pr.gyro_method = rd.String(pj, "procedure.", "gyro_method");
+    pr.left_out = rd.Strings(pj, "procedure.", "left_out");
+    r.procedure = pr;
+  }
   if (j.contains("status")) {
     try {
       r.status = ParseCalibrationStatus(rd.String(j, "", "status"));

@@ -171,6 +171,34 @@ VectorXd Reported(const VectorXd& p, const Vector3d& b_fixed, bool fit_bias) {
   return q;
 }
 
+// The recording with the gyro channel moved earlier by tau (s): gyro sample j
+// becomes the gyro at t_j + tau, linear between samples (held at the ends).
+// A gyro that lags the accelerometers by tau is aligned by it.
+Recording ShiftGyro(const Recording& rec, double tau) {
+  // Time and accelerometers are viewed (rec outlives the result), only the gyro is new.
+  Recording out;
+  out.t = SampleColumn<double>::View(rec.t.data(), rec.size(), nullptr);
+  out.accel = SampleColumn<Eigen::Vector3d>::View(rec.accel.data(), rec.size(), nullptr);
+  out.gyro.resize(rec.size());
+  const auto& t = rec.t;
+  const std::size_t n = rec.size();
+  std::size_t k = 0;
+  for (std::size_t j = 0; j < n; ++j) {
+    const double tj = t[j] + tau;
+    while (k + 1 < n && t[k + 1] <= tj) ++k;
+    while (k > 0 && t[k] > tj) --k;
+    if (tj <= t[0]) {
+      out.gyro[j] = rec.gyro[0];
+    } else if (k + 1 >= n) {
+      out.gyro[j] = rec.gyro[n - 1];
+    } else {
+      const double x = (tj - t[k]) / (t[k + 1] - t[k]);
+      out.gyro[j] = rec.gyro[k] + x * (rec.gyro[k + 1] - rec.gyro[k]);
+    }
+  }
+  return out;
+}
+
 }  // namespace
 
 const char* ToString(GyroBiasMode m) {
@@ -230,6 +258,7 @@ GSensitivityFit GyroGSensitivityFromRests(const std::vector<StaticInterval>& res
     with += c;
     const MatrixXd C = lu.inverse() * std::max(1.0, n > 4 ? c / (n - 4) : 1.0);
     fit.b0(i) = x(0);
+    fit.b0_sd(i) = std::sqrt(std::max(0.0, C(0, 0)));
     for (int j = 0; j < 3; ++j) {
       fit.g(i, j) = x(1 + j);
       fit.g_sd(i, j) = std::sqrt(std::max(0.0, C(1 + j, 1 + j)));
@@ -242,6 +271,70 @@ GSensitivityFit GyroGSensitivityFromRests(const std::vector<StaticInterval>& res
   const double scale = fit.dof_with > 0 ? std::max(1.0, with / fit.dof_with) : 1.0;
   fit.significant = Chi2PValue((without - with) / scale, 9) < 0.01;
   return fit;
+}
+
+std::optional<GSensitivityChoice> ChooseGyroGSensitivity(const std::vector<StaticInterval>& rests,
+                                                         const TriadCalibration& accel) {
+  if (rests.size() < 10) return std::nullopt;
+  GSensitivityChoice c;
+  const std::size_t h = rests.size() / 2;
+  const std::vector<StaticInterval> first(rests.begin(), rests.begin() + static_cast<long>(h));
+  GSensitivityFit f1;
+  try {
+    c.fit = GyroGSensitivityFromRests(rests, accel);
+    f1 = GyroGSensitivityFromRests(first, accel);
+  } catch (const Error&) {
+    return std::nullopt;
+  }
+  // The first half's constant bias: the SEM-weighted mean, per axis.
+  Vector3d mean = Vector3d::Zero(), wsum = Vector3d::Zero();
+  auto weight = [](const StaticInterval& x, int i) {
+    const double s = x.mean.gyro_sem(i);
+    return s > 0 ? 1.0 / (s * s) : 1.0;
+  };
+  for (const auto& x : first)
+    for (int i = 0; i < 3; ++i) mean(i) += weight(x, i) * x.mean.gyro(i), wsum(i) += weight(x, i);
+  mean = mean.cwiseQuotient(wsum);
+  for (std::size_t k = h; k < rests.size(); ++k) {
+    const Vector3d f = CalibratedInput(accel, rests[k].mean.accel);
+    const Vector3d pred = f1.b0 + f1.g * f;
+    for (int i = 0; i < 3; ++i) {
+      c.holdout_ss_without += weight(rests[k], i) * std::pow(rests[k].mean.gyro(i) - mean(i), 2);
+      c.holdout_ss_with += weight(rests[k], i) * std::pow(rests[k].mean.gyro(i) - pred(i), 2);
+    }
+  }
+  c.used = c.fit.significant && c.holdout_ss_with < c.holdout_ss_without;
+  c.reason = fmt::format(
+      "gyro g-sensitivity {}: chi2 of the {} rests' gyro means {:.1f} for {} dof without it, {:.1f} for {} dof with it "
+      "(F test at 1 %: {}); fitted on the first {} rests it {} the other {} (sum of squares {:.1f} against {:.1f} for "
+      "a constant bias)",
+      c.used ? "used" : "left out", rests.size(), c.fit.chi2_without, c.fit.dof_without, c.fit.chi2_with,
+      c.fit.dof_with, c.fit.significant ? "significant" : "not significant", h,
+      c.holdout_ss_with < c.holdout_ss_without ? "predicts better" : "does not predict better",
+      rests.size() - h, c.holdout_ss_with, c.holdout_ss_without);
+  return c;
+}
+
+std::vector<double> AppliedGravityResiduals(const Recording& rec, const std::vector<StaticInterval>& rests,
+                                            const TriadCalibration& gyro, const TriadCalibration& accel) {
+  std::vector<double> out;
+  for (std::size_t k = 0; k + 1 < rests.size(); ++k) {
+    const std::size_t from = rests[k].i1 - 1, to = rests[k + 1].i0;
+    if (!(to > from) || to >= rec.size()) throw Error("applied gravity residual: rests overlap or are out of order");
+    Matrix3d R = Matrix3d::Identity();
+    Vector3d w0, f;
+    ApplyCalibration(&gyro, &accel, rec.gyro[from], rec.accel[from], &w0, &f);
+    for (std::size_t j = from; j < to; ++j) {
+      Vector3d w1;
+      ApplyCalibration(&gyro, &accel, rec.gyro[j + 1], rec.accel[j + 1], &w1, &f);
+      R = R * ExpSO3(0.5 * (w0 + w1) * (rec.t[j + 1] - rec.t[j]), nullptr);
+      w0 = w1;
+    }
+    const Vector3d v0 = CalibratedInput(accel, rests[k].mean.accel).normalized();
+    const Vector3d v1 = CalibratedInput(accel, rests[k + 1].mean.accel).normalized();
+    out.push_back(std::acos(std::clamp((R.transpose() * v0).dot(v1), -1.0, 1.0)));
+  }
+  return out;
 }
 
 Eigen::Matrix3d IntegrateRotation(const Recording& rec, std::size_t from, std::size_t to, const Eigen::Matrix3d& M,
@@ -539,6 +632,53 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
       ++h;
       c.turns.push_back(tc);
     }
+  }
+  {
+    // Time offset of the gyro channel behind the accelerometers (s), at the
+    // fitted map: its Jacobian column by central differences over one sample,
+    // then one Gauss-Newton step with every parameter free and its marginal
+    // 1-sigma (docs/rotation_integration.md#time-offset).
+    std::vector<double> dts;
+    for (std::size_t j = 1; j < rec.size(); j += std::max<std::size_t>(1, rec.size() / 1000)) dts.push_back(rec.t[j] - rec.t[j - 1]);
+    std::nth_element(dts.begin(), dts.begin() + static_cast<long>(dts.size() / 2), dts.end());
+    const double h = dts[dts.size() / 2];
+    VectorXd rp, rm;
+    const Recording ahead = ShiftGyro(rec, h), behind = ShiftGyro(rec, -h);
+    Problem pp = pb, pm = pb;
+    pp.rec = &ahead;
+    pm.rec = &behind;
+    Evaluate(pp, M, b, all, &rp, nullptr);
+    Evaluate(pm, M, b, all, &rm, nullptr);
+    const VectorXd jt = (rp - rm) / (2 * h);
+    MatrixXd Ja(J.rows(), pb.n + 1);
+    Ja << J, jt;
+    VectorXd Da = Ja.colwise().norm().transpose();
+    for (int i = 0; i < Da.size(); ++i) Da(i) = Da(i) > 0 ? 1.0 / Da(i) : 1.0;
+    const MatrixXd Jan = Ja * Da.asDiagonal();
+    const MatrixXd An = Jan.transpose() * Jan;
+    Eigen::SelfAdjointEigenSolver<MatrixXd> ea(An);
+    const double lmin = ea.eigenvalues().minCoeff(), lmax = ea.eigenvalues().maxCoeff();
+    c.time_offset_s = 0.0;
+    c.time_offset_sd_s = std::numeric_limits<double>::infinity();
+    std::string note;
+    if (jt.norm() > 0 && lmin > 1e-12 * lmax) {
+      const MatrixXd Ainv = An.inverse();
+      const VectorXd step = -(Da.asDiagonal() * (Ainv * (Jan.transpose() * r)));
+      const double var = s2 * Da(pb.n) * Da(pb.n) * Ainv(pb.n, pb.n);
+      c.time_offset_s = step(pb.n);
+      c.time_offset_sd_s = std::sqrt(std::max(0.0, var));
+    }
+    const double z = *c.time_offset_sd_s > 0 ? std::abs(*c.time_offset_s) / *c.time_offset_sd_s : 0.0;
+    const bool significant = std::isfinite(z) && z > 2.576;  // chi2(1) at 1 %
+    c.model_notes.push_back(fmt::format(
+        "accelerometer-gyro time offset (gyro behind) {:.3g} +- {:.3g} ms, {:.2f} sigma: {}", *c.time_offset_s * 1e3,
+        *c.time_offset_sd_s * 1e3, z,
+        significant ? "significant; not corrected: align the channels (shift the gyro column) and calibrate again"
+                    : "left out (not significant at 1 %)"));
+    if (significant)
+      c.warnings.push_back(fmt::format("the gyro channel lags the accelerometers by {:.3g} +- {:.3g} ms; strapcal does "
+                                       "not correct it: shift the gyro column by that much and calibrate again",
+                                       *c.time_offset_s * 1e3, *c.time_offset_sd_s * 1e3));
   }
   c.chi2 = chi2;
   c.dof = dof;

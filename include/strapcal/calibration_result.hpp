@@ -68,10 +68,23 @@ struct TriadCalibration {
   std::optional<Eigen::Vector3d> second_order;     ///< K2 (1/unit)
   std::optional<Eigen::Vector3d> second_order_sd;
   std::vector<TurnCheck> turns;         ///< rotation integration with whole turns: each turn, calibrated
-  /// Gyros (ferraris): g-sensitivity G ((rad/s)/(m/s^2)) estimated from the
-  /// faces and used through the motions; not applied by CalibratedInput.
+  /// Gyros: g-sensitivity G ((rad/s)/(m/s^2)), chosen by the data (the rests'
+  /// bias against their specific force). With it, `bias` is the bias at zero
+  /// specific force and the calibrated rate is CalibratedInput(y) - G f, f the
+  /// calibrated specific force of the same sample (ApplyCalibration).
   std::optional<Eigen::Matrix3d> g_sensitivity;
   std::optional<Eigen::Matrix3d> g_sensitivity_sd;  ///< 1-sigma ((rad/s)/(m/s^2))
+  /// Rotation integration: the rms gravity-direction residual over the
+  /// transitions (rad) that the file gives when applied (its one constant
+  /// bias and its g-sensitivity, ApplyCalibration), next to the fitted one in
+  /// `residuals` (whose bias may follow the rests, which no file can carry).
+  std::optional<double> applied_residual_rms_rad;
+  /// Rotation integration: the time by which the gyro channel lags the
+  /// accelerometer channel (s) and its 1-sigma, estimated at the fitted gyro
+  /// map (docs/rotation_integration.md#time-offset). Reported, not applied.
+  std::optional<double> time_offset_s, time_offset_sd_s;
+  /// Optional model terms the data chose or left out, and why (one sentence each).
+  std::vector<std::string> model_notes;
   CalibrationStatus status = CalibrationStatus::kNotRun;
   std::string message;                  ///< why status is not kConverged; "" when it is
   int iterations = 0;
@@ -97,6 +110,15 @@ struct TriadCalibration {
 /// x + K2∘x∘x = (y - B)/K is inverted first; then u = (I + E)^-1 x (unit:
 /// rad/s or m/s^2).
 Eigen::Vector3d CalibratedInput(const TriadCalibration& c, const Eigen::Vector3d& y);
+
+/// One raw sample of an IMU, calibrated (what `strapcal apply` writes): the
+/// specific force f = CalibratedInput(accel, y_accel) (m/s^2), or y_accel as
+/// given when `accel` is null; the rate w = CalibratedInput(gyro, y_gyro) -
+/// G f (rad/s) with the gyro's g-sensitivity G when it has one, or y_gyro as
+/// given when `gyro` is null. A gyro with G and no accelerometer calibration
+/// takes y_accel as m/s^2.
+void ApplyCalibration(const TriadCalibration* gyro, const TriadCalibration* accel, const Eigen::Vector3d& y_gyro,
+                      const Eigen::Vector3d& y_accel, Eigen::Vector3d* rate, Eigen::Vector3d* specific_force);
 
 /// Which procedure a recording was calibrated as, and why (calibrate.hpp,
 /// docs/procedure_recognition.md).
