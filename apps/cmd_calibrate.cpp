@@ -122,8 +122,10 @@ void AddCalibrate(CLI::App& app) {
   cmd->add_option("--sensor,-s", a->sensor, "gyro, accel or both (default: both; rate: gyro)")
       ->check(CLI::IsMember({"auto", "gyro", "accel", "both"}));
   cmd->add_option("--model", a->model,
-                  "Norm methods: m6, m9, m12q (default m6; detected rests m9). Known attitude: bias-scale, "
-                  "misalignment, second-order");
+                  "Norm methods: m6, m9, m12q (default m6 on a session). Known attitude: bias-scale, "
+                  "misalignment, second-order. auto (the default for recordings without a session): the richest "
+                  "model the rests identify (Fisher information); the result names what was left out and what to "
+                  "record to get it");
   cmd->add_option("--prior", a->prior,
                   "Factory parameters (JSON like truth.json, \"gyro\" and/or \"accel\"); default: the session's nominal values");
   cmd->add_option("--gravity", a->gravity, "Local gravity (m/s^2), instead of the session's or normal gravity");

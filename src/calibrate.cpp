@@ -71,6 +71,7 @@ struct Run {
   ImuModel spec;                       // noise specification (zero where no prior)
   bool detected = false;
   CalibrationResult r;
+  std::vector<std::string> left_out;   // --model auto: terms the design could not identify, and what to record
 
   std::vector<PositionMean> Means() const {
     std::vector<PositionMean> m;
@@ -94,8 +95,11 @@ bool Keep(Run& run, TriadCalibration c) {
   return ok;
 }
 
+// --model auto: given, or the default on detected rests (a recording without a session).
+bool AutoModel(const Run& run) { return run.o.model == "auto" || (run.o.model.empty() && !run.session); }
+
 NormModel NormModelOf(const Run& run) {
-  if (!run.o.model.empty()) return ParseNormModel(run.o.model);
+  if (!run.o.model.empty() && run.o.model != "auto") return ParseNormModel(run.o.model);
   return run.detected ? NormModel::kM9 : NormModel::kM6;
 }
 
@@ -121,6 +125,100 @@ NormOptions NormOptionsOf(const Run& run) {
   return no;
 }
 
+// Why a design did not identify a model, in a few words.
+std::string DesignShortfall(const DesignAnalysis& d) {
+  if (d.singular) return fmt::format("rank {} of {}", d.rank, d.n_parameters);
+  return fmt::format("largest dilution {:.3g} above 10", d.dilution.maxCoeff());
+}
+
+// What recording gets the terms of `richer` that `chosen` leaves out (a norm
+// design); `shortfall` says why the rests did not identify it.
+std::string NormLeftOut(Sensor s, NormModel richer, NormModel chosen, const std::string& shortfall) {
+  const std::string why = fmt::format("the rests do not identify model {} ({}), so model {} was fitted", ToString(richer),
+                                      shortfall, ToString(chosen));
+  if (shortfall.find("fewer than 3 left") != std::string::npos)
+    return fmt::format("{} terms of model {}: {}; record at least {} rests", s == Sensor::kGyro ? "gyro" : "accelerometer",
+                       ToString(richer), why, ParameterCount(richer) + 3);
+  if (s == Sensor::kGyro)
+    return fmt::format("gyro misalignment: {}; it needs rests with pairs of axes sharing Earth rate (tilted toward the "
+                       "Earth's axis), or turns between the rests (rotation integration)", why);
+  if (richer == NormModel::kM12q)
+    return fmt::format("accelerometer quadratic terms: {}; they need rests at intermediate tilts (each axis at several "
+                       "angles to gravity, not only 0 and 1 g), e.g. the multi-pose procedure", why);
+  return fmt::format("accelerometer misalignment: {}; it needs the face identities (--procedure ferraris: known "
+                     "attitude on the six faces) or tilted rests (pairs of axes sharing gravity, e.g. 45 deg about a "
+                     "horizontal axis)", why);
+}
+
+// The norm options of one triad: with --model auto, the richest model whose
+// design the means identify (docs/theory.md §5.4: no singular direction, every
+// dilution within max_dilution) with at least 3 rests more than its
+// parameters (so that its chi2 can check it); the richer ones go to run.left_out.
+NormOptions NormOptionsFor(Run& run, Sensor s, const std::vector<PositionMean>& means, double R,
+                           const TriadModel& prior) {
+  NormOptions no = NormOptionsOf(run);
+  if (!AutoModel(run)) return no;
+  if (run.o.method == Method::kNormIterative) {
+    no.model = NormModel::kM6;  // the paper's iteration has no other model
+    return no;
+  }
+  std::vector<NormModel> models = {NormModel::kM12q, NormModel::kM9, NormModel::kM6};
+  if (s == Sensor::kGyro) models.erase(models.begin());  // a quadratic at Earth rate is never seen
+  std::vector<std::pair<NormModel, std::string>> refused;
+  for (NormModel m : models) {
+    no.model = m;
+    if (m == NormModel::kM6) break;  // the last resort: its own check refuses it, as before
+    if (means.size() < static_cast<std::size_t>(ParameterCount(m) + 3)) {
+      refused.emplace_back(m, fmt::format("{} rests for {} parameters: fewer than 3 left to check the fit", means.size(),
+                                          ParameterCount(m)));
+      continue;
+    }
+    NormOptions trial = no;
+    trial.accept_weak_design = false;
+    const DesignAnalysis d = AnalyzeDesign(s, means, R, prior, trial);
+    if (!d.singular && !d.weak) break;
+    refused.emplace_back(m, DesignShortfall(d));
+  }
+  // Name the first term group that is missing (m9's misalignment before m12q's quadratic).
+  for (auto it = refused.rbegin(); it != refused.rend(); ++it) {
+    run.left_out.push_back(NormLeftOut(s, it->first, no.model, it->second));
+    if (s == Sensor::kAccel && it->first == NormModel::kM9) break;  // m12q also needs m9's terms: one message
+  }
+  return no;
+}
+
+// Known-attitude with --model auto: second order where the faces separate
+// it, else misalignment, else bias and scale factor; what was dropped goes to run.left_out.
+// `ko->model` is set to the model fitted.
+KnownAttitudeResult KnownAttitudeAuto(Run& run, const std::vector<PositionMean>& means, KnownAttitudeOptions* ko) {
+  const KnownAttitudeModel models[] = {KnownAttitudeModel::kSecondOrder, KnownAttitudeModel::kMisalignment,
+                                       KnownAttitudeModel::kBiasScale};
+  const char* sensor = ko->sensor == Sensor::kGyro ? "gyro" : "accelerometer";
+  std::string refused;
+  for (KnownAttitudeModel m : models) {
+    ko->model = m;
+    try {
+      KnownAttitudeResult r = KnownAttitudeCalibrate(means, run.site.site, *ko);
+      if (!refused.empty())
+        run.left_out.push_back(fmt::format("{} {}: the positions do not identify it, so model {} was fitted; "
+                                           "record more attitudes (each axis up and down, and tilted between)",
+                                           sensor, refused, ToString(m)));
+      if (!r.second_order_dropped.empty()) {
+        std::string axes;
+        for (int i : r.second_order_dropped) axes += std::string(axes.empty() ? "" : ", ") + "xyz"[i];
+        run.left_out.push_back(fmt::format("{} second-order term on axis {}: the positions cannot separate it from "
+                                           "bias and scale factor; record that axis at more than two inputs (up, "
+                                           "down and tilted)", sensor, axes));
+      }
+      return r;
+    } catch (const Error& e) {
+      if (m == KnownAttitudeModel::kBiasScale) throw;
+      refused = fmt::format("model {} ({})", ToString(m), e.what());
+    }
+  }
+  throw Error("unreachable");
+}
+
 // The accelerometer calibration that tilt-aided and rotation integration use.
 bool AccelForGyro(Run& run, const std::vector<PositionMean>& means, const NormOptions& no, TriadCalibration* acc) {
   if (run.o.accel_calibration) {
@@ -131,9 +229,10 @@ bool AccelForGyro(Run& run, const std::vector<PositionMean>& means, const NormOp
     *acc = *run.r.accel;
     return true;
   }
-  NormOptions oa = no;
-  if (oa.model == NormModel::kM12q) oa.model = NormModel::kM9;
-  TriadCalibration c = NormLM(Sensor::kAccel, means, run.site.site.gravity_mps2, NormPrior(run, Sensor::kAccel, means), oa);
+  const TriadModel prior = NormPrior(run, Sensor::kAccel, means);
+  NormOptions oa = AutoModel(run) ? NormOptionsFor(run, Sensor::kAccel, means, run.site.site.gravity_mps2, prior) : no;
+  if (oa.model == NormModel::kM12q && !AutoModel(run)) oa.model = NormModel::kM9;
+  TriadCalibration c = NormLM(Sensor::kAccel, means, run.site.site.gravity_mps2, prior, oa);
   if (!c.converged() && run.o.method == Method::kTiltAided)
     c.message += "\ntilt-aided takes the vertical from the accelerometers: calibrate them on a design that sees them "
                  "(e.g. best6 or paper24) and give that result with --accel-calibration FILE";
@@ -163,6 +262,10 @@ void RunKnownAttitude(Run& run, bool gyro, bool accel) {
     if (!(s == Sensor::kGyro ? gyro : accel)) continue;
     KnownAttitudeOptions ko;
     ko.sensor = s;
+    if (run.o.model == "auto") {
+      if (!Keep(run, KnownAttitudeAuto(run, means, &ko).calibration)) return;
+      continue;
+    }
     if (!run.o.model.empty()) ko.model = ParseKnownAttitudeModel(run.o.model);
     else ko.model = s == Sensor::kAccel ? KnownAttitudeModel::kMisalignment : KnownAttitudeModel::kBiasScale;
     if (!Keep(run, KnownAttitudeCalibrate(means, run.site.site, ko).calibration)) return;
@@ -180,7 +283,18 @@ void RunNorm(Run& run, bool gyro, bool accel, GyroMethod gm) {
     if (gm == GyroMethod::kRotationIntegration) return RunRotationIntegration(run, means, no);
     NormOptions og = no;
     if (og.model == NormModel::kM12q) og.model = NormModel::kM9;  // the gyro model stays m6 or m9
-    Keep(run, TiltAidedGyro(means, acc, run.site.site, NormPrior(run, Sensor::kGyro, means), og));
+    const TriadModel gprior = NormPrior(run, Sensor::kGyro, means);
+    if (AutoModel(run)) {
+      og.model = NormModel::kM9;
+      NormOptions trial = og;
+      trial.accept_weak_design = false;
+      const DesignAnalysis d = AnalyzeTiltAidedDesign(means, acc, run.site.site, gprior, trial);
+      if (d.singular || d.weak) {
+        og.model = NormModel::kM6;
+        run.left_out.push_back(NormLeftOut(Sensor::kGyro, NormModel::kM9, NormModel::kM6, DesignShortfall(d)));
+      }
+    }
+    Keep(run, TiltAidedGyro(means, acc, run.site.site, gprior, og));
     if (run.o.accel_calibration) run.r.accel = acc;
     return;
   }
@@ -189,7 +303,8 @@ void RunNorm(Run& run, bool gyro, bool accel, GyroMethod gm) {
     if (s == Sensor::kGyro && gm == GyroMethod::kRotationIntegration) return RunRotationIntegration(run, means, no);
     const double R = s == Sensor::kGyro ? run.site.site.earth_rate_radps : run.site.site.gravity_mps2;
     const TriadModel prior = NormPrior(run, s, means);
-    TriadCalibration c = m == Method::kNormIterative ? NormIterative(s, means, R, prior, no) : NormLM(s, means, R, prior, no);
+    const NormOptions ns = NormOptionsFor(run, s, means, R, prior);
+    TriadCalibration c = m == Method::kNormIterative ? NormIterative(s, means, R, prior, ns) : NormLM(s, means, R, prior, ns);
     if (!Keep(run, std::move(c))) return;
   }
 }
@@ -269,8 +384,9 @@ void RunFerraris(Run& run, const ProcedureRecognition& pr, ProcedureReport* rep)
   } else {
     KnownAttitudeOptions ko;
     ko.sensor = Sensor::kAccel;
-    ko.model = o.model.empty() ? KnownAttitudeModel::kSecondOrder : ParseKnownAttitudeModel(o.model);
-    acc = KnownAttitudeCalibrate(faces, run.site.site, ko).calibration;
+    const bool automatic = o.model.empty() || o.model == "auto";
+    if (!automatic) ko.model = ParseKnownAttitudeModel(o.model);
+    acc = (automatic ? KnownAttitudeAuto(run, faces, &ko) : KnownAttitudeCalibrate(faces, run.site.site, ko)).calibration;
     rep->accel_method = fmt::format("known-attitude, model {}, on the {} faces found from the specific force",
                                     ToString(ko.model), faces.size());
     if (!want_accel) rep->accel_method += " (for the gravity directions only)";
@@ -317,6 +433,7 @@ void RunFerraris(Run& run, const ProcedureRecognition& pr, ProcedureReport* rep)
         gs.chi2_without, gs.dof_without, gs.chi2_with, gs.dof_with));
   rep->left_out.push_back("accelerometer terms beyond second order (cubic, cross-quadratic): need tilted rests, e.g. "
                           "the multi-pose procedure");
+  rep->left_out.insert(rep->left_out.begin(), run.left_out.begin(), run.left_out.end());
 }
 
 void ResolvePrior(Run& run, const std::optional<ImuModel>& nominal, const Prior& prior) {
@@ -398,7 +515,10 @@ std::string CalibrateOptions::Validate() const {
   if (height_m && !std::isfinite(*height_m)) return fmt::format("invalid option: height = {} (m); expected finite", *height_m);
   if (height_m && !latitude_deg) return "invalid option: --height needs --latitude (normal gravity at that site)";
   try {
-    if (IsNormMethod(method) && !model.empty()) {
+    if (model == "auto") {
+      if (method == Method::kRate)
+        return "method rate has no --model (it fits scale factor, cross-coupling and bias); drop --model auto";
+    } else if (IsNormMethod(method) && !model.empty()) {
       const NormModel m = ParseNormModel(model);
       if (method == Method::kNormIterative && m != NormModel::kM6)
         return "method norm-iterative fits the paper's model m6 only; use norm-lm for m9 or m12q";
@@ -434,18 +554,49 @@ CalibrationResult Calibrate(const Session& session, const Recording& recording, 
   Session resolved = session;  // sample windows as times, for every method alike
   ResolveWindows(&resolved, recording);
   CheckSessionWindows(resolved, recording);
-  Run run{recording, &resolved, {}, ResolveSite(session.site, options), options, {}, {}, false, {}};
+  Run run{recording, &resolved, {}, ResolveSite(session.site, options), options, {}, {}, false, {}, {}};
   ResolvePrior(run, session.nominal, prior);
   if (options.method != Method::kRate)
     run.intervals = AverageSessionWindows(recording, resolved, options.trim_s, 20, &run.spec);
   return Finish(run);
 }
 
+namespace {
+// A recording without a session and without a procedure: its rests detected
+// with a long first rest; --model auto's omissions go to *left_out.
+CalibrationResult CalibrateDetected(const Recording& recording, const CalibrateOptions& options, const Prior& prior,
+                                    std::vector<std::string>* left_out) {
+  if (!IsNormMethod(options.method))
+    throw UsageError(fmt::format("method {} needs the commanded attitudes of a session; on a recording without one, "
+                                 "use a norm method (norm-lm, norm-iterative, tilt-aided), or give --session FILE with "
+                                 "orientations (docs/session.md)", ToString(options.method)));
+  CheckRecording(recording);
+  Run run{recording, nullptr, {}, ResolveSite(std::nullopt, options), options, {}, {}, true, {}, {}};
+  if (!run.site.gravity) throw UsageError(fmt::format("calibrate RECORDING... needs the local gravity: {}", kGravityAdvice));
+  ResolvePrior(run, std::nullopt, prior);
+  StaticDetectorOptions det = options.detector;
+  det.reference = run.site.site.gravity_mps2;
+  if (options.model == "m6") det.criterion_model = "m6";  // the m9 criterion would refuse what m6 can use
+  try {
+    run.intervals = DetectStatic(recording, det).intervals;
+  } catch (const Error&) {
+    // --model auto: axis-aligned faces leave the m9 criterion weak; choose the threshold by m6.
+    if (!AutoModel(run) || det.criterion_model != "m9") throw;
+    det.criterion_model = "m6";
+    run.intervals = DetectStatic(recording, det).intervals;
+  }
+  if (prior.gyro || prior.accel) AddFlickerFloor(&run.intervals, run.spec);
+  CalibrationResult r = Finish(run);
+  *left_out = run.left_out;
+  return r;
+}
+}  // namespace
+
 // A recording calibrated by procedure (options.procedure): detection without
 // a long first rest, recognition, then the procedure's methods.
 CalibrationResult CalibrateByProcedure(const Recording& recording, const CalibrateOptions& options, const Prior& prior) {
   CheckRecording(recording);
-  Run run{recording, nullptr, {}, ResolveSite(std::nullopt, options), options, {}, {}, true, {}};
+  Run run{recording, nullptr, {}, ResolveSite(std::nullopt, options), options, {}, {}, true, {}, {}};
   if (!run.site.gravity) throw UsageError(fmt::format("calibrate RECORDING... needs the local gravity: {}", kGravityAdvice));
   ResolvePrior(run, std::nullopt, prior);
   StaticDetectorOptions det = options.detector;
@@ -492,13 +643,17 @@ CalibrationResult CalibrateByProcedure(const Recording& recording, const Calibra
     CalibrateOptions o2 = options;
     o2.procedure.reset();
     CalibrationResult r;
+    std::vector<std::string> left_out;
     try {
-      r = Calibrate(recording, o2, prior);
+      r = CalibrateDetected(recording, o2, prior, &left_out);
     } catch (const Error&) {
       // Today's detection needs a long first rest: keep the procedure's rests.
       run.r.method = ToString(options.method);
+      run.left_out.clear();
       r = Finish(run);
+      left_out = run.left_out;
     }
+    rep.left_out = left_out;
     rep.accel_method = r.accel ? r.accel->model + " norm (" + r.method + ") on the detected rests" : "";
     rep.gyro_method = r.gyro ? std::string("rotation integration (") + ToString(options.gyro_bias) + " bias)" : "";
     rep.left_out.push_back("gyro g-sensitivity and the accelerometer-gyro time offset: not modelled yet; a chi2 above "
@@ -509,6 +664,7 @@ CalibrationResult CalibrateByProcedure(const Recording& recording, const Calibra
   if (p == RecordedProcedure::kSixRest) {
     run.detected = false;  // long quiet rests: the session path (m6 by default, gyros by the method itself)
     CalibrationResult r = Finish(run);
+    rep.left_out = run.left_out;
     rep.accel_method = r.accel ? r.accel->model + " " + r.method : "";
     rep.gyro_method = r.gyro ? r.gyro->model + " " + r.method + " (Earth rate)" : "";
     r.procedure = rep;
@@ -529,19 +685,10 @@ CalibrationResult CalibrateByProcedure(const Recording& recording, const Calibra
 CalibrationResult Calibrate(const Recording& recording, const CalibrateOptions& options, const Prior& prior) {
   if (const std::string e = options.Validate(); !e.empty()) throw UsageError(e);
   if (options.procedure) return CalibrateByProcedure(recording, options, prior);
-  if (!IsNormMethod(options.method))
-    throw UsageError(fmt::format("method {} needs the commanded attitudes of a session; on a recording without one, "
-                                 "use a norm method (norm-lm, norm-iterative, tilt-aided), or give --session FILE with "
-                                 "orientations (docs/session.md)", ToString(options.method)));
-  CheckRecording(recording);
-  Run run{recording, nullptr, {}, ResolveSite(std::nullopt, options), options, {}, {}, true, {}};
-  if (!run.site.gravity) throw UsageError(fmt::format("calibrate RECORDING... needs the local gravity: {}", kGravityAdvice));
-  ResolvePrior(run, std::nullopt, prior);
-  StaticDetectorOptions det = options.detector;
-  det.reference = run.site.site.gravity_mps2;
-  run.intervals = DetectStatic(recording, det).intervals;
-  if (prior.gyro || prior.accel) AddFlickerFloor(&run.intervals, run.spec);
-  return Finish(run);
+  std::vector<std::string> left_out;
+  CalibrationResult r = CalibrateDetected(recording, options, prior, &left_out);
+  for (const auto& l : left_out) r.warnings.push_back("--model auto left out " + l);
+  return r;
 }
 
 CalibrationResult CalibrateSession(const std::string& session_path, const CalibrateOptions& options,

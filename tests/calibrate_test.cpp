@@ -115,7 +115,7 @@ TEST(Calibrate, AMemsRecordingWithoutSessionFindsItsRestsAndIntegratesTheGyros) 
   const CalibrationResult r = Calibrate(rec, o);
   ASSERT_EQ(r.status, CalibrationStatus::kConverged) << r.message;
   EXPECT_EQ(r.positions.size(), 24u);
-  EXPECT_EQ(r.accel->model, "m9");
+  EXPECT_EQ(r.accel->model, "m12q");  // --model auto: paper24's tilted rests identify the quadratic terms
   EXPECT_EQ(r.gyro->model, "rotation-integration");
   // The norm sees the accelerometers in their triangular convention; its scale factors against truth's.
   const TriadModel acc = TriangularEquivalent(LoadTruthForComparison(dir + "/truth.json").accel);

@@ -5,8 +5,10 @@
 #include <Eigen/Dense>
 #include <cmath>
 #include <filesystem>
+#include <functional>
 
 #include "strapcal/atomic_file.hpp"
+#include "strapcal/calibrate.hpp"
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/known_attitude.hpp"
 #include "strapcal/norm_calibration.hpp"
@@ -30,10 +32,11 @@ struct Sim {
 };
 
 Sim Simulate(const std::string& imu, const std::string& procedure, std::uint64_t seed, double placement_deg,
-             double rate_hz = 20, double dwell_s = 300) {
+             double rate_hz = 20, double dwell_s = 300, const std::function<void(ImuPreset&)>& edit = {}) {
   Sim s;
   const Site site = Site::At(43.88, 220.0);
   s.imu = MakeImuPreset(imu, seed);
+  if (edit) edit(s.imu);
   SimulationOptions o;
   o.seed = seed;
   o.rate_hz = rate_hz;
@@ -201,4 +204,88 @@ TEST(EndToEnd, NonOrthogonalityFittedWithM6IsFlaggedByChiSquareAndM9FitsIt) {
   const TriadCalibration m9 = NormLM(Sensor::kAccel, pos, s.session.site->gravity_mps2, s.session.nominal->accel, o);
   EXPECT_TRUE(m6.model_rejected) << "chi2 " << m6.chi2 << " dof " << m6.dof;
   EXPECT_FALSE(m9.model_rejected) << "chi2 " << m9.chi2 << " dof " << m9.dof;
+}
+
+// --model auto (the default on a recording without a session): the richest
+// norm model the detected rests identify, the others named with what to record.
+namespace {
+struct AutoRun {
+  Sim sim;
+  CalibrationResult r;
+};
+AutoRun CalibrateRecordingWithModelAuto(const std::string& procedure, std::uint64_t seed,
+                                        const std::function<void(ImuPreset&)>& edit = {}) {
+  AutoRun a{Simulate("mems", procedure, seed, 1.0, 20, 60, edit), {}};
+  CalibrateOptions o;
+  o.method = Method::kNormLM;
+  o.gravity_mps2 = a.sim.session.site->gravity_mps2;
+  Prior prior;  // the datasheet values: their flicker floor goes into every rest's sigma
+  prior.accel = a.sim.session.nominal->accel;
+  prior.gyro = a.sim.session.nominal->gyro;
+  a.r = Calibrate(a.sim.rec, o, prior);
+  return a;
+}
+std::string LeftOut(const CalibrationResult& r) {
+  std::string s;
+  for (const auto& w : r.warnings)
+    if (w.rfind("--model auto left out", 0) == 0) s += w + "\n";
+  return s;
+}
+// Scale factor, bias (the session's), and what else the model fitted, against truth in the norm's convention.
+void ExpectAccelWithin(const TriadCalibration& a, const Sim& s, double k, const std::string& what) {
+  const TriadModel t = TriangularEquivalent(s.truth.imu.accel);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_LT(std::abs(a.scale_factor(i) - t.scale_factor(i)), k * a.scale_factor_sd(i)) << what << " K" << i;
+    EXPECT_LT(std::abs(a.bias(i) - s.truth.accel_session_bias(i)), k * a.bias_sd(i)) << what << " B" << i;
+  }
+  if (a.misalignment)
+    for (auto [i, j] : {std::pair{0, 1}, {0, 2}, {1, 2}})
+      EXPECT_LT(std::abs((*a.misalignment)(i, j) - t.misalignment(i, j)), k * (*a.misalignment_sd)(i, j)) << what << " E" << i << j;
+  if (a.second_order)
+    for (int i = 0; i < 3; ++i)
+      EXPECT_LT(std::abs((*a.second_order)(i) - t.second_order(i)), k * (*a.second_order_sd)(i)) << what << " K2" << i;
+}
+}  // namespace
+
+TEST(ModelAuto, AxisAlignedFacesFallBackToM6AndSayMisalignmentNeedsFaceIdentitiesOrTiltedRests) {
+  const double k = test::SigmaBound(5 * 6);
+  for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+    // m6 is the truth's family here: no quadratic term (a misalignment of mrad moves the norm of a face by ~1e-6).
+    const AutoRun a = CalibrateRecordingWithModelAuto("cube24", seed, [](ImuPreset& p) { p.truth.accel.second_order.setZero(); });
+    ASSERT_EQ(a.r.status, CalibrationStatus::kConverged) << a.r.message;
+    ASSERT_TRUE(a.r.accel);
+    EXPECT_EQ(a.r.accel->model, "m6") << "seed " << seed;
+    const std::string l = LeftOut(a.r);
+    EXPECT_NE(l.find("accelerometer misalignment: the rests do not identify model m9"), std::string::npos) << l;
+    EXPECT_NE(l.find("it needs the face identities (--procedure ferraris"), std::string::npos) << l;
+    EXPECT_NE(l.find("or tilted rests"), std::string::npos) << l;
+    ExpectAccelWithin(*a.r.accel, a.sim, k, "seed " + std::to_string(seed));
+  }
+}
+
+TEST(ModelAuto, TiltedRestsKeepM12qWhenTheyIdentifyIt) {
+  const double k = test::SigmaBound(5 * 12);
+  for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+    const AutoRun a = CalibrateRecordingWithModelAuto("paper24", seed);
+    ASSERT_EQ(a.r.status, CalibrationStatus::kConverged) << a.r.message;
+    ASSERT_TRUE(a.r.accel);
+    EXPECT_EQ(a.r.accel->model, "m12q") << "seed " << seed;
+    EXPECT_EQ(LeftOut(a.r), "");
+    ASSERT_TRUE(a.r.accel->second_order);
+    ExpectAccelWithin(*a.r.accel, a.sim, k, "seed " + std::to_string(seed));
+  }
+}
+
+TEST(ModelAuto, TwelveRestsFallBackToM9AndAskForFifteen) {
+  const double k = test::SigmaBound(5 * 9);
+  for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+    const AutoRun a = CalibrateRecordingWithModelAuto("tilted12", seed, [](ImuPreset& p) { p.truth.accel.second_order.setZero(); });
+    ASSERT_EQ(a.r.status, CalibrationStatus::kConverged) << a.r.message;
+    ASSERT_TRUE(a.r.accel);
+    EXPECT_EQ(a.r.accel->model, "m9") << "seed " << seed;
+    const std::string l = LeftOut(a.r);
+    EXPECT_NE(l.find("model m12q (12 rests for 12 parameters: fewer than 3 left to check the fit)"), std::string::npos) << l;
+    EXPECT_NE(l.find("record at least 15 rests"), std::string::npos) << l;
+    ExpectAccelWithin(*a.r.accel, a.sim, k, "seed " + std::to_string(seed));
+  }
 }

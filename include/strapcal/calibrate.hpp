@@ -98,9 +98,16 @@ Prior PriorFromJsonText(const std::string& text, const std::string& file);
 struct CalibrateOptions {
   Method method = Method::kNormLM;            ///< --method
   SensorChoice sensor = SensorChoice::kAuto;  ///< --sensor; auto: gyro for rate, else both
-  /// --model. Norm methods: m6, m9, m12q ("" = m6 on session windows, m9 on
-  /// detected rests). Known-attitude methods: bias-scale, misalignment,
-  /// second-order ("" = misalignment for accelerometers, bias-scale for gyros).
+  /// --model. Norm methods: m6, m9, m12q ("" = m6 on session windows).
+  /// Known-attitude methods: bias-scale, misalignment, second-order ("" =
+  /// misalignment for accelerometers, bias-scale for gyros, on a session).
+  /// "auto" (and "" on a recording without a session): the richest model the
+  /// positions identify: for norm methods the first of m12q, m9, m6 (gyros:
+  /// m9, m6; norm-iterative: m6) whose normalized Fisher information is
+  /// neither singular nor weak (AnalyzeDesign, docs/theory.md §5.4); for
+  /// known attitude the first of second-order, misalignment, bias-scale that
+  /// the positions determine. What was left out, why, and what to record to
+  /// get it is in result.procedure.left_out (or a warning without a procedure).
   std::string model;
   GyroMethod gyro_method = GyroMethod::kAuto;                 ///< --gyro-method
   GyroBiasMode gyro_bias = GyroBiasMode::kRestInterpolated;   ///< --gyro-bias (rotation integration)
