@@ -662,7 +662,11 @@ CalibrationResult CalibrateByProcedure(const Recording& recording, const Calibra
     return r;
   }
   if (p == RecordedProcedure::kSixRest) {
-    run.detected = false;  // long quiet rests: the session path (m6 by default, gyros by the method itself)
+    // Long quiet rests: the session path (gyros by the method itself), on the
+    // whole still spans less --trim, as a session's windows.
+    run.intervals = TrimToGyroRest(recording, WidenToStillSpan(recording, found.intervals, det, options.trim_s));
+    if (prior.gyro || prior.accel) AddFlickerFloor(&run.intervals, run.spec);
+    run.detected = false;
     CalibrationResult r = Finish(run);
     rep.left_out = run.left_out;
     rep.accel_method = r.accel ? r.accel->model + " " + r.method : "";

@@ -66,6 +66,18 @@ std::string ProcedureRecognition::BriefReport() const {
                      aligned_rests, distinct_faces, motions.size(), whole_turns, reason);
 }
 
+namespace {
+// z with P(|N(0,1)| > z) = p, by bisection.
+double TwoSidedNormalBound(double p) {
+  double lo = 0, hi = 40;
+  for (int i = 0; i < 200; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    (std::erfc(mid / std::sqrt(2.0)) > p ? lo : hi) = mid;
+  }
+  return hi;
+}
+}  // namespace
+
 std::vector<StaticInterval> TrimToGyroRest(const Recording& rec, const std::vector<StaticInterval>& rests, int smooth,
                                            double k_sigma, std::size_t min_samples) {
   std::vector<StaticInterval> out;
@@ -87,7 +99,13 @@ std::vector<StaticInterval> TrimToGyroRest(const Recording& rec, const std::vect
       for (std::size_t j = 0; j < n; ++j) v[j] = std::abs(v[j] - med(a));
       mad(a) = std::max(1.4826 * Median(v), std::isfinite(quantum) ? 0.5 * quantum : 0.0);
     }
-    const Eigen::Vector3d limit = k_sigma * mad / std::sqrt(static_cast<double>(smooth));
+    // k_sigma, raised so that noise alone crosses it in the whole rest with probability 1e-3
+    // (Bonferroni over the 3n moving means, a bound for overlapping ones): on a 120 s FOG rest
+    // a fixed 4 sigma was crossed by chance in about one rest of three, and the longest quiet
+    // run then cut a still rest in two (six-rest means from half their samples).
+    const double tests = 3.0 * static_cast<double>(n);
+    const double k = std::max(k_sigma, TwoSidedNormalBound(1e-3 / tests));
+    const Eigen::Vector3d limit = k * mad / std::sqrt(static_cast<double>(smooth));
     // Quiet flags of the moving mean centred on each sample.
     const std::size_t h = static_cast<std::size_t>(smooth / 2);
     std::vector<char> quiet(n, 0);

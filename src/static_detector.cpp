@@ -206,6 +206,32 @@ nlohmann::ordered_json Vec(const Eigen::Vector3d& v) { return nlohmann::ordered_
 
 }  // namespace
 
+std::vector<StaticInterval> WidenToStillSpan(const Recording& rec, const std::vector<StaticInterval>& intervals,
+                                             const StaticDetectorOptions& o, double session_trim_s) {
+  std::vector<StaticInterval> out;
+  const std::size_t h = static_cast<std::size_t>(o.window_samples / 2), n = rec.size();
+  for (std::size_t k = 0; k < intervals.size(); ++k) {
+    const StaticInterval& iv = intervals[k];
+    // The still span: the detected interval, its edge trim, and half a window.
+    std::size_t a = rec.LowerIndex(rec.t[iv.i0] - o.trim_s);
+    std::size_t b = std::min(n, rec.LowerIndex(rec.t[iv.i1 - 1] + o.trim_s) + 1);
+    a = a > h ? a - h : 0;
+    b = std::min(n, b + h);
+    if (k > 0) a = std::max(a, intervals[k - 1].i1);
+    if (k + 1 < intervals.size()) b = std::min(b, intervals[k + 1].i0);
+    // Less the session's trim.
+    const std::size_t a2 = rec.LowerIndex(rec.t[a] + session_trim_s);
+    std::size_t b2 = b;
+    while (b2 > a2 && rec.t[b2 - 1] > rec.t[b - 1] - session_trim_s) --b2;
+    StaticInterval w = iv;
+    if (b2 > a2 + 1) w.i0 = a2, w.i1 = b2;
+    w.mean = AverageWindow(rec, w.i0, w.i1);
+    w.mean.label = iv.mean.label;
+    out.push_back(w);
+  }
+  return out;
+}
+
 StaticDetection DetectStatic(const Recording& rec, const StaticDetectorOptions& o) {
   if (const std::string e = o.Validate(); !e.empty()) throw UsageError(e);
   const std::size_t n = rec.size();

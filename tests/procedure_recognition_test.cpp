@@ -10,6 +10,7 @@
 #include <fmt/format.h>
 #include <fstream>
 #include <functional>
+#include <iostream>
 
 #include "strapcal/calibrate.hpp"
 #include "strapcal/simulator.hpp"
@@ -98,6 +99,57 @@ TEST(ProcedureRecognition, RecognisesTheSixRestsOfASimulatedFog) {
   const ProcedureRecognition pr = RecognizeProcedure(s.rec, rests);
   EXPECT_EQ(pr.procedure, RecordedProcedure::kSixRest) << pr.BriefReport();
   EXPECT_EQ(pr.faces.size(), 6u);
+}
+
+// The paper's six FOG rests recorded without a session: the rests detected,
+// widened to their still spans less the session's 2 s trim (and cut to where
+// the gyros are still), lie inside the true rests and cover nearly all of the
+// session's windows, and norm-iterative on them gives the session run's
+// estimates within 0.2 of its sigma.
+TEST(SixRestCalibration, NormIterativeOnDetectedRestsMatchesTheSessionRunWithinAFifthOfASigma) {
+  double worst = 0;
+  for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+    const Sim s = SimulateProcedure("six-rest", "paper-fog", seed, 50);
+    Prior prior;
+    prior.gyro = s.session.nominal->gyro;
+    prior.accel = s.session.nominal->accel;
+    // The rests themselves, as calibrate finds them, against the true windows.
+    StaticDetectorOptions det;
+    det.init_s = 0;
+    det.min_intervals = 6;
+    det.reference = s.truth.site.gravity_mps2;
+    det.criterion_model = "stable";
+    const auto rests = TrimToGyroRest(s.rec, WidenToStillSpan(s.rec, DetectStatic(s.rec, det).intervals, det, 2.0));
+    ASSERT_EQ(rests.size(), s.session.positions.size()) << "seed " << seed;
+    for (std::size_t k = 0; k < rests.size(); ++k) {
+      const auto& p = s.session.positions[k];
+      const double a = s.rec.t[rests[k].i0], b = s.rec.t[rests[k].i1 - 1];
+      EXPECT_GE(a, p.start_s) << "seed " << seed << " rest " << k << ": starts in the motion before";
+      EXPECT_LE(b, p.end_s) << "seed " << seed << " rest " << k << ": ends in the motion after";
+      EXPECT_GT(b - a, 0.99 * (p.end_s - p.start_s - 4)) << "seed " << seed << " rest " << k << ": [" << a << ", " << b
+                                                          << "] of [" << p.start_s << ", " << p.end_s << "]";
+    }
+    CalibrateOptions o = ByProcedure();
+    o.method = Method::kNormIterative;
+    const CalibrationResult r = Calibrate(s.rec, o, prior);
+    ASSERT_EQ(r.status, CalibrationStatus::kConverged) << r.message;
+    ASSERT_TRUE(r.procedure);
+    EXPECT_EQ(r.procedure->name, "six-rest");
+    EXPECT_TRUE(r.procedure->recognized);
+    CalibrateOptions os;
+    os.method = Method::kNormIterative;
+    const CalibrationResult ref = Calibrate(s.session, s.rec, os, prior);
+    ASSERT_EQ(ref.status, CalibrationStatus::kConverged) << ref.message;
+    for (const auto& [c, e] : {std::pair{&*r.gyro, &*ref.gyro}, std::pair{&*r.accel, &*ref.accel}})
+      for (int i = 0; i < 3; ++i) {
+        const double zk = std::abs(c->scale_factor(i) - e->scale_factor(i)) / e->scale_factor_sd(i);
+        const double zb = std::abs(c->bias(i) - e->bias(i)) / e->bias_sd(i);
+        worst = std::max({worst, zk, zb});
+        EXPECT_LT(zk, 0.2) << "seed " << seed << " " << ToString(c->sensor) << " K" << i;
+        EXPECT_LT(zb, 0.2) << "seed " << seed << " " << ToString(c->sensor) << " B" << i;
+      }
+  }
+  std::cout << "[ six-rest ] largest |detected - session| over 5 seeds: " << worst << " sigma\n";
 }
 
 // Ferraris on a simulated MEMS: every parameter within 3.5 reported sigma of

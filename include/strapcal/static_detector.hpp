@@ -85,6 +85,17 @@ std::vector<double> MovingVarianceNorm(std::span<const Eigen::Vector3d> x, int w
 std::vector<StaticInterval> IntervalsBelow(const Recording& rec, const std::vector<double>& s, double threshold,
                                            const StaticDetectorOptions& options);
 
+/// Each interval widened to the whole still span its detection proves: every
+/// window centred in it was below the threshold, so every sample of those
+/// windows was still; the interval [i0, i1) found after the edge trim grows
+/// by options.trim_s and h = window_samples/2 at each end (never past the
+/// recording or into a neighbour), then loses `session_trim_s` at each end, as a
+/// session's window does; means recomputed, labels kept. Long rests of a FOG
+/// then give the means of the session run (the detected rest alone is 2.5 s
+/// shorter at 50 Hz).
+std::vector<StaticInterval> WidenToStillSpan(const Recording& rec, const std::vector<StaticInterval>& intervals,
+                                             const StaticDetectorOptions& options, double session_trim_s);
+
 /// Axis-aligned ellipsoid fit of the position means to ‖(y - B)/K‖ = R
 /// (linear least squares in [y², y, 1]): a starting point for the norm fit
 /// that needs no factory values. K > 0 (a norm cannot see signs).
