@@ -387,6 +387,13 @@ void RunFerraris(Run& run, const ProcedureRecognition& pr, ProcedureReport* rep)
     const bool automatic = o.model.empty() || o.model == "auto";
     if (!automatic) ko.model = ParseKnownAttitudeModel(o.model);
     acc = (automatic ? KnownAttitudeAuto(run, faces, &ko) : KnownAttitudeCalibrate(faces, run.site.site, ko)).calibration;
+    // Short rests show only their white noise; the bias wander between them is the prior's flicker floor.
+    if (acc.model_rejected && !(run.prior[1] && run.spec.accel.bias_instability.maxCoeff() > 0))
+      run.r.warnings.push_back(
+          "the accelerometer chi2 exceeds its degrees of freedom, and no --prior gives the accelerometers' "
+          "bias_instability: a rest of a few seconds shows only its white noise, not the bias wander between rests; "
+          "give --prior with the datasheet's noise (white_noise_density, bias_instability) so that each rest's sigma "
+          "holds it");
     rep->accel_method = fmt::format("known-attitude, model {}, on the {} faces found from the specific force",
                                     ToString(ko.model), faces.size());
     if (!want_accel) rep->accel_method += " (for the gravity directions only)";

@@ -14,6 +14,10 @@
 
 #include "strapcal/calibrate.hpp"
 #include "strapcal/simulator.hpp"
+#include "strapcal/position_mean.hpp"
+#include "strapcal/procedure.hpp"
+#include "strapcal/orientation.hpp"
+#include "strapcal/known_attitude.hpp"
 #include "strapcal/units.hpp"
 #include "test_util.hpp"
 
@@ -206,6 +210,99 @@ TEST(FerrarisCalibration, RecoversEveryParameterOfSimulatedMemsImusWithinTheirRe
               c.outside, c.worst, c.worst_name.c_str(), turns, turns_outside);
   EXPECT_EQ(turns, 15);
   EXPECT_EQ(turns_outside, 0);
+}
+
+// Held-out rests: the accelerometers fitted (second order, known attitude) on
+// the six faces alone, the three rests after the whole turns (the same faces,
+// a turn later) left out; on those, the calibrated norm is within 3 sigma of g,
+// sigma from the rest's mean (with the datasheet's flicker floor) and the
+// fit's covariance along that face's input.
+TEST(FerrarisCalibration, TheCalibratedAccelerometerNormOnHeldOutRestsIsGWithinThreeSigma) {
+  int n = 0, outside3 = 0;
+  double worst = 0;
+  for (std::uint64_t seed : {1, 2, 3, 4, 5}) {
+    const Sim s = SimulateProcedure("ferraris", "mems", seed);
+    const ImuPreset preset = MakeImuPreset("mems", seed);
+    const double g = s.truth.site.gravity_mps2;
+    // The rests as calibrate --procedure finds them.
+    StaticDetectorOptions det;
+    det.init_s = 0;
+    det.criterion_model = "m6";
+    det.min_intervals = 6;
+    det.reference = g;
+    std::vector<StaticInterval> rests = TrimToGyroRest(s.rec, DetectStatic(s.rec, det).intervals);
+    AddFlickerFloor(&rests, preset.nominal);
+    ProcedureRecognitionOptions po;
+    po.accel_prior = preset.nominal.accel;
+    const ProcedureRecognition pr = RecognizeProcedure(s.rec, rests, po);
+    ASSERT_EQ(rests.size(), 9u) << "seed " << seed;
+    std::vector<PositionMean> fit, held;
+    std::vector<int> held_axis;
+    for (std::size_t k = 0; k < rests.size(); ++k) {
+      PositionMean m = rests[k].mean;
+      m.c_b_n = OrientationFromLetters(AxisUpLetters(pr.faces[k].axis, pr.faces[k].up));
+      if (k % 3 == 1) {  // zup-turned, xup-turned, yup-turned
+        held.push_back(m);
+        held_axis.push_back(pr.faces[k].axis);
+      } else {
+        fit.push_back(m);
+      }
+    }
+    KnownAttitudeOptions ko;
+    ko.model = KnownAttitudeModel::kSecondOrder;
+    const TriadCalibration c = KnownAttitudeCalibrate(fit, s.truth.site, ko).calibration;
+    ASSERT_TRUE(c.converged()) << c.message;
+    for (std::size_t h = 0; h < held.size(); ++h) {
+      const int i = held_axis[h];
+      const double norm = CalibratedInput(c, held[h].accel).norm();
+      // The predicted output of axis i on its face depends on bias_i, M_ii and c2_i: (1, u, u^2).
+      const double u = CalibratedInput(c, held[h].accel)(i);
+      Eigen::Vector3d grad(1, u, u * u);
+      int idx[3] = {-1, -1, -1};
+      const std::string ax(1, "xyz"[i]);
+      for (std::size_t p = 0; p < c.parameter_names.size(); ++p) {
+        if (c.parameter_names[p] == "bias_" + ax) idx[0] = static_cast<int>(p);
+        if (c.parameter_names[p] == "M_" + ax + ax) idx[1] = static_cast<int>(p);
+        if (c.parameter_names[p] == "c2_" + ax) idx[2] = static_cast<int>(p);
+      }
+      ASSERT_TRUE(idx[0] >= 0 && idx[1] >= 0 && idx[2] >= 0) << "parameter names";
+      double var = held[h].accel_sem(i) * held[h].accel_sem(i);
+      for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 3; ++b) var += grad(a) * c.covariance(idx[a], idx[b]) * grad(b);
+      const double sd = std::sqrt(var) / std::abs(c.scale_factor(i));
+      const double z = std::abs(norm - g) / sd;
+      std::printf("seed %d held-out rest %s (%s up): |f| - g = %.2e m/s^2, sd %.2e (%.2f sigma)\n", static_cast<int>(seed),
+                  held[h].label.c_str(), ax.c_str(), norm - g, sd, z);
+      ++n;
+      worst = std::max(worst, z);
+      if (z > 3) ++outside3;
+      EXPECT_LT(z, test::SigmaBound(15)) << "seed " << seed << " rest " << held[h].label;
+    }
+  }
+  std::printf("%d held-out rests, %d outside 3 sigma, worst %.2f sigma\n", n, outside3, worst);
+  EXPECT_EQ(n, 15);
+}
+
+// The simulated Ferraris MEMS accelerometer chi2 (31 to 158 for 12 dof over
+// seeds 1-5 without a prior, 3 to 12 with the datasheet's) comes from the
+// rests' sigma: 8 s show their white noise, not the 300 ug bias wander between
+// rests. Without the noise specification the result says so and what to give.
+TEST(FerrarisCalibration, AnAccelerometerChi2AboveItsDofWithoutANoiseSpecificationAsksForThePrior) {
+  const Sim s = SimulateProcedure("ferraris", "mems", 1);
+  auto says = [](const CalibrationResult& r) {
+    for (const auto& w : r.warnings)
+      if (w.find("no --prior gives the accelerometers' bias_instability") != std::string::npos) return true;
+    return false;
+  };
+  const CalibrationResult bare = Calibrate(s.rec, ByProcedure());
+  ASSERT_TRUE(bare.accel);
+  EXPECT_TRUE(bare.accel->model_rejected) << bare.accel->chi2;
+  EXPECT_TRUE(says(bare));
+  const ImuPreset preset = MakeImuPreset("mems", 1);
+  const CalibrationResult with = Calibrate(s.rec, ByProcedure(), Prior{preset.nominal.gyro, preset.nominal.accel, "datasheet"});
+  ASSERT_TRUE(with.accel);
+  EXPECT_FALSE(with.accel->model_rejected) << with.accel->chi2;
+  EXPECT_FALSE(says(with));
 }
 
 // A ferraris recording changed by `edit`, calibrated with the datasheet prior
