@@ -284,9 +284,9 @@ std::string CheckProcedure(const ProcedureRecognition& r, RecordedProcedure p) {
       problems.push_back(fmt::format("no whole turn about body axis {}: turn the IMU once through 360 deg about each "
                                      "body axis, between two rests on the same face", unturned));
     if (problems.empty()) return {};
-    std::string msg = "the recording is not a complete Ferraris procedure (six faces and a whole turn about each body "
-                      "axis):";
-    for (const auto& s : problems) msg += "\n  " + s;
+    // The first problem on the first line (what a front end shows first), any others below.
+    std::string msg = "not a complete Ferraris procedure (six faces and a whole turn about each body axis): " + problems[0];
+    for (std::size_t i = 1; i < problems.size(); ++i) msg += "\n  " + problems[i];
     return msg;
   }
   if (p == RecordedProcedure::kSixRest && R < 6)
