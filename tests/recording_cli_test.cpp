@@ -266,6 +266,83 @@ TEST(ReaderFlags, ASampleCounterATextColumnDegPerSecondAndMetresPerSecondSquared
   }
 }
 
+// Issue 12: each procedure's recording in that layout (a sample counter and no
+// time column, deg/s and m/s^2, 100 Hz), read with flags only and recognised.
+// The simulated imu.csv is converted through the nominal scale, so the
+// calibrated scale factors are truth over nominal, near 1.
+struct FlagsOnly {
+  std::string file, dir;
+  Eigen::Vector3d kg, ka;  // nominal: counts per deg/s, counts per m/s^2
+};
+FlagsOnly WriteFlagsOnly(const std::string& name, const std::string& sim_args) {
+  FlagsOnly f;
+  f.dir = test::TempDir(name);
+  const auto sim = test::RunCli("simulate " + sim_args + " --rate 100 -q --out " + f.dir + "/s");
+  EXPECT_EQ(sim.exit_code, 0) << sim.err;
+  const auto session = nlohmann::json::parse(std::ifstream(f.dir + "/s/session.json"));
+  for (int i = 0; i < 3; ++i) {
+    f.kg(i) = session["nominal"]["gyro"]["scale_factor"][i].get<double>() * units::kDeg;
+    f.ka(i) = session["nominal"]["accel"]["scale_factor"][i].get<double>();
+  }
+  const std::vector<std::string> in = Lines(f.dir + "/s/imu.csv");
+  std::vector<std::string> out = {"sample,gyro_x,gyro_y,gyro_z,acc_x,acc_y,acc_z"};
+  for (std::size_t k = 1; k < in.size(); ++k) {
+    std::vector<double> v;
+    std::stringstream ls(in[k]);
+    for (std::string x; std::getline(ls, x, ',');) v.push_back(std::stod(x));
+    out.push_back(fmt::format("{},{:.10g},{:.10g},{:.10g},{:.10g},{:.10g},{:.10g}", k - 1, v[1] / f.kg(0), v[2] / f.kg(1),
+                              v[3] / f.kg(2), v[4] / f.ka(0), v[5] / f.ka(1), v[6] / f.ka(2)));
+  }
+  f.file = Save(f.dir + "/log.csv", out);
+  return f;
+}
+const char* kFlagsOnly = "--columns t=sample --time-unit samples --rate 100 --gyro-unit deg/s --accel-unit m/s^2";
+
+TEST(ReaderFlags, AMultiPoseRecordingWithASampleCounterIsReadWithFlagsOnlyAndRecognised) {
+  const FlagsOnly f = WriteFlagsOnly("flags_multi_pose", "-p multi-pose -i mems");
+  const auto r = test::RunCli("calibrate " + f.file + " " + kFlagsOnly +
+                              " --procedure auto --latitude 43.88 --height 220 -q --out " + f.dir + "/r.json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(std::ifstream(f.dir + "/r.json"));
+  EXPECT_EQ(j["procedure"]["name"], "multi-pose") << j["procedure"].dump();
+  EXPECT_TRUE(j["procedure"]["recognized"].get<bool>());
+  const CalibrationResult c = LoadCalibration(f.dir + "/r.json");
+  const auto truth = nlohmann::json::parse(std::ifstream(f.dir + "/s/truth.json"));
+  ASSERT_TRUE(c.accel && c.gyro);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(c.accel->scale_factor(i), truth["accel"]["scale_factor"][i].get<double>() / f.ka(i), 3e-3) << i;
+    EXPECT_NEAR(c.gyro->scale_factor(i), truth["gyro"]["scale_factor"][i].get<double>() * units::kDeg / f.kg(i), 1e-2)
+        << i;
+  }
+}
+
+TEST(ReaderFlags, ASixRestFogRecordingWithASampleCounterIsReadWithFlagsOnlyAndRecognised) {
+  const FlagsOnly f = WriteFlagsOnly("flags_six_rest", "-p six-rest -i paper-fog");
+  // The norm methods take the scale factors' signs from a prior (after the conversion, all positive),
+  // and each rest's sigma its flicker floor from the datasheet's noise (in SI, as the file now is).
+  auto nominal = nlohmann::json::parse(std::ifstream(f.dir + "/s/session.json"))["nominal"];
+  nlohmann::json pj;
+  for (const char* t : {"gyro", "accel"})
+    pj[t] = {{"scale_factor", {1, 1, 1}}, {"bias", {0, 0, 0}}, {"white_noise_density", nominal[t]["white_noise_density"]},
+             {"bias_instability", nominal[t]["bias_instability"]}};
+  const std::string prior = Save(f.dir + "/prior.json", {pj.dump()});
+  const auto r = test::RunCli("calibrate " + f.file + " " + kFlagsOnly + " --procedure auto -m norm-iterative --prior " +
+                              prior + " --latitude 43.88 --height 220 -q --out " + f.dir + "/r.json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  const auto j = nlohmann::json::parse(std::ifstream(f.dir + "/r.json"));
+  EXPECT_EQ(j["procedure"]["name"], "six-rest") << j["procedure"].dump();
+  const CalibrationResult c = LoadCalibration(f.dir + "/r.json");
+  const auto truth = nlohmann::json::parse(std::ifstream(f.dir + "/s/truth.json"));
+  ASSERT_TRUE(c.accel && c.gyro);
+  const double k = test::SigmaBound(6);
+  for (int i = 0; i < 3; ++i) {
+    const double ka = truth["accel"]["scale_factor"][i].get<double>() / f.ka(i);
+    EXPECT_LT(std::abs(c.accel->scale_factor(i) - ka), k * c.accel->scale_factor_sd(i)) << i;
+    const double kg = truth["gyro"]["scale_factor"][i].get<double>() * units::kDeg / f.kg(i);
+    EXPECT_LT(std::abs(c.gyro->scale_factor(i) - kg), k * c.gyro->scale_factor_sd(i)) << i;
+  }
+}
+
 // --- apply -------------------------------------------------------------------
 
 TEST(Apply, InvertsTheErrorModelOnSimulatedData) {
