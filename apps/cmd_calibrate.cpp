@@ -34,15 +34,19 @@ bool IsSessionInput(const std::vector<std::string>& in) {
 
 CalibrateOptions Options(const Args& a) {
   CalibrateOptions o;
-  if (a.method.empty() && a.procedure.empty())
-    throw UsageError("give --method (norm-iterative, norm-lm, tilt-aided, rate, known-attitude, six-position, pos24), "
-                     "or --procedure auto for a recording to let the procedure decide");
+  const bool session = !a.session.empty() || IsSessionInput(a.inputs);
+  if (a.method.empty() && a.procedure.empty() && session)
+    throw UsageError("a session needs --method (norm-iterative, norm-lm, tilt-aided, rate, known-attitude, "
+                     "six-position, pos24)");
   if (!a.method.empty()) o.method = ParseMethod(a.method);
-  if (!a.procedure.empty()) {
-    if (!a.session.empty() || IsSessionInput(a.inputs))
+  // A recording alone, with neither: the procedure it holds decides (--procedure auto); an
+  // explicit --method without --procedure keeps the detected-rests path of before.
+  const std::string procedure = a.procedure.empty() && a.method.empty() ? "auto" : a.procedure;
+  if (!procedure.empty()) {
+    if (session)
       throw UsageError("--procedure is for recordings without a session; a session's windows say what was recorded "
                        "(drop --procedure, or drop the session)");
-    o.procedure = ParseRecordedProcedure(a.procedure);
+    o.procedure = ParseRecordedProcedure(procedure);
   }
   o.turn_heading_sd_deg = a.turn_heading_sd_deg;
   o.gyro_in_radps = a.reader.gyro_unit && ParseValueUnit(*a.reader.gyro_unit) != ValueUnit::kCounts;
@@ -109,10 +113,13 @@ void AddCalibrate(CLI::App& app) {
   cmd->add_option("--session", a->session,
                   "The positions and rotations of the recording(s) given (session.json, docs/session.md): no detection");
   cmd->add_option("--method,-m", a->method,
-                  "norm-iterative, norm-lm, tilt-aided, rate, known-attitude, six-position, pos24 (with --procedure: "
-                  "optional, default norm-lm where the procedure uses a norm method)");
+                  "norm-iterative, norm-lm, tilt-aided, rate, known-attitude, six-position, pos24; required with a "
+                  "session. A recording without --method is calibrated by --procedure auto; with --method and no "
+                  "--procedure, by the method on its detected rests (default norm-lm where a procedure uses a norm "
+                  "method)");
   cmd->add_option("--procedure", a->procedure,
-                  "Recordings without a session: auto (recognised from the rests and motions), ferraris (six faces and "
+                  "Recordings without a session (default auto when --method is not given): auto (recognised from the "
+                  "rests and motions), ferraris (six faces and "
                   "a whole turn about each axis), multi-pose (imu_tk), six-rest (the paper's six FOG rests); the "
                   "procedure decides the methods and the result says which")
       ->check(CLI::IsMember({"auto", "ferraris", "multi-pose", "six-rest"}));

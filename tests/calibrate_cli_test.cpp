@@ -46,6 +46,30 @@ TEST(CalibrateCli, WritesAResultWithTheFixedFieldsAndPrintsBriefAndFullReports) 
   EXPECT_EQ(j["gyro"]["trace"].size(), j["gyro"]["iterations"].get<std::size_t>());
 }
 
+// A recording alone, without --method: --procedure auto decides; an explicit --method keeps the
+// detected-rests path (no procedure object); a session still needs --method.
+TEST(CalibrateCli, ARecordingWithoutMethodIsCalibratedByTheProcedureItHolds) {
+  const std::string dir = strapcal::test::TempDir("cal_proc_default");
+  ASSERT_EQ(RunCli("simulate -p ferraris -i mems --rate 100 -q --out " + dir + "/f").exit_code, 0);
+  auto r = RunCli("calibrate " + dir + "/f/imu.csv --latitude 43.88 --height 220 -q --out " + dir + "/r.json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  auto j = nlohmann::json::parse(strapcal::ReadFile(dir + "/r.json"));
+  EXPECT_EQ(j["method"], "ferraris");
+  EXPECT_EQ(j["procedure"]["name"], "ferraris");
+  EXPECT_TRUE(j["procedure"]["recognized"].get<bool>());
+  const std::string d = Session("paper24", "mems", "--placement-error-deg 1");
+  r = RunCli("calibrate " + d + "/imu.csv --method norm-lm --latitude 43.88 --height 220 -q --out " + dir + "/m.json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  j = nlohmann::json::parse(strapcal::ReadFile(dir + "/m.json"));
+  EXPECT_EQ(j["method"], "norm-lm");
+  EXPECT_FALSE(j.contains("procedure"));
+  r = RunCli("calibrate " + d + " --out " + dir + "/s.json");
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_EQ(FirstLine(r.err), "strapcal calibrate: a session needs --method (norm-iterative, norm-lm, tilt-aided, rate, "
+                              "known-attitude, six-position, pos24)");
+  EXPECT_FALSE(fs::exists(dir + "/s.json"));
+}
+
 TEST(CalibrateCli, RefusesTooFewPositionsAndWritesNoResult) {
   const std::string dir = strapcal::test::TempDir("cal_four");
   strapcal::WriteFileAtomic(dir + "/four.json",
