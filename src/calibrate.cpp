@@ -71,6 +71,7 @@ struct Run {
   ImuModel spec;                       // noise specification (zero where no prior)
   bool detected = false;
   CalibrationResult r;
+  MeanCovariance mean_cov;             // of the means across positions (empty: independent)
 
   std::vector<PositionMean> Means() const {
     std::vector<PositionMean> m;
@@ -121,6 +122,12 @@ NormOptions NormOptionsOf(const Run& run) {
   return no;
 }
 
+// `no` with the covariance of the means of triad `s` (docs/theory.md §15).
+NormOptions WithCovariance(NormOptions no, const Run& run, Sensor s) {
+  no.mean_covariance = run.mean_cov.Of(s);
+  return no;
+}
+
 // The accelerometer calibration that tilt-aided and rotation integration use.
 bool AccelForGyro(Run& run, const std::vector<PositionMean>& means, const NormOptions& no, TriadCalibration* acc) {
   if (run.o.accel_calibration) {
@@ -133,7 +140,8 @@ bool AccelForGyro(Run& run, const std::vector<PositionMean>& means, const NormOp
   }
   NormOptions oa = no;
   if (oa.model == NormModel::kM12q) oa.model = NormModel::kM9;
-  TriadCalibration c = NormLM(Sensor::kAccel, means, run.site.site.gravity_mps2, NormPrior(run, Sensor::kAccel, means), oa);
+  TriadCalibration c = NormLM(Sensor::kAccel, means, run.site.site.gravity_mps2, NormPrior(run, Sensor::kAccel, means),
+                              WithCovariance(oa, run, Sensor::kAccel));
   if (!c.converged() && run.o.method == Method::kTiltAided)
     c.message += "\ntilt-aided takes the vertical from the accelerometers: calibrate them on a design that sees them "
                  "(e.g. best6 or paper24) and give that result with --accel-calibration FILE";
@@ -165,6 +173,7 @@ void RunKnownAttitude(Run& run, bool gyro, bool accel) {
     ko.sensor = s;
     if (!run.o.model.empty()) ko.model = ParseKnownAttitudeModel(run.o.model);
     else ko.model = s == Sensor::kAccel ? KnownAttitudeModel::kMisalignment : KnownAttitudeModel::kBiasScale;
+    ko.mean_covariance = run.mean_cov.Of(s);
     if (!Keep(run, KnownAttitudeCalibrate(means, run.site.site, ko).calibration)) return;
   }
 }
@@ -180,7 +189,8 @@ void RunNorm(Run& run, bool gyro, bool accel, GyroMethod gm) {
     if (gm == GyroMethod::kRotationIntegration) return RunRotationIntegration(run, means, no);
     NormOptions og = no;
     if (og.model == NormModel::kM12q) og.model = NormModel::kM9;  // the gyro model stays m6 or m9
-    Keep(run, TiltAidedGyro(means, acc, run.site.site, NormPrior(run, Sensor::kGyro, means), og));
+    Keep(run, TiltAidedGyro(means, acc, run.site.site, NormPrior(run, Sensor::kGyro, means),
+                            WithCovariance(og, run, Sensor::kGyro)));
     if (run.o.accel_calibration) run.r.accel = acc;
     return;
   }
@@ -189,7 +199,8 @@ void RunNorm(Run& run, bool gyro, bool accel, GyroMethod gm) {
     if (s == Sensor::kGyro && gm == GyroMethod::kRotationIntegration) return RunRotationIntegration(run, means, no);
     const double R = s == Sensor::kGyro ? run.site.site.earth_rate_radps : run.site.site.gravity_mps2;
     const TriadModel prior = NormPrior(run, s, means);
-    TriadCalibration c = m == Method::kNormIterative ? NormIterative(s, means, R, prior, no) : NormLM(s, means, R, prior, no);
+    const NormOptions ns = WithCovariance(no, run, s);
+    TriadCalibration c = m == Method::kNormIterative ? NormIterative(s, means, R, prior, ns) : NormLM(s, means, R, prior, ns);
     if (!Keep(run, std::move(c))) return;
   }
 }
@@ -238,6 +249,7 @@ CalibrationResult Finish(Run& run) {
   if (run.intervals.empty())
     throw Error(fmt::format("{}: the session lists no static positions; method {} needs them", run.Source(),
                             ToString(o.method)));
+  if (o.position_noise == PositionNoise::kCorrelated) run.mean_cov = MeanCovarianceFromSpec(run.Means(), run.spec);
   if (IsNormMethod(o.method)) RunNorm(run, gyro, accel, gm);
   else {
     for (const auto& iv : run.intervals)

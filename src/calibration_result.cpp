@@ -81,6 +81,10 @@ json TriadToJson(const TriadCalibration& t) {
   j["chi2"] = {{"value", Num(t.chi2)}, {"dof", t.dof}, {"p_value", Num(t.chi2_p_value)}, {"rejected", t.model_rejected}};
   j["dilution"] = Vec(t.dilution);
   j["condition_number"] = Num(t.condition_number);
+  if (t.bound_sd.size()) {  // the Cramér-Rao bound of the correlated noise model and the σ's ratio to it
+    j["bound_sd"] = Vec(t.bound_sd);
+    j["sigma_to_bound"] = Vec(SigmaToBound(t));
+  }
   j["parameter_names"] = t.parameter_names;
   j["covariance"] = Mat(t.covariance);
   if (t.g_sensitivity) j["g_sensitivity_radps_per_mps2"] = Mat(*t.g_sensitivity);
@@ -236,6 +240,7 @@ struct Reader {
     t.model_rejected = Bool(c, p + "chi2.", "rejected");
     if (j.contains("dilution")) t.dilution = Vector(j["dilution"], p + "dilution");
     if (j.contains("condition_number")) t.condition_number = Number(j, p, "condition_number");
+    if (j.contains("bound_sd")) t.bound_sd = Vector(j["bound_sd"], p + "bound_sd");
     t.parameter_names = Strings(j, p, "parameter_names");
     if (j.contains("covariance")) {
       const json& cv = j["covariance"];
@@ -317,6 +322,15 @@ std::string TriadReport(const std::string& method, const TriadCalibration& t) {
   }
   s += fmt::format("chi2 = {:.4g} with {} dof, p = {:.3g}: {}\n", t.chi2, t.dof, t.chi2_p_value,
                    t.model_rejected ? "MODEL REJECTED (p < 0.01)" : "model accepted");
+  if (t.bound_sd.size()) {
+    const Eigen::VectorXd ratio = SigmaToBound(t);
+    s += "sigma / Cramer-Rao bound of the correlated noise model (docs/theory.md §15.3):";
+    for (int i = 0; i < ratio.size(); ++i) {
+      const std::string name = i < static_cast<int>(t.parameter_names.size()) ? t.parameter_names[i] : std::to_string(i);
+      s += fmt::format(" {}={:.3g}", name, ratio(i));
+    }
+    s += "\n";
+  }
   if (t.dilution.size()) {
     s += fmt::format("dilutions (normalized), condition number {:.3g}:", t.condition_number);
     for (int i = 0; i < t.dilution.size(); ++i) {
@@ -356,6 +370,15 @@ const char* ToString(CalibrationStatus s) {
 
 CalibrationStatus ParseCalibrationStatus(const std::string& s) {
   return enum_words::Parse(s, kStatuses, "status", true);
+}
+
+Eigen::VectorXd SigmaToBound(const TriadCalibration& c) {
+  const Eigen::Index n = c.bound_sd.size();
+  if (n == 0 || c.covariance.rows() != n) return {};
+  Eigen::VectorXd r(n);
+  for (Eigen::Index i = 0; i < n; ++i)
+    r(i) = c.bound_sd(i) > 0 ? std::sqrt(std::max(0.0, c.covariance(i, i))) / c.bound_sd(i) : 0.0;
+  return r;
 }
 
 Eigen::Vector3d CalibratedInput(const TriadCalibration& c, const Eigen::Vector3d& y) {

@@ -7,6 +7,7 @@
 #include <cmath>
 
 #include "strapcal/error.hpp"
+#include "strapcal/mean_covariance.hpp"
 #include "strapcal/orientation.hpp"
 #include "strapcal/units.hpp"
 #include "strapcal/statistics.hpp"
@@ -183,6 +184,25 @@ KnownAttitudeResult KnownAttitudeCalibrate(const std::vector<PositionMean>& posi
     for (int p = 0; p < P; ++p) weighted[i] = weighted[i] && sem[p](i) > 0.0;
     for (int p = 0; p < P; ++p) W(p, i) = weighted[i] ? 1.0 / sem[p](i) : 1.0;  // sqrt of weight
   }
+  // Whitening per axis: diag(1/sem), or with a covariance of the means across
+  // positions L⁻¹ (C = L Lᵀ): generalized least squares, docs/theory.md §15.3.
+  const bool correlated = options.mean_covariance[0].size() > 0 || options.mean_covariance[1].size() > 0 ||
+                          options.mean_covariance[2].size() > 0;
+  if (correlated) CheckMeanCovariance(who, sensor, options.mean_covariance, static_cast<std::size_t>(P));
+  Eigen::MatrixXd Wm[3];
+  for (int i = 0; i < 3; ++i) {
+    if (!correlated) {
+      Wm[i] = W.col(i).asDiagonal();
+      continue;
+    }
+    Eigen::LLT<Eigen::MatrixXd> llt(options.mean_covariance[i]);
+    if (llt.info() != Eigen::Success)
+      throw Error(fmt::format("{}: the covariance of the {} {} means is not positive definite", who, ToString(sensor),
+                              kAxisName[i]));
+    Wm[i] = llt.matrixL().solve(Eigen::MatrixXd::Identity(P, P));
+    weighted[i] = true;
+  }
+  std::vector<Eigen::MatrixXd> bound_covs(3);
 
   // Rank checks: the base model must be seen; the quadratic term is dropped when not.
   AxisDesign design[3];
@@ -190,7 +210,7 @@ KnownAttitudeResult KnownAttitudeCalibrate(const std::vector<PositionMean>& posi
   double cond_max = 0.0;
   for (int i = 0; i < 3; ++i) {
     design[i] = base[i];
-    const Eigen::MatrixXd Aw = W.col(i).asDiagonal() * DesignMatrix(u, i, base[i]);
+    const Eigen::MatrixXd Aw = Wm[i] * DesignMatrix(u, i, base[i]);
     double cond = 0;
     for (int q : UnseenParameters(Aw, options.rank_tolerance, &cond)) unseen.push_back(base[i].Name(i, q));
     cond_max = std::max(cond_max, cond);
@@ -210,7 +230,7 @@ KnownAttitudeResult KnownAttitudeCalibrate(const std::vector<PositionMean>& posi
     for (int i = 0; i < 3; ++i) {
       AxisDesign d = base[i];
       d.quad = true;
-      const Eigen::MatrixXd Aw = W.col(i).asDiagonal() * DesignMatrix(u, i, d);
+      const Eigen::MatrixXd Aw = Wm[i] * DesignMatrix(u, i, d);
       double cond = 0;
       if (P < n_want || !UnseenParameters(Aw, options.rank_tolerance, &cond).empty()) {
         res.second_order_dropped.push_back(i);
@@ -238,18 +258,23 @@ KnownAttitudeResult KnownAttitudeCalibrate(const std::vector<PositionMean>& posi
   for (int i = 0; i < 3; ++i) {
     const AxisDesign& d = design[i];
     const Eigen::MatrixXd A = DesignMatrix(u, i, d);
-    const Eigen::MatrixXd Aw = W.col(i).asDiagonal() * A;
+    const Eigen::MatrixXd Aw = Wm[i] * A;
     Eigen::VectorXd yi(P);
     for (int p = 0; p < P; ++p) yi(p) = y[p](i);
-    const Eigen::VectorXd yw = W.col(i).asDiagonal() * yi;
+    const Eigen::VectorXd yw = Wm[i] * yi;
     const Eigen::VectorXd th = Aw.colPivHouseholderQr().solve(yw);
     const Eigen::MatrixXd Finv = (Aw.transpose() * Aw).inverse();
     const Eigen::VectorXd r = yi - A * th;
-    const double chi2 = (W.col(i).asDiagonal() * r).squaredNorm();
+    const double chi2 = (Wm[i] * r).squaredNorm();
     const int dof = P - d.size();
     n_fitted += d.size();
     Eigen::MatrixXd cov = Finv;
-    if (weighted[i]) {
+    bound_covs[i] = Finv;
+    if (correlated) {
+      // The noise model is the σ; the scatter inflates it only when chi2 rejects the model.
+      chi2_axis(i) = chi2;
+      if (dof >= 3 && Chi2PValue(chi2, dof) < 0.01) cov *= chi2 / dof;
+    } else if (weighted[i]) {
       chi2_axis(i) = chi2;
       if (dof >= 3 && chi2 / dof > 1.0) cov *= chi2 / dof;
     } else {
@@ -265,7 +290,7 @@ KnownAttitudeResult KnownAttitudeCalibrate(const std::vector<PositionMean>& posi
     if (d.quad) c2(i) = th(d.size() - 1);
     // Effect of a random pointing error: δy_pi = (∂y_i/∂u)ᵀ C_n^b [r×] δθ_p.
     if (sig_theta > 0.0) {
-      const Eigen::MatrixXd L = Finv * Aw.transpose() * W.col(i).asDiagonal();  // params = L y
+      const Eigen::MatrixXd L = Finv * Aw.transpose() * Wm[i];  // params = L y
       Eigen::VectorXd var = Eigen::VectorXd::Zero(d.size());
       for (int p = 0; p < P; ++p) {
         Eigen::Vector3d dydu = Eigen::Vector3d::Zero();
@@ -338,7 +363,11 @@ KnownAttitudeResult KnownAttitudeCalibrate(const std::vector<PositionMean>& posi
   for (int i = 0; i < 3; ++i) {
     const int n = design[i].size();
     cal.covariance.block(off, off, n, n) = covs[i];
-    const Eigen::MatrixXd A = W.col(i).asDiagonal() * DesignMatrix(u, i, design[i]);
+    if (correlated) {
+      if (cal.bound_sd.size() == 0) cal.bound_sd = Eigen::VectorXd::Zero(n_par);
+      cal.bound_sd.segment(off, n) = bound_covs[i].diagonal().cwiseMax(0).cwiseSqrt();
+    }
+    const Eigen::MatrixXd A = Wm[i] * DesignMatrix(u, i, design[i]);
     const Eigen::MatrixXd F = A.transpose() * A;
     const Eigen::VectorXd dn = F.diagonal().cwiseSqrt();
     const Eigen::MatrixXd Fn = dn.cwiseInverse().asDiagonal() * F * dn.cwiseInverse().asDiagonal();

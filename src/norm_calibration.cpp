@@ -9,6 +9,7 @@
 
 #include "strapcal/error.hpp"
 #include "strapcal/levenberg_marquardt.hpp"
+#include "strapcal/mean_covariance.hpp"
 #include "strapcal/procedure.hpp"
 #include "strapcal/units.hpp"
 
@@ -93,6 +94,11 @@ struct Problem {
   // Residual sigmas (unit), one per residual; have_noise false when no SEM.
   std::vector<double> sigma;
   bool have_noise = false;
+  // Correlated positions (NormOptions::mean_covariance): the covariance of the
+  // residuals (unit², m x m) at the base point, and each axis's P x P of the means.
+  std::array<MatrixXd, 3> mean_cov;
+  MatrixXd residual_cov;
+  bool correlated() const { return residual_cov.size() > 0; }
 
   int residuals_per_position() const { return tilt ? 2 : 1; }
   int m() const { return static_cast<int>(y.size()) * residuals_per_position(); }
@@ -321,6 +327,40 @@ void SetSigmas(Problem* pb) {
   }
   for (double s : pb->sigma)
     if (!(s > 0) || !std::isfinite(s)) pb->have_noise = false;
+}
+
+// Residual covariance from the covariance of the means, linearized at the base
+// point: residual j of position p along direction g_j (unit per count through
+// 1/K0) has Cov(r_j, r_l) = sum_i g_j,i g_l,i C_i(p, q) / K0_i² (docs/theory.md (15.5)).
+void SetCovariance(Problem* pb, const NormOptions& o) {
+  if (o.mean_covariance[0].size() == 0 && o.mean_covariance[1].size() == 0 && o.mean_covariance[2].size() == 0) return;
+  CheckMeanCovariance(pb->method, pb->sensor, o.mean_covariance, pb->y.size());
+  pb->mean_cov = o.mean_covariance;
+  const Abs p = Absolute(*pb, VectorXd::Zero(pb->n));
+  const int rpp = pb->residuals_per_position(), m = pb->m();
+  std::vector<Vector3d> g(m);
+  std::vector<int> pos(m);
+  for (std::size_t k = 0; k < pb->y.size(); ++k) {
+    const Vector3d u = MapPoint(*pb, p, pb->y[k], nullptr);
+    if (!pb->tilt) {
+      g[k] = u.normalized();
+    } else {
+      const Vector3d& v = pb->v[k];
+      g[2 * k] = v;
+      g[2 * k + 1] = (u - v.dot(u) * v).normalized();
+    }
+    for (int r = 0; r < rpp; ++r) pos[rpp * k + r] = static_cast<int>(k);
+  }
+  pb->residual_cov.resize(m, m);
+  for (int j = 0; j < m; ++j)
+    for (int l = 0; l < m; ++l) {
+      double c = 0;
+      for (int i = 0; i < 3; ++i) c += g[j](i) * g[l](i) * pb->mean_cov[i](pos[j], pos[l]) / (pb->K0(i) * pb->K0(i));
+      pb->residual_cov(j, l) = c;
+    }
+  pb->sigma.clear();
+  pb->have_noise = true;
+  for (int j = 0; j < m; ++j) pb->sigma.push_back(std::sqrt(pb->residual_cov(j, j)));
 }
 
 void CheckCount(const Problem& pb) {
@@ -653,11 +693,24 @@ TriadCalibration SolveLM(Problem& pb, const NormOptions& o) {
   out.sensor = pb.sensor;
   out.model = ToString(pb.model);
   const VectorXd w = Weights(pb);
+  // Generalized least squares: residuals whitened by the Cholesky factor L of their covariance.
+  Eigen::LLT<MatrixXd> llt;
+  if (pb.correlated()) {
+    llt.compute(pb.residual_cov);
+    if (llt.info() != Eigen::Success)
+      throw Error(fmt::format("{}: the covariance of the {} residuals is not positive definite (a noise figure of the "
+                              "means is zero or the windows overlap)", pb.method, ToString(pb.sensor)));
+  }
   LeastSquaresProblem lsq;
   lsq.evaluate = [&](const VectorXd& th, VectorXd* rw, MatrixXd* Jw) {
     VectorXd r;
     MatrixXd J;
     Residuals(pb, th, &r, Jw ? &J : nullptr);
+    if (pb.correlated()) {
+      *rw = llt.matrixL().solve(r);
+      if (Jw) *Jw = llt.matrixL().solve(J);
+      return;
+    }
     *rw = w.cwiseProduct(r);
     if (Jw) *Jw = w.asDiagonal() * J;
   };
@@ -698,7 +751,10 @@ TriadCalibration SolveLM(Problem& pb, const NormOptions& o) {
   const MatrixXd Hinv = SafeInverse(Jw.transpose() * Jw, &sing);
   if (sing) out.warnings.push_back("J^T J is singular: the covariance of the unseen directions is not meaningful");
   double s2 = 1.0;
-  if (pb.have_noise) {
+  if (pb.correlated()) {
+    // The noise model is the σ; the scatter inflates it only when chi2 rejects the model.
+    if (dof >= 3 && Chi2PValue(cost, dof) < 0.01) s2 = cost / dof;
+  } else if (pb.have_noise) {
     // The measured noise is a floor: residual scatter may inflate sigma, not shrink it.
     if (dof >= 3) s2 = std::max(1.0, cost / dof);
   } else if (dof >= 1) {
@@ -709,6 +765,12 @@ TriadCalibration SolveLM(Problem& pb, const NormOptions& o) {
     out.warnings.push_back("no standard errors and no redundancy: the covariance is not available (zeros)");
   }
   Finish(pb, th, s2 * Hinv, &out);
+  if (pb.correlated()) {
+    // GLS reaches the bound of the means' noise model: the bound is the covariance at s² = 1.
+    TriadCalibration at_bound;
+    Finish(pb, th, Hinv, &at_bound);
+    out.bound_sd = at_bound.covariance.diagonal().cwiseMax(0).cwiseSqrt();
+  }
   ChiSquare(cost, dof, pb.have_noise, &out);
   NoiseWarning(pb, o, &out);
   return out;
@@ -764,6 +826,7 @@ namespace {
 TriadCalibration AnalyzeAndSolve(Problem& pb, const NormOptions& options) {
   CheckCount(pb);
   SetSigmas(&pb);
+  SetCovariance(&pb, options);
   TriadCalibration pre;
   if (!ApplyDesign(pb, Analyze(pb, options), options, &pre)) return pre;
   TriadCalibration out = SolveLM(pb, options);
@@ -807,6 +870,7 @@ TriadCalibration NormIterative(Sensor sensor, const std::vector<PositionMean>& p
   Problem pb = MakeProblem(method, sensor, positions, reference, prior, NormModel::kM6);
   CheckCount(pb);
   SetSigmas(&pb);
+  SetCovariance(&pb, options);
   TriadCalibration out;
   if (!ApplyDesign(pb, Analyze(pb, options), options, &out)) return out;
 
@@ -880,6 +944,7 @@ TriadCalibration NormIterative(Sensor sensor, const std::vector<PositionMean>& p
   VectorXd rho(P), rad(P);
   for (int p = 0; p < P; ++p) {
     const Vector3d u = (pb.y[p] - B).cwiseQuotient(K);
+    U.row(p) = u.transpose();
     rho(p) = u.squaredNorm() - R * R;
     rad(p) = u.norm() - R;
     for (int i = 0; i < 3; ++i) {
@@ -898,7 +963,18 @@ TriadCalibration NormIterative(Sensor sensor, const std::vector<PositionMean>& p
     out.warnings.push_back("no standard errors and fewer than 3 redundant positions: covariance not available (zeros)");
   }
   bool sing = false;
-  const MatrixXd cov_kb = s2 * SafeInverse(J.transpose() * J, &sing);
+  const MatrixXd JtJinv = SafeInverse(J.transpose() * J, &sing);
+  MatrixXd cov_kb = s2 * JtJinv;
+  MatrixXd Srho;  // covariance of rho from that of the means: 4 sum_i u_p,i u_q,i C_i(p, q) / K_i²
+  if (pb.correlated()) {
+    Srho = MatrixXd::Zero(P, P);
+    for (int i = 0; i < 3; ++i) {
+      const VectorXd ui = U.col(i) / K(i);
+      Srho += 4.0 * ui.asDiagonal() * pb.mean_cov[i] * ui.asDiagonal();
+    }
+    // The paper's iteration is unweighted least squares in rho: its σ by the sandwich formula.
+    cov_kb = JtJinv * J.transpose() * Srho * J * JtJinv;
+  }
   // Express through Finish (normalized theta) for residuals; covariance set directly.
   VectorXd th(6);
   th.segment<3>(0) = pb.K0.cwiseQuotient(K) - Vector3d::Ones();  // s = s0 (1 + kappa)
@@ -911,8 +987,15 @@ TriadCalibration NormIterative(Sensor sensor, const std::vector<PositionMean>& p
   out.scale_factor_sd = sd.segment<3>(0);
   out.bias_sd = sd.segment<3>(3);
   double chi2 = 0;
-  if (pb.have_noise)
+  if (pb.correlated()) {
+    // The bound: generalized least squares in rho with the same covariance.
+    Eigen::LDLT<MatrixXd> ldlt(Srho);
+    bool sing_b = false;
+    out.bound_sd = SafeInverse(J.transpose() * ldlt.solve(J), &sing_b).diagonal().cwiseMax(0).cwiseSqrt();
+    chi2 = rho.dot(ldlt.solve(rho));
+  } else if (pb.have_noise) {
     for (int p = 0; p < P; ++p) chi2 += (rad(p) / pb.sigma[p]) * (rad(p) / pb.sigma[p]);
+  }
   ChiSquare(chi2, P - 6, pb.have_noise, &out);
   NoiseWarning(pb, options, &out);
   ApplySignCheck(positions, ReferenceEnu(sensor, reference, options.latitude_deg), &out);

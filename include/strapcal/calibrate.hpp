@@ -36,6 +36,7 @@
 
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/error.hpp"
+#include "strapcal/mean_covariance.hpp"
 #include "strapcal/procedure_recognition.hpp"
 #include "strapcal/reader.hpp"
 #include "strapcal/recording.hpp"
@@ -134,6 +135,10 @@ struct CalibrateOptions {
   /// --init, --window, --multipliers, --min-duration, --edge-trim, --min-intervals:
   /// static detection of a recording without a session (its `reference` is set from the site).
   StaticDetectorOptions detector;
+  /// --position-noise: the noise model of the position means of the norm,
+  /// tilt-aided and known-attitude methods (mean_covariance.hpp). Correlated
+  /// needs the prior's noise figures; without them the positions stay independent.
+  PositionNoise position_noise = PositionNoise::kCorrelated;
   /// Empty when valid, else e.g. "invalid option: trim = -1 (s); expected >= 0".
   std::string Validate() const;
 };

@@ -87,10 +87,18 @@ struct TriadCalibration {
   Eigen::MatrixXd covariance;           ///< of parameters in parameter_names order (their units)
   Eigen::VectorXd dilution;             ///< sqrt(diag(F~^-1)), normalized (docs/theory.md §6.2)
   double condition_number = 0;          ///< of the normalized Fisher matrix
+  /// 1-sigma Cramér–Rao bound of each parameter (parameter_names order, their
+  /// units) under the noise model of the means, positions correlated in time
+  /// (docs/theory.md §15.3); empty when the estimator had no noise model.
+  Eigen::VectorXd bound_sd;
   std::vector<std::string> warnings;
 
   bool converged() const { return status == CalibrationStatus::kConverged; }
 };
+
+/// The reported 1-sigma of each parameter over its bound_sd (1; 1 = at the
+/// bound); empty when bound_sd is.
+Eigen::VectorXd SigmaToBound(const TriadCalibration& c);
 
 /// The calibrated input of a triad calibration for a raw output y (counts):
 /// for models with a second-order term (m12q) the per-axis quadratic

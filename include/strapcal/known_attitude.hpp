@@ -5,6 +5,7 @@
 /// the paper's 24-position test or any other set (docs/theory.md §8.1, §8.2, §6.3).
 /// The sets themselves are procedure presets (procedure.hpp, StaticAttitudes).
 #include <Eigen/Core>
+#include <array>
 #include <optional>
 #include <string>
 #include <vector>
@@ -38,6 +39,11 @@ struct KnownAttitudeOptions {
   /// A design direction counts as unseen when its singular value of the
   /// column-normalized, weighted design is below this times the largest (1).
   double rank_tolerance = 1e-8;
+  /// Covariance of the means of each axis across positions (counts², P x P,
+  /// positions in order; mean_covariance.hpp): given, each axis is solved by
+  /// generalized least squares with it and the result has bound_sd. Empty:
+  /// independent positions weighted by their standard errors.
+  std::array<Eigen::MatrixXd, 3> mean_covariance;
   /// Empty when valid, else "invalid option: field = value (unit); expected …".
   std::string Validate() const;
 };

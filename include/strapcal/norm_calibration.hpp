@@ -23,6 +23,7 @@
 /// each estimated scale factor is the sign of the prior's; give a prior with
 /// the correct signs (factory values, or one coarsely known orientation).
 #include <Eigen/Core>
+#include <array>
 #include <limits>
 #include <string>
 #include <vector>
@@ -73,6 +74,13 @@ struct NormOptions {
   /// commanded attitudes; NaN: gyro signs are not checked (accelerometer
   /// signs need no latitude).
   double latitude_deg = std::numeric_limits<double>::quiet_NaN();
+  /// Covariance of the means of the triad's three axes across positions
+  /// (counts², P x P each, positions in order; mean_covariance.hpp). Given,
+  /// NormLM and TiltAidedGyro solve by generalized least squares with it and
+  /// NormIterative keeps the paper's iteration with its σ by the sandwich
+  /// formula (docs/theory.md §15.3); every result then has bound_sd. Empty:
+  /// independent positions with the standard errors of the means.
+  std::array<Eigen::MatrixXd, 3> mean_covariance;
 
   /// Empty when valid, else e.g. "invalid option: tolerance = -1 (1); expected > 0".
   std::string Validate() const;

@@ -1,0 +1,111 @@
+// Monte Carlo of the reported 1σ under correlated position noise (issue 20,
+// docs/theory.md §15): simulate a procedure with an IMU preset at a site the
+// tests do not use, calibrate each draw with the correlated noise model
+// (generalized least squares) and with independent positions (the estimator of
+// before), and print rms z = (estimate − session truth)/σ over the scale
+// factors and session biases, and the RMS error over the Cramér–Rao bound.
+//
+//   build/bench/correlated_sigma_study IMU PROCEDURE DWELL_S TRIALS [METHOD] [SENSOR] [MODEL] [RATE_HZ]
+//   e.g. build/bench/correlated_sigma_study nav-fog best6 300 200 norm-lm both m6 10
+//
+// The output rate only sets the number of samples: the window means (and so
+// every figure here) depend on the noise densities, not on it.
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <string>
+#include <vector>
+
+#include "strapcal/calibrate.hpp"
+#include "strapcal/imu_presets.hpp"
+#include "strapcal/procedure.hpp"
+#include "strapcal/simulator.hpp"
+
+using namespace strapcal;
+
+namespace {
+
+struct Acc {
+  double z2 = 0, e2 = 0, b2 = 0, ei2 = 0;  // Σ z², Σ e², Σ bound², Σ e² of the independent estimator
+  long n = 0, zi_n = 0;
+  double zi2 = 0;
+};
+
+void AddTriad(const TriadCalibration& c, const TriadCalibration& ci, const TriadModel& truth, const Eigen::Vector3d& sb,
+              Acc* a) {
+  for (int i = 0; i < 3; ++i) {
+    const double ek = c.scale_factor(i) - truth.scale_factor(i), eb = c.bias(i) - sb(i);
+    const double eki = ci.scale_factor(i) - truth.scale_factor(i), ebi = ci.bias(i) - sb(i);
+    a->z2 += std::pow(ek / c.scale_factor_sd(i), 2) + std::pow(eb / c.bias_sd(i), 2);
+    a->zi2 += std::pow(eki / ci.scale_factor_sd(i), 2) + std::pow(ebi / ci.bias_sd(i), 2);
+    // Relative to the bound, so that axes and parameters of other units pool.
+    const double bk = c.bound_sd.size() ? c.bound_sd(i) : c.scale_factor_sd(i);
+    const double bb = c.bound_sd.size() ? c.bound_sd(3 + i) : c.bias_sd(i);
+    a->e2 += std::pow(ek / bk, 2) + std::pow(eb / bb, 2);
+    a->ei2 += std::pow(eki / bk, 2) + std::pow(ebi / bb, 2);
+    a->b2 += 2;
+    a->n += 2;
+  }
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 5) {
+    std::fprintf(stderr, "usage: %s IMU PROCEDURE DWELL_S TRIALS [METHOD] [SENSOR] [MODEL] [RATE_HZ]\n", argv[0]);
+    return 2;
+  }
+  const std::string imu_name = argv[1], proc = argv[2];
+  const double dwell = std::atof(argv[3]);
+  const int trials = std::atoi(argv[4]);
+  const std::string method = argc > 5 ? argv[5] : "norm-lm";
+  const std::string sensor = argc > 6 ? argv[6] : "both";
+  const std::string model = argc > 7 ? argv[7] : "";
+  const double rate = argc > 8 ? std::atof(argv[8]) : 10.0;
+  const Site site = Site::At(52.2, 80.0);  // away from the tests' sites
+  CalibrateOptions co;
+  co.method = ParseMethod(method);
+  co.sensor = ParseSensorChoice(sensor);
+  co.model = model;
+  CalibrateOptions ci = co;
+  ci.position_noise = PositionNoise::kIndependent;
+  Acc g, a;
+  int failed = 0;
+  for (int t = 0; t < trials; ++t) {
+    const std::uint64_t seed = 1000 + static_cast<std::uint64_t>(t);
+    const ImuPreset imu = MakeImuPreset(imu_name, seed);
+    SimulationOptions so;
+    so.seed = seed;
+    so.rate_hz = rate;
+    so.dwell_s = dwell;
+    Recording rec;
+    SimulationTruth truth;
+    const Session session = Simulate(imu, ProcedurePreset(proc, site.latitude_deg), site, so,
+                                     [&](double tt, const Eigen::Vector3d& gy, const Eigen::Vector3d& ac, double) {
+                                       rec.t.push_back(tt);
+                                       rec.gyro.push_back(gy);
+                                       rec.accel.push_back(ac);
+                                     },
+                                     &truth);
+    const CalibrationResult r = Calibrate(session, rec, co);
+    const CalibrationResult ri = Calibrate(session, rec, ci);
+    if (r.status != CalibrationStatus::kConverged || ri.status != CalibrationStatus::kConverged) {
+      ++failed;
+      continue;
+    }
+    const ImuModel tt = truth.imu;
+    if (r.gyro && ri.gyro) AddTriad(*r.gyro, *ri.gyro, TriangularEquivalent(tt.gyro), truth.gyro_session_bias, &g);
+    if (r.accel && ri.accel)
+      AddTriad(*r.accel, *ri.accel, TriangularEquivalent(tt.accel), truth.accel_session_bias, &a);
+  }
+  auto line = [&](const char* name, const Acc& x) {
+    if (x.n == 0) return;
+    std::printf("%-5s rms z %.3f (independent %.3f)  rms error / bound %.3f (independent %.3f)  [%ld values]\n", name,
+                std::sqrt(x.z2 / x.n), std::sqrt(x.zi2 / x.n), std::sqrt(x.e2 / x.b2), std::sqrt(x.ei2 / x.b2), x.n);
+  };
+  std::printf("%s %s dwell %g s, %d trials (%d failed), %s, site 52.2 deg\n", imu_name.c_str(), proc.c_str(), dwell,
+              trials, failed, method.c_str());
+  line("gyro", g);
+  line("accel", a);
+  return 0;
+}

@@ -1,0 +1,109 @@
+#pragma once
+/// @file mean_covariance.hpp
+/// The covariance of the position means across positions, from a noise model
+/// of each channel: white noise N, bias instability B and random walk K
+/// (docs/theory.md §15).
+///
+/// Bias instability is strapcal's documented process (simulator.hpp,
+/// BiasInstabilityComponents): a sum of first-order Gauss–Markov components
+/// whose Allan deviation is flat at 0.664 B from 3 s to 300 s. The mean of a
+/// window then has an exact covariance with the mean of any other window:
+/// positions close in time share the slow part of the bias, by an amount that
+/// depends on the dwell and on the gap between them. A calibration estimates
+/// the bias averaged over its windows (the session bias), so the covariance
+/// the estimators use is that of each mean's error relative to it.
+///
+/// Units: figures in the unit u of the samples they describe (counts for the
+/// estimators: N in u/√Hz, B in u, K in u/√s); times in s; covariances in u².
+#include <Eigen/Core>
+#include <array>
+#include <string>
+#include <vector>
+
+#include "strapcal/position_mean.hpp"
+#include "strapcal/sensor_model.hpp"
+
+namespace strapcal {
+
+/// The noise model of the position means an estimator uses (CLI --position-noise).
+enum class PositionNoise {
+  /// Correlated across positions, from the prior's noise figures (MeanCovarianceFromSpec):
+  /// generalized least squares, σ and Cramér–Rao bound from that covariance.
+  kCorrelated,
+  /// Independent positions, each with its batch-means standard error and the
+  /// fixed flicker floor (position_mean.hpp, FlickerFloor): the estimators of before.
+  kIndependent,
+};
+const char* ToString(PositionNoise n);                  ///< "correlated", "independent"
+PositionNoise ParsePositionNoise(const std::string& s); ///< throws UsageError naming both
+
+/// Noise figures of one channel, in the unit u of its samples.
+struct ChannelNoiseFigures {
+  double white_noise_density = 0;  ///< N (u/√Hz): ARW or VRW
+  double bias_instability = 0;     ///< B (u): Allan floor 0.664 B from 3 s to 300 s
+  double random_walk = 0;          ///< K (u/√s): RRW or AccRW
+  bool Empty() const { return !(white_noise_density > 0) && !(bias_instability > 0) && !(random_walk > 0); }
+};
+
+/// The figures of axis `axis` of a triad's specification (input units) in
+/// counts: each times |scale factor|.
+ChannelNoiseFigures NoiseInCounts(const TriadModel& spec, int axis);
+
+/// An averaging window (s): its mean is (1/(end − start)) ∫ over it.
+struct AveragingWindow {
+  double start_s = 0, end_s = 0;
+  double length_s() const { return end_s - start_s; }
+};
+
+/// The windows of position means: n samples from start_s to end_s stand for
+/// [start_s − Δt/2, end_s + Δt/2], Δt = (end_s − start_s)/(n − 1). Throws
+/// Error naming the position when a window is empty or not finite.
+std::vector<AveragingWindow> WindowsOf(const std::vector<PositionMean>& positions);
+
+/// Exact covariance (u²) of the means of one channel over windows a and b:
+/// white noise N² |a ∩ b|/(|a||b|); each Gauss–Markov component (σ, τ) of the
+/// bias instability σ² ∬ e^(−|t−s|/τ) / (|a||b|); random walk started at
+/// `origin_s`, K² ∬ min(t, s) / (|a||b|) (docs/theory.md (15.1)–(15.3)).
+double WindowMeanCovariance(const ChannelNoiseFigures& noise, const AveragingWindow& a, const AveragingWindow& b,
+                            double origin_s);
+
+/// P x P covariance (u²) of the errors of the window means relative to the
+/// session bias (the slow part averaged over all windows, weighted by their
+/// lengths w): C − a1ᵀ − 1aᵀ + c11ᵀ with a = C_slow w, c = wᵀ C_slow w
+/// (docs/theory.md (15.4)). It does not depend on the random walk's origin.
+Eigen::MatrixXd SessionMeanCovariance(const ChannelNoiseFigures& noise, const std::vector<AveragingWindow>& windows);
+
+/// Covariance of the position means across positions, per triad and axis (the
+/// axes' noises are independent): entry (p, q) of axis i is Cov(e_p,i, e_q,i),
+/// e the error of a mean relative to the session bias (counts²). Positions in
+/// the order of the means.
+struct MeanCovariance {
+  std::array<Eigen::MatrixXd, 3> gyro;   ///< P x P per gyro axis (counts²); empty when not known
+  std::array<Eigen::MatrixXd, 3> accel;  ///< P x P per accelerometer axis (counts²)
+  std::string gyro_model, accel_model;   ///< the noise model each came from, in words
+  const std::array<Eigen::MatrixXd, 3>& Of(Sensor s) const { return s == Sensor::kGyro ? gyro : accel; }
+  std::array<Eigen::MatrixXd, 3>& Of(Sensor s) { return s == Sensor::kGyro ? gyro : accel; }
+  /// True when the triad's three matrices are there.
+  bool Has(Sensor s) const { return Of(s)[0].size() > 0 && Of(s)[1].size() > 0 && Of(s)[2].size() > 0; }
+};
+
+/// The covariance of `positions` from each triad's noise specification in
+/// `spec` (input units, converted to counts by its scale factors). A triad
+/// with no noise figure at all is left empty (its estimators then use the
+/// standard errors of the means, as independent).
+MeanCovariance MeanCovarianceFromSpec(const std::vector<PositionMean>& positions, const ImuModel& spec);
+
+/// Checks a triad's covariance before an estimator uses it: three P x P finite
+/// symmetric matrices with a positive diagonal. Throws Error naming `method`,
+/// the axis and what is wrong.
+void CheckMeanCovariance(const std::string& method, Sensor sensor, const std::array<Eigen::MatrixXd, 3>& covariance,
+                         std::size_t positions);
+
+/// The dwell (s) beyond which longer rests stop helping, per axis of `spec`:
+/// the dwell at which the slow part (bias instability and random walk) of
+/// the variance of the difference of two consecutive window means, `gap_s`
+/// apart, equals its white part (docs/theory.md §15.5). Infinite without a
+/// slow term; 0 without white noise.
+Eigen::Vector3d DwellLimit(const TriadModel& spec, double gap_s = 10.0);
+
+}  // namespace strapcal

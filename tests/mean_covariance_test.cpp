@@ -1,0 +1,214 @@
+// The covariance of the position means across positions (mean_covariance.hpp,
+// docs/theory.md §15): closed forms of each process, then against Monte Carlo
+// of the simulator's own noise process (white, bias instability, random walk)
+// through whole simulated sessions, and the σ the estimators report with it.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <vector>
+
+#include "strapcal/calibrate.hpp"
+#include "strapcal/imu_presets.hpp"
+#include "strapcal/mean_covariance.hpp"
+#include "strapcal/position_mean.hpp"
+#include "strapcal/procedure.hpp"
+#include "strapcal/simulator.hpp"
+#include "strapcal/units.hpp"
+#include "test_util.hpp"
+
+namespace strapcal {
+namespace {
+
+TEST(MeanCovariance, WhiteNoiseGivesItsDensitySquaredOverTheOverlap) {
+  const ChannelNoiseFigures n{2.0, 0.0, 0.0};
+  EXPECT_NEAR(WindowMeanCovariance(n, {0, 50}, {0, 50}, 0), 4.0 / 50, 1e-15);
+  EXPECT_NEAR(WindowMeanCovariance(n, {0, 50}, {25, 75}, 0), 4.0 * 25 / (50 * 50), 1e-15);
+  EXPECT_EQ(WindowMeanCovariance(n, {0, 50}, {60, 90}, 0), 0.0);
+}
+
+TEST(MeanCovariance, RandomWalkMeanOverAWindowFromItsStartHasVarianceKSquaredTOverThree) {
+  // The mean of W over [0, T]: Var = K² T/3; over [T, 2T] it is K² (T + T/3).
+  const ChannelNoiseFigures n{0.0, 0.0, 0.5};
+  EXPECT_NEAR(WindowMeanCovariance(n, {0, 30}, {0, 30}, 0), 0.25 * 30 / 3, 1e-12);
+  EXPECT_NEAR(WindowMeanCovariance(n, {30, 60}, {30, 60}, 0), 0.25 * (30 + 10), 1e-12);
+  // Cov(mean over [0, T], mean over [T, 2T]) = Cov with W(T) plus nothing later: K² T/2.
+  EXPECT_NEAR(WindowMeanCovariance(n, {0, 30}, {30, 60}, 0), 0.25 * 15, 1e-12);
+}
+
+TEST(MeanCovariance, BiasInstabilityOfOneWindowIsTheSimulatorsWindowSd) {
+  // Two independent derivations of the same variance: simulator.hpp's BiasInstabilityWindowSd.
+  for (double T : {3.0, 30.0, 300.0, 3000.0}) {
+    const double v = WindowMeanCovariance({0.0, 1.0, 0.0}, {0, T}, {0, T}, 0);
+    EXPECT_NEAR(std::sqrt(v), BiasInstabilityWindowSd(1.0, T), 1e-9) << T;
+  }
+}
+
+TEST(MeanCovariance, SessionRelativeCovarianceAnnihilatesTheWeightedMeanOfTheSlowPart) {
+  const std::vector<AveragingWindow> w = {{0, 30}, {40, 100}, {110, 140}, {150, 180}};
+  const Eigen::MatrixXd C = SessionMeanCovariance({0.0, 1.0, 0.01}, w);
+  Eigen::VectorXd lw(4);
+  lw << 30, 60, 30, 30;
+  lw /= lw.sum();
+  EXPECT_NEAR((C * lw).norm(), 0.0, 1e-12 * C.norm());
+}
+
+// The means of a simulated session less their noise-free outputs and the
+// session bias: the errors the covariance describes (counts), per axis.
+struct SessionErrors {
+  std::vector<PositionMean> means;
+  std::array<Eigen::VectorXd, 3> gyro;
+};
+
+SessionErrors Errors(const ImuPreset& imu, const Procedure& proc, const Site& site, const SimulationOptions& so) {
+  Recording rec;
+  SimulationTruth truth;
+  const Session session = Simulate(imu, proc, site, so,
+                                   [&](double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
+                                     rec.t.push_back(t);
+                                     rec.gyro.push_back(g);
+                                     rec.accel.push_back(a);
+                                   },
+                                   &truth);
+  SessionErrors out;
+  out.means = AveragePositions(rec, session, 2.0);
+  const int P = static_cast<int>(out.means.size());
+  for (int i = 0; i < 3; ++i) out.gyro[i].resize(P);
+  for (int p = 0; p < P; ++p) {
+    std::size_t step = 0;
+    while (step < truth.labels.size() && truth.labels[step] != out.means[p].label) ++step;
+    EXPECT_LT(step, truth.labels.size()) << out.means[p].label;
+    const Eigen::Matrix3d cbn = truth.c_b_n_true[step];
+    const Eigen::Vector3d w_b = cbn.transpose() * site.EarthRateEnu(), f_b = cbn.transpose() * site.SpecificForceEnu();
+    const Eigen::Vector3d exact = truth.imu.gyro.Output(w_b, f_b) - truth.imu.gyro.bias + truth.gyro_session_bias;
+    for (int i = 0; i < 3; ++i) out.gyro[i](p) = out.means[p].gyro(i) - exact(i);
+  }
+  return out;
+}
+
+TEST(MeanCovariance, MatchesMonteCarloOfTheSimulatorsWhiteBiasInstabilityAndRandomWalk) {
+  // Strong slow terms so that the correlation between positions is large.
+  ImuPreset imu = MakeImuPreset("nav-fog", 3);
+  imu.truth.gyro.white_noise_density.setConstant(0.002 * units::kDegPerSqrtHour);
+  imu.truth.gyro.bias_instability.setConstant(0.03 * units::kDegPerHour);
+  imu.truth.gyro.random_walk.setConstant(0.002 * units::kDegPerHour);  // per sqrt(s)
+  imu.truth.gyro.quantization_counts.setZero();
+  const Site site = Site::At(-33.9, 20.0);
+  const Procedure proc = ProcedurePreset("best6", site.latitude_deg);
+  SimulationOptions so;
+  so.rate_hz = 5;
+  so.dwell_s = 60;
+  const int trials = McTrials(150);
+  std::vector<std::array<Eigen::VectorXd, 3>> draws;
+  std::vector<PositionMean> means;
+  for (int t = 0; t < trials; ++t) {
+    so.seed = 500 + t;
+    const SessionErrors e = Errors(imu, proc, site, so);
+    if (t == 0) means = e.means;
+    draws.push_back(e.gyro);
+  }
+  const MeanCovariance mc = MeanCovarianceFromSpec(means, imu.truth);
+  ASSERT_TRUE(mc.Has(Sensor::kGyro));
+  const int P = static_cast<int>(means.size());
+  // Pooled over the three axes (same figures): n = 3 trials draws per element.
+  const double n = 3.0 * trials;
+  const int checks = P * (P + 1) / 2;
+  const double bound = SigmaBound(checks);
+  const Eigen::MatrixXd C = mc.gyro[0];
+  int off_diagonal_large = 0;
+  for (int p = 0; p < P; ++p)
+    for (int q = p; q < P; ++q) {
+      double s = 0;
+      for (const auto& d : draws)
+        for (int i = 0; i < 3; ++i) s += d[i](p) * d[i](q);
+      const double emp = s / n;
+      // sd of a sample covariance of Gaussians: sqrt((C_pp C_qq + C_pq²)/n).
+      const double sd = std::sqrt((C(p, p) * C(q, q) + C(p, q) * C(p, q)) / n);
+      EXPECT_LT(std::abs(emp - C(p, q)), bound * sd) << "p " << p << " q " << q << " model " << C(p, q) << " mc " << emp;
+      if (p != q && std::abs(C(p, q)) > 0.2 * std::sqrt(C(p, p) * C(q, q))) ++off_diagonal_large;
+    }
+  EXPECT_GT(off_diagonal_large, 0) << "the test needs correlated positions to mean anything";
+}
+
+TEST(MeanCovariance, DwellLimitIsInfiniteForWhiteNoiseAndShrinksWithBiasInstability) {
+  TriadModel t;
+  t.white_noise_density.setConstant(1.0);
+  EXPECT_TRUE(std::isinf(DwellLimit(t)(0)));
+  t.bias_instability.setConstant(0.1);
+  const double a = DwellLimit(t)(0);
+  t.bias_instability.setConstant(0.3);
+  const double b = DwellLimit(t)(0);
+  EXPECT_TRUE(std::isfinite(a));
+  EXPECT_LT(b, a);
+}
+
+TEST(MeanCovariance, PositionNoiseWordsRoundTripAndUnknownWordsAreRefused) {
+  for (PositionNoise p : {PositionNoise::kCorrelated, PositionNoise::kIndependent})
+    EXPECT_EQ(ParsePositionNoise(ToString(p)), p);
+  EXPECT_THROW(ParsePositionNoise("white"), UsageError);
+}
+
+TEST(MeanCovariance, CheckRefusesAMatrixOfTheWrongSize) {
+  std::array<Eigen::MatrixXd, 3> c = {Eigen::MatrixXd::Identity(5, 5), Eigen::MatrixXd::Identity(6, 6),
+                                      Eigen::MatrixXd::Identity(6, 6)};
+  EXPECT_THROW(CheckMeanCovariance("norm-lm", Sensor::kGyro, c, 6), Error);
+  c[0] = Eigen::MatrixXd::Identity(6, 6);
+  EXPECT_NO_THROW(CheckMeanCovariance("norm-lm", Sensor::kGyro, c, 6));
+}
+
+// rms z of norm-lm with the correlated model over simulated sessions, each
+// against the session truth: the short version of bench/correlated_sigma_study.
+double RmsZ(const std::string& imu_name, const std::string& proc, double dwell, int trials, Sensor sensor,
+            const std::string& model, PositionNoise noise, int* values) {
+  const Site site = Site::At(52.2, 80.0);
+  CalibrateOptions co;
+  co.sensor = sensor == Sensor::kGyro ? SensorChoice::kGyro : SensorChoice::kAccel;
+  co.model = model;
+  co.position_noise = noise;
+  double z2 = 0;
+  *values = 0;
+  for (int t = 0; t < trials; ++t) {
+    const std::uint64_t seed = 77 + t;
+    const ImuPreset imu = MakeImuPreset(imu_name, seed);
+    SimulationOptions so;
+    so.seed = seed;
+    so.rate_hz = 5;
+    so.dwell_s = dwell;
+    Recording rec;
+    SimulationTruth truth;
+    const Session s = Simulate(imu, ProcedurePreset(proc, site.latitude_deg), site, so,
+                               [&](double tt, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
+                                 rec.t.push_back(tt);
+                                 rec.gyro.push_back(g);
+                                 rec.accel.push_back(a);
+                               },
+                               &truth);
+    const CalibrationResult r = Calibrate(s, rec, co);
+    EXPECT_EQ(r.status, CalibrationStatus::kConverged) << r.message;
+    const auto& c = sensor == Sensor::kGyro ? r.gyro : r.accel;
+    if (!c) continue;
+    const TriadModel tm = TriangularEquivalent(sensor == Sensor::kGyro ? truth.imu.gyro : truth.imu.accel);
+    const Eigen::Vector3d sb = sensor == Sensor::kGyro ? truth.gyro_session_bias : truth.accel_session_bias;
+    if (noise == PositionNoise::kCorrelated) EXPECT_EQ(c->bound_sd.size(), c->covariance.rows());
+    for (int i = 0; i < 3; ++i) {
+      z2 += std::pow((c->scale_factor(i) - tm.scale_factor(i)) / c->scale_factor_sd(i), 2) +
+            std::pow((c->bias(i) - sb(i)) / c->bias_sd(i), 2);
+      *values += 2;
+    }
+  }
+  return std::sqrt(z2 / std::max(*values, 1));
+}
+
+TEST(CorrelatedSigma, NormLMSigmaIsHonestForNavFogGyrosAndAccelerometersOnBest6With300sDwells) {
+  const int trials = McTrials(25);
+  for (Sensor s : {Sensor::kGyro, Sensor::kAccel}) {
+    int n = 0;
+    const double z = RmsZ("nav-fog", "best6", 300, trials, s, "m6", PositionNoise::kCorrelated, &n);
+    // rms z² of n unit normals has sd √(2/n); the values within a trial are
+    // correlated, so the bound is taken on a third of them.
+    const double sd = std::sqrt(2.0 / (n / 3.0)) / 2.0;
+    EXPECT_NEAR(z, 1.0, SigmaBound(2) * sd) << ToString(s) << " over " << n << " values";
+  }
+}
+
+}  // namespace
+}  // namespace strapcal
