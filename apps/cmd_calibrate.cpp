@@ -17,6 +17,7 @@ struct Args {
   std::vector<std::string> inputs;
   std::string session, method, sensor = "auto", model, prior, out, failure_out, accel_calibration;
   std::string gyro_method = "auto", gyro_bias = "rest-interpolated", procedure;
+  std::string position_noise = "correlated";
   double turn_heading_sd_deg = 0.1;
   std::optional<double> gravity, latitude, height;
   double trim_s = 2.0;
@@ -50,6 +51,7 @@ CalibrateOptions Options(const Args& a) {
   o.model = a.model;
   o.gyro_method = ParseGyroMethod(a.gyro_method);
   o.gyro_bias = ParseGyroBiasMode(a.gyro_bias);
+  o.position_noise = ParsePositionNoise(a.position_noise);
   o.trim_s = a.trim_s;
   o.max_iterations = a.max_iterations;
   o.accept_weak_design = a.accept_weak_design;
@@ -142,6 +144,10 @@ void AddCalibrate(CLI::App& app) {
   cmd->add_option("--gyro-bias", a->gyro_bias,
                   "Rotation integration: gyro bias during each motion: rest-interpolated (between the rests before and "
                   "after), rest-mean (all rests), fit (refined, 12 parameters)")
+      ->capture_default_str();
+  cmd->add_option("--position-noise", a->position_noise,
+                  "Noise of the position means: correlated (across positions, from the prior's noise figures; "
+                  "generalized least squares, docs/theory.md §15) or independent (each its standard error)")
       ->capture_default_str();
   cmd->add_flag("--accept-weak-design", a->accept_weak_design,
                 "Solve a singular or weak design anyway (with a warning) instead of refusing it");

@@ -7,6 +7,9 @@
 //
 //   build/bench/correlated_sigma_study IMU PROCEDURE DWELL_S TRIALS [METHOD] [SENSOR] [MODEL] [RATE_HZ]
 //   e.g. build/bench/correlated_sigma_study nav-fog best6 300 200 norm-lm both m6 10
+//   IMU "nav-fog:white": the preset with white noise only (truth and prior), where
+//   the positions are independent and both noise models must agree.
+//   build/bench/correlated_sigma_study dwell-limits: DwellLimit (docs/theory.md §15.5) of each preset.
 //
 // The output rate only sets the number of samples: the window means (and so
 // every figure here) depend on the noise densities, not on it.
@@ -18,6 +21,7 @@
 
 #include "strapcal/calibrate.hpp"
 #include "strapcal/imu_presets.hpp"
+#include "strapcal/mean_covariance.hpp"
 #include "strapcal/procedure.hpp"
 #include "strapcal/simulator.hpp"
 
@@ -51,11 +55,21 @@ void AddTriad(const TriadCalibration& c, const TriadCalibration& ci, const Triad
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (argc == 2 && std::string(argv[1]) == "dwell-limits") {
+    for (const std::string& name : ImuPresetNames()) {
+      const ImuPreset p = MakeImuPreset(name, 1);
+      std::printf("| %s | %.0f | %.0f |\n", name.c_str(), DwellLimit(p.nominal.gyro)(0), DwellLimit(p.nominal.accel)(0));
+    }
+    return 0;
+  }
   if (argc < 5) {
     std::fprintf(stderr, "usage: %s IMU PROCEDURE DWELL_S TRIALS [METHOD] [SENSOR] [MODEL] [RATE_HZ]\n", argv[0]);
     return 2;
   }
-  const std::string imu_name = argv[1], proc = argv[2];
+  std::string imu_name = argv[1];
+  const std::string proc = argv[2];
+  const bool white_only = imu_name.size() > 6 && imu_name.substr(imu_name.size() - 6) == ":white";
+  if (white_only) imu_name.resize(imu_name.size() - 6);
   const double dwell = std::atof(argv[3]);
   const int trials = std::atoi(argv[4]);
   const std::string method = argc > 5 ? argv[5] : "norm-lm";
@@ -73,7 +87,13 @@ int main(int argc, char** argv) {
   int failed = 0;
   for (int t = 0; t < trials; ++t) {
     const std::uint64_t seed = 1000 + static_cast<std::uint64_t>(t);
-    const ImuPreset imu = MakeImuPreset(imu_name, seed);
+    ImuPreset imu = MakeImuPreset(imu_name, seed);
+    if (white_only)
+      for (ImuModel* m : {&imu.truth, &imu.nominal})
+        for (TriadModel* t : {&m->gyro, &m->accel}) {
+          t->bias_instability.setZero();
+          t->random_walk.setZero();
+        }
     SimulationOptions so;
     so.seed = seed;
     so.rate_hz = rate;
@@ -103,7 +123,7 @@ int main(int argc, char** argv) {
     std::printf("%-5s rms z %.3f (independent %.3f)  rms error / bound %.3f (independent %.3f)  [%ld values]\n", name,
                 std::sqrt(x.z2 / x.n), std::sqrt(x.zi2 / x.n), std::sqrt(x.e2 / x.b2), std::sqrt(x.ei2 / x.b2), x.n);
   };
-  std::printf("%s %s dwell %g s, %d trials (%d failed), %s, site 52.2 deg\n", imu_name.c_str(), proc.c_str(), dwell,
+  std::printf("%s%s %s dwell %g s, %d trials (%d failed), %s, site 52.2 deg\n", imu_name.c_str(), white_only ? ":white" : "", proc.c_str(), dwell,
               trials, failed, method.c_str());
   line("gyro", g);
   line("accel", a);

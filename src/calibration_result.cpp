@@ -278,9 +278,12 @@ double RmsAfter(const TriadCalibration& t) {
 }
 
 std::string BriefLine(const std::string& method, const TriadCalibration& t) {
-  return fmt::format("{} {} {}: {} positions, {} iterations, rms {:.3g} {}, {}", method, ToString(t.sensor), t.model,
+  std::string bound;
+  if (const Eigen::VectorXd r = SigmaToBound(t); r.size())
+    bound = fmt::format(", sigma/bound {:.3g} (max)", r.maxCoeff());
+  return fmt::format("{} {} {}: {} positions, {} iterations, rms {:.3g} {}, {}{}", method, ToString(t.sensor), t.model,
                      t.residuals.size(), t.iterations, RmsAfter(t),
-                     t.model == "rotation-integration" ? "rad" : InputUnit(t.sensor), t.termination);
+                     t.model == "rotation-integration" ? "rad" : InputUnit(t.sensor), t.termination, bound);
 }
 
 std::string TriadReport(const std::string& method, const TriadCalibration& t) {

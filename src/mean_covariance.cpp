@@ -22,7 +22,7 @@ double ExpTail(double z) {
 }
 
 // (1/(|a||b|)) ∬ e^{-|t-s|/tau} ds dt over a x b: the mean correlation of a
-// unit Gauss-Markov process over two windows, docs/theory.md (15.2).
+// unit Gauss-Markov process over two windows, docs/theory.md (51).
 double GmWindowCorrelation(double tau, const AveragingWindow& a, const AveragingWindow& b) {
   const double la = a.length_s(), lb = b.length_s();
   if (a.end_s <= b.start_s || b.end_s <= a.start_s) {  // disjoint: the product form, no cancellation

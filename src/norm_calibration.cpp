@@ -331,7 +331,7 @@ void SetSigmas(Problem* pb) {
 
 // Residual covariance from the covariance of the means, linearized at the base
 // point: residual j of position p along direction g_j (unit per count through
-// 1/K0) has Cov(r_j, r_l) = sum_i g_j,i g_l,i C_i(p, q) / K0_i² (docs/theory.md (15.5)).
+// 1/K0) has Cov(r_j, r_l) = sum_i g_j,i g_l,i C_i(p, q) / K0_i² (docs/theory.md (54)).
 void SetCovariance(Problem* pb, const NormOptions& o) {
   if (o.mean_covariance[0].size() == 0 && o.mean_covariance[1].size() == 0 && o.mean_covariance[2].size() == 0) return;
   CheckMeanCovariance(pb->method, pb->sensor, o.mean_covariance, pb->y.size());

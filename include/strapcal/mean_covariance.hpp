@@ -63,14 +63,14 @@ std::vector<AveragingWindow> WindowsOf(const std::vector<PositionMean>& position
 /// Exact covariance (u²) of the means of one channel over windows a and b:
 /// white noise N² |a ∩ b|/(|a||b|); each Gauss–Markov component (σ, τ) of the
 /// bias instability σ² ∬ e^(−|t−s|/τ) / (|a||b|); random walk started at
-/// `origin_s`, K² ∬ min(t, s) / (|a||b|) (docs/theory.md (15.1)–(15.3)).
+/// `origin_s`, K² ∬ min(t, s) / (|a||b|) (docs/theory.md (50)–(52)).
 double WindowMeanCovariance(const ChannelNoiseFigures& noise, const AveragingWindow& a, const AveragingWindow& b,
                             double origin_s);
 
 /// P x P covariance (u²) of the errors of the window means relative to the
 /// session bias (the slow part averaged over all windows, weighted by their
 /// lengths w): C − a1ᵀ − 1aᵀ + c11ᵀ with a = C_slow w, c = wᵀ C_slow w
-/// (docs/theory.md (15.4)). It does not depend on the random walk's origin.
+/// (docs/theory.md (53)). It does not depend on the random walk's origin.
 Eigen::MatrixXd SessionMeanCovariance(const ChannelNoiseFigures& noise, const std::vector<AveragingWindow>& windows);
 
 /// Covariance of the position means across positions, per triad and axis (the
