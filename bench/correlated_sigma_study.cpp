@@ -58,7 +58,7 @@ int main(int argc, char** argv) {
   if (argc == 2 && std::string(argv[1]) == "dwell-limits") {
     for (const std::string& name : ImuPresetNames()) {
       const ImuPreset p = MakeImuPreset(name, 1);
-      std::printf("| %s | %.0f | %.0f |\n", name.c_str(), DwellLimit(p.nominal.gyro)(0), DwellLimit(p.nominal.accel)(0));
+      std::printf("| %s | %.3g | %.3g |\n", name.c_str(), DwellLimit(p.nominal.gyro)(0), DwellLimit(p.nominal.accel)(0));
     }
     return 0;
   }
