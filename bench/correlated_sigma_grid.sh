@@ -3,7 +3,8 @@
 # over the bound for best6, cube24 and paper24 at 30/120/300/600 s dwells, with
 # nav-fog and paper-fog (both triads, norm-lm; m6, and m9 on paper24 whose
 # tilted positions see the non-orthogonality) and the mems accelerometers
-# (m12q; best6 cannot fit m12q and is run with m6).
+# (second-order terms: m12q by norm-lm on paper24, known-attitude second-order
+# on cube24; best6 cannot see them and is left out for mems).
 #   bash bench/correlated_sigma_grid.sh [BUILD] [TRIALS] [IMUS...]   (default: build 200 nav-fog paper-fog mems)
 set -euo pipefail
 BUILD=${1:-build}
@@ -13,11 +14,13 @@ IMUS=${*:-nav-fog paper-fog mems}
 STUDY=$BUILD/bench/correlated_sigma_study
 for imu in $IMUS; do
   for proc in best6 cube24 paper24; do
+    method=norm-lm
     if [ "$imu" = mems ]; then
-      sensor=accel; model=m12q; [ "$proc" = best6 ] && model=m6
+      [ "$proc" = best6 ] && continue
+      sensor=accel; model=m12q; [ "$proc" = cube24 ] && { method=known-attitude; model=second-order; }
     else
       sensor=both; model=m6; [ "$proc" = paper24 ] && model=m9
     fi
-    for dwell in 30 120 300 600; do "$STUDY" "$imu" "$proc" "$dwell" "$TRIALS" norm-lm "$sensor" "$model"; done
+    for dwell in 30 120 300 600; do "$STUDY" "$imu" "$proc" "$dwell" "$TRIALS" "$method" "$sensor" "$model"; done
   done
 done

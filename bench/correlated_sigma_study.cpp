@@ -35,6 +35,14 @@ struct Acc {
   double zi2 = 0;
 };
 
+// The bound of the parameter named one of `names` (norm: K_x, B_x; known attitude: M_xx, bias_x).
+double Bound(const TriadCalibration& c, const std::vector<std::string>& names, double fallback) {
+  for (std::size_t k = 0; k < c.parameter_names.size() && static_cast<Eigen::Index>(k) < c.bound_sd.size(); ++k)
+    for (const std::string& n : names)
+      if (c.parameter_names[k] == n) return c.bound_sd(static_cast<Eigen::Index>(k));
+  return fallback;
+}
+
 void AddTriad(const TriadCalibration& c, const TriadCalibration& ci, const TriadModel& truth, const Eigen::Vector3d& sb,
               Acc* a) {
   for (int i = 0; i < 3; ++i) {
@@ -43,8 +51,9 @@ void AddTriad(const TriadCalibration& c, const TriadCalibration& ci, const Triad
     a->z2 += std::pow(ek / c.scale_factor_sd(i), 2) + std::pow(eb / c.bias_sd(i), 2);
     a->zi2 += std::pow(eki / ci.scale_factor_sd(i), 2) + std::pow(ebi / ci.bias_sd(i), 2);
     // Relative to the bound, so that axes and parameters of other units pool.
-    const double bk = c.bound_sd.size() ? c.bound_sd(i) : c.scale_factor_sd(i);
-    const double bb = c.bound_sd.size() ? c.bound_sd(3 + i) : c.bias_sd(i);
+    const double bk = Bound(c, {std::string("K_") + "xyz"[i], std::string("M_") + "xyz"[i] + "xyz"[i]},
+                            c.scale_factor_sd(i));
+    const double bb = Bound(c, {std::string("B_") + "xyz"[i], std::string("bias_") + "xyz"[i]}, c.bias_sd(i));
     a->e2 += std::pow(ek / bk, 2) + std::pow(eb / bb, 2);
     a->ei2 += std::pow(eki / bk, 2) + std::pow(ebi / bb, 2);
     a->b2 += 2;
@@ -110,13 +119,17 @@ int main(int argc, char** argv) {
     const CalibrationResult r = Calibrate(session, rec, co);
     const CalibrationResult ri = Calibrate(session, rec, ci);
     if (r.status != CalibrationStatus::kConverged || ri.status != CalibrationStatus::kConverged) {
-      ++failed;
+      if (failed++ == 0)
+        std::fprintf(stderr, "trial %d: %s | %s\n", t, r.message.c_str(), ri.message.c_str());
       continue;
     }
-    const ImuModel tt = truth.imu;
-    if (r.gyro && ri.gyro) AddTriad(*r.gyro, *ri.gyro, TriangularEquivalent(tt.gyro), truth.gyro_session_bias, &g);
+    // A norm method sees the triangular equivalent of the truth; known attitude the truth itself.
+    const bool norm = IsNormMethod(co.method);
+    const ImuModel& tt = truth.imu;
+    if (r.gyro && ri.gyro)
+      AddTriad(*r.gyro, *ri.gyro, norm ? TriangularEquivalent(tt.gyro) : tt.gyro, truth.gyro_session_bias, &g);
     if (r.accel && ri.accel)
-      AddTriad(*r.accel, *ri.accel, TriangularEquivalent(tt.accel), truth.accel_session_bias, &a);
+      AddTriad(*r.accel, *ri.accel, norm ? TriangularEquivalent(tt.accel) : tt.accel, truth.accel_session_bias, &a);
   }
   auto line = [&](const char* name, const Acc& x) {
     if (x.n == 0) return;
