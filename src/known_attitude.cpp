@@ -413,6 +413,18 @@ KnownAttitudeResult KnownAttitudeCalibrate(const std::vector<PositionMean>& posi
   cal.iterations = 1;
   cal.termination = fmt::format("LINEAR LEAST SQUARES ({} positions, {} parameters, condition {:.3g})", P, n_par,
                                 cond_max);
+  if (correlated && cal.model_rejected) {
+    // Residuals beyond the noise model (table pointing error, unmodelled terms): they are not
+    // correlated like the noise, so GLS's χ²-inflated σ would be wrong; solve as independent
+    // positions, whose σ the residual scatter inflates (Monte Carlo: docs/theory.md §15.6).
+    KnownAttitudeOptions independent = options;
+    independent.mean_covariance = {};
+    KnownAttitudeResult again = KnownAttitudeCalibrate(positions, site, independent);
+    again.calibration.warnings.push_back(fmt::format(
+        "the correlated noise model of the means is rejected (chi2 = {:.4g} with {} dof): solved as independent "
+        "positions instead", cal.chi2, cal.dof));
+    return again;
+  }
   return res;
 }
 

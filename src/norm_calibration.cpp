@@ -830,6 +830,16 @@ TriadCalibration AnalyzeAndSolve(Problem& pb, const NormOptions& options) {
   TriadCalibration pre;
   if (!ApplyDesign(pb, Analyze(pb, options), options, &pre)) return pre;
   TriadCalibration out = SolveLM(pb, options);
+  if (pb.correlated() && out.model_rejected) {
+    // Residuals beyond the noise model (unmodelled terms) are not correlated like the noise:
+    // solve as independent positions, as before, and say so (docs/theory.md §15.3).
+    const std::string why = fmt::format("the correlated noise model of the means is rejected (chi2 = {:.4g} with {} "
+                                        "dof): solved as independent positions instead", out.chi2, out.dof);
+    pb.residual_cov.resize(0, 0);
+    SetSigmas(&pb);
+    out = SolveLM(pb, options);
+    out.warnings.push_back(why);
+  }
   out.dilution = pre.dilution;
   out.condition_number = pre.condition_number;
   out.warnings.insert(out.warnings.begin(), pre.warnings.begin(), pre.warnings.end());
@@ -993,6 +1003,15 @@ TriadCalibration NormIterative(Sensor sensor, const std::vector<PositionMean>& p
     bool sing_b = false;
     out.bound_sd = SafeInverse(J.transpose() * ldlt.solve(J), &sing_b).diagonal().cwiseMax(0).cwiseSqrt();
     chi2 = rho.dot(ldlt.solve(rho));
+    if (P - 6 > 0 && Chi2PValue(chi2, P - 6) < 0.01) {
+      // Residuals beyond the noise model: the covariance of before (docs/theory.md §15.3).
+      out.covariance = s2 * JtJinv;
+      const VectorXd sd0 = out.covariance.diagonal().cwiseMax(0).cwiseSqrt();
+      out.scale_factor_sd = sd0.segment<3>(0);
+      out.bias_sd = sd0.segment<3>(3);
+      out.warnings.push_back(fmt::format("the correlated noise model of the means is rejected (chi2 = {:.4g} with {} "
+                                         "dof): the covariance is that of independent positions", chi2, P - 6));
+    }
   } else if (pb.have_noise) {
     for (int p = 0; p < P; ++p) chi2 += (rad(p) / pb.sigma[p]) * (rad(p) / pb.sigma[p]);
   }

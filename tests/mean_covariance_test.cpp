@@ -19,6 +19,9 @@
 namespace strapcal {
 namespace {
 
+using test::McTrials;
+using test::SigmaBound;
+
 TEST(MeanCovariance, WhiteNoiseGivesItsDensitySquaredOverTheOverlap) {
   const ChannelNoiseFigures n{2.0, 0.0, 0.0};
   EXPECT_NEAR(WindowMeanCovariance(n, {0, 50}, {0, 50}, 0), 4.0 / 50, 1e-15);
