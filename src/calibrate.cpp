@@ -72,6 +72,7 @@ struct Run {
   bool detected = false;
   CalibrationResult r;
   std::vector<std::string> left_out;   // --model auto: terms the design could not identify, and what to record
+  MeanCovariance mean_cov;             // of the means across positions (empty: independent)
 
   std::vector<PositionMean> Means() const {
     std::vector<PositionMean> m;
@@ -219,6 +220,12 @@ KnownAttitudeResult KnownAttitudeAuto(Run& run, const std::vector<PositionMean>&
   throw Error("unreachable");
 }
 
+// `no` with the covariance of the means of triad `s` (docs/theory.md §15).
+NormOptions WithCovariance(NormOptions no, const Run& run, Sensor s) {
+  no.mean_covariance = run.mean_cov.Of(s);
+  return no;
+}
+
 // The accelerometer calibration that tilt-aided and rotation integration use.
 bool AccelForGyro(Run& run, const std::vector<PositionMean>& means, const NormOptions& no, TriadCalibration* acc) {
   if (run.o.accel_calibration) {
@@ -232,7 +239,7 @@ bool AccelForGyro(Run& run, const std::vector<PositionMean>& means, const NormOp
   const TriadModel prior = NormPrior(run, Sensor::kAccel, means);
   NormOptions oa = AutoModel(run) ? NormOptionsFor(run, Sensor::kAccel, means, run.site.site.gravity_mps2, prior) : no;
   if (oa.model == NormModel::kM12q && !AutoModel(run)) oa.model = NormModel::kM9;
-  TriadCalibration c = NormLM(Sensor::kAccel, means, run.site.site.gravity_mps2, prior, oa);
+  TriadCalibration c = NormLM(Sensor::kAccel, means, run.site.site.gravity_mps2, prior, WithCovariance(oa, run, Sensor::kAccel));
   if (!c.converged() && run.o.method == Method::kTiltAided)
     c.message += "\ntilt-aided takes the vertical from the accelerometers: calibrate them on a design that sees them "
                  "(e.g. best6 or paper24) and give that result with --accel-calibration FILE";
@@ -294,6 +301,7 @@ void RunKnownAttitude(Run& run, bool gyro, bool accel) {
     if (!(s == Sensor::kGyro ? gyro : accel)) continue;
     KnownAttitudeOptions ko;
     ko.sensor = s;
+    ko.mean_covariance = run.mean_cov.Of(s);
     if (run.o.model == "auto") {
       if (!Keep(run, KnownAttitudeAuto(run, means, &ko).calibration)) return;
       continue;
@@ -326,7 +334,7 @@ void RunNorm(Run& run, bool gyro, bool accel, GyroMethod gm) {
         run.left_out.push_back(NormLeftOut(Sensor::kGyro, NormModel::kM9, NormModel::kM6, DesignShortfall(d)));
       }
     }
-    Keep(run, TiltAidedGyro(means, acc, run.site.site, gprior, og));
+    Keep(run, TiltAidedGyro(means, acc, run.site.site, gprior, WithCovariance(og, run, Sensor::kGyro)));
     if (run.o.accel_calibration) run.r.accel = acc;
     return;
   }
@@ -335,7 +343,7 @@ void RunNorm(Run& run, bool gyro, bool accel, GyroMethod gm) {
     if (s == Sensor::kGyro && gm == GyroMethod::kRotationIntegration) return RunRotationIntegration(run, means, no);
     const double R = s == Sensor::kGyro ? run.site.site.earth_rate_radps : run.site.site.gravity_mps2;
     const TriadModel prior = NormPrior(run, s, means);
-    const NormOptions ns = NormOptionsFor(run, s, means, R, prior);
+    const NormOptions ns = WithCovariance(NormOptionsFor(run, s, means, R, prior), run, s);
     TriadCalibration c = m == Method::kNormIterative ? NormIterative(s, means, R, prior, ns) : NormLM(s, means, R, prior, ns);
     if (!Keep(run, std::move(c))) return;
   }
@@ -385,6 +393,7 @@ CalibrationResult Finish(Run& run) {
   if (run.intervals.empty())
     throw Error(fmt::format("{}: the session lists no static positions; method {} needs them", run.Source(),
                             ToString(o.method)));
+  if (o.position_noise == PositionNoise::kCorrelated) run.mean_cov = MeanCovarianceFromSpec(run.Means(), run.spec);
   if (IsNormMethod(o.method)) RunNorm(run, gyro, accel, gm);
   else {
     for (const auto& iv : run.intervals)
