@@ -16,6 +16,7 @@
 #include <vector>
 
 #include "commands.hpp"
+#include "unused_options.hpp"
 #include "recording_options.hpp"
 #include "strapcal/parameter_check.hpp"
 #include "strapcal/allan.hpp"
@@ -109,6 +110,8 @@ Loaded ReadChannels(const AllanArgs& a, Progress& progress) {
       const auto it = std::find(kChannelNames.begin() + 1, kChannelNames.end(), w);
       if (it == kChannelNames.end())
         throw UsageError(fmt::format("unknown channel \"{}\"; expected gx, gy, gz, ax, ay or az", Printable(w, 40)));
+      if (std::find(wanted.begin(), wanted.end(), static_cast<std::size_t>(it - kChannelNames.begin())) != wanted.end())
+        throw UsageError(fmt::format("--channels names {} twice; name each channel once", w));
       wanted.push_back(static_cast<std::size_t>(it - kChannelNames.begin()));
       ro.required[wanted.back()] = true;
     }
@@ -334,10 +337,21 @@ void AddAllan(CLI::App& app) {
   s->add_flag("--resample", args->resample, "resample non-uniform timestamps linearly onto a uniform grid");
   s->add_option("--jitter-tolerance", args->jitter_tolerance, "allowed timestamp jitter (fraction of the interval)")
       ->capture_default_str();
-  s->add_option("--threads", args->threads, "worker threads (0: all cores)")->capture_default_str();
+  s->add_option("--threads", args->threads, "worker threads (0: all cores; at most 1024)")
+      ->check(CLI::Range(0, 1024))
+      ->capture_default_str();
   s->add_flag("--quiet", args->quiet, "no progress bar");
   s->add_flag("--force", args->force, "overwrite existing output files");
-  s->callback([args] { Run(*args); });
+  s->callback([args, s] {
+    RefuseGiven(*s, args->resample, {"--jitter-tolerance"},
+                "it decides whether timestamps are uniform enough to use as they are, and --resample "
+                "resamples them whatever their jitter");
+    const ReaderOptions ro = args->reader.Resolve(AllanReaderBase());
+    if (!args->kalibr.empty() && (ro.gyro_unit == ValueUnit::kCounts || ro.accel_unit == ValueUnit::kCounts))
+      throw UsageError("--kalibr: Kalibr's noise model is in rad/s and m/s^2, and the recording is read in counts; give "
+                       "--gyro-unit and --accel-unit (e.g. deg/s and g)");
+    Run(*args);
+  });
 }
 
 }  // namespace strapcal::cli

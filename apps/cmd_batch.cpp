@@ -25,7 +25,9 @@ void AddBatch(CLI::App& app) {
                   "Output directory: units/SERIAL.json (or .failure.json), summary.csv, summary.json; units done "
                   "there by an earlier run are skipped")
       ->required();
-  cmd->add_option("--jobs,-j", a->jobs, "Units calibrated at once (threads; 0: every core)")->capture_default_str();
+  cmd->add_option("--jobs,-j", a->jobs, "Units calibrated at once (threads; 0: every core; at most 1024)")
+      ->check(CLI::Range(0, 1024))
+      ->capture_default_str();
   cmd->add_flag("--retry-failed", a->retry_failed, "Calibrate again the units done that did not pass");
   cmd->add_flag("--quiet,-q", a->quiet, "No progress bar; print only the units that did not pass");
   cmd->callback([a] {

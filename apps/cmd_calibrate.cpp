@@ -4,6 +4,7 @@
 
 #include "commands.hpp"
 #include "recording_options.hpp"
+#include "unused_options.hpp"
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/calibrate.hpp"
 #include "strapcal/error.hpp"
@@ -133,8 +134,8 @@ void AddCalibrate(CLI::App& app) {
                   "An accelerometer calibration (result JSON) for tilt-aided's vertical or rotation integration's "
                   "gravity directions, instead of calibrating the accelerometers in this run");
   cmd->add_option("--trim", a->trim_s, "Time dropped at each end of a session's static window (s)")->capture_default_str();
-  cmd->add_option("--max-iterations", a->max_iterations, "Iteration limit of the norm methods (0: 50 iterative, 300 LM)")
-      ->check(CLI::NonNegativeNumber);
+  cmd->add_option("--max-iterations", a->max_iterations, "Iteration limit of the norm methods (0: 50 iterative, 300 LM; at most 100000)")
+      ->check(CLI::Range(0, 100000));
   cmd->add_option("--gyro-method", a->gyro_method,
                   "auto (the method on session windows, rotation-integration on detected rests), method, "
                   "rotation-integration, none")
@@ -156,8 +157,10 @@ void AddCalibrate(CLI::App& app) {
                   "the exit code stays that of the error");
   AddReaderOptions(cmd, &a->reader);
   AddDetectorOptions(cmd, &a->det);
-  cmd->callback([a] {
+  cmd->callback([a, cmd] {
     const CalibrateOptions o = Options(*a);
+    const bool own = a->session.empty() && IsSessionInput(a->inputs);
+    RefuseUnusedCalibrateOptions(*cmd, o, own ? a->inputs[0] : a->session, own);
     OutputSet outs(a->force);
     for (const auto& in : a->inputs) CheckInputPath(in, PathKind::kFileOrDirectory, "a session directory or a recording file");
     if (IsSessionInput(a->inputs))

@@ -3,6 +3,7 @@
 #include <fmt/format.h>
 
 #include "commands.hpp"
+#include "unused_options.hpp"
 #include "strapcal/parameter_check.hpp"
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/calibration_result.hpp"
@@ -35,7 +36,13 @@ void AddCompare(CLI::App& app) {
       ->check(CLI::NonNegativeNumber);
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
   cmd->add_flag("--force", a->force, "Overwrite existing output files");
-  cmd->callback([a] {
+  cmd->callback([a, cmd] {
+    RefuseGiven(*cmd, a->files.size() < 2 && a->truth.empty(),
+                {"--gyro-bias-repeatability-degph", "--accel-bias-repeatability-ug"},
+                "it widens bias differences between sessions, and one result without --truth has none");
+    if (!a->labels.empty() && a->labels.size() != a->files.size())
+      throw UsageError(fmt::format("--label: {} labels for {} results; give one per result, in order", a->labels.size(),
+                                   a->files.size()));
     OutputSet outs(a->force);
     DeclareInputs(outs, a->files, "a result");
     outs.Input(a->truth, "--truth");

@@ -4,6 +4,7 @@
 
 #include "commands.hpp"
 #include "recording_options.hpp"
+#include "unused_options.hpp"
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/calibrate.hpp"
 #include "strapcal/error.hpp"
@@ -48,8 +49,11 @@ void AddDetect(CLI::App& app) {
                   "axis is up, their gyro scale turns the motions into angles (recordings in counts)");
   cmd->add_flag("--force", a->force, "Overwrite existing outputs");
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
-  cmd->callback([a] {
+  cmd->callback([a, cmd] {
     if (a->out.empty() && a->session.empty()) throw UsageError("give --out FILE (intervals) and/or --write-session FILE");
+    RefuseGiven(*cmd, a->session.empty(), {"--prior"},
+                "it gives the nominal values of the session template, and there is none without "
+                "--write-session");
     const ReaderOptions ro = a->reader.Resolve(ReaderOptions{});
     if (const std::string e = a->det.Validate(); !e.empty()) throw UsageError(e);
     OutputSet outs(a->force);

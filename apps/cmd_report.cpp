@@ -6,6 +6,7 @@
 
 #include "commands.hpp"
 #include "recording_options.hpp"
+#include "unused_options.hpp"
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/error.hpp"
@@ -40,7 +41,11 @@ void AddReport(CLI::App& app) {
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
   // Reader flags replace the sessions' own (strapcal's imu.csv with each session's units).
   AddReaderOptions(cmd, &a->reader, ImuCsvReaderOptions());
-  cmd->callback([a] {
+  cmd->callback([a, cmd] {
+    RefuseGiven(*cmd, a->sessions.empty(),
+                {"--max-points", "--format", "--delimiter", "--header", "--columns", "--time-unit", "--rate",
+                 "--gyro-unit", "--accel-unit", "--gyro-scale", "--accel-scale", "--comment", "--skip-bad-lines"},
+                "it is for the recordings of --session, and none is given");
     const auto t0 = std::chrono::steady_clock::now();
     OutputSet outs(a->force);
     DeclareInputs(outs, a->files, "a result");
@@ -57,6 +62,15 @@ void AddReport(CLI::App& app) {
         in.failures.push_back(CalibrationFailureFromJson(text, f));
       } else {
         in.results.push_back(CalibrationFromJson(text, f));
+        // Only an estimate is drawn as one: converged, or kept unconverged (its warning says so on the page).
+        const CalibrationResult& r = in.results.back();
+        std::vector<std::pair<std::string, CalibrationStatus>> statuses = {{"", r.status}};
+        for (const auto& t : {r.gyro, r.accel})
+          if (t) statuses.push_back({std::string(ToString(t->sensor)) + " ", t->status});
+        for (const auto& [who, st] : statuses)
+          if (st != CalibrationStatus::kConverged && st != CalibrationStatus::kNoConvergence)
+            throw Error(fmt::format("{}: {}status \"{}\": it holds no estimate to report; report the failure with "
+                                    "the record of calibrate --report-failure instead", f, who, ToString(st)));
         result_files.push_back(f);
       }
     }

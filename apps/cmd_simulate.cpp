@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 
 #include "commands.hpp"
+#include "unused_options.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/paths.hpp"
 #include "strapcal/simulator.hpp"
@@ -53,7 +54,9 @@ void AddSimulate(CLI::App& app) {
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
   cmd->add_flag("--force", a->force, "Overwrite an existing session in the output directory");
   cmd->add_option("--out,-o", a->out, "Output directory")->required();
-  cmd->callback([a] {
+  cmd->callback([a, cmd] {
+    RefuseGiven(*cmd, a->procedure != "rate", {"--turns", "--turn-rate-deg-s"},
+                "it sets the rate procedure's turns; --procedure " + a->procedure + " has its own motions");
     const auto t0 = std::chrono::steady_clock::now();
     OutputSet outs(a->force);
     if (a->procedure.find(".json") != std::string::npos) outs.Input(a->procedure, "--procedure");
@@ -64,8 +67,9 @@ void AddSimulate(CLI::App& app) {
     Procedure proc;
     if (!(a->turns > 0) || !std::isfinite(a->turns))
       throw UsageError(fmt::format("invalid option: turns = {} (1); expected a finite number > 0", a->turns));
-    if (!(std::abs(a->turn_rate) > 0) || !std::isfinite(a->turn_rate))
-      throw UsageError(fmt::format("invalid option: turn rate = {} (deg/s); expected a finite non-zero number", a->turn_rate));
+    if (!(std::abs(a->turn_rate) > 0) || !(std::abs(a->turn_rate) <= kMaxTableRateDegS))
+      throw UsageError(fmt::format("invalid option: turn rate = {:g} (deg/s); expected non-zero, at most {:g} in magnitude",
+                                   a->turn_rate, kMaxTableRateDegS));
     if (!(a->max_size_gb > 0)) throw UsageError(fmt::format("invalid option: max size = {} (GB); expected > 0", a->max_size_gb));
     if (a->procedure == "rate")
       proc = ProcedurePreset("rate", a->latitude, units::DegToRad(a->turn_rate), a->turns);

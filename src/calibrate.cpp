@@ -437,7 +437,10 @@ CalibrationResult Calibrate(const Session& session, const Recording& recording, 
   Run run{recording, &resolved, {}, ResolveSite(session.site, options), options, {}, {}, false, {}};
   ResolvePrior(run, session.nominal, prior);
   if (options.method != Method::kRate)
+  {
     run.intervals = AverageSessionWindows(recording, resolved, options.trim_s, 20, &run.spec);
+    CheckWindowsStatic(resolved, recording, options.trim_s);
+  }
   return Finish(run);
 }
 
@@ -578,8 +581,14 @@ CalibrationResult CalibrateInput(const std::vector<std::string>& input, const st
   auto resolve = [&](const ReaderOptions& base) { return reader ? reader(base) : base; };
   if (!session_file.empty()) {  // recording files and the user's session
     const Session s = LoadSession(session_file);
+    CheckSessionNamesRecording(session_file, s, input);
+    ReaderOptions base;  // the session's units are honoured; reader flags replace them
+    base.time_unit = s.time_unit;
+    base.gyro_unit = s.gyro_unit;
+    base.accel_unit = s.accel_unit;
+    if (s.time_unit == TimeUnit::kSamples) base.rate_hz = s.sample_rate_hz;
     ReadReport rep;
-    const Recording rec = ReadRecording(input, resolve(ReaderOptions{}), &rep);
+    const Recording rec = ReadRecording(input, resolve(base), &rep);
     CalibrationResult r = Calibrate(s, rec, options, prior);
     if (rep.skipped) r.warnings.push_back(rep.Summary());
     return r;

@@ -8,12 +8,52 @@
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/orientation.hpp"
+#include "strapcal/printable.hpp"
 #include "strapcal/rng.hpp"
 #include "strapcal/units.hpp"
 #include "json_text.hpp"
 
 namespace strapcal {
 namespace {
+
+// Field readers of procedure files: a missing or mistyped field is an Error
+// naming it, what was expected and what was found (never the JSON library's text).
+std::string Found(const nlohmann::json& v) {
+  return fmt::format("{} {}", v.type_name(), Printable(v.dump(), 40));
+}
+double NumField(const nlohmann::json& o, const char* key, const std::string& where) {
+  if (!o.is_object() || !o.contains(key)) throw Error(fmt::format("{}: \"{}\" is missing; expected a number", where, key));
+  const auto& v = o[key];
+  if (!v.is_number()) throw Error(fmt::format("{}: \"{}\": expected a number, found {}", where, key, Found(v)));
+  return v.get<double>();
+}
+double NumOr(const nlohmann::json& o, const char* key, double fallback, const std::string& where) {
+  return o.is_object() && o.contains(key) ? NumField(o, key, where) : fallback;
+}
+std::string StrOr(const nlohmann::json& o, const char* key, const std::string& fallback, const std::string& where) {
+  if (!o.is_object() || !o.contains(key)) return fallback;
+  const auto& v = o[key];
+  if (!v.is_string()) throw Error(fmt::format("{}: \"{}\": expected a string, found {}", where, key, Found(v)));
+  return v.get<std::string>();
+}
+bool BoolOr(const nlohmann::json& o, const char* key, bool fallback, const std::string& where) {
+  if (!o.is_object() || !o.contains(key)) return fallback;
+  const auto& v = o[key];
+  if (!v.is_boolean()) throw Error(fmt::format("{}: \"{}\": expected true or false, found {}", where, key, Found(v)));
+  return v.get<bool>();
+}
+const nlohmann::json& Field(const nlohmann::json& o, const char* key, const std::string& where) {
+  if (!o.is_object() || !o.contains(key)) throw Error(fmt::format("{}: \"{}\" is missing", where, key));
+  return o[key];
+}
+// Element i of an array of n numbers named `name`.
+double NumElem(const nlohmann::json& a, std::size_t n, std::size_t i, const char* name, const std::string& where) {
+  if (!a.is_array() || a.size() != n)
+    throw Error(fmt::format("{}: \"{}\": expected an array of {} numbers, found {}", where, name, n, Found(a)));
+  if (!a[i].is_number())
+    throw Error(fmt::format("{}: \"{}\"[{}]: expected a number, found {}", where, name, i, Found(a[i])));
+  return a[i].get<double>();
+}
 
 ProcedureStep Static(const std::string& letters) {
   ProcedureStep s;
@@ -264,25 +304,27 @@ Eigen::Vector3d ParseAxis(const nlohmann::json& ax, const std::string& frame, co
       throw Error(where + ": body " + what + "\"axis\" must be x, y, z or [x, y, z]");
     return Eigen::Vector3d::Unit(static_cast<int>(names.find(a[0])));
   }
-  Eigen::Vector3d v(ax.at(0).get<double>(), ax.at(1).get<double>(), ax.at(2).get<double>());
+  const char* axis_name = what.empty() ? "axis" : "turn axis";
+  Eigen::Vector3d v(NumElem(ax, 3, 0, axis_name, where), NumElem(ax, 3, 1, axis_name, where),
+                    NumElem(ax, 3, 2, axis_name, where));
   if (!(v.norm() > 0) || !v.allFinite()) throw Error(where + ": " + what + "\"axis\" is zero");
   return v.normalized();
 }
 
 ProcedureTurn ParseTurn(const nlohmann::json& r, const std::string& where) {
   ProcedureTurn t;
-  t.frame = r.value("frame", "body");
+  t.frame = StrOr(r, "frame", "body", where);
   if (t.frame != "nav" && t.frame != "body") throw Error(where + ": turn \"frame\" must be \"nav\" or \"body\"");
-  t.axis = ParseAxis(r.at("axis"), t.frame, where, "turn ");
-  t.angle_rad = units::DegToRad(r.at("angle_deg").get<double>());
-  t.duration_s = r.at("duration_s").get<double>();
-  t.profile = r.value("profile", "trapezoid");
-  t.ramp_s = r.value("ramp_s", 0.5);
-  t.angle_error_deg = r.value("angle_error_deg", 0.0);
-  t.heading_only = r.value("heading_only", false);
-  t.wobble_deg = r.value("wobble_deg", 0.0);
-  t.rate_irregularity = r.value("rate_irregularity", 0.0);
-  t.lift_m = r.value("lift_m", 0.0);
+  t.axis = ParseAxis(Field(r, "axis", where), t.frame, where, "turn ");
+  t.angle_rad = units::DegToRad(NumField(r, "angle_deg", where));
+  t.duration_s = NumField(r, "duration_s", where);
+  t.profile = StrOr(r, "profile", "trapezoid", where);
+  t.ramp_s = NumOr(r, "ramp_s", 0.5, where);
+  t.angle_error_deg = NumOr(r, "angle_error_deg", 0.0, where);
+  t.heading_only = BoolOr(r, "heading_only", false, where);
+  t.wobble_deg = NumOr(r, "wobble_deg", 0.0, where);
+  t.rate_irregularity = NumOr(r, "rate_irregularity", 0.0, where);
+  t.lift_m = NumOr(r, "lift_m", 0.0, where);
   if (const std::string bad = ValidateTurn(t); !bad.empty()) throw Error(where + ": " + bad);
   return t;
 }
@@ -292,14 +334,15 @@ Eigen::Matrix3d ParseAttitude(const nlohmann::json& j, const std::string& where)
   if (j.is_object() && j.contains("quaternion")) {
     const auto& q = j["quaternion"];
     if (!q.is_array() || q.size() != 4) throw Error(where + ": \"quaternion\" must be [w, x, y, z]");
-    return OrientationFromQuaternion(Eigen::Vector4d(q[0].get<double>(), q[1].get<double>(), q[2].get<double>(),
-                                                     q[3].get<double>()));
+    return OrientationFromQuaternion(Eigen::Vector4d(NumElem(q, 4, 0, "quaternion", where), NumElem(q, 4, 1, "quaternion", where),
+                                                     NumElem(q, 4, 2, "quaternion", where), NumElem(q, 4, 3, "quaternion", where)));
   }
   if (j.is_object() && j.contains("euler_deg")) {
     const auto& e = j["euler_deg"];
     if (!e.is_array() || e.size() != 3) throw Error(where + ": \"euler_deg\" must be [yaw, pitch, roll] (deg)");
-    return OrientationFromEuler(units::DegToRad(e[0].get<double>()), units::DegToRad(e[1].get<double>()),
-                                units::DegToRad(e[2].get<double>()));
+    return OrientationFromEuler(units::DegToRad(NumElem(e, 3, 0, "euler_deg", where)),
+                                units::DegToRad(NumElem(e, 3, 1, "euler_deg", where)),
+                                units::DegToRad(NumElem(e, 3, 2, "euler_deg", where)));
   }
   throw Error(where + ": expected ENU letters (\"ENU\"), {\"quaternion\": [w,x,y,z]} or {\"euler_deg\": [yaw,pitch,roll]}");
 }
@@ -310,10 +353,11 @@ std::string ValidateTurn(const ProcedureTurn& t) {
   if (t.frame != "nav" && t.frame != "body")
     return fmt::format("turn frame \"{}\"; expected \"nav\" or \"body\"", t.frame);
   if (!t.axis.allFinite() || std::abs(t.axis.norm() - 1.0) > 1e-9) return "turn axis must be a unit vector";
-  if (!std::isfinite(t.angle_rad) || t.angle_rad == 0.0)
-    return fmt::format("turn angle = {} (deg); expected a non-zero angle", units::RadToDeg(t.angle_rad));
-  if (!(t.duration_s > 0) || !std::isfinite(t.duration_s))
-    return fmt::format("turn duration_s = {} (s); expected > 0", t.duration_s);
+  if (!std::isfinite(t.angle_rad) || t.angle_rad == 0.0 || std::abs(units::RadToDeg(t.angle_rad)) > 3600)
+    return fmt::format("turn angle = {:g} (deg); expected a non-zero angle of at most 3600 (ten turns)",
+                       units::RadToDeg(t.angle_rad));
+  if (!(t.duration_s > 0) || !(t.duration_s <= 1e6))
+    return fmt::format("turn duration_s = {:g} (s); expected > 0 and at most 1e6", t.duration_s);
   if (t.profile != "trapezoid" && t.profile != "bell")
     return fmt::format("turn profile \"{}\"; expected \"trapezoid\" or \"bell\"", t.profile);
   if (t.profile == "trapezoid" && (!(t.ramp_s > 0) || 2.0 * t.ramp_s > t.duration_s))
@@ -406,34 +450,37 @@ Procedure ProcedureFromJsonText(const std::string& text, const std::string& file
       ProcedureStep st;
       if (s.contains("static")) {
         st.c_b_n = ParseAttitude(s["static"], where);
-        st.label = s.value("label", s["static"].is_string() ? s["static"].get<std::string>() : fmt::format("p{:02d}", i));
+        st.label = StrOr(s, "label", s["static"].is_string() ? s["static"].get<std::string>() : fmt::format("p{:02d}", i), where);
       } else if (s.contains("rotate")) {
         const auto& r = s["rotate"];
         st.kind = ProcedureStep::Kind::kRotate;
-        st.c_b_n = ParseAttitude(r.at("start"), where);
-        st.frame = r.value("frame", "nav");
+        st.c_b_n = ParseAttitude(Field(r, "start", where), where);
+        st.frame = StrOr(r, "frame", "nav", where);
         if (st.frame != "nav" && st.frame != "body") throw Error(where + ": \"frame\" must be \"nav\" or \"body\"");
-        st.axis = ParseAxis(r.at("axis"), st.frame, where, "");
-        st.rate_radps = units::DegToRad(r.at("rate_deg_s").get<double>());
-        st.turns = r.at("turns").get<double>();
+        st.axis = ParseAxis(Field(r, "axis", where), st.frame, where, "");
+        st.rate_radps = units::DegToRad(NumField(r, "rate_deg_s", where));
+        st.turns = NumField(r, "turns", where);
         if (!(std::abs(st.rate_radps) > 0) || !(st.turns > 0))
           throw Error(where + ": \"rate_deg_s\" must be non-zero and \"turns\" positive");
-        st.label = s.value("label", fmt::format("r{:02d}", i));
+        if (!(std::abs(units::RadToDeg(st.rate_radps)) <= kMaxTableRateDegS))
+          throw Error(fmt::format("{}: \"rate_deg_s\" = {:g} (deg/s); expected at most {:g} in magnitude (no table or "
+                                  "gyro reaches more)", where, units::RadToDeg(st.rate_radps), kMaxTableRateDegS));
+        st.label = StrOr(s, "label", fmt::format("r{:02d}", i), where);
       } else if (s.contains("turn")) {
         if (p.steps.empty() || p.steps.back().kind != ProcedureStep::Kind::kStatic)
           throw Error(where + ": a \"turn\" step must follow a static (or turn) step, whose attitude it turns");
         const ProcedureTurn t = ParseTurn(s["turn"], where);
         st.c_b_n = Turned(p.steps.back().c_b_n, t);
         st.turn = t;
-        st.label = s.value("label", LettersFromOrientation(st.c_b_n, 1e-6).value_or(fmt::format("p{:02d}", i)));
+        st.label = StrOr(s, "label", LettersFromOrientation(st.c_b_n, 1e-6).value_or(fmt::format("p{:02d}", i)), where);
       } else {
         throw Error(where + ": expected a \"static\", \"rotate\" or \"turn\" step");
       }
-      st.duration_s = s.value("duration_s", 0.0);
+      st.duration_s = NumOr(s, "duration_s", 0.0, where);
       if (!(st.duration_s >= 0)) throw Error(fmt::format("{}: duration_s = {} (s); expected >= 0", where, st.duration_s));
       p.steps.push_back(st);
-    } catch (const nlohmann::json::exception& e) {
-      throw Error(fmt::format("{}: {}", where, e.what()));
+    } catch (const nlohmann::json::exception&) {  // a field the readers above do not cover: name the step, not the library
+      throw Error(fmt::format("{}: a field has the wrong type or is missing", where));
     } catch (const Error& e) {
       if (std::string(e.what()).rfind(file, 0) == 0) throw;
       throw Error(fmt::format("{}: {}", where, e.what()));

@@ -177,6 +177,7 @@ std::string ReaderOptions::Validate() const {
 
 void ReaderOptions::SetColumns(const std::string& spec) {
   std::size_t i = 0;
+  std::array<bool, 7> mapped{};  // a channel mapped twice: the second would silently win
   while (i <= spec.size()) {
     std::size_t j = spec.find(',', i);
     if (j == std::string::npos) j = spec.size();
@@ -192,7 +193,10 @@ void ReaderOptions::SetColumns(const std::string& spec) {
         throw UsageError(fmt::format("invalid column map: unknown channel \"{}\"; expected t, gx, gy, gz, ax, ay or az", ch));
       const std::string col(Trim(std::string_view(item).substr(eq + 1)));
       if (col.empty()) throw UsageError(fmt::format("invalid column map item \"{}\": no column after \"=\"", item));
-      columns[static_cast<std::size_t>(it - kChannelNames.begin())] = col;
+      const auto c = static_cast<std::size_t>(it - kChannelNames.begin());
+      if (mapped[c]) throw UsageError(fmt::format("invalid column map: channel {} is mapped twice; map each once", ch));
+      mapped[c] = true;
+      columns[c] = col;
     }
     i = j + 1;
   }
@@ -724,8 +728,79 @@ bool RecordingReader::NextImuTk(Sample* s) {
   }
 }
 
+// Values and times no sensor gives (docs/reader.md, "Plausibility"): checked
+// on each sample as it is read, and at the end of the file.
+struct RecordingReader::Plausibility {
+  double intervals[15] = {};
+  int n = 0;
+  double typical = 0;     // median of the first intervals (s)
+  double prev_t = 0;      // the last accepted sample's time
+  bool have_prev = false, nonzero = false;
+
+  // False (after Skip) for a sample skip_bad_lines drops; throws otherwise.
+  bool Accept(RecordingReader& r, const Sample& s) {
+    const bool tk = r.format_ == RecordingFormat::kImuTk;
+    const TableReader& f = *r.a_;
+    const long line = tk ? f.lines() : r.row_.line;
+    auto fail = [&](int column, const std::string& msg, bool skippable) {
+      Error e(f.file(), line, column, msg);
+      if (!skippable || !r.o_.skip_bad_lines) throw e;
+      r.Skip(e.what());
+      r.last_t_ = prev_t;
+      r.have_last_ = have_prev;
+      return false;
+    };
+    if (!(std::abs(s.t) <= kMaxPlausibleTimeS))
+      return fail(tk ? 1 : r.col_[0] + 1,
+                  fmt::format("time {:g} s is beyond {:g} s ({:.0f} years): a time in ms, us or ns read as s (give "
+                              "--time-unit), or a corrupt field", s.t, kMaxPlausibleTimeS, kMaxPlausibleTimeS / 3.156e7),
+                  true);
+    for (std::size_t c = 1; c < 7; ++c) {
+      const double v = c <= 3 ? s.gyro(static_cast<int>(c - 1)) : s.accel(static_cast<int>(c - 4));
+      if (std::abs(v) > kMaxPlausibleValue)
+        return fail(tk ? static_cast<int>(c <= 3 ? c + 1 : c - 2) : r.col_[c] + 1,
+                    fmt::format("{} = {:g} ({}) is beyond {:g} in magnitude: no sensor outputs that (an overflowed or "
+                                "corrupt field, or a wrong --{}-scale)",
+                                kChannelNames[c], v, ToString(c <= 3 ? r.o_.gyro_unit : r.o_.accel_unit),
+                                kMaxPlausibleValue, c <= 3 ? "gyro" : "accel"),
+                    true);
+      nonzero = nonzero || (v != 0 && !std::isnan(v));
+    }
+    if (have_prev) {
+      const double dt = s.t - prev_t;
+      if (n >= 3 && dt > kMaxGapIntervals * typical)
+        fail(tk ? 1 : r.col_[0] + 1,
+             fmt::format("time jumps from {:g} s to {:g} s, {:.3g} times the typical sample interval ({:g} s; more than "
+                         "{:g}): a clock reset, a lost stretch of data or a corrupt time; split the recording here, or "
+                         "correct the time",
+                         prev_t, s.t, dt / typical, typical, kMaxGapIntervals),
+             false);
+      if (n < 15) {
+        intervals[n++] = dt;
+        double sorted[15];
+        std::copy(intervals, intervals + n, sorted);
+        std::nth_element(sorted, sorted + n / 2, sorted + n);
+        typical = sorted[n / 2];
+      }
+    }
+    prev_t = s.t;
+    have_prev = true;
+    return true;
+  }
+
+  void AtEnd(const RecordingReader& r) const {
+    if (r.report_.samples > 0 && !nonzero)
+      throw Error(fmt::format("{}: every gyro and accelerometer value of its {} samples is 0: no sensor at rest on "
+                              "Earth reads that (gravity); a dead or unconnected IMU, or the wrong columns (--columns)",
+                              r.source(), r.report_.samples));
+  }
+};
+
 bool RecordingReader::Next(Sample* s) {
-  const bool ok = format_ == RecordingFormat::kImuTk ? NextImuTk(s) : NextTable(s);
+  if (!plausible_) plausible_ = std::make_unique<Plausibility>();
+  bool ok = format_ == RecordingFormat::kImuTk ? NextImuTk(s) : NextTable(s);
+  while (ok && !plausible_->Accept(*this, *s)) ok = format_ == RecordingFormat::kImuTk ? NextImuTk(s) : NextTable(s);
+  if (!ok) plausible_->AtEnd(*this);
   if (ok) ++report_.samples;
   report_.lines = static_cast<std::size_t>(a_->lines() + (b_ ? b_->lines() : 0));
   return ok;

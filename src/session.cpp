@@ -9,6 +9,7 @@
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/orientation.hpp"
+#include "strapcal/paths.hpp"
 #include "strapcal/recording.hpp"
 #include "strapcal/printable.hpp"
 #include "json_text.hpp"
@@ -178,10 +179,36 @@ Session LoadSession(const std::string& path) {
 std::vector<std::string> SessionRecordingFiles(const std::string& path, const Session& s) {
   namespace fs = std::filesystem;
   const fs::path dir = fs::is_directory(path) ? fs::path(path) : fs::path(path).parent_path();
+  const std::string session_file = fs::is_directory(path) ? (fs::path(path) / "session.json").string() : path;
   std::vector<std::string> out;
-  for (const std::string& f : s.recording)
-    out.push_back(fs::path(f).is_absolute() ? f : (dir.empty() ? fs::path(f) : dir / f).string());
+  for (const std::string& f : s.recording) {
+    if (fs::path(f).is_absolute())
+      throw Error(fmt::format("{}: recording \"{}\" is an absolute path; give it relative to the session's folder, so "
+                              "that the folder can be moved", session_file, Printable(f, 200)));
+    const std::string p = (dir.empty() ? fs::path(f) : dir / f).string();
+    if (SameFile(p, session_file))
+      throw Error(fmt::format("{}: recording \"{}\" is the session file itself; name the recording's file (e.g. "
+                              "imu.csv)", session_file, Printable(f, 200)));
+    if (IsDirectory(p))
+      throw Error(fmt::format("{}: recording \"{}\" is a directory ({}); name the recording's file in it",
+                              session_file, Printable(f, 200), p));
+    out.push_back(p);
+  }
   return out;
+}
+
+void CheckSessionNamesRecording(const std::string& session_file, const Session& s,
+                                const std::vector<std::string>& files) {
+  if (!s.recording_given) return;
+  const std::vector<std::string> named = SessionRecordingFiles(session_file, s);
+  bool same = named.size() == files.size();
+  for (std::size_t i = 0; same && i < files.size(); ++i) same = SameFile(named[i], files[i]);
+  if (!same)
+    throw Error(fmt::format("{}: the session names its recording \"{}\" ({}), but {} {} given; give that file, or "
+                            "correct \"recording\" in the session",
+                            session_file, Printable(fmt::format("{}", fmt::join(s.recording, "\", \"")), 200),
+                            PathExists(named[0]) ? "found" : "not found", Printable(fmt::format("{}", fmt::join(files, " + ")), 200),
+                            files.size() == 1 ? "is" : "are"));
 }
 
 Session SessionFromJsonText(const std::string& text, const std::string& file) {
@@ -230,6 +257,7 @@ Session SessionFromJsonText(const std::string& text, const std::string& file) {
         throw Error(file + ": recording: expected a file name, or [accelerometer file, gyro file]");
       for (const std::string& f : s.recording)
         if (f.empty()) throw Error(file + ": recording: empty file name");
+      s.recording_given = true;
     }
     if (j.contains("units")) {
       const auto& u = j["units"];
@@ -356,6 +384,43 @@ void CheckSessionWindows(const Session& s, const Recording& rec) {
     throw Error(fmt::format("{}: sample_rate_hz = {} (Hz), but the recording's times give {:.6g} Hz; fix or remove "
                             "sample_rate_hz",
                             file, s.sample_rate_hz, 1 / dt));
+}
+
+void CheckWindowsStatic(const Session& s, const Recording& rec, double trim_s) {
+  const std::size_t n = s.positions.size();
+  if (n < 3) return;
+  std::vector<double> stat[2];  // accel, gyro
+  for (const auto& p : s.positions) {
+    const auto [a, b] = WindowTimes(rec, p);
+    const std::size_t i0 = rec.LowerIndex(a + trim_s), i1 = rec.LowerIndex(b - trim_s);
+    for (int k = 0; k < 2; ++k) {
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero(), sum2 = Eigen::Vector3d::Zero();
+      const Eigen::Vector3d x0 = i1 > i0 ? (k == 0 ? rec.accel[i0] : rec.gyro[i0]) : Eigen::Vector3d::Zero();
+      for (std::size_t i = i0; i < i1; ++i) {
+        const Eigen::Vector3d d = (k == 0 ? rec.accel[i] : rec.gyro[i]) - x0;  // shifted: no cancellation
+        sum += d;
+        sum2 += d.cwiseAbs2();
+      }
+      const double m = static_cast<double>(i1 > i0 + 1 ? i1 - i0 : 2);
+      stat[k].push_back(((sum2 - sum.cwiseAbs2() / m) / (m - 1)).cwiseMax(0.0).norm());
+    }
+  }
+  for (int k = 0; k < 2; ++k) {
+    std::vector<double> sorted = stat[k];
+    std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(n / 2), sorted.end());
+    const double median = sorted[n / 2];
+    if (!(median > 0)) continue;
+    for (std::size_t i = 0; i < n; ++i)
+      if (stat[k][i] > kNotStaticRatio * median) {
+        const auto [a, b] = WindowTimes(rec, s.positions[i]);
+        throw Error(fmt::format(
+            "{}: position \"{}\" ({:g} s to {:g} s, less --trim {:g} s at each end) is not static: the variance of its "
+            "{} outputs is {:.3g} times the median of the session's positions (more than {:g}: motion, such as a slew, "
+            "inside the window); move the window's start or end, or raise --trim",
+            s.source.empty() ? rec.source : s.source, Printable(s.positions[i].label, 80), a, b, trim_s,
+            k == 0 ? "accelerometer" : "gyro", stat[k][i] / median, kNotStaticRatio));
+      }
+  }
 }
 
 void ResolveWindows(Session* s, const Recording& rec) {

@@ -4,6 +4,7 @@
 // stderr and that no output file was left behind. One gtest per case.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -33,12 +34,20 @@ std::string Replace(std::string s, const std::string& from, const std::string& t
   return s;
 }
 
+// Every tests/cli/*.json file (catalogue.json, and one per class of cases), in name order.
 std::vector<CatalogueCase> LoadCatalogue() {
-  std::ifstream in(std::string(STRAPCAL_SOURCE_DIR) + "/tests/cli/catalogue.json");
   std::vector<CatalogueCase> out;
-  if (!in) return out;
-  const json j = json::parse(in);
-  for (const auto& c : j.at("cases")) out.push_back({c.at("name").get<std::string>(), c});
+  std::vector<fs::path> files;
+  const fs::path dir = fs::path(STRAPCAL_SOURCE_DIR) / "tests" / "cli";
+  if (!fs::is_directory(dir)) return out;
+  for (const auto& e : fs::directory_iterator(dir))
+    if (e.path().extension() == ".json") files.push_back(e.path());
+  std::sort(files.begin(), files.end());
+  for (const auto& f : files) {
+    std::ifstream in(f);
+    const json j = json::parse(in);
+    for (const auto& c : j.at("cases")) out.push_back({c.at("name").get<std::string>(), c});
+  }
   return out;
 }
 

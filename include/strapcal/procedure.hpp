@@ -10,6 +10,10 @@
 
 namespace strapcal {
 
+/// The fastest rotation a procedure may command (deg/s): a rate table or a
+/// gyro range beyond it does not exist (a bound, so 1e300 is an error).
+inline constexpr double kMaxTableRateDegS = 1e4;
+
 /// How a static step is reached from the step before: a turn about one axis
 /// through a given angle in a given time, as a two-axis table or a hand would
 /// turn it. Without one, the simulator slews along the shortest rotation.

@@ -191,6 +191,17 @@ class TableReader {
   std::size_t slots_ = 0;
 };
 
+/// Plausibility (docs/reader.md): values and times no sensor gives are errors
+/// naming the file and line, even with skip_bad_lines for a gap. A time beyond
+/// this (s) is a time in other units read as s, or a corrupt field.
+inline constexpr double kMaxPlausibleTimeS = 1e10;
+/// A gyro or accelerometer value beyond this (in its unit after scale and
+/// conversion) is an overflowed or corrupt field.
+inline constexpr double kMaxPlausibleValue = 1e15;
+/// A step between two samples of more than this many times the typical
+/// interval (the median of the first 15) is a clock jump or a lost stretch.
+inline constexpr double kMaxGapIntervals = 1000;
+
 /// One sample in SI units (or counts): time (s), gyro, accel.
 struct Sample {
   double t = 0;
@@ -246,6 +257,8 @@ class RecordingReader {
   double gyro_factor_ = 1, accel_factor_ = 1, time_factor_ = 1;
   ReadReport report_;
   TableRow row_;
+  struct Plausibility;  // the checks of values and times no sensor gives (reader.cpp, docs/reader.md)
+  std::unique_ptr<Plausibility> plausible_;
 };
 
 /// Reads a whole recording into memory (t in s; gyro and accel in SI or counts);

@@ -70,6 +70,7 @@ struct Session {
   /// The recording's file(s), relative to the session file's directory (default
   /// "imu.csv"; two for the imu_tk pair, accelerometer file first).
   std::vector<std::string> recording = {"imu.csv"};
+  bool recording_given = false;  ///< the file named its recording (then it must be the one calibrated)
   TimeUnit time_unit = TimeUnit::kS;          ///< units of the recording's columns
   ValueUnit gyro_unit = ValueUnit::kCounts;
   ValueUnit accel_unit = ValueUnit::kCounts;
@@ -89,8 +90,15 @@ std::string ToJson(const Session& s);
 /// Writes `session.json` atomically.
 void SaveSession(const Session& s, const std::string& file);
 /// The recording file(s) of a session read from `path` (file or directory):
-/// its `recording` entries relative to the session file's directory.
+/// its `recording` entries relative to the session file's directory. Throws
+/// Error naming the session for an entry that is an absolute path (a session
+/// folder must stand alone), the session file itself, or a directory.
 std::vector<std::string> SessionRecordingFiles(const std::string& path, const Session& s);
+/// With recording files given beside a session file (`calibrate FILES
+/// --session S`): a session that names its recording must name these files;
+/// throws Error naming both otherwise (the field is never ignored).
+void CheckSessionNamesRecording(const std::string& session_file, const Session& s,
+                                const std::vector<std::string>& files);
 
 /// How to read a session's own recording: strapcal's imu.csv preset
 /// (ImuCsvReaderOptions) with the session's units.
@@ -112,5 +120,13 @@ void ResolveWindows(Session* s, const Recording& rec);
 /// overlap or are the same window (their samples would count twice), and a
 /// `sample_rate_hz` that disagrees with the recording's times by more than 1 %.
 void CheckSessionWindows(const Session& s, const Recording& rec);
+/// The static test on a session's positions, each less `trim_s` at both ends
+/// (docs/session.md): the norm of the per-axis variance of the accelerometer
+/// outputs, as the static detector computes it, and of the gyro outputs, over
+/// each window; a window whose variance exceeds kNotStaticRatio times the
+/// median over the positions holds motion (a slew averaged as a position) and
+/// is an Error naming it. Needs 3 positions (a median of fewer says nothing).
+inline constexpr double kNotStaticRatio = 100;
+void CheckWindowsStatic(const Session& s, const Recording& rec, double trim_s);
 
 }  // namespace strapcal
