@@ -1,4 +1,5 @@
 // strapcal compare: the paper's Table-4-versus-Tables-1/2 view of several results.
+#include <cmath>
 #include <filesystem>
 #include <fmt/format.h>
 
@@ -37,6 +38,9 @@ void AddCompare(CLI::App& app) {
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
   cmd->add_flag("--force", a->force, "Overwrite existing output files");
   cmd->callback([a, cmd] {
+    for (const auto& [flag, v] : {std::pair{"--gyro-bias-repeatability-degph", a->gyro_rep_degph},
+                                  std::pair{"--accel-bias-repeatability-ug", a->accel_rep_ug}})
+      if (!std::isfinite(v)) throw UsageError(fmt::format("{}: {} is not a number; expected a finite value >= 0", flag, v));
     RefuseGiven(*cmd, a->files.size() < 2 && a->truth.empty(),
                 {"--gyro-bias-repeatability-degph", "--accel-bias-repeatability-ug"},
                 "it widens bias differences between sessions, and one result without --truth has none");

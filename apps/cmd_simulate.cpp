@@ -91,6 +91,10 @@ void AddSimulate(CLI::App& app) {
     opt.temperature = a->temperature;
     opt.output = ParseSampleOutput(a->output);
     if (const std::string err = opt.Validate(); !err.empty()) throw UsageError(err);
+    for (const auto& st : proc.steps)  // a step's own duration, like --dwell, must hold samples
+      if (st.kind == ProcedureStep::Kind::kStatic && st.duration_s > 0 && st.duration_s * opt.rate_hz < 2)
+        throw UsageError(fmt::format("{}: step \"{}\" lasts {:g} s, fewer than 2 samples at {:g} Hz; give it a longer "
+                                     "duration_s or a higher --rate", a->procedure, st.label, st.duration_s, opt.rate_hz));
     // The size before the work: about 80 bytes a line (8 numbers).
     const double seconds = EstimatedDuration(proc, opt), gb = seconds * opt.rate_hz * 80 / 1e9;
     if (!(gb <= a->max_size_gb))

@@ -319,6 +319,9 @@ def recording_variants():
         ("all-zero", lambda b: join(lines(b)[:1] + [",".join([x.split(",")[0]] + ["0"] * 6) for x in lines(b)[1:]]), "fail"),
         ("1-field", lambda b: b"1\n2\n3\n", "fail"),
         ("deep-quotes", lambda b: b'"' * 100000 + b"\n", "fail"),
+        ("time-gap", lambda b: join(lines(b)[:100] + [",".join([repr(float(l.split(",")[0]) + 5000.0)] + l.split(",")[1:])
+                                                     for l in lines(b)[100:]]), "fail"),
+        ("value-1e16", lambda b: set_field(b, 5, 3, "1e16"), "fail"),
     ]
 
 
@@ -641,8 +644,9 @@ def cases(base):
                                                         "norm-lm", "-q", "--out", "{d}/o.json"], "fail", ses_mut(f), ["o.json"]))
         cs.append(Case("sesdir-" + name, "4-session", ["calibrate", "{d}/s", "--method", "norm-lm", "-q", "--out", "{d}/o.json"],
                        "fail", ses_mut(f, "s/session.json"), ["o.json"]))
+    def rec_missing(j): j["recording"] = "gone.csv"
     for name, f in [("rec-other", rec_other), ("rec-self", rec_self), ("rec-dir", rec_dir), ("rec-abs", rec_abs),
-                    ("rec-three", rec_three)]:
+                    ("rec-three", rec_three), ("rec-missing", rec_missing)]:
         cs.append(Case("sesdir-" + name, "4-session", ["calibrate", "{d}/s", "--method", "norm-lm", "-q", "--out", "{d}/o.json"],
                        "fail", ses_mut(f, "s/session.json"), ["o.json"]))
         cs.append(Case("session-" + name, "4-session", ["calibrate", "{d}/s/imu.csv", "--session", "{d}/u.json", "--method",
@@ -740,6 +744,19 @@ def cases(base):
         ("channels-dup", ["allan", "{d}/si.csv", "--channels", "gx,gx", "--quiet", "--out", "{d}/o.json"]),
         ("kalibr-counts", ["allan", "{d}/s/imu.csv", "--gyro-unit", "counts", "--accel-unit", "counts", "--kalibr", "{d}/k.yaml", "--quiet", "--out", "{d}/o.json"]),
         ("skip-bad-lines-clean", ["apply", "-c", "{d}/r.json", "{d}/s/imu.csv", "--comment", "", "-q", "--out", "{d}/o.csv"]),
+        # Round 2 (issue 18, class 7): more flags against inputs and methods they do not apply to.
+        ("turn-heading-sd-no-procedure", ["calibrate", "{d}/hs/imu.csv", "--method", "norm-lm", "--gravity", "9.8",
+                                          "--turn-heading-sd", "0.5", "-q", "--out", "{d}/o.json"]),
+        ("edge-trim-on-session", ["calibrate", "{d}/s", "--method", "norm-lm", "--edge-trim", "1", "-q", "--out", "{d}/o.json"]),
+        ("max-iter-rate", ["calibrate", "{d}/rt", "--method", "rate", "--max-iterations", "5", "-q", "--out", "{d}/o.json"]),
+        ("gravity-rate", ["calibrate", "{d}/rt", "--method", "rate", "--gravity", "9.8", "-q", "--out", "{d}/o.json"]),
+        ("accelcal-known-attitude", ["calibrate", "{d}/s", "--method", "known-attitude", "--accel-calibration", "{d}/r.json",
+                                     "-q", "--out", "{d}/o.json"]),
+        ("accel-unit-on-session", ["calibrate", "{d}/s", "--method", "norm-lm", "--accel-unit", "g", "-q", "--out", "{d}/o.json"]),
+        ("latitude-on-session-file", ["calibrate", "{d}/s/imu.csv", "--session", "{d}/u.json", "--method", "norm-lm",
+                                      "--latitude", "10", "-q", "--out", "{d}/o.json"]),
+        ("compare-accel-repeat-one", ["compare", "{d}/r.json", "--accel-bias-repeatability-ug", "5", "-q"]),
+        ("report-rate-no-session", ["report", "{d}/r.json", "--rate", "100", "-q", "--out", "{d}/o.html"]),
     ]
     for name, args in noeffect:
         cs.append(Case("opt-" + name, "7-options", args, "fail", None, ["o.json", "o.csv", "o.html", "n/imu.csv"]))
@@ -799,6 +816,18 @@ def cases(base):
     cs.append(Case("ok-detect", "0-ok", ["detect", "{d}/hs/imu.csv", "-q", "--out", "{d}/o.json"], "ok", None, ["o.json"]))
     cs.append(Case("ok-report", "0-ok", ["report", "{d}/r.json", "--session", "{d}/s", "-q", "--out", "{d}/o.html"], "ok", None, ["o.html"]))
     cs.append(Case("ok-compare", "0-ok", ["compare", "{d}/r.json", "--truth", "{d}/s/truth.json", "-q", "--json", "{d}/o.json"], "ok", None, ["o.json"]))
+    # Round 2: the refusals of options that do nothing must not refuse options that do something.
+    cs.append(Case("ok-gravity-on-session", "0-ok", ["calibrate", "{d}/s", "--method", "norm-lm", "--gravity", "9.8045", "-q",
+                                                     "--out", "{d}/o.json"], "ok", None, ["o.json"]))
+    cs.append(Case("ok-tilt-accelcal", "0-ok", ["calibrate", "{d}/s", "--method", "tilt-aided", "--accel-calibration", "{d}/r.json",
+                                                "-q", "--out", "{d}/o.json"], "ok", None, ["o.json"]))
+    cs.append(Case("ok-detect-prior-template", "0-ok", ["detect", "{d}/hs/imu.csv", "--prior", "{d}/prior.json", "-q",
+                                                        "--write-session", "{d}/o.json"], "ok", None, ["o.json"]))
+    cs.append(Case("ok-session-file-units", "0-ok", ["calibrate", "{d}/s/imu.csv", "--session", "{d}/u.json", "--gyro-unit",
+                                                     "counts", "--method", "norm-lm", "-q", "--out", "{d}/o.json"], "ok", None,
+                   ["o.json"]))
+    cs.append(Case("ok-report-session", "0-ok", ["report", "{d}/r.json", "--session", "{d}/s", "--max-points", "100", "-q",
+                                                 "--out", "{d}/o.html"], "ok", None, ["o.html"]))
     cs.append(Case("ok-session", "0-ok", ["calibrate", "{d}/s/imu.csv", "--session", "{d}/u.json", "--method", "norm-lm", "-q", "--out", "{d}/o.json"], "ok", None, ["o.json"]))
     return cs
 

@@ -49,6 +49,17 @@ Eigen::Matrix3d ParseAttitude(const nlohmann::json& j, const std::string& where,
   throw Error(where + ": expected ENU letters or {\"quaternion\": [w, x, y, z]}");
 }
 
+// A label is a short printable name: it is echoed in reports, tables and messages.
+std::string Label(const std::string& l, const std::string& where) {
+  if (l.size() > 200)
+    throw Error(fmt::format("{}: label is {} bytes long; expected a short name (at most 200 bytes)", where, l.size()));
+  for (unsigned char c : l)
+    if (c < 0x20 || c == 0x7f)
+      throw Error(fmt::format("{}: label \"{}\" holds a control character; expected a printable name", where,
+                              Printable(l, 80)));
+  return l;
+}
+
 double Num(const nlohmann::json& j, const char* key, const std::string& where) {
   if (!j.contains(key)) throw Error(fmt::format("{}: missing \"{}\"", where, key));
   if (!j[key].is_number()) throw Error(fmt::format("{}.{}: expected a number, got {}", where, key, j[key].dump()));
@@ -282,7 +293,7 @@ Session SessionFromJsonText(const std::string& text, const std::string& file) {
       const std::string where = fmt::format("{}: positions[{}]", file, i++);
       if (!p.is_object()) throw Error(where + ": expected an object");
       SessionPosition sp;
-      sp.label = Str(p, "label", where, fmt::format("p{:02d}", i));
+      sp.label = Label(Str(p, "label", where, fmt::format("p{:02d}", i)), where);
       if (p.contains("orientation")) sp.c_b_n = ParseAttitude(p["orientation"], where + ".orientation", &sp.orientation);
       ParseWindow(p, where, &sp);
       if (p.contains("accel_mean")) sp.accel_mean = json_text::Vector3(p["accel_mean"], where + ".accel_mean");
@@ -298,7 +309,7 @@ Session SessionFromJsonText(const std::string& text, const std::string& file) {
       const std::string where = fmt::format("{}: rotations[{}]", file, i++);
       if (!r.is_object()) throw Error(where + ": expected an object");
       SessionRotation sr;
-      sr.label = Str(r, "label", where, fmt::format("r{:02d}", i));
+      sr.label = Label(Str(r, "label", where, fmt::format("r{:02d}", i)), where);
       sr.frame = Str(r, "frame", where, "nav");
       if (sr.frame != "nav" && sr.frame != "body")
         throw Error(fmt::format("{}.frame: \"{}\"; expected \"nav\" (axis in ENU) or \"body\"", where, sr.frame));
@@ -364,6 +375,15 @@ void CheckSessionWindows(const Session& s, const Recording& rec) {
   };
   for (const auto& p : s.positions) check(p, p.label, "position");
   for (const auto& r : s.rotations) check(r, r.label, "rotation");
+  for (std::size_t i = 0; i < s.rotations.size(); ++i)
+    for (std::size_t k = 0; k < i; ++k) {
+      const SessionRotation &a = s.rotations[k], &b = s.rotations[i];
+      if (b.start_s < a.end_s && a.start_s < b.end_s)
+        throw Error(fmt::format("{}: rotations \"{}\" ({} s to {} s) and \"{}\" ({} s to {} s) {}; each rotation "
+                                "needs samples of its own",
+                                file, a.label, a.start_s, a.end_s, b.label, b.start_s, b.end_s,
+                                a.start_s == b.start_s && a.end_s == b.end_s ? "are the same window" : "overlap"));
+    }
   std::vector<const SessionPosition*> order;
   for (const auto& p : s.positions) order.push_back(&p);
   std::sort(order.begin(), order.end(), [](auto* a, auto* b) { return a->start_s < b->start_s; });

@@ -62,7 +62,8 @@ std::string Slurp(const fs::path& f) {
 // "hex": "00ff..", "suffix": t}, or {"from": file in the case's directory,
 // "scale_columns": [4, 5, 6], "factor": 1000} (a CSV with those 0-based
 // columns multiplied, header kept), or {"from": a JSON file, "negate":
-// ["gyro", "scale_factor"]} (that JSON with the numbers at the path negated).
+// ["gyro", "scale_factor"]} (that JSON with the numbers at the path negated),
+// or {"from": a JSON file, "set": {"accel.status": "failed"}} (fields replaced).
 std::string Content(const json& f, const std::string& dir) {
   if (f.is_string()) return f.get<std::string>();
   if (f.contains("from") && f.contains("negate")) {
@@ -70,6 +71,16 @@ std::string Content(const json& f, const std::string& dir) {
     json* v = &j;
     for (const auto& key : f.at("negate")) v = &v->at(key.get<std::string>());
     for (auto& x : *v) x = -x.get<double>();
+    return j.dump(1) + "\n";
+  }
+  if (f.contains("from") && f.contains("set")) {  // that JSON with fields replaced: {"accel.status": "failed"}
+    json j = json::parse(Slurp(fs::path(dir) / f.at("from").get<std::string>()));
+    for (const auto& [path, value] : f.at("set").items()) {
+      json* v = &j;
+      std::stringstream keys(path);
+      for (std::string k; std::getline(keys, k, '.');) v = &(*v)[k];
+      *v = value;
+    }
     return j.dump(1) + "\n";
   }
   if (f.contains("from")) {
