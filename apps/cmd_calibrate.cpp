@@ -159,10 +159,10 @@ void AddCalibrate(CLI::App& app) {
   AddDetectorOptions(cmd, &a->det);
   cmd->callback([a, cmd] {
     const CalibrateOptions o = Options(*a);
-    const bool own = a->session.empty() && IsSessionInput(a->inputs);
-    RefuseUnusedCalibrateOptions(*cmd, o, own ? a->inputs[0] : a->session, own);
     OutputSet outs(a->force);
     for (const auto& in : a->inputs) CheckInputPath(in, PathKind::kFileOrDirectory, "a session directory or a recording file");
+    const bool own = a->session.empty() && IsSessionInput(a->inputs);
+    RefuseUnusedCalibrateOptions(*cmd, o, own ? a->inputs[0] : a->session, own);
     if (IsSessionInput(a->inputs))
       DeclareSessionInputs(outs, a->inputs[0]);
     else

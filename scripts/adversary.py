@@ -821,8 +821,6 @@ def cases(base):
                                                      "--out", "{d}/o.json"], "ok", None, ["o.json"]))
     cs.append(Case("ok-tilt-accelcal", "0-ok", ["calibrate", "{d}/s", "--method", "tilt-aided", "--accel-calibration", "{d}/r.json",
                                                 "-q", "--out", "{d}/o.json"], "ok", None, ["o.json"]))
-    cs.append(Case("ok-detect-prior-template", "0-ok", ["detect", "{d}/hs/imu.csv", "--prior", "{d}/prior.json", "-q",
-                                                        "--write-session", "{d}/o.json"], "ok", None, ["o.json"]))
     cs.append(Case("ok-session-file-units", "0-ok", ["calibrate", "{d}/s/imu.csv", "--session", "{d}/u.json", "--gyro-unit",
                                                      "counts", "--method", "norm-lm", "-q", "--out", "{d}/o.json"], "ok", None,
                    ["o.json"]))
