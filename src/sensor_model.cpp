@@ -108,6 +108,8 @@ ImuModel ImuModelFromJsonText(const std::string& text, const std::string& file, 
     if (t.contains("random_walk")) tm.random_walk = Vector3(t["random_walk"], where + ".random_walk");
     if (t.contains("quantization_counts"))
       tm.quantization_counts = Vector3(t["quantization_counts"], where + ".quantization_counts");
+    // truth.json's bias of this session (read by compare): checked wherever the file is read, never ignored unread.
+    if (t.contains("session_bias")) Vector3(t["session_bias"], where + ".session_bias");
     if (const auto p = CheckTriadModel(tm, std::string(key) == "gyro" ? Sensor::kGyro : Sensor::kAccel))
       throw Error(fmt::format("{}.{} = {}", where, p->field, p->what));
   }
