@@ -408,7 +408,11 @@ TEST(ProcedureFile, ATurnStepReachesTheTurnedAttitudeAndBadTurnsAreNamed) {
   EXPECT_EQ(msg(R"({"steps": [{"turn": {"axis": "x", "angle_deg": 90, "duration_s": 4}}]})"),
             "p.json: steps[0]: a \"turn\" step must follow a static (or turn) step, whose attitude it turns");
   EXPECT_EQ(msg(R"({"steps": [{"static": "ENU"}, {"turn": {"axis": "x", "angle_deg": 90, "duration_s": 0}}]})"),
-            "p.json: steps[1]: turn duration_s = 0 (s); expected > 0");
+            "p.json: steps[1]: turn duration_s = 0 (s); expected > 0 and at most 1e6");
+  EXPECT_EQ(msg(R"({"steps": [{"static": "ENU"}, {"turn": {"axis": "x", "angle_deg": 1e300, "duration_s": 3}}]})"),
+            "p.json: steps[1]: turn angle = 1e+300 (deg); expected a non-zero angle of at most 3600 (ten turns)");
+  EXPECT_EQ(msg(R"({"steps": [{"static": "ENU"}, {"turn": {"axis": "x", "angle_deg": "90", "duration_s": 3}}]})"),
+            "p.json: steps[1]: \"angle_deg\": expected a number, found string \"90\"");
   EXPECT_EQ(msg(R"({"steps": [{"static": "ENU"}, {"turn": {"axis": "q", "angle_deg": 90, "duration_s": 3}}]})"),
             "p.json: steps[1]: body turn \"axis\" must be x, y, z or [x, y, z]");
   EXPECT_EQ(
