@@ -36,15 +36,15 @@ int Main(int argc, char** argv) {
     return app.exit(e);
   } catch (const CLI::ParseError& e) {
     for (auto* s : app.get_subcommands()) sub = "strapcal " + s->get_name();
-    std::fprintf(stderr, "%s: %s\n", sub.c_str(), ForTerminal(e.what(), 1000 - sub.size() - 2).c_str());
+    std::fprintf(stderr, "%s: %s\n", sub.c_str(), ForTerminal(e.what(), 1000 - sub.size() - 5).c_str());
     return static_cast<int>(ExitCode::kBadUsage);
   } catch (const Error& e) {
     for (auto* s : app.get_subcommands()) sub = "strapcal " + s->get_name();
-    std::fprintf(stderr, "%s: %s\n", sub.c_str(), ForTerminal(e.what(), 1000 - sub.size() - 2).c_str());
+    std::fprintf(stderr, "%s: %s\n", sub.c_str(), ForTerminal(e.what(), 1000 - sub.size() - 5).c_str());
     return static_cast<int>(e.code());
   } catch (const std::exception& e) {
     for (auto* s : app.get_subcommands()) sub = "strapcal " + s->get_name();
-    std::fprintf(stderr, "%s: internal error: %s\n", sub.c_str(), ForTerminal(e.what(), 1000 - sub.size() - 18).c_str());
+    std::fprintf(stderr, "%s: internal error: %s\n", sub.c_str(), ForTerminal(e.what(), 1000 - sub.size() - 21).c_str());
     return 3;
   }
 }
