@@ -9,6 +9,7 @@
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/orientation.hpp"
+#include "strapcal/paths.hpp"
 #include "strapcal/recording.hpp"
 #include "strapcal/printable.hpp"
 #include "json_text.hpp"
@@ -46,6 +47,17 @@ Eigen::Matrix3d ParseAttitude(const nlohmann::json& j, const std::string& where,
     }
   }
   throw Error(where + ": expected ENU letters or {\"quaternion\": [w, x, y, z]}");
+}
+
+// A label is a short printable name: it is echoed in reports, tables and messages.
+std::string Label(const std::string& l, const std::string& where) {
+  if (l.size() > 200)
+    throw Error(fmt::format("{}: label is {} bytes long; expected a short name (at most 200 bytes)", where, l.size()));
+  for (unsigned char c : l)
+    if (c < 0x20 || c == 0x7f)
+      throw Error(fmt::format("{}: label \"{}\" holds a control character; expected a printable name", where,
+                              Printable(l, 80)));
+  return l;
 }
 
 double Num(const nlohmann::json& j, const char* key, const std::string& where) {
@@ -178,10 +190,36 @@ Session LoadSession(const std::string& path) {
 std::vector<std::string> SessionRecordingFiles(const std::string& path, const Session& s) {
   namespace fs = std::filesystem;
   const fs::path dir = fs::is_directory(path) ? fs::path(path) : fs::path(path).parent_path();
+  const std::string session_file = fs::is_directory(path) ? (fs::path(path) / "session.json").string() : path;
   std::vector<std::string> out;
-  for (const std::string& f : s.recording)
-    out.push_back(fs::path(f).is_absolute() ? f : (dir.empty() ? fs::path(f) : dir / f).string());
+  for (const std::string& f : s.recording) {
+    if (fs::path(f).is_absolute())
+      throw Error(fmt::format("{}: recording \"{}\" is an absolute path; give it relative to the session's folder, so "
+                              "that the folder can be moved", session_file, Printable(f, 200)));
+    const std::string p = (dir.empty() ? fs::path(f) : dir / f).string();
+    if (SameFile(p, session_file))
+      throw Error(fmt::format("{}: recording \"{}\" is the session file itself; name the recording's file (e.g. "
+                              "imu.csv)", session_file, Printable(f, 200)));
+    if (IsDirectory(p))
+      throw Error(fmt::format("{}: recording \"{}\" is a directory ({}); name the recording's file in it",
+                              session_file, Printable(f, 200), p));
+    out.push_back(p);
+  }
   return out;
+}
+
+void CheckSessionNamesRecording(const std::string& session_file, const Session& s,
+                                const std::vector<std::string>& files) {
+  if (!s.recording_given) return;
+  const std::vector<std::string> named = SessionRecordingFiles(session_file, s);
+  bool same = named.size() == files.size();
+  for (std::size_t i = 0; same && i < files.size(); ++i) same = SameFile(named[i], files[i]);
+  if (!same)
+    throw Error(fmt::format("{}: the session names its recording \"{}\" ({}), but {} {} given; give that file, or "
+                            "correct \"recording\" in the session",
+                            session_file, Printable(fmt::format("{}", fmt::join(s.recording, "\", \"")), 200),
+                            PathExists(named[0]) ? "found" : "not found", Printable(fmt::format("{}", fmt::join(files, " + ")), 200),
+                            files.size() == 1 ? "is" : "are"));
 }
 
 Session SessionFromJsonText(const std::string& text, const std::string& file) {
@@ -230,6 +268,7 @@ Session SessionFromJsonText(const std::string& text, const std::string& file) {
         throw Error(file + ": recording: expected a file name, or [accelerometer file, gyro file]");
       for (const std::string& f : s.recording)
         if (f.empty()) throw Error(file + ": recording: empty file name");
+      s.recording_given = true;
     }
     if (j.contains("units")) {
       const auto& u = j["units"];
@@ -254,7 +293,7 @@ Session SessionFromJsonText(const std::string& text, const std::string& file) {
       const std::string where = fmt::format("{}: positions[{}]", file, i++);
       if (!p.is_object()) throw Error(where + ": expected an object");
       SessionPosition sp;
-      sp.label = Str(p, "label", where, fmt::format("p{:02d}", i));
+      sp.label = Label(Str(p, "label", where, fmt::format("p{:02d}", i)), where);
       if (p.contains("orientation")) sp.c_b_n = ParseAttitude(p["orientation"], where + ".orientation", &sp.orientation);
       ParseWindow(p, where, &sp);
       if (p.contains("accel_mean")) sp.accel_mean = json_text::Vector3(p["accel_mean"], where + ".accel_mean");
@@ -270,7 +309,7 @@ Session SessionFromJsonText(const std::string& text, const std::string& file) {
       const std::string where = fmt::format("{}: rotations[{}]", file, i++);
       if (!r.is_object()) throw Error(where + ": expected an object");
       SessionRotation sr;
-      sr.label = Str(r, "label", where, fmt::format("r{:02d}", i));
+      sr.label = Label(Str(r, "label", where, fmt::format("r{:02d}", i)), where);
       sr.frame = Str(r, "frame", where, "nav");
       if (sr.frame != "nav" && sr.frame != "body")
         throw Error(fmt::format("{}.frame: \"{}\"; expected \"nav\" (axis in ENU) or \"body\"", where, sr.frame));
@@ -336,6 +375,15 @@ void CheckSessionWindows(const Session& s, const Recording& rec) {
   };
   for (const auto& p : s.positions) check(p, p.label, "position");
   for (const auto& r : s.rotations) check(r, r.label, "rotation");
+  for (std::size_t i = 0; i < s.rotations.size(); ++i)
+    for (std::size_t k = 0; k < i; ++k) {
+      const SessionRotation &a = s.rotations[k], &b = s.rotations[i];
+      if (b.start_s < a.end_s && a.start_s < b.end_s)
+        throw Error(fmt::format("{}: rotations \"{}\" ({} s to {} s) and \"{}\" ({} s to {} s) {}; each rotation "
+                                "needs samples of its own",
+                                file, a.label, a.start_s, a.end_s, b.label, b.start_s, b.end_s,
+                                a.start_s == b.start_s && a.end_s == b.end_s ? "are the same window" : "overlap"));
+    }
   std::vector<const SessionPosition*> order;
   for (const auto& p : s.positions) order.push_back(&p);
   std::sort(order.begin(), order.end(), [](auto* a, auto* b) { return a->start_s < b->start_s; });
@@ -356,6 +404,43 @@ void CheckSessionWindows(const Session& s, const Recording& rec) {
     throw Error(fmt::format("{}: sample_rate_hz = {} (Hz), but the recording's times give {:.6g} Hz; fix or remove "
                             "sample_rate_hz",
                             file, s.sample_rate_hz, 1 / dt));
+}
+
+void CheckWindowsStatic(const Session& s, const Recording& rec, double trim_s) {
+  const std::size_t n = s.positions.size();
+  if (n < 3) return;
+  std::vector<double> stat[2];  // accel, gyro
+  for (const auto& p : s.positions) {
+    const auto [a, b] = WindowTimes(rec, p);
+    const std::size_t i0 = rec.LowerIndex(a + trim_s), i1 = rec.LowerIndex(b - trim_s);
+    for (int k = 0; k < 2; ++k) {
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero(), sum2 = Eigen::Vector3d::Zero();
+      const Eigen::Vector3d x0 = i1 > i0 ? (k == 0 ? rec.accel[i0] : rec.gyro[i0]) : Eigen::Vector3d::Zero();
+      for (std::size_t i = i0; i < i1; ++i) {
+        const Eigen::Vector3d d = (k == 0 ? rec.accel[i] : rec.gyro[i]) - x0;  // shifted: no cancellation
+        sum += d;
+        sum2 += d.cwiseAbs2();
+      }
+      const double m = static_cast<double>(i1 > i0 + 1 ? i1 - i0 : 2);
+      stat[k].push_back(((sum2 - sum.cwiseAbs2() / m) / (m - 1)).cwiseMax(0.0).norm());
+    }
+  }
+  for (int k = 0; k < 2; ++k) {
+    std::vector<double> sorted = stat[k];
+    std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(n / 2), sorted.end());
+    const double median = sorted[n / 2];
+    if (!(median > 0)) continue;
+    for (std::size_t i = 0; i < n; ++i)
+      if (stat[k][i] > kNotStaticRatio * median) {
+        const auto [a, b] = WindowTimes(rec, s.positions[i]);
+        throw Error(fmt::format(
+            "{}: position \"{}\" ({:g} s to {:g} s, less --trim {:g} s at each end) is not static: the variance of its "
+            "{} outputs is {:.3g} times the median of the session's positions (more than {:g}: motion, such as a slew, "
+            "inside the window); move the window's start or end, or raise --trim",
+            s.source.empty() ? rec.source : s.source, Printable(s.positions[i].label, 80), a, b, trim_s,
+            k == 0 ? "accelerometer" : "gyro", stat[k][i] / median, kNotStaticRatio));
+      }
+  }
 }
 
 void ResolveWindows(Session* s, const Recording& rec) {

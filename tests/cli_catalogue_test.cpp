@@ -4,6 +4,7 @@
 // stderr and that no output file was left behind. One gtest per case.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -33,12 +34,20 @@ std::string Replace(std::string s, const std::string& from, const std::string& t
   return s;
 }
 
+// Every tests/cli/*.json file (catalogue.json, and one per class of cases), in name order.
 std::vector<CatalogueCase> LoadCatalogue() {
-  std::ifstream in(std::string(STRAPCAL_SOURCE_DIR) + "/tests/cli/catalogue.json");
   std::vector<CatalogueCase> out;
-  if (!in) return out;
-  const json j = json::parse(in);
-  for (const auto& c : j.at("cases")) out.push_back({c.at("name").get<std::string>(), c});
+  std::vector<fs::path> files;
+  const fs::path dir = fs::path(STRAPCAL_SOURCE_DIR) / "tests" / "cli";
+  if (!fs::is_directory(dir)) return out;
+  for (const auto& e : fs::directory_iterator(dir))
+    if (e.path().extension() == ".json") files.push_back(e.path());
+  std::sort(files.begin(), files.end());
+  for (const auto& f : files) {
+    std::ifstream in(f);
+    const json j = json::parse(in);
+    for (const auto& c : j.at("cases")) out.push_back({c.at("name").get<std::string>(), c});
+  }
   return out;
 }
 
@@ -53,7 +62,8 @@ std::string Slurp(const fs::path& f) {
 // "hex": "00ff..", "suffix": t}, or {"from": file in the case's directory,
 // "scale_columns": [4, 5, 6], "factor": 1000} (a CSV with those 0-based
 // columns multiplied, header kept), or {"from": a JSON file, "negate":
-// ["gyro", "scale_factor"]} (that JSON with the numbers at the path negated).
+// ["gyro", "scale_factor"]} (that JSON with the numbers at the path negated),
+// or {"from": a JSON file, "set": {"accel.status": "failed"}} (fields replaced).
 std::string Content(const json& f, const std::string& dir) {
   if (f.is_string()) return f.get<std::string>();
   if (f.contains("from") && f.contains("negate")) {
@@ -61,6 +71,16 @@ std::string Content(const json& f, const std::string& dir) {
     json* v = &j;
     for (const auto& key : f.at("negate")) v = &v->at(key.get<std::string>());
     for (auto& x : *v) x = -x.get<double>();
+    return j.dump(1) + "\n";
+  }
+  if (f.contains("from") && f.contains("set")) {  // that JSON with fields replaced: {"accel.status": "failed"}
+    json j = json::parse(Slurp(fs::path(dir) / f.at("from").get<std::string>()));
+    for (const auto& [path, value] : f.at("set").items()) {
+      json* v = &j;
+      std::stringstream keys(path);
+      for (std::string k; std::getline(keys, k, '.');) v = &(*v)[k];
+      *v = value;
+    }
     return j.dump(1) + "\n";
   }
   if (f.contains("from")) {
