@@ -97,12 +97,16 @@ BENCHMARK(BM_StreamImuTkPair)->Arg(1000000)->Unit(benchmark::kMillisecond);
 
 namespace {
 
-// Streaming CSV: parse only, nothing kept.
+// Streaming CSV: parse only, nothing kept. Second argument: parse threads
+// (1 = the per-core figure; 0 = one per core). Times are the whole process's
+// CPU (all threads) and wall time.
 void BM_StreamCsv(benchmark::State& state) {
   const std::string path = TempPath("stream.csv");
   const std::size_t bytes = MakeCsv(path, state.range(0));
+  strapcal::ReaderOptions o;
+  o.threads = static_cast<unsigned>(state.range(1));
   for (auto _ : state) {
-    strapcal::RecordingReader r({path}, {});
+    strapcal::RecordingReader r({path}, o);
     strapcal::Sample s;
     double sum = 0;
     while (r.Next(&s)) sum += s.accel(0);
@@ -111,6 +115,44 @@ void BM_StreamCsv(benchmark::State& state) {
   state.SetBytesProcessed(static_cast<int64_t>(state.iterations() * bytes));
   std::filesystem::remove(path);
 }
-BENCHMARK(BM_StreamCsv)->Arg(1000000)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_StreamCsv)->Args({1000000, 1})->Args({1000000, 0})->MeasureProcessCPUTime()->Unit(benchmark::kMillisecond);
+
+// ReadRecording (into memory), one thread and one per core.
+void BM_ReadCsvThreads(benchmark::State& state) {
+  const std::string path = TempPath("readt.csv");
+  const std::size_t bytes = MakeCsv(path, state.range(0));
+  strapcal::ReaderOptions o;
+  o.threads = static_cast<unsigned>(state.range(1));
+  for (auto _ : state) {
+    strapcal::Recording r = strapcal::ReadRecording({path}, o);
+    benchmark::DoNotOptimize(r.t.data());
+  }
+  state.SetBytesProcessed(static_cast<int64_t>(state.iterations() * bytes));
+  std::filesystem::remove(path);
+}
+BENCHMARK(BM_ReadCsvThreads)->Args({1000000, 1})->Args({1000000, 0})->MeasureProcessCPUTime()->Unit(benchmark::kMillisecond);
+
+// The peer, in the same run: numpy.loadtxt on the same file (its own process;
+// the time is what Python measures around the call, CPU time of the process).
+void BM_NumpyLoadtxt(benchmark::State& state) {
+  const std::string path = TempPath("numpy.csv");
+  const std::size_t bytes = MakeCsv(path, state.range(0));
+  const std::string cmd = "/usr/bin/python3 -c \"import numpy, time; t = time.process_time(); numpy.loadtxt('" + path +
+                          "', delimiter=',', skiprows=1); print(time.process_time() - t)\" 2>/dev/null";
+  for (auto _ : state) {
+    std::FILE* p = popen(cmd.c_str(), "r");
+    double seconds = -1;
+    if (p == nullptr || std::fscanf(p, "%lf", &seconds) != 1) seconds = -1;
+    if (p != nullptr) pclose(p);
+    if (seconds <= 0) {
+      state.SkipWithError("numpy is not available in /usr/bin/python3");
+      break;
+    }
+    state.SetIterationTime(seconds);
+  }
+  state.SetBytesProcessed(static_cast<int64_t>(state.iterations() * bytes));
+  std::filesystem::remove(path);
+}
+BENCHMARK(BM_NumpyLoadtxt)->Arg(1000000)->UseManualTime()->Iterations(1)->Unit(benchmark::kMillisecond);
 
 }  // namespace

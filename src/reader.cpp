@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fmt/format.h>
 #include <limits>
+#include <thread>
 
 #include "strapcal/error.hpp"
 #include "strapcal/printable.hpp"
@@ -41,10 +42,40 @@ char DelimChar(Delimiter d) {
   }
 }
 
+// Exact powers of ten (every one up to 1e22 is a double).
+constexpr double kPow10[] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
+                             1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+
+// The common case of a recording, [-]digits[.digits] without an exponent and
+// with at most 19 digits whose value is below 2^53: the digits as an integer
+// and 10^(fraction digits) are exact doubles, so one IEEE division is the
+// correctly rounded value (Clinger 1990), the same double fast_float returns.
+// Returns nullptr for anything else (the caller asks fast_float).
+inline const char* ParseSimpleDecimal(const char* s, const char* end, double* v) {
+  const bool neg = s < end && *s == '-';
+  if (neg) ++s;
+  const char* const d0 = s;
+  std::uint64_t m = 0;
+  while (s < end && static_cast<unsigned char>(*s - '0') < 10) m = m * 10 + static_cast<unsigned>(*s++ - '0');
+  std::ptrdiff_t digits = s - d0, frac = 0;
+  if (s < end && *s == '.') {
+    const char* const f0 = ++s;
+    while (s < end && static_cast<unsigned char>(*s - '0') < 10) m = m * 10 + static_cast<unsigned>(*s++ - '0');
+    frac = s - f0;
+    digits += frac;
+  }
+  if (digits == 0 || digits > 19 || m > (std::uint64_t{1} << 53)) return nullptr;
+  if (s < end && (*s == 'e' || *s == 'E')) return nullptr;
+  const double x = frac ? static_cast<double>(m) / kPow10[frac] : static_cast<double>(m);
+  *v = neg ? -x : x;
+  return s;
+}
+
 // Parses one number at p (a leading '+' is accepted). Returns the end or nullptr.
 const char* ParseNumber(const char* p, const char* end, double* v) {
   const char* s = p;
   if (s < end && *s == '+') ++s;
+  if (const char* e = ParseSimpleDecimal(s, end, v)) return e;
   auto r = fast_float::from_chars(s, end, *v);
   if (r.ec != std::errc() && r.ec != std::errc::result_out_of_range) return nullptr;
   return r.ptr;
@@ -224,6 +255,7 @@ TableReader::TableReader(const std::string& file, Delimiter delimiter, std::opti
   CheckInputPath(file, PathKind::kFile);
   f_ = std::fopen(file.c_str(), "rb");
   if (f_ == nullptr) throw Error(file, 0, 0, fmt::format("cannot open the file: {}", std::strerror(errno)));
+  SetThreads(0);
   Sniff(delimiter, header);
 }
 
@@ -233,6 +265,7 @@ TableReader::TableReader(const InMemoryFile& file, Delimiter delimiter, std::opt
   end_ = buf_.size();
   total_read_ = end_;
   eof_ = true;
+  SetThreads(0);
   Sniff(delimiter, header);
 }
 
@@ -285,6 +318,7 @@ void TableReader::Sniff(Delimiter delimiter, std::optional<bool> header) {
     }
   }
   pending_ = std::move(lines);
+  base_ = line_;
   if (!pending_.empty()) {
     first_data_ = pending_[0].first;
     first_data_line_ = pending_[0].second;
@@ -364,27 +398,26 @@ std::string TableReader::Describe(std::size_t field) const {
   return d.empty() ? fmt::format("column {}", field + 1) : fmt::format("column {} {}", field + 1, d);
 }
 
-void TableReader::NotANumber(const TableRow& row, std::size_t field, const char* start, const char* p,
+void TableReader::NotANumber(long line_no, std::size_t field, const char* start, const char* p,
                              const char* end) const {
   const char d = DelimChar(delim_);
   const char* q = p;
   while (q < end && *q != d && *q != ' ' && *q != '\t') ++q;
   const long col = static_cast<long>(p - start) + 1;
   if (q == p)
-    throw Error(file_, row.line, col, fmt::format("{}: expected a number, found an empty field", Describe(field)));
-  throw Error(file_, row.line, col,
+    throw Error(file_, line_no, col, fmt::format("{}: expected a number, found an empty field", Describe(field)));
+  throw Error(file_, line_no, col,
               fmt::format("{}: expected a number, found \"{}\"", Describe(field),
                           Printable(std::string_view(p, static_cast<std::size_t>(q - p)))));
 }
 
-void TableReader::Parse(std::string_view line, TableRow* row) const {
+void TableReader::Parse(std::string_view line, long line_no, double* const out) const {
   const char* const start = line.data();
   const char* p = start;
   const char* const end = start + line.size();
   const bool ws = delim_ == Delimiter::kWhitespace;
   const char d = DelimChar(delim_);
   const int* const slots = slot_.data();
-  double* const out = row->values.data();
   const std::size_t nf = fields_;
   auto col = [&](const char* q) { return static_cast<long>(q - start) + 1; };
   std::size_t f = 0;
@@ -398,15 +431,15 @@ void TableReader::Parse(std::string_view line, TableRow* row) const {
     if (slot >= 0) {
       double v;
       const char* e = ParseNumber(p, end, &v);
-      if (e == nullptr) NotANumber(*row, f, start, p, end);
+      if (e == nullptr) NotANumber(line_no, f, start, p, end);
       if (!std::isfinite(v))
-        throw Error(file_, row->line, col(p),
+        throw Error(file_, line_no, col(p),
                     fmt::format("{}: expected a finite number, found \"{}\"", Describe(f),
                                 Printable(std::string_view(p, static_cast<std::size_t>(e - p)))));
       out[slot] = v;
       p = after_number = e;
     } else if (slot == -2) {
-      throw Error(file_, row->line, col(p), fmt::format("expected {} fields, found more", nf));
+      throw Error(file_, line_no, col(p), fmt::format("expected {} fields, found more", nf));
     } else if (!ws && p < end && *p == '"') {  // a quoted text field, never parsed
       ++p;
       while (p < end && !(*p == '"' && (p + 1 >= end || p[1] != '"'))) p += *p == '"' ? 2 : 1;
@@ -417,8 +450,8 @@ void TableReader::Parse(std::string_view line, TableRow* row) const {
     ++f;
     if (ws) {
       if (p < end && *p != ' ' && *p != '\t') {
-        if (p == after_number) NotANumber(*row, f - 1, start, field, end);  // "12abc"
-        throw Error(file_, row->line, col(p),
+        if (p == after_number) NotANumber(line_no, f - 1, start, field, end);  // "12abc"
+        throw Error(file_, line_no, col(p),
                     fmt::format("after {}: expected whitespace between fields, found \"{}\"{}", Describe(f - 1),
                                 Printable(std::string_view(p, 1)),
                                 *p == ',' ? " (comma-separated data: use --delimiter comma or --format csv)" : ""));
@@ -428,14 +461,140 @@ void TableReader::Parse(std::string_view line, TableRow* row) const {
     while (p < end && (*p == ' ' || (*p == '\t' && d != '\t'))) ++p;
     if (p == end) break;
     if (*p != d) {
-      if (p == after_number) NotANumber(*row, f - 1, start, field, end);  // "12abc"
-      throw Error(file_, row->line, col(p),
+      if (p == after_number) NotANumber(line_no, f - 1, start, field, end);  // "12abc"
+      throw Error(file_, line_no, col(p),
                   fmt::format("after {}: expected \"{}\" or the end of the line, found \"{}\"", Describe(f - 1),
                               ToString(delim_), Printable(std::string_view(p, 1))));
     }
     ++p;
   }
-  if (f != nf) throw Error(file_, row->line, col(end), fmt::format("expected {} fields, found {}", nf, f));
+  if (f != nf) throw Error(file_, line_no, col(end), fmt::format("expected {} fields, found {}", nf, f));
+}
+
+void TableReader::SetThreads(unsigned n) {
+  if (n == 0) n = std::clamp(std::thread::hardware_concurrency(), 1u, 8u);
+  threads_ = n;
+}
+
+namespace {
+
+// The same error with its line number moved by `offset` lines.
+Error Relocated(const Error& e, long offset) {
+  // what() is "file:line[:column]: message"; keep the message.
+  std::size_t prefix = e.file().size();
+  if (e.line() > 0) prefix += 1 + std::to_string(e.line()).size();
+  if (e.column() > 0) prefix += 1 + std::to_string(e.column()).size();
+  if (prefix > 0) prefix += 2;
+  return Error(e.file(), e.line() + offset, e.column(), std::string(e.what() + prefix));
+}
+
+}  // namespace
+
+void TableReader::ParsePiece(Piece* pc) const {
+  pc->values.clear();
+  pc->lines.clear();
+  pc->failure.reset();
+  pc->resume = nullptr;
+  pc->lines_used = 0;
+  const std::size_t ns = slots_;
+  const bool plain_comments = comment_ == "#%";
+  long local = 0;
+  const char* p = pc->begin;
+  const char* const e = pc->end;
+  while (p < e) {
+    const char* nl = static_cast<const char*>(std::memchr(p, '\n', static_cast<std::size_t>(e - p)));
+    const char* le = nl != nullptr ? nl : e;
+    ++local;
+    const char* const b = p;
+    p = nl != nullptr ? nl + 1 : e;
+    if (le > b && le[-1] == '\r') --le;
+    const char* q = b;
+    while (q < le && (*q == ' ' || *q == '\t')) ++q;
+    if (q == le) continue;
+    if (plain_comments ? (*q == '#' || *q == '%') : comment_.find(*q) != std::string::npos) continue;
+    const std::size_t k = pc->values.size();
+    pc->values.resize(k + ns, kNaN);
+    try {
+      Parse(std::string_view(b, static_cast<std::size_t>(le - b)), local, pc->values.data() + k);
+    } catch (const Error& err) {
+      pc->values.resize(k);
+      pc->failure.emplace(err);
+      pc->resume = p;
+      pc->lines_used = local;
+      return;
+    }
+    pc->lines.push_back(local);
+  }
+  pc->lines_used = local;
+}
+
+// Splits the buffer's whole lines into pieces and parses them (in parallel when
+// there is enough text). False at the end of the file.
+bool TableReader::FillPieces() {
+  piece_ = 0;
+  row_ = 0;
+  while (true) {
+    const char* b = buf_.data() + begin_;
+    const std::size_t n = end_ - begin_;
+    const void* last = n > 0 ? memrchr(b, '\n', n) : nullptr;
+    std::size_t take = last != nullptr ? static_cast<std::size_t>(static_cast<const char*>(last) - b) + 1
+                       : eof_      ? n
+                                   : 0;
+    if (take == 0 && !eof_) {
+      if (n > kMaxLineBytes)
+        throw Error(file_, base_ + 1, 0,
+                    fmt::format("a line longer than {} MiB, the most strapcal reads as one line; a recording's lines "
+                                "are a few dozen bytes: is this a binary file or a device?",
+                                kMaxLineBytes >> 20));
+      if (!Fill() && begin_ == end_) return false;
+      continue;
+    }
+    if (take == 0) return false;
+    // Pieces of at least 256 KiB, one per thread, cut after a newline.
+    constexpr std::size_t kMinPiece = 256 << 10;
+    const std::size_t k = std::max<std::size_t>(1, std::min<std::size_t>(threads_, take / kMinPiece));
+    pieces_.resize(k);
+    const char* const e = b + take;
+    const char* from = b;
+    for (std::size_t i = 0; i < k; ++i) {
+      const char* to = e;
+      if (i + 1 < k) {
+        const char* target = b + take * (i + 1) / k;
+        if (target < from) target = from;
+        const void* nl = std::memchr(target, '\n', static_cast<std::size_t>(e - target));
+        to = nl != nullptr ? static_cast<const char*>(nl) + 1 : e;
+      }
+      pieces_[i].begin = from;
+      pieces_[i].end = to;
+      from = to;
+    }
+    if (k == 1) {
+      ParsePiece(&pieces_[0]);
+    } else {
+      std::vector<std::thread> workers;
+      workers.reserve(k - 1);
+      for (std::size_t i = 1; i < k; ++i)
+        workers.emplace_back([this, i] {
+          try {
+            ParsePiece(&pieces_[i]);
+          } catch (...) {
+            pieces_[i].fatal = std::current_exception();
+          }
+        });
+      std::exception_ptr fatal;
+      try {
+        ParsePiece(&pieces_[0]);
+      } catch (...) {
+        fatal = std::current_exception();
+      }
+      for (auto& w : workers) w.join();
+      for (std::size_t i = 1; i < k && !fatal; ++i) fatal = pieces_[i].fatal;
+      for (auto& pc : pieces_) pc.fatal = nullptr;
+      if (fatal) std::rethrow_exception(fatal);
+    }
+    begin_ += take;
+    return true;
+  }
 }
 
 bool TableReader::Next(TableRow* row) {
@@ -443,20 +602,39 @@ bool TableReader::Next(TableRow* row) {
   if (next_pending_ < pending_.size()) {
     const auto& [text, line] = pending_[next_pending_++];
     row->line = line;
-    Parse(text, row);
+    Parse(text, line, row->values.data());
     return true;
   }
-  std::string_view line;
-  while (NextLine(&line)) {
-    std::size_t i = 0;
-    while (i < line.size() && (line[i] == ' ' || line[i] == '\t')) ++i;
-    if (i == line.size()) continue;
-    if (comment_.find(line[i]) != std::string::npos) continue;
-    row->line = line_;
-    Parse(line, row);
-    return true;
+  while (true) {
+    if (piece_ < pieces_.size()) {
+      Piece& pc = pieces_[piece_];
+      if (row_ < pc.lines.size()) {
+        row->line = line_ = base_ + pc.lines[row_];
+        std::copy_n(pc.values.data() + row_ * slots_, slots_, row->values.data());
+        ++row_;
+        return true;
+      }
+      if (pc.failure) {
+        // The rows before it are served; the lines after it are parsed when asked for (--skip-bad-lines).
+        Error err = Relocated(*pc.failure, base_);
+        row->line = line_ = err.line();
+        base_ += pc.lines_used;
+        pc.begin = pc.resume;
+        ParsePiece(&pc);
+        row_ = 0;
+        throw err;
+      }
+      base_ += pc.lines_used;
+      ++piece_;
+      row_ = 0;
+      continue;
+    }
+    if (!FillPieces()) {
+      pieces_.clear();
+      line_ = base_;
+      return false;
+    }
   }
-  return false;
 }
 
 // ------------------------------------------------------------ RecordingReader
@@ -469,6 +647,8 @@ RecordingReader::RecordingReader(const std::vector<std::string>& files, const Re
   a_ = std::make_unique<TableReader>(files[0], d, o_.header, o_.comment_chars, o_.chunk_bytes);
   if (format_ == RecordingFormat::kImuTk)
     b_ = std::make_unique<TableReader>(files[1], d, o_.header, o_.comment_chars, o_.chunk_bytes);
+  a_->SetThreads(o_.threads);
+  if (b_) b_->SetThreads(o_.threads);
   MapTableColumns();
 }
 
@@ -480,6 +660,8 @@ RecordingReader::RecordingReader(const std::vector<InMemoryFile>& files, const R
                                                                                              : o_.delimiter;
   a_ = std::make_unique<TableReader>(files[0], d, o_.header, o_.comment_chars);
   if (format_ == RecordingFormat::kImuTk) b_ = std::make_unique<TableReader>(files[1], d, o_.header, o_.comment_chars);
+  a_->SetThreads(o_.threads);
+  if (b_) b_->SetThreads(o_.threads);
   MapTableColumns();
 }
 
@@ -736,20 +918,25 @@ namespace {
 Recording Collect(RecordingReader& r, std::size_t bytes, ReadReport* report) {
   Recording rec;
   rec.source = r.source();
+  std::vector<double> t;  // plain vectors while growing, moved into the columns at the end
+  std::vector<Eigen::Vector3d> gyro, accel;
   if (bytes > 0) {
     // Lines in the file from the length of its first data line, 5 % spare.
     const std::size_t len = r.first_line_length() + 1;
     const std::size_t guess = static_cast<std::size_t>(1.05 * static_cast<double>(bytes) / static_cast<double>(len)) + 16;
-    rec.t.reserve(guess);
-    rec.gyro.reserve(guess);
-    rec.accel.reserve(guess);
+    t.reserve(guess);
+    gyro.reserve(guess);
+    accel.reserve(guess);
   }
   Sample s;
   while (r.Next(&s)) {
-    rec.t.push_back(s.t);
-    rec.gyro.push_back(s.gyro);
-    rec.accel.push_back(s.accel);
+    t.push_back(s.t);
+    gyro.push_back(s.gyro);
+    accel.push_back(s.accel);
   }
+  rec.t = std::move(t);
+  rec.gyro = std::move(gyro);
+  rec.accel = std::move(accel);
   if (report) *report = r.report();
   if (rec.t.empty()) {
     const ReadReport& rr = r.report();

@@ -5,7 +5,10 @@
 
 #include <cmath>
 #include <fmt/format.h>
+#include <bit>
+#include <fast_float/fast_float.h>
 #include <fstream>
+#include <random>
 
 #include "strapcal/error.hpp"
 #include "strapcal/units.hpp"
@@ -268,6 +271,82 @@ TEST(Reader, ReadsTheXsensPair) {
   for (int i = 0; i < 3; ++i) {
     EXPECT_GT(r.accel[0](i), 26000);
     EXPECT_GT(r.gyro[0](i), 30000);
+  }
+}
+
+// The reader's own path for plain decimals must give fast_float's double, bit for bit.
+TEST(Reader, ParsesEveryNumberToTheSameDoubleAsFastFloat) {
+  std::mt19937_64 rng(17);
+  std::vector<std::string> numbers = {"0", "-0", "-0.0", "1.", ".5", "-.5", "+2.5", "9007199254740992",
+                                      "9007199254740993", "9007199254740993.0", "0.1", "0.3", "123456789012345678",
+                                      "1234567890123456789", "12345678901234567890", "0.0000000000000000000001",
+                                      "1e5", "1.5E-3", "-2.5e+300", "4.9406564584124654e-324", "0.09999999999999999",
+                                      "1797693134862315.7", "00000000000000000000012.5", "3.14159265358979323846"};
+  for (int i = 0; i < 20000; ++i) {
+    const int int_digits = static_cast<int>(rng() % 12), frac_digits = static_cast<int>(rng() % 14);
+    std::string n = rng() % 3 == 0 ? "-" : "";
+    for (int k = 0; k < int_digits; ++k) n += static_cast<char>('0' + rng() % 10);
+    if (frac_digits > 0 || int_digits == 0) n += '.';
+    for (int k = 0; k < frac_digits; ++k) n += static_cast<char>('0' + rng() % 10);
+    if (int_digits + frac_digits == 0) n += '7';
+    if (rng() % 10 == 0) n += fmt::format("e{}", static_cast<int>(rng() % 40) - 20);
+    numbers.push_back(n);
+  }
+  std::string text = "v\n";
+  for (const std::string& n : numbers) text += n + "\n";
+  TableReader r(InMemoryFile{"n.csv", text}, Delimiter::kComma, true, "#");
+  TableRow row;
+  for (const std::string& n : numbers) {
+    ASSERT_TRUE(r.Next(&row)) << n;
+    const char* s = n.data() + (n[0] == '+' ? 1 : 0);
+    double want = 0;
+    fast_float::from_chars(s, n.data() + n.size(), want);
+    EXPECT_EQ(std::bit_cast<std::uint64_t>(row.values[0]), std::bit_cast<std::uint64_t>(want)) << n;
+  }
+  EXPECT_FALSE(r.Next(&row));
+}
+
+// The parse split over threads gives the same rows, line numbers, errors and skipped lines as one thread.
+TEST(Reader, GivesTheSameRowsAndErrorsWithAnyNumberOfThreads) {
+  std::string text = "t,gx,gy,gz,ax,ay,az\n";
+  for (int i = 0; i < 60000; ++i) {
+    if (i % 9973 == 5) text += "# a comment\n\n";
+    if (i % 15013 == 7) text += fmt::format("{},1,2,x{},4,5,6\n", 0.01 * i + 0.001, i);
+    text += fmt::format("{:.5f},{},{},{},{},{},{}\r\n", 0.01 * i, 32768 + i % 97, -i % 89, 32512, 33124.5, i, 1e-3 * i);
+  }
+  const InMemoryFile f{"big.csv", text};
+  auto read = [&](unsigned threads, bool skip, ReadReport* rep) {
+    ReaderOptions o;
+    o.threads = threads;
+    o.skip_bad_lines = skip;
+    o.chunk_bytes = 1 << 20;
+    return ReadRecording({f}, o, rep);
+  };
+  auto first_error = [&](unsigned threads) {
+    try {
+      read(threads, false, nullptr);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string();
+  };
+  EXPECT_EQ(first_error(1), "big.csv:9:10: column 4 \"gz\" (counts): expected a number, found \"x7\"");
+  for (unsigned threads : {2u, 3u, 8u}) EXPECT_EQ(first_error(threads), first_error(1)) << threads;
+  ReadReport one;
+  const Recording a = read(1, true, &one);
+  EXPECT_EQ(one.skipped, 4u);
+  for (unsigned threads : {2u, 5u}) {
+    ReadReport rep;
+    const Recording b = read(threads, true, &rep);
+    ASSERT_EQ(b.size(), a.size());
+    EXPECT_EQ(rep.skipped, one.skipped);
+    EXPECT_EQ(rep.first_skipped, one.first_skipped);
+    EXPECT_EQ(rep.lines, one.lines);
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      ASSERT_EQ(a.t[i], b.t[i]) << i;
+      ASSERT_EQ(a.gyro[i], b.gyro[i]) << i;
+      ASSERT_EQ(a.accel[i], b.accel[i]) << i;
+    }
   }
 }
 

@@ -22,12 +22,14 @@
 #include <array>
 #include <cstdint>
 #include <cstdio>
+#include <exception>
 #include <memory>
 #include <optional>
 #include <string>
 #include <string_view>
 #include <vector>
 
+#include "strapcal/error.hpp"
 #include "strapcal/recording.hpp"
 #include "strapcal/units.hpp"
 
@@ -83,6 +85,9 @@ struct ReaderOptions {
   /// not increasing, samples missing from one file of a pair) instead of failing.
   bool skip_bad_lines = false;
   std::size_t chunk_bytes = 1 << 20;  ///< read buffer (bytes), >= 4096
+  /// Threads that parse a chunk's lines in parallel (0 = one per core, at most 8;
+  /// 1 = the calling thread only). Rows, messages and their order do not depend on it.
+  unsigned threads = 0;
 
   /// Empty when valid, else e.g. "invalid option: chunk_bytes = 12 (bytes); expected >= 4096".
   std::string Validate() const;
@@ -154,6 +159,8 @@ class TableReader {
   /// Parses the next data line into `row`. Returns false at end of file.
   /// Throws Error(file, line, column, ...) for a bad line.
   bool Next(TableRow* row);
+  /// Parse threads (0 = one per core, at most 8); results do not depend on it.
+  void SetThreads(unsigned n);
   /// Lines consumed so far.
   long lines() const { return line_; }
   /// Bytes of the file consumed so far (for progress bars).
@@ -166,8 +173,22 @@ class TableReader {
   void Sniff(Delimiter delimiter, std::optional<bool> header);
   bool NextLine(std::string_view* line);
   bool Fill();
-  void Parse(std::string_view line, TableRow* row) const;
-  [[noreturn]] void NotANumber(const TableRow& row, std::size_t field, const char* start, const char* p,
+  // Rows parsed from a run of whole lines [begin, end); line numbers are
+  // local (1 = the run's first line) until the run is served.
+  struct Piece {
+    const char* begin = nullptr;
+    const char* end = nullptr;
+    std::vector<double> values;      // rows × slots_
+    std::vector<long> lines;         // local line number of each row
+    long lines_used = 0;             // lines consumed, the failed one included
+    std::optional<Error> failure;    // the first bad line (local line number); rows stop there
+    const char* resume = nullptr;    // after a failure: the next line
+    std::exception_ptr fatal;        // anything else thrown in a worker thread
+  };
+  void ParsePiece(Piece* piece) const;
+  bool FillPieces();
+  void Parse(std::string_view line, long line_no, double* out) const;
+  [[noreturn]] void NotANumber(long line_no, std::size_t field, const char* start, const char* p,
                                const char* end) const;
   std::string Describe(std::size_t field) const;
   std::string file_;
@@ -189,6 +210,10 @@ class TableReader {
   std::vector<int> slot_;
   std::vector<std::string> describe_;
   std::size_t slots_ = 0;
+  unsigned threads_ = 1;
+  std::vector<Piece> pieces_;  // the current chunk's lines, in order
+  std::size_t piece_ = 0, row_ = 0;
+  long base_ = 0;              // lines before the current piece
 };
 
 /// One sample in SI units (or counts): time (s), gyro, accel.
