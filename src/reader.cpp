@@ -51,16 +51,45 @@ constexpr double kPow10[] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8
 // and 10^(fraction digits) are exact doubles, so one IEEE division is the
 // correctly rounded value (Clinger 1990), the same double fast_float returns.
 // Returns nullptr for anything else (the caller asks fast_float).
+// Appends the run of digits at s to m (m = m·10^k + digits); returns its end.
+// Eight bytes at a time where the line has them (one load, one test for the
+// digits' count, three multiplies), else byte by byte.
+inline const char* Digits(const char* s, const char* end, std::uint64_t* m) {
+  std::uint64_t acc = *m;
+  while (end - s >= 8) {
+    std::uint64_t w;
+    std::memcpy(&w, s, 8);
+    // A byte's high bit set: not '0'..'9' (the lowest such byte is exact; borrows only go upward).
+    const std::uint64_t bad = ((w + 0x4646464646464646) | (w - 0x3030303030303030)) & 0x8080808080808080;
+    const int n = bad == 0 ? 8 : __builtin_ctzll(bad) / 8;
+    if (n == 0) break;
+    std::uint64_t x = (w - 0x3030303030303030) << (8 * (8 - n));  // the n digits last, zeros first
+    x = (x * 10) + (x >> 8);
+    x = (((x & 0x000000FF000000FF) * (100 + (1000000ULL << 32))) +
+         (((x >> 16) & 0x000000FF000000FF) * (1 + (10000ULL << 32)))) >> 32;
+    static constexpr std::uint64_t kScale[] = {1, 10, 100, 1000, 10000, 100000, 1000000, 10000000, 100000000};
+    acc = acc * kScale[n] + x;  // wraps for > 19 digits; the caller's digit count refuses those
+    s += n;
+    if (n < 8) {
+      *m = acc;
+      return s;
+    }
+  }
+  while (s < end && static_cast<unsigned char>(*s - '0') < 10) acc = acc * 10 + static_cast<unsigned>(*s++ - '0');
+  *m = acc;
+  return s;
+}
+
 inline const char* ParseSimpleDecimal(const char* s, const char* end, double* v) {
   const bool neg = s < end && *s == '-';
   if (neg) ++s;
   const char* const d0 = s;
   std::uint64_t m = 0;
-  while (s < end && static_cast<unsigned char>(*s - '0') < 10) m = m * 10 + static_cast<unsigned>(*s++ - '0');
+  s = Digits(s, end, &m);
   std::ptrdiff_t digits = s - d0, frac = 0;
   if (s < end && *s == '.') {
     const char* const f0 = ++s;
-    while (s < end && static_cast<unsigned char>(*s - '0') < 10) m = m * 10 + static_cast<unsigned>(*s++ - '0');
+    s = Digits(s, end, &m);
     frac = s - f0;
     digits += frac;
   }
@@ -610,7 +639,9 @@ bool TableReader::Next(TableRow* row) {
       Piece& pc = pieces_[piece_];
       if (row_ < pc.lines.size()) {
         row->line = line_ = base_ + pc.lines[row_];
-        std::copy_n(pc.values.data() + row_ * slots_, slots_, row->values.data());
+        const double* v = pc.values.data() + row_ * slots_;
+        double* out = row->values.data();
+        for (std::size_t i = 0; i < slots_; ++i) out[i] = v[i];
         ++row_;
         return true;
       }

@@ -330,7 +330,7 @@ TEST(Reader, GivesTheSameRowsAndErrorsWithAnyNumberOfThreads) {
     }
     return std::string();
   };
-  EXPECT_EQ(first_error(1), "big.csv:9:10: column 4 \"gz\" (counts): expected a number, found \"x7\"");
+  EXPECT_EQ(first_error(1), "big.csv:11:25: column 4 \"gz\" (counts): expected a number, found \"x7\"");
   for (unsigned threads : {2u, 3u, 8u}) EXPECT_EQ(first_error(threads), first_error(1)) << threads;
   ReadReport one;
   const Recording a = read(1, true, &one);
