@@ -371,6 +371,7 @@ void TableReader::Select(std::vector<int> slot_of_field, std::vector<std::string
   describe_ = std::move(describe);
   describe_.resize(fields_);
   slots_ = slots;
+  pending_row_.clear();
 }
 
 bool TableReader::Fill() {
@@ -520,16 +521,25 @@ Error Relocated(const Error& e, long offset) {
 }  // namespace
 
 void TableReader::ParsePiece(Piece* pc) const {
-  pc->values.clear();
   pc->lines.clear();
   pc->failure.reset();
   pc->resume = nullptr;
   pc->lines_used = 0;
-  const std::size_t ns = slots_;
+  // A row is parsed into `row` (in L1), then only its mapped slots are kept:
+  // the piece's rows stay small enough for the cache between parsing and serving.
+  std::vector<int> used;  // the slot of each parsed field, in field order (NextValues reads them back so)
+  for (int sl : slot_)
+    if (sl >= 0) used.push_back(sl);
+  const std::size_t ns = used.size();
+  std::vector<double> row(slots_, kNaN);
   const bool plain_comments = comment_ == "#%";
   long local = 0;
   const char* p = pc->begin;
   const char* const e = pc->end;
+  // Room for the rows of lines of 8 bytes or more (grown when shorter), NaN in the slots no field fills.
+  std::size_t rows = 0, room = static_cast<std::size_t>(e - p) / 8 + 16;
+  if (pc->values.size() < room * ns) pc->values.resize(room * ns);
+  pc->lines.reserve(room);
   while (p < e) {
     const char* nl = static_cast<const char*>(std::memchr(p, '\n', static_cast<std::size_t>(e - p)));
     const char* le = nl != nullptr ? nl : e;
@@ -541,18 +551,19 @@ void TableReader::ParsePiece(Piece* pc) const {
     while (q < le && (*q == ' ' || *q == '\t')) ++q;
     if (q == le) continue;
     if (plain_comments ? (*q == '#' || *q == '%') : comment_.find(*q) != std::string::npos) continue;
-    const std::size_t k = pc->values.size();
-    pc->values.resize(k + ns, kNaN);
+    if (rows == room) pc->values.resize((room *= 2) * ns);
     try {
-      Parse(std::string_view(b, static_cast<std::size_t>(le - b)), local, pc->values.data() + k);
+      Parse(std::string_view(b, static_cast<std::size_t>(le - b)), local, row.data());
     } catch (const Error& err) {
-      pc->values.resize(k);
       pc->failure.emplace(err);
       pc->resume = p;
       pc->lines_used = local;
       return;
     }
+    double* const out = pc->values.data() + rows * ns;
+    for (std::size_t i = 0; i < ns; ++i) out[i] = row[static_cast<std::size_t>(used[i])];
     pc->lines.push_back(local);
+    ++rows;
   }
   pc->lines_used = local;
 }
@@ -628,27 +639,43 @@ bool TableReader::FillPieces() {
 
 bool TableReader::Next(TableRow* row) {
   if (row->values.size() != slots_) row->values.assign(slots_, kNaN);
+  const double* v = nullptr;
+  if (!NextValues(&v, &row->line)) return false;
+  double* out = row->values.data();
+  for (std::size_t i = 0; i < slots_; ++i) out[i] = v[i];
+  return true;
+}
+
+bool TableReader::NextValues(const double** values, long* line_no) {
   if (next_pending_ < pending_.size()) {
     const auto& [text, line] = pending_[next_pending_++];
-    row->line = line;
-    Parse(text, line, row->values.data());
+    *line_no = line;
+    pending_row_.assign(slots_, kNaN);
+    Parse(text, line, pending_row_.data());
+    *values = pending_row_.data();
     return true;
   }
   while (true) {
     if (piece_ < pieces_.size()) {
       Piece& pc = pieces_[piece_];
       if (row_ < pc.lines.size()) {
-        row->line = line_ = base_ + pc.lines[row_];
-        const double* v = pc.values.data() + row_ * slots_;
-        double* out = row->values.data();
-        for (std::size_t i = 0; i < slots_; ++i) out[i] = v[i];
+        *line_no = line_ = base_ + pc.lines[row_];
+        // Back to slots: the mapped ones from the piece, NaN in the others.
+        if (pending_row_.size() != slots_) pending_row_.assign(slots_, kNaN);
+        std::size_t parsed = 0;
+        for (const int sl : slot_) parsed += sl >= 0;
+        const double* v = pc.values.data() + row_ * parsed;
+        double* out = pending_row_.data();
+        for (const int sl : slot_)
+          if (sl >= 0) out[sl] = *v++;
+        *values = out;
         ++row_;
         return true;
       }
       if (pc.failure) {
         // The rows before it are served; the lines after it are parsed when asked for (--skip-bad-lines).
         Error err = Relocated(*pc.failure, base_);
-        row->line = line_ = err.line();
+        *line_no = line_ = err.line();
         base_ += pc.lines_used;
         pc.begin = pc.resume;
         ParsePiece(&pc);
@@ -854,10 +881,11 @@ bool RecordingReader::CheckTime(double t, const TableReader& r, long line) {
 }
 
 bool RecordingReader::NextTable(Sample* s) {
-  TableRow& row = row_;
+  const double* v = nullptr;
+  long line = 0;
   while (true) {
     try {
-      if (!a_->Next(&row)) return false;
+      if (!a_->NextValues(&v, &line)) return false;
     } catch (const Error& e) {
       if (!o_.skip_bad_lines) throw;
       ++rows_;
@@ -865,29 +893,30 @@ bool RecordingReader::NextTable(Sample* s) {
       continue;
     }
     const std::size_t index = rows_++;
-    const double t = col_[0] >= 0 ? row.values[0] * time_factor_ : static_cast<double>(index) / o_.rate_hz;
-    if (have_last_ && !(t > last_t_) && !CheckTime(t, *a_, row.line)) continue;
+    const double t = col_[0] >= 0 ? v[0] * time_factor_ : static_cast<double>(index) / o_.rate_hz;
+    if (have_last_ && !(t > last_t_) && !CheckTime(t, *a_, line)) continue;
     last_t_ = t;
     have_last_ = true;
     s->t = t;
-    s->gyro = Eigen::Vector3d(row.values[1], row.values[2], row.values[3]) * gyro_factor_;
-    s->accel = Eigen::Vector3d(row.values[4], row.values[5], row.values[6]) * accel_factor_;
+    s->gyro = Eigen::Vector3d(v[1], v[2], v[3]) * gyro_factor_;
+    s->accel = Eigen::Vector3d(v[4], v[5], v[6]) * accel_factor_;
     return true;
   }
 }
 
 bool RecordingReader::ReadTriad(TableReader& r, double* t, Eigen::Vector3d* v) {
-  TableRow& row = row_;
+  const double* x = nullptr;
+  long line = 0;
   while (true) {
     try {
-      if (!r.Next(&row)) return false;
+      if (!r.NextValues(&x, &line)) return false;
     } catch (const Error& e) {
       if (!o_.skip_bad_lines) throw;
       Skip(e.what());
       continue;
     }
-    *t = row.values[0] * time_factor_;
-    *v = Eigen::Vector3d(row.values[1], row.values[2], row.values[3]);
+    *t = x[0] * time_factor_;
+    *v = Eigen::Vector3d(x[1], x[2], x[3]);
     return true;
   }
 }

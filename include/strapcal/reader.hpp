@@ -159,6 +159,9 @@ class TableReader {
   /// Parses the next data line into `row`. Returns false at end of file.
   /// Throws Error(file, line, column, ...) for a bad line.
   bool Next(TableRow* row);
+  /// The same without a copy: `*values` points at the row's `slots` values,
+  /// valid until the next call; `*line` is its 1-based line number.
+  bool NextValues(const double** values, long* line);
   /// Parse threads (0 = one per core, at most 8); results do not depend on it.
   void SetThreads(unsigned n);
   /// Lines consumed so far.
@@ -205,6 +208,7 @@ class TableReader {
   std::size_t fields_ = 0;
   std::vector<std::pair<std::string, long>> pending_;  // data lines read while sniffing, in order
   std::size_t next_pending_ = 0;
+  std::vector<double> pending_row_;
   std::string first_data_;
   long first_data_line_ = 0;
   std::vector<int> slot_;
