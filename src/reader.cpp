@@ -536,8 +536,9 @@ void TableReader::ParsePiece(Piece* pc) const {
   long local = 0;
   const char* p = pc->begin;
   const char* const e = pc->end;
-  // Room for the rows of lines of 8 bytes or more (grown when shorter), NaN in the slots no field fills.
-  std::size_t rows = 0, room = static_cast<std::size_t>(e - p) / 8 + 16;
+  // Room for the rows of lines of 64 bytes or more, doubled when they are shorter (resizing touches the memory).
+  std::size_t rows = 0, room = std::max<std::size_t>(static_cast<std::size_t>(e - p) / 64 + 16,
+                                                     ns > 0 ? pc->values.size() / ns : 0);
   if (pc->values.size() < room * ns) pc->values.resize(room * ns);
   pc->lines.reserve(room);
   while (p < e) {
