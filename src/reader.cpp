@@ -10,6 +10,7 @@
 #include <filesystem>
 #include <fmt/format.h>
 #include <limits>
+#include <thread>
 
 #include "strapcal/error.hpp"
 #include "strapcal/printable.hpp"
@@ -41,10 +42,69 @@ char DelimChar(Delimiter d) {
   }
 }
 
+// Exact powers of ten (every one up to 1e22 is a double).
+constexpr double kPow10[] = {1e0,  1e1,  1e2,  1e3,  1e4,  1e5,  1e6,  1e7,  1e8,  1e9,  1e10, 1e11,
+                             1e12, 1e13, 1e14, 1e15, 1e16, 1e17, 1e18, 1e19, 1e20, 1e21, 1e22};
+
+// The common case of a recording, [-]digits[.digits] without an exponent and
+// with at most 19 digits whose value is below 2^53: the digits as an integer
+// and 10^(fraction digits) are exact doubles, so one IEEE division is the
+// correctly rounded value (Clinger 1990), the same double fast_float returns.
+// Returns nullptr for anything else (the caller asks fast_float).
+// Appends the run of digits at s to m (m = m·10^k + digits); returns its end.
+// Eight bytes at a time where the line has them (one load, one test for the
+// digits' count, three multiplies), else byte by byte.
+inline const char* Digits(const char* s, const char* end, std::uint64_t* m) {
+  std::uint64_t acc = *m;
+  while (end - s >= 8) {
+    std::uint64_t w;
+    std::memcpy(&w, s, 8);
+    // A byte's high bit set: not '0'..'9' (the lowest such byte is exact; borrows only go upward).
+    const std::uint64_t bad = ((w + 0x4646464646464646) | (w - 0x3030303030303030)) & 0x8080808080808080;
+    const int n = bad == 0 ? 8 : __builtin_ctzll(bad) / 8;
+    if (n == 0) break;
+    std::uint64_t x = (w - 0x3030303030303030) << (8 * (8 - n));  // the n digits last, zeros first
+    x = (x * 10) + (x >> 8);
+    x = (((x & 0x000000FF000000FF) * (100 + (1000000ULL << 32))) +
+         (((x >> 16) & 0x000000FF000000FF) * (1 + (10000ULL << 32)))) >> 32;
+    static constexpr std::uint64_t kScale[] = {1, 10, 100, 1000, 10000, 100000, 1000000, 10000000, 100000000};
+    acc = acc * kScale[n] + x;  // wraps for > 19 digits; the caller's digit count refuses those
+    s += n;
+    if (n < 8) {
+      *m = acc;
+      return s;
+    }
+  }
+  while (s < end && static_cast<unsigned char>(*s - '0') < 10) acc = acc * 10 + static_cast<unsigned>(*s++ - '0');
+  *m = acc;
+  return s;
+}
+
+inline const char* ParseSimpleDecimal(const char* s, const char* end, double* v) {
+  const bool neg = s < end && *s == '-';
+  if (neg) ++s;
+  const char* const d0 = s;
+  std::uint64_t m = 0;
+  s = Digits(s, end, &m);
+  std::ptrdiff_t digits = s - d0, frac = 0;
+  if (s < end && *s == '.') {
+    const char* const f0 = ++s;
+    s = Digits(s, end, &m);
+    frac = s - f0;
+    digits += frac;
+  }
+  if (digits == 0 || digits > 19 || m > (std::uint64_t{1} << 53)) return nullptr;
+  if (s < end && (*s == 'e' || *s == 'E')) return nullptr;
+  const double x = frac ? static_cast<double>(m) / kPow10[frac] : static_cast<double>(m);
+  *v = neg ? -x : x;
+  return s;
+}
+
 // Parses one number at p (a leading '+' is accepted). Returns the end or nullptr.
 const char* ParseNumber(const char* p, const char* end, double* v) {
   const char* s = p;
   if (s < end && *s == '+') ++s;
+  if (const char* e = ParseSimpleDecimal(s, end, v)) return e;
   auto r = fast_float::from_chars(s, end, *v);
   if (r.ec != std::errc() && r.ec != std::errc::result_out_of_range) return nullptr;
   return r.ptr;
@@ -228,6 +288,7 @@ TableReader::TableReader(const std::string& file, Delimiter delimiter, std::opti
   CheckInputPath(file, PathKind::kFile);
   f_ = std::fopen(file.c_str(), "rb");
   if (f_ == nullptr) throw Error(file, 0, 0, fmt::format("cannot open the file: {}", std::strerror(errno)));
+  SetThreads(0);
   Sniff(delimiter, header);
 }
 
@@ -237,6 +298,7 @@ TableReader::TableReader(const InMemoryFile& file, Delimiter delimiter, std::opt
   end_ = buf_.size();
   total_read_ = end_;
   eof_ = true;
+  SetThreads(0);
   Sniff(delimiter, header);
 }
 
@@ -289,6 +351,7 @@ void TableReader::Sniff(Delimiter delimiter, std::optional<bool> header) {
     }
   }
   pending_ = std::move(lines);
+  base_ = line_;
   if (!pending_.empty()) {
     first_data_ = pending_[0].first;
     first_data_line_ = pending_[0].second;
@@ -312,6 +375,7 @@ void TableReader::Select(std::vector<int> slot_of_field, std::vector<std::string
   describe_ = std::move(describe);
   describe_.resize(fields_);
   slots_ = slots;
+  pending_row_.clear();
 }
 
 bool TableReader::Fill() {
@@ -368,27 +432,26 @@ std::string TableReader::Describe(std::size_t field) const {
   return d.empty() ? fmt::format("column {}", field + 1) : fmt::format("column {} {}", field + 1, d);
 }
 
-void TableReader::NotANumber(const TableRow& row, std::size_t field, const char* start, const char* p,
+void TableReader::NotANumber(long line_no, std::size_t field, const char* start, const char* p,
                              const char* end) const {
   const char d = DelimChar(delim_);
   const char* q = p;
   while (q < end && *q != d && *q != ' ' && *q != '\t') ++q;
   const long col = static_cast<long>(p - start) + 1;
   if (q == p)
-    throw Error(file_, row.line, col, fmt::format("{}: expected a number, found an empty field", Describe(field)));
-  throw Error(file_, row.line, col,
+    throw Error(file_, line_no, col, fmt::format("{}: expected a number, found an empty field", Describe(field)));
+  throw Error(file_, line_no, col,
               fmt::format("{}: expected a number, found \"{}\"", Describe(field),
                           Printable(std::string_view(p, static_cast<std::size_t>(q - p)))));
 }
 
-void TableReader::Parse(std::string_view line, TableRow* row) const {
+void TableReader::Parse(std::string_view line, long line_no, double* const out) const {
   const char* const start = line.data();
   const char* p = start;
   const char* const end = start + line.size();
   const bool ws = delim_ == Delimiter::kWhitespace;
   const char d = DelimChar(delim_);
   const int* const slots = slot_.data();
-  double* const out = row->values.data();
   const std::size_t nf = fields_;
   auto col = [&](const char* q) { return static_cast<long>(q - start) + 1; };
   std::size_t f = 0;
@@ -402,15 +465,15 @@ void TableReader::Parse(std::string_view line, TableRow* row) const {
     if (slot >= 0) {
       double v;
       const char* e = ParseNumber(p, end, &v);
-      if (e == nullptr) NotANumber(*row, f, start, p, end);
+      if (e == nullptr) NotANumber(line_no, f, start, p, end);
       if (!std::isfinite(v))
-        throw Error(file_, row->line, col(p),
+        throw Error(file_, line_no, col(p),
                     fmt::format("{}: expected a finite number, found \"{}\"", Describe(f),
                                 Printable(std::string_view(p, static_cast<std::size_t>(e - p)))));
       out[slot] = v;
       p = after_number = e;
     } else if (slot == -2) {
-      throw Error(file_, row->line, col(p), fmt::format("expected {} fields, found more", nf));
+      throw Error(file_, line_no, col(p), fmt::format("expected {} fields, found more", nf));
     } else if (!ws && p < end && *p == '"') {  // a quoted text field, never parsed
       ++p;
       while (p < end && !(*p == '"' && (p + 1 >= end || p[1] != '"'))) p += *p == '"' ? 2 : 1;
@@ -421,8 +484,8 @@ void TableReader::Parse(std::string_view line, TableRow* row) const {
     ++f;
     if (ws) {
       if (p < end && *p != ' ' && *p != '\t') {
-        if (p == after_number) NotANumber(*row, f - 1, start, field, end);  // "12abc"
-        throw Error(file_, row->line, col(p),
+        if (p == after_number) NotANumber(line_no, f - 1, start, field, end);  // "12abc"
+        throw Error(file_, line_no, col(p),
                     fmt::format("after {}: expected whitespace between fields, found \"{}\"{}", Describe(f - 1),
                                 Printable(std::string_view(p, 1)),
                                 *p == ',' ? " (comma-separated data: use --delimiter comma or --format csv)" : ""));
@@ -432,35 +495,209 @@ void TableReader::Parse(std::string_view line, TableRow* row) const {
     while (p < end && (*p == ' ' || (*p == '\t' && d != '\t'))) ++p;
     if (p == end) break;
     if (*p != d) {
-      if (p == after_number) NotANumber(*row, f - 1, start, field, end);  // "12abc"
-      throw Error(file_, row->line, col(p),
+      if (p == after_number) NotANumber(line_no, f - 1, start, field, end);  // "12abc"
+      throw Error(file_, line_no, col(p),
                   fmt::format("after {}: expected \"{}\" or the end of the line, found \"{}\"", Describe(f - 1),
                               ToString(delim_), Printable(std::string_view(p, 1))));
     }
     ++p;
   }
-  if (f != nf) throw Error(file_, row->line, col(end), fmt::format("expected {} fields, found {}", nf, f));
+  if (f != nf) throw Error(file_, line_no, col(end), fmt::format("expected {} fields, found {}", nf, f));
+}
+
+void TableReader::SetThreads(unsigned n) {
+  if (n == 0) n = std::clamp(std::thread::hardware_concurrency(), 1u, 8u);
+  threads_ = n;
+}
+
+namespace {
+
+// The same error with its line number moved by `offset` lines.
+Error Relocated(const Error& e, long offset) {
+  // what() is "file:line[:column]: message"; keep the message.
+  std::size_t prefix = e.file().size();
+  if (e.line() > 0) prefix += 1 + std::to_string(e.line()).size();
+  if (e.column() > 0) prefix += 1 + std::to_string(e.column()).size();
+  if (prefix > 0) prefix += 2;
+  return Error(e.file(), e.line() + offset, e.column(), std::string(e.what() + prefix));
+}
+
+}  // namespace
+
+void TableReader::ParsePiece(Piece* pc) const {
+  pc->lines.clear();
+  pc->failure.reset();
+  pc->resume = nullptr;
+  pc->lines_used = 0;
+  // A row is parsed into `row` (in L1), then only its mapped slots are kept:
+  // the piece's rows stay small enough for the cache between parsing and serving.
+  std::vector<int> used;  // the slot of each parsed field, in field order (NextValues reads them back so)
+  for (int sl : slot_)
+    if (sl >= 0) used.push_back(sl);
+  const std::size_t ns = used.size();
+  std::vector<double> row(slots_, kNaN);
+  const bool plain_comments = comment_ == "#%";
+  long local = 0;
+  const char* p = pc->begin;
+  const char* const e = pc->end;
+  // Room for the rows of lines of 64 bytes or more, doubled when they are shorter (resizing touches the memory).
+  std::size_t rows = 0, room = std::max<std::size_t>(static_cast<std::size_t>(e - p) / 64 + 16,
+                                                     ns > 0 ? pc->values.size() / ns : 0);
+  if (pc->values.size() < room * ns) pc->values.resize(room * ns);
+  pc->lines.reserve(room);
+  while (p < e) {
+    const char* nl = static_cast<const char*>(std::memchr(p, '\n', static_cast<std::size_t>(e - p)));
+    const char* le = nl != nullptr ? nl : e;
+    ++local;
+    const char* const b = p;
+    p = nl != nullptr ? nl + 1 : e;
+    if (le > b && le[-1] == '\r') --le;
+    const char* q = b;
+    while (q < le && (*q == ' ' || *q == '\t')) ++q;
+    if (q == le) continue;
+    if (plain_comments ? (*q == '#' || *q == '%') : comment_.find(*q) != std::string::npos) continue;
+    if (rows == room) pc->values.resize((room *= 2) * ns);
+    try {
+      Parse(std::string_view(b, static_cast<std::size_t>(le - b)), local, row.data());
+    } catch (const Error& err) {
+      pc->failure.emplace(err);
+      pc->resume = p;
+      pc->lines_used = local;
+      return;
+    }
+    double* const out = pc->values.data() + rows * ns;
+    for (std::size_t i = 0; i < ns; ++i) out[i] = row[static_cast<std::size_t>(used[i])];
+    pc->lines.push_back(local);
+    ++rows;
+  }
+  pc->lines_used = local;
+}
+
+// Splits the buffer's whole lines into pieces and parses them (in parallel when
+// there is enough text). False at the end of the file.
+bool TableReader::FillPieces() {
+  piece_ = 0;
+  row_ = 0;
+  while (true) {
+    const char* b = buf_.data() + begin_;
+    const std::size_t n = end_ - begin_;
+    const void* last = n > 0 ? memrchr(b, '\n', n) : nullptr;
+    std::size_t take = last != nullptr ? static_cast<std::size_t>(static_cast<const char*>(last) - b) + 1
+                       : eof_      ? n
+                                   : 0;
+    if (take == 0 && !eof_) {
+      if (n > kMaxLineBytes)
+        throw Error(file_, base_ + 1, 0,
+                    fmt::format("a line longer than {} MiB, the most strapcal reads as one line; a recording's lines "
+                                "are a few dozen bytes: is this a binary file or a device?",
+                                kMaxLineBytes >> 20));
+      if (!Fill() && begin_ == end_) return false;
+      continue;
+    }
+    if (take == 0) return false;
+    // Pieces of at least 256 KiB, one per thread, cut after a newline.
+    constexpr std::size_t kMinPiece = 256 << 10;
+    const std::size_t k = std::max<std::size_t>(1, std::min<std::size_t>(threads_, take / kMinPiece));
+    pieces_.resize(k);
+    const char* const e = b + take;
+    const char* from = b;
+    for (std::size_t i = 0; i < k; ++i) {
+      const char* to = e;
+      if (i + 1 < k) {
+        const char* target = b + take * (i + 1) / k;
+        if (target < from) target = from;
+        const void* nl = std::memchr(target, '\n', static_cast<std::size_t>(e - target));
+        to = nl != nullptr ? static_cast<const char*>(nl) + 1 : e;
+      }
+      pieces_[i].begin = from;
+      pieces_[i].end = to;
+      from = to;
+    }
+    if (k == 1) {
+      ParsePiece(&pieces_[0]);
+    } else {
+      std::vector<std::thread> workers;
+      workers.reserve(k - 1);
+      for (std::size_t i = 1; i < k; ++i)
+        workers.emplace_back([this, i] {
+          try {
+            ParsePiece(&pieces_[i]);
+          } catch (...) {
+            pieces_[i].fatal = std::current_exception();
+          }
+        });
+      std::exception_ptr fatal;
+      try {
+        ParsePiece(&pieces_[0]);
+      } catch (...) {
+        fatal = std::current_exception();
+      }
+      for (auto& w : workers) w.join();
+      for (std::size_t i = 1; i < k && !fatal; ++i) fatal = pieces_[i].fatal;
+      for (auto& pc : pieces_) pc.fatal = nullptr;
+      if (fatal) std::rethrow_exception(fatal);
+    }
+    begin_ += take;
+    return true;
+  }
 }
 
 bool TableReader::Next(TableRow* row) {
   if (row->values.size() != slots_) row->values.assign(slots_, kNaN);
+  const double* v = nullptr;
+  if (!NextValues(&v, &row->line)) return false;
+  double* out = row->values.data();
+  for (std::size_t i = 0; i < slots_; ++i) out[i] = v[i];
+  return true;
+}
+
+bool TableReader::NextValues(const double** values, long* line_no) {
   if (next_pending_ < pending_.size()) {
     const auto& [text, line] = pending_[next_pending_++];
-    row->line = line;
-    Parse(text, row);
+    *line_no = line;
+    pending_row_.assign(slots_, kNaN);
+    Parse(text, line, pending_row_.data());
+    *values = pending_row_.data();
     return true;
   }
-  std::string_view line;
-  while (NextLine(&line)) {
-    std::size_t i = 0;
-    while (i < line.size() && (line[i] == ' ' || line[i] == '\t')) ++i;
-    if (i == line.size()) continue;
-    if (comment_.find(line[i]) != std::string::npos) continue;
-    row->line = line_;
-    Parse(line, row);
-    return true;
+  while (true) {
+    if (piece_ < pieces_.size()) {
+      Piece& pc = pieces_[piece_];
+      if (row_ < pc.lines.size()) {
+        *line_no = line_ = base_ + pc.lines[row_];
+        // Back to slots: the mapped ones from the piece, NaN in the others.
+        if (pending_row_.size() != slots_) pending_row_.assign(slots_, kNaN);
+        std::size_t parsed = 0;
+        for (const int sl : slot_) parsed += sl >= 0;
+        const double* v = pc.values.data() + row_ * parsed;
+        double* out = pending_row_.data();
+        for (const int sl : slot_)
+          if (sl >= 0) out[sl] = *v++;
+        *values = out;
+        ++row_;
+        return true;
+      }
+      if (pc.failure) {
+        // The rows before it are served; the lines after it are parsed when asked for (--skip-bad-lines).
+        Error err = Relocated(*pc.failure, base_);
+        *line_no = line_ = err.line();
+        base_ += pc.lines_used;
+        pc.begin = pc.resume;
+        ParsePiece(&pc);
+        row_ = 0;
+        throw err;
+      }
+      base_ += pc.lines_used;
+      ++piece_;
+      row_ = 0;
+      continue;
+    }
+    if (!FillPieces()) {
+      pieces_.clear();
+      line_ = base_;
+      return false;
+    }
   }
-  return false;
 }
 
 // ------------------------------------------------------------ RecordingReader
@@ -473,6 +710,8 @@ RecordingReader::RecordingReader(const std::vector<std::string>& files, const Re
   a_ = std::make_unique<TableReader>(files[0], d, o_.header, o_.comment_chars, o_.chunk_bytes);
   if (format_ == RecordingFormat::kImuTk)
     b_ = std::make_unique<TableReader>(files[1], d, o_.header, o_.comment_chars, o_.chunk_bytes);
+  a_->SetThreads(o_.threads);
+  if (b_) b_->SetThreads(o_.threads);
   MapTableColumns();
 }
 
@@ -484,6 +723,8 @@ RecordingReader::RecordingReader(const std::vector<InMemoryFile>& files, const R
                                                                                              : o_.delimiter;
   a_ = std::make_unique<TableReader>(files[0], d, o_.header, o_.comment_chars);
   if (format_ == RecordingFormat::kImuTk) b_ = std::make_unique<TableReader>(files[1], d, o_.header, o_.comment_chars);
+  a_->SetThreads(o_.threads);
+  if (b_) b_->SetThreads(o_.threads);
   MapTableColumns();
 }
 
@@ -645,10 +886,11 @@ bool RecordingReader::CheckTime(double t, const TableReader& r, long line) {
 }
 
 bool RecordingReader::NextTable(Sample* s) {
-  TableRow& row = row_;
+  const double* v = nullptr;
+  long line = 0;
   while (true) {
     try {
-      if (!a_->Next(&row)) return false;
+      if (!a_->NextValues(&v, &line)) return false;
     } catch (const Error& e) {
       if (!o_.skip_bad_lines) throw;
       ++rows_;
@@ -656,29 +898,30 @@ bool RecordingReader::NextTable(Sample* s) {
       continue;
     }
     const std::size_t index = rows_++;
-    const double t = col_[0] >= 0 ? row.values[0] * time_factor_ : static_cast<double>(index) / o_.rate_hz;
-    if (have_last_ && !(t > last_t_) && !CheckTime(t, *a_, row.line)) continue;
+    const double t = col_[0] >= 0 ? v[0] * time_factor_ : static_cast<double>(index) / o_.rate_hz;
+    if (have_last_ && !(t > last_t_) && !CheckTime(t, *a_, line)) continue;
     last_t_ = t;
     have_last_ = true;
     s->t = t;
-    s->gyro = Eigen::Vector3d(row.values[1], row.values[2], row.values[3]) * gyro_factor_;
-    s->accel = Eigen::Vector3d(row.values[4], row.values[5], row.values[6]) * accel_factor_;
+    s->gyro = Eigen::Vector3d(v[1], v[2], v[3]) * gyro_factor_;
+    s->accel = Eigen::Vector3d(v[4], v[5], v[6]) * accel_factor_;
     return true;
   }
 }
 
 bool RecordingReader::ReadTriad(TableReader& r, double* t, Eigen::Vector3d* v) {
-  TableRow& row = row_;
+  const double* x = nullptr;
+  long line = 0;
   while (true) {
     try {
-      if (!r.Next(&row)) return false;
+      if (!r.NextValues(&x, &line)) return false;
     } catch (const Error& e) {
       if (!o_.skip_bad_lines) throw;
       Skip(e.what());
       continue;
     }
-    *t = row.values[0] * time_factor_;
-    *v = Eigen::Vector3d(row.values[1], row.values[2], row.values[3]);
+    *t = x[0] * time_factor_;
+    *v = Eigen::Vector3d(x[1], x[2], x[3]);
     return true;
   }
 }
@@ -811,20 +1054,25 @@ namespace {
 Recording Collect(RecordingReader& r, std::size_t bytes, ReadReport* report) {
   Recording rec;
   rec.source = r.source();
+  std::vector<double> t;  // plain vectors while growing, moved into the columns at the end
+  std::vector<Eigen::Vector3d> gyro, accel;
   if (bytes > 0) {
     // Lines in the file from the length of its first data line, 5 % spare.
     const std::size_t len = r.first_line_length() + 1;
     const std::size_t guess = static_cast<std::size_t>(1.05 * static_cast<double>(bytes) / static_cast<double>(len)) + 16;
-    rec.t.reserve(guess);
-    rec.gyro.reserve(guess);
-    rec.accel.reserve(guess);
+    t.reserve(guess);
+    gyro.reserve(guess);
+    accel.reserve(guess);
   }
   Sample s;
   while (r.Next(&s)) {
-    rec.t.push_back(s.t);
-    rec.gyro.push_back(s.gyro);
-    rec.accel.push_back(s.accel);
+    t.push_back(s.t);
+    gyro.push_back(s.gyro);
+    accel.push_back(s.accel);
   }
+  rec.t = std::move(t);
+  rec.gyro = std::move(gyro);
+  rec.accel = std::move(accel);
   if (report) *report = r.report();
   if (rec.t.empty()) {
     const ReadReport& rr = r.report();
