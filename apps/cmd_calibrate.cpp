@@ -18,6 +18,7 @@ struct Args {
   std::string session, method, sensor = "auto", model, prior, out, failure_out, accel_calibration;
   std::string gyro_method = "auto", gyro_bias = "rest-interpolated", procedure;
   double turn_heading_sd_deg = 0.1;
+  double placement_error_deg = 0.0;
   std::optional<double> gravity, latitude, height;
   double trim_s = 2.0;
   int max_iterations = 0;
@@ -45,6 +46,7 @@ CalibrateOptions Options(const Args& a) {
     o.procedure = ParseRecordedProcedure(a.procedure);
   }
   o.turn_heading_sd_deg = a.turn_heading_sd_deg;
+  o.placement_error_deg = a.placement_error_deg;
   o.gyro_in_radps = a.reader.gyro_unit && ParseValueUnit(*a.reader.gyro_unit) != ValueUnit::kCounts;
   o.sensor = ParseSensorChoice(a.sensor);
   o.model = a.model;
@@ -118,6 +120,10 @@ void AddCalibrate(CLI::App& app) {
       ->check(CLI::IsMember({"auto", "ferraris", "multi-pose", "six-rest"}));
   cmd->add_option("--turn-heading-sd", a->turn_heading_sd_deg,
                   "Ferraris: 1-sigma of how far a whole turn ends from its start about the vertical (deg)")
+      ->capture_default_str();
+  cmd->add_option("--placement-error-deg", a->placement_error_deg,
+                  "Table methods (known-attitude, six-position, pos24, rate): 1-sigma of each angle of the table's "
+                  "placement (pointing) error per position (deg); the reported 1-sigma then include it")
       ->capture_default_str();
   cmd->add_option("--sensor,-s", a->sensor, "gyro, accel or both (default: both; rate: gyro)")
       ->check(CLI::IsMember({"auto", "gyro", "accel", "both"}));

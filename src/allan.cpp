@@ -496,6 +496,133 @@ double ChiSquareQuantile(double p, double dof) {
   return x;
 }
 
+// ---------------------------------------------------------------- covariance of the Allan variances
+// The term σ need the covariance of σ̂²(τ_i) and σ̂²(τ_j): overlapping
+// estimates at different τ share samples (docs/allan.md, "Term uncertainty").
+// With d_k(m) = θ_{k+2m} − 2θ_{k+m} + θ_k and σ̂²(m) = Σ_k d_k² / (2τ²M) over
+// M = N + 1 − 2m terms, Gaussian noise gives (Isserlis)
+//   Cov(σ̂²_i, σ̂²_j) = 2 Σ_h N(h) R(h)² / (4 τ_i² τ_j² M_i M_j),
+// R(h) = Cov(d_k(m_i), d_{k+h}(m_j)), N(h) the number of pairs (k, k + h).
+// A second difference annihilates polynomials of degree ≤ 1 in time, so R is
+// the double second difference of the phase's generalized covariance g:
+// R(h) = Σ_ab α_a α_b g(h + b m_j − a m_i), α = (1, −2, 1), with, per term of
+// σ²(τ) = Σ c_p τ^p and u = |h| τ₀:
+//   white PM  c₋₂ = 3Q²:        g = Q² at u = 0
+//   white FM  c₋₁ = N²:         g = −N² u / 2
+//   flicker   c₀ = (0.664B)²:   g = c₀ u² ln u / (4 ln 2)
+//   RW FM     c₁ = K²/3:        g = c₁ u³ / 4
+// (each gives back its σ²(τ) as E[d²]/(2τ²)). Exact for sampled white PM and
+// white FM; for RW FM and flicker the continuous-time form (relative error
+// of order (τ₀/τ)²). Rate ramp is deterministic: no covariance.
+namespace {
+struct PhaseCovariance {
+  double q = 0, n = 0, b = 0, k = 0;  // per term, in sample units of lag
+  double operator()(double h) const {
+    const double a = std::fabs(h);
+    double g = -n * a + k * a * a * a;
+    if (a > 0) g += b * a * a * std::log(a);
+    else g += q;  // exact zero lag only (integer lags)
+    return g;
+  }
+};
+
+double DoubleSecondDifference(const PhaseCovariance& g, double h, double mi, double mj) {
+  constexpr double alpha[3] = {1, -2, 1};
+  double r = 0;
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) r += alpha[a] * alpha[b] * g(h + b * mj - a * mi);
+  return r;
+}
+
+// Σ_h N(h) f(h) for a smooth f over [lo, hi] by 4-point Gauss-Legendre on
+// the pieces between `cuts`, each piece split in `split` parts.
+template <class F>
+double Quadrature(std::vector<double> cuts, double lo, double hi, int split, const F& f) {
+  static constexpr double x[4] = {-0.8611363115940526, -0.3399810435848563, 0.3399810435848563, 0.8611363115940526};
+  static constexpr double w[4] = {0.3478548451374538, 0.6521451548625461, 0.6521451548625461, 0.3478548451374538};
+  cuts.push_back(lo);
+  cuts.push_back(hi);
+  std::sort(cuts.begin(), cuts.end());
+  double sum = 0;
+  for (std::size_t c = 0; c + 1 < cuts.size(); ++c) {
+    const double a = std::max(lo, cuts[c]), b = std::min(hi, cuts[c + 1]);
+    if (!(b > a)) continue;
+    const double step = (b - a) / split;
+    for (int s = 0; s < split; ++s) {
+      const double mid = a + (s + 0.5) * step, half = 0.5 * step;
+      for (int q = 0; q < 4; ++q) sum += w[q] * half * f(mid + x[q] * half);
+    }
+  }
+  return sum;
+}
+
+}  // namespace
+
+double AllanVarianceCovariance(std::size_t m_i, std::size_t m_j, std::size_t n_samples, double tau0_s,
+                               const std::array<double, 5>& c) {
+  const double mi = static_cast<double>(m_i), mj = static_cast<double>(m_j);
+  const double Mi = static_cast<double>(n_samples) + 1 - 2 * mi, Mj = static_cast<double>(n_samples) + 1 - 2 * mj;
+  if (!(Mi >= 1 && Mj >= 1) || !(tau0_s > 0) || m_i == 0 || m_j == 0) return kNaN;
+  auto pos = [](double v) { return std::isfinite(v) && v > 0 ? v : 0.0; };
+  PhaseCovariance g;
+  g.q = pos(c[0]) / 3;
+  g.n = pos(c[1]) * tau0_s / 2;
+  g.b = pos(c[2]) * tau0_s * tau0_s / (4 * std::log(2.0));
+  g.k = pos(c[3]) * tau0_s * tau0_s * tau0_s / 4;
+  auto pairs = [&](double h) { return std::max(0.0, std::min(Mi, Mj - h) - std::max(0.0, -h)); };
+  const double hmin = -(Mi - 1), hmax = Mj - 1, centre = mi - mj;
+  // R vanishes outside |h − centre| < m_i + m_j except for flicker, whose
+  // tail R ≈ −2 b m_i² m_j² / (h − centre)² (relative error (m/h)²) is summed apart.
+  const double width = g.b > 0 ? 40 * (mi + mj) : mi + mj;
+  const double lo = std::max(hmin, std::floor(centre - width)), hi = std::min(hmax, std::ceil(centre + width));
+  double sum = 0;
+  if (hi - lo <= 4096) {
+    for (double h = lo; h <= hi; h += 1) {
+      const double r = DoubleSecondDifference(g, h, mi, mj);
+      sum += pairs(h) * r * r;
+    }
+  } else {
+    std::vector<double> cuts = {0, Mj - Mi};
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) cuts.push_back(a * mi - b * mj);
+    sum = Quadrature(cuts, lo - 0.5, hi + 0.5, 16, [&](double h) {
+      const double r = DoubleSecondDifference(g, h, mi, mj);
+      return pairs(h) * r * r;
+    });
+  }
+  if (g.b > 0) {
+    const double amp = 2 * g.b * mi * mi * mj * mj;
+    auto tail = [&](double h) {
+      const double x = h - centre, r = amp / (x * x);
+      return pairs(h) * r * r;
+    };
+    // Geometric pieces away from the centre (and the corners of N(h)).
+    for (int side : {-1, 1}) {
+      const double a = side > 0 ? hi + 0.5 : hmin - 0.5, b = side > 0 ? hmax + 0.5 : lo - 0.5;
+      if (!(b > a)) continue;
+      std::vector<double> cuts = {0, Mj - Mi};
+      const double d_near = side > 0 ? a - centre : centre - b, d_far = side > 0 ? b - centre : centre - a;
+      for (double d = d_near * 1.25; d < d_far; d *= 1.25) cuts.push_back(centre + side * d);
+      sum += Quadrature(cuts, a, b, 1, tail);
+    }
+  }
+  const double ti = mi * tau0_s, tj = mj * tau0_s;
+  return 2 * sum / (4 * ti * ti * tj * tj * Mi * Mj);
+}
+
+namespace {
+// The sample count and the averaging factor of point i of a curve filled by
+// Allan() (sample_interval_s and n_clusters set); false otherwise.
+bool CurvePoint(const AllanCurve& c, std::size_t i, std::size_t* m, std::size_t* n_samples) {
+  if (!(c.sample_interval_s > 0) || c.n_clusters.size() != c.tau_s.size()) return false;
+  const double mr = std::round(c.tau_s[i] / c.sample_interval_s);
+  if (!(mr >= 1)) return false;
+  *m = static_cast<std::size_t>(mr);
+  *n_samples = c.n_clusters[i] + 2 * *m - 1;
+  return true;
+}
+}  // namespace
+
 // ---------------------------------------------------------------- term fit
 AllanTerms FitAllanTerms(const AllanCurve& curve) {
   AllanTerms out;
@@ -517,7 +644,7 @@ AllanTerms FitAllanTerms(const AllanCurve& curve) {
   }
   // Weighted non-negative least squares of σ²: var(σ̂²) = 2σ⁴/edf, with σ⁴
   // taken from the model (iteratively reweighted; start from the data).
-  Eigen::VectorXd model = y, coef = Eigen::VectorXd::Zero(5);
+  Eigen::VectorXd model = y, coef = Eigen::VectorXd::Zero(5), w_fit(n);
   Eigen::MatrixXd cov = Eigen::MatrixXd::Zero(5, 5);
   double chi2 = 0;
   int dof = 0;
@@ -560,6 +687,7 @@ AllanTerms FitAllanTerms(const AllanCurve& curve) {
       }
     }
     if (!std::isfinite(best)) return out;
+    w_fit = w;
     coef = best_coef;
     cov = best_cov;
     chi2 = best;
@@ -579,9 +707,33 @@ AllanTerms FitAllanTerms(const AllanCurve& curve) {
   }
   Eigen::VectorXd w(n);
   for (std::size_t r = 0; r < n; ++r) w[r] = edf[r] / (2 * model[r] * model[r]);
+  // The covariance of the fitted points under the fitted model (docs/allan.md,
+  // "Term uncertainty"), computed as needed; without τ₀ (a curve not made by
+  // Allan()) the points are taken as independent, as before.
+  std::array<double, 5> model_coef;
+  for (int j = 0; j < 5; ++j) model_coef[j] = coef[j];
+  std::vector<std::size_t> pm(n), pn(n);
+  bool correlated = true;
+  for (std::size_t r = 0; r < n && correlated; ++r) correlated = CurvePoint(curve, idx[r], &pm[r], &pn[r]);
+  Eigen::MatrixXd point_cov = Eigen::MatrixXd::Constant(n, n, kNaN);
+  auto pcov = [&](std::size_t r, std::size_t s) {
+    if (std::isnan(point_cov(r, s)))
+      point_cov(r, s) = point_cov(s, r) = AllanVarianceCovariance(pm[r], pm[s], pn[r], curve.sample_interval_s, model_coef);
+    return point_cov(r, s);
+  };
+  // var(Σ_r a_r y_r) for weights a over the points (sandwich).
+  auto linear_var = [&](const Eigen::VectorXd& a) {
+    double v = 0;
+    for (std::size_t r = 0; r < n; ++r)
+      if (a[r] != 0)
+        for (std::size_t s = 0; s < n; ++s)
+          if (a[s] != 0) v += a[r] * a[s] * pcov(r, s);
+    return v;
+  };
   for (int j = 0; j < 5; ++j) {
     AllanTerm& t = *term[j];
     double c = coef[j], var_c = cov(j, j) * inflate;
+    bool one_parameter = false;
     std::vector<std::size_t> rows;
     for (std::size_t r = 0; r < n; ++r)
       if (dom[r] == j) rows.push_back(r);
@@ -597,6 +749,7 @@ AllanTerms FitAllanTerms(const AllanCurve& curve) {
         den += w[r] * f(r, j) * f(r, j);
       }
       if (den > 0 && num > 0) {
+        one_parameter = true;
         c = num / den;
         double chi = 0;
         for (std::size_t r : rows) {
@@ -605,7 +758,22 @@ AllanTerms FitAllanTerms(const AllanCurve& curve) {
         }
         const double red = rows.size() > 1 ? chi / (rows.size() - 1) : 1.0;
         var_c = std::max(1.0, red) / den;
+        if (correlated) {
+          // c = Σ_range a_r (y_r − Σ_{l≠j} c_l f_rl), a_r = w_r f_rj / den, and each
+          // joint c_l = b_l · y: c is linear in y with weights a − Σ_l (Σ_r a_r f_rl) b_l.
+          Eigen::VectorXd a = Eigen::VectorXd::Zero(n);
+          for (std::size_t r : rows) a[r] = w[r] * f(r, j) / den;
+          Eigen::VectorXd total = a;
+          for (int l = 0; l < 5; ++l)
+            if (l != j && coef[l] > 0) total -= a.dot(f.col(l)) * w_fit.cwiseProduct(f * cov.col(l));
+          var_c = linear_var(total);
+        }
       }
+    }
+    if (correlated && !one_parameter && c > 0) {
+      // Joint weighted LS c = e_jᵀ P Fᵀ W y, P = (Fᵀ W F)⁻¹ (zero outside the chosen terms).
+      const Eigen::VectorXd a = w_fit.cwiseProduct(f * cov.col(j));
+      var_c = linear_var(a);
     }
     if (c <= 0) {
       t.value = 0;
@@ -663,6 +831,7 @@ AllanResult Allan(std::vector<AllanInput> channels, const AllanOptions& o) {
     cv.tau_s.resize(nt);
     cv.adev.resize(nt);
     cv.n_clusters.resize(nt);
+    cv.sample_interval_s = tau0;
   }
   // Sweeps of up to kSweepTaus τ; in each, (channel, tile) jobs write block sums
   // that are then added in block order (see TileSums).

@@ -163,6 +163,7 @@ void RunKnownAttitude(Run& run, bool gyro, bool accel) {
     if (!(s == Sensor::kGyro ? gyro : accel)) continue;
     KnownAttitudeOptions ko;
     ko.sensor = s;
+    ko.pointing_sd_arcsec = run.o.placement_error_deg * 3600.0;
     if (!run.o.model.empty()) ko.model = ParseKnownAttitudeModel(run.o.model);
     else ko.model = s == Sensor::kAccel ? KnownAttitudeModel::kMisalignment : KnownAttitudeModel::kBiasScale;
     if (!Keep(run, KnownAttitudeCalibrate(means, run.site.site, ko).calibration)) return;
@@ -232,6 +233,7 @@ CalibrationResult Finish(Run& run) {
                               run.session ? "the session lists none" : "give --session FILE"));
     RateTestOptions ro;
     ro.sem_floor_counts = FlickerFloor(run.spec.gyro);
+    ro.placement_sd_arcsec = o.placement_error_deg * 3600.0;
     Keep(run, RateTestCalibrate(run.rec, RateRunsFromSession(*run.session), run.site.site, ro).calibration);
     return run.r;
   }
@@ -424,6 +426,8 @@ std::string CalibrateOptions::Validate() const {
   if (const std::string e = detector.Validate(); !e.empty()) return e;
   if (!(turn_heading_sd_deg > 0) || !std::isfinite(turn_heading_sd_deg))
     return fmt::format("invalid option: turn_heading_sd = {} (deg); expected > 0", turn_heading_sd_deg);
+  if (!(placement_error_deg >= 0 && placement_error_deg <= 30))
+    return fmt::format("invalid option: placement_error = {} (deg); expected 0 to 30", placement_error_deg);
   return {};
 }
 

@@ -99,6 +99,8 @@ KnownAttitudeModel ParseKnownAttitudeModel(const std::string& word) {
 }
 
 std::string KnownAttitudeOptions::Validate() const {
+  if (!(pointing_sd_arcsec >= 0.0) || !std::isfinite(pointing_sd_arcsec))
+    return fmt::format("invalid option: pointing_sd_arcsec = {} (arcsec); expected >= 0", pointing_sd_arcsec);
   if (!(table_pointing_error_arcsec >= 0.0) || !std::isfinite(table_pointing_error_arcsec))
     return fmt::format("invalid option: table_pointing_error_arcsec = {} (arcsec); expected >= 0",
                        table_pointing_error_arcsec);
@@ -238,11 +240,28 @@ KnownAttitudeResult KnownAttitudeCalibrate(const std::vector<PositionMean>& posi
   for (int i = 0; i < 3; ++i) {
     const AxisDesign& d = design[i];
     const Eigen::MatrixXd A = DesignMatrix(u, i, d);
-    const Eigen::MatrixXd Aw = W.col(i).asDiagonal() * A;
+    Eigen::MatrixXd Aw = W.col(i).asDiagonal() * A;
     Eigen::VectorXd yi(P);
     for (int p = 0; p < P; ++p) yi(p) = y[p](i);
-    const Eigen::VectorXd yw = W.col(i).asDiagonal() * yi;
-    const Eigen::VectorXd th = Aw.colPivHouseholderQr().solve(yw);
+    Eigen::VectorXd yw = W.col(i).asDiagonal() * yi;
+    Eigen::VectorXd th = Aw.colPivHouseholderQr().solve(yw);
+    // A known pointing error: each position's variance gets |g_p|²σ², g_p = ∂y_i/∂θ_p
+    // at the first fit (docs/known_attitude.md), then the weighted fit again.
+    const double sig_known = options.pointing_sd_arcsec * units::kArcsec;
+    if (sig_known > 0.0 && weighted[i]) {
+      Eigen::Vector3d dydu = Eigen::Vector3d::Zero();
+      for (std::size_t k = 0; k < d.inputs.size(); ++k) dydu(d.inputs[k]) = th(1 + static_cast<int>(k));
+      const double c2_first = d.quad ? th(d.size() - 1) : 0.0;
+      for (int p = 0; p < P; ++p) {
+        Eigen::Vector3d dp = dydu;
+        if (d.quad) dp(i) += 2.0 * c2_first * u[p](i);
+        const double gp = (dp.transpose() * positions[p].c_b_n->transpose() * Skew(ref_n)).norm();
+        W(p, i) = 1.0 / std::sqrt(sem[p](i) * sem[p](i) + gp * gp * sig_known * sig_known);
+      }
+      Aw = W.col(i).asDiagonal() * A;
+      yw = W.col(i).asDiagonal() * yi;
+      th = Aw.colPivHouseholderQr().solve(yw);
+    }
     const Eigen::MatrixXd Finv = (Aw.transpose() * Aw).inverse();
     const Eigen::VectorXd r = yi - A * th;
     const double chi2 = (W.col(i).asDiagonal() * r).squaredNorm();

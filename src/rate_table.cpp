@@ -142,6 +142,8 @@ std::string RateTestOptions::Validate() const {
   if (!(vertical_tolerance_deg > 0.0))
     return fmt::format("invalid option: vertical_tolerance_deg = {} (deg); expected > 0", vertical_tolerance_deg);
   if (min_samples < 2) return fmt::format("invalid option: min_samples = {} (1); expected >= 2", min_samples);
+  if (!(placement_sd_arcsec >= 0.0) || !std::isfinite(placement_sd_arcsec))
+    return fmt::format("invalid option: placement_sd_arcsec = {} (arcsec); expected >= 0", placement_sd_arcsec);
   return "";
 }
 
@@ -246,6 +248,14 @@ RateTestResult RateTestCalibrate(const Recording& rec, const std::vector<Session
   if (unweighted)
     cal.warnings.push_back("some run means have no noise estimate (zero scatter); their fits are unweighted");
 
+  // A known placement error: the tilt of up axis i is shared by its +w and −w
+  // runs, so it moves the slope K_ji by K_jj δ (docs/rate_table.md).
+  if (options.placement_sd_arcsec > 0.0) {
+    const double s = options.placement_sd_arcsec * units::kArcsec;
+    for (int j = 0; j < 3; ++j)
+      for (int i = 0; i < 3; ++i)
+        if (i != j) var_K(j, i) += K(j, j) * K(j, j) * s * s;
+  }
   const Eigen::Vector3d B = c.rowwise().mean();
   res.coupling = K;
   res.coupling_sd = var_K.cwiseSqrt();

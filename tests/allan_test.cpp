@@ -307,6 +307,35 @@ TEST(Allan, RecoversArwWithinFivePercentRrwWithinFivePercentAndBiasInstabilityWi
   }
 }
 
+// The covariance of the Allan variances (docs/allan.md, "Term uncertainty"):
+// its diagonal is the variance 2σ⁴/edf of NIST SP 1065's EDF formulas (an
+// independent derivation: Greenhall's fits), for each noise type alone.
+TEST(AllanCovariance, DiagonalIsTwoSigmaToTheFourthOverTheEdfForEachNoiseType) {
+  const std::size_t n = 1 << 16;
+  const double dt = 0.02;
+  struct Noise {
+    int alpha;
+    std::array<double, 5> c;
+    double tol;  // the EDF formulas are fits: white FM to a few %, RW FM and flicker to about 10 % (RW FM: 5-8 % low)
+  };
+  for (const Noise& z : {Noise{0, {0, 1e-6, 0, 0, 0}, 0.03}, Noise{-2, {0, 0, 0, 4e-8, 0}, 0.10},
+                         Noise{-1, {0, 0, 1e-6, 0, 0}, 0.12}}) {
+    for (std::size_t m = 1; m <= n / 8; m *= 4) {
+      const double tau = m * dt;
+      double s2 = 0;
+      for (int p = 0; p < 5; ++p) s2 += z.c[p] * std::pow(tau, p - 2);
+      const double v = strapcal::AllanVarianceCovariance(m, m, n, dt, z.c);
+      const double expect = 2 * s2 * s2 / strapcal::AllanEdf(n + 1, m, z.alpha);
+      EXPECT_NEAR(v / expect, 1.0, z.tol) << "alpha " << z.alpha << " m " << m;
+    }
+  }
+  // Symmetric, and NaN when the cluster does not fit.
+  const std::array<double, 5> c = {1e-9, 1e-6, 1e-7, 4e-8, 0};
+  const double c12 = strapcal::AllanVarianceCovariance(3, 40, n, dt, c);
+  EXPECT_NEAR(strapcal::AllanVarianceCovariance(40, 3, n, dt, c), c12, 1e-12 * c12);
+  EXPECT_TRUE(std::isnan(strapcal::AllanVarianceCovariance(n, 1, n, dt, c)));
+}
+
 TEST(Allan, ConfidenceIntervalsCoverTheTrueDeviationAboutTwoThirdsOfTheTime) {
   // White FM, 1σ intervals from the EDF: the coverage over 400 records must be near 68.3 %.
   const std::size_t trials = 400, n = 4096;

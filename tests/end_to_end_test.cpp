@@ -67,11 +67,16 @@ void ExpectWithin(const TriadCalibration& c, TriadModel truth, const Eigen::Vect
 
 }  // namespace
 
-TEST(EndToEnd, NormMethodsRecoverTruthWithin3Point5SigmaOverSeedsDesignsAndGrades) {
+// nσ from the number of checks (test_util.hpp SigmaBound): 14 triad fits per
+// seed (FOG accelerometers on three designs, FOG gyros on four, two grades),
+// 6 numbers each, 5 seeds.
+TEST(EndToEnd, NormMethodsRecoverTruthWithinTheSigmaBoundOverFiveSeedsDesignsAndGrades) {
+  const std::vector<std::uint64_t> seeds = {1, 2, 3, 4, 5};
+  const double nsig = test::SigmaBound(14 * 6 * static_cast<int>(seeds.size()));
   int checked = 0;
   for (const std::string imu : {"nav-fog", "paper-fog", "mems"})
     for (const std::string design : {"best6", "cube24", "paper24", "polar6"})
-      for (std::uint64_t seed : {1u, 2u, 3u}) {
+      for (std::uint64_t seed : seeds) {
         const Sim s = Simulate(imu, design, seed, 1.0);
         const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &*s.session.nominal);
         const std::string what = imu + " " + design + " seed " + std::to_string(seed);
@@ -83,18 +88,20 @@ TEST(EndToEnd, NormMethodsRecoverTruthWithin3Point5SigmaOverSeedsDesignsAndGrade
         // non-orthogonality a first-order error of m6. mems accelerometers carry
         // misalignment and K2 that m6 does not model (see the m12q test).
         if (imu != "mems" && design != "polar6")
-          ExpectWithin(a, s.truth.imu.accel, s.truth.accel_session_bias, 3.5, what + " accel");
+          ExpectWithin(a, s.truth.imu.accel, s.truth.accel_session_bias, nsig, what + " accel");
         else EXPECT_TRUE(a.converged()) << what;
         if (imu == "mems") continue;  // Earth rate is far below MEMS gyro noise (docs/theory.md §6.5)
         const TriadCalibration g = NormIterative(Sensor::kGyro, pos, s.session.site->earth_rate_radps, s.session.nominal->gyro, o);
-        ExpectWithin(g, s.truth.imu.gyro, s.truth.gyro_session_bias, 3.5, what + " gyro");
+        ExpectWithin(g, s.truth.imu.gyro, s.truth.gyro_session_bias, nsig, what + " gyro");
         checked += design == "polar6" ? 1 : 2;
       }
-  EXPECT_EQ(checked, 42);
+  EXPECT_EQ(checked, 14 * static_cast<int>(seeds.size()));
 }
 
 TEST(EndToEnd, MemsAccelerometersAreRecoveredByM9OnPaper24WithinTheReportedSigma) {
-  for (std::uint64_t seed : {1u, 2u, 3u}) {
+  const std::vector<std::uint64_t> seeds = {1, 2, 3, 4, 5};
+  const double nsig = test::SigmaBound(9 * static_cast<int>(seeds.size()));  // K, B, 3 E per seed
+  for (std::uint64_t seed : seeds) {
     const Sim s = Simulate("mems", "paper24", seed, 1.0, 20, 120);
     const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &*s.session.nominal);
     NormOptions o;
@@ -103,42 +110,46 @@ TEST(EndToEnd, MemsAccelerometersAreRecoveredByM9OnPaper24WithinTheReportedSigma
     const TriadModel t = TriangularEquivalent(s.truth.imu.accel);
     ASSERT_TRUE(a.misalignment.has_value());
     for (int i = 0; i < 3; ++i) {
-      EXPECT_LT(std::abs(a.scale_factor(i) - t.scale_factor(i)), 3.5 * a.scale_factor_sd(i)) << "seed " << seed;
-      EXPECT_LT(std::abs(a.bias(i) - s.truth.accel_session_bias(i)), 3.5 * a.bias_sd(i)) << "seed " << seed;
+      EXPECT_LT(std::abs(a.scale_factor(i) - t.scale_factor(i)), nsig * a.scale_factor_sd(i)) << "seed " << seed;
+      EXPECT_LT(std::abs(a.bias(i) - s.truth.accel_session_bias(i)), nsig * a.bias_sd(i)) << "seed " << seed;
     }
     for (auto [i, j] : {std::pair{0, 1}, {0, 2}, {1, 2}})
-      EXPECT_LT(std::abs((*a.misalignment)(i, j) - t.misalignment(i, j)), 3.5 * (*a.misalignment_sd)(i, j))
+      EXPECT_LT(std::abs((*a.misalignment)(i, j) - t.misalignment(i, j)), nsig * (*a.misalignment_sd)(i, j))
           << "seed " << seed << " E" << i << j;
   }
 }
 
-TEST(EndToEnd, RateTestRecoversGyroScaleFactorsWithin3Point5SigmaOverSeeds) {
-  for (std::uint64_t seed : {1u, 2u, 3u, 4u}) {
+TEST(EndToEnd, RateTestRecoversGyroScaleFactorsWithinTheSigmaBoundOverFiveSeeds) {
+  const std::vector<std::uint64_t> seeds = {1, 2, 3, 4, 5};
+  const double nsig = test::SigmaBound(3 * static_cast<int>(seeds.size()));
+  for (std::uint64_t seed : seeds) {
     const Sim s = Simulate("paper-fog", "rate", seed, 5.0 / 3600, 50, 60);
     const RateTestResult r = RateTestCalibrate(s.rec, RateRunsFromSession(s.session), *s.session.site);
     for (int i = 0; i < 3; ++i) {
       const double K = s.truth.imu.gyro.scale_factor(i);
-      EXPECT_LT(std::abs(r.calibration.scale_factor(i) - K), 3.5 * r.calibration.scale_factor_sd(i))
+      EXPECT_LT(std::abs(r.calibration.scale_factor(i) - K), nsig * r.calibration.scale_factor_sd(i))
           << "seed " << seed << " axis " << i;
       EXPECT_LT(r.calibration.scale_factor_sd(i) / std::abs(K), 2e-6);  // sub-ppm, as a rate test should be
     }
   }
 }
 
-TEST(EndToEnd, Pos24RecoversAccelBiasScaleFactorAndMisalignmentWithin3Point5Sigma) {
-  for (std::uint64_t seed : {1u, 2u, 3u}) {
+TEST(EndToEnd, Pos24RecoversAccelBiasScaleFactorAndMisalignmentWithinTheSigmaBoundOverFiveSeeds) {
+  const std::vector<std::uint64_t> seeds = {1, 2, 3, 4, 5};
+  const double nsig = test::SigmaBound(12 * static_cast<int>(seeds.size()));  // K, B, 6 E per seed
+  for (std::uint64_t seed : seeds) {
     const Sim s = Simulate("paper-fog", "paper24", seed, 0.0, 20, 300);
     const auto pos = AveragePositions(s.rec, s.session, 2.0, 20, &*s.session.nominal);
     KnownAttitudeOptions o;
     o.model = KnownAttitudeModel::kMisalignment;
     const KnownAttitudeResult k = KnownAttitudeCalibrate(pos, *s.session.site, o);
-    ExpectWithin(k.calibration, s.truth.imu.accel, s.truth.accel_session_bias, 3.5, "pos24 seed " + std::to_string(seed));
+    ExpectWithin(k.calibration, s.truth.imu.accel, s.truth.accel_session_bias, nsig, "pos24 seed " + std::to_string(seed));
     ASSERT_TRUE(k.calibration.misalignment.has_value());
     for (int i = 0; i < 3; ++i)
       for (int j = 0; j < 3; ++j)
         if (i != j)
           EXPECT_LT(std::abs((*k.calibration.misalignment)(i, j) - s.truth.imu.accel.misalignment(i, j)),
-                    3.5 * (*k.calibration.misalignment_sd)(i, j))
+                    nsig * (*k.calibration.misalignment_sd)(i, j))
               << "seed " << seed << " E" << i << j;
   }
 }
@@ -188,7 +199,8 @@ TEST(EndToEnd, TiltAidedReachesHundredsOfPpmOnTheTableThreeDesignWherePlainNormG
     std::printf("paper-table3 gyro %c: tilt-aided %.0f ppm, plain norm %.0f ppm\n", "xyz"[i], tilt_ppm, plain_ppm);
     EXPECT_LT(tilt_ppm, 1000.0);
     EXPECT_GT(plain_ppm, 5000.0);
-    EXPECT_LT(std::abs(t.scale_factor(i) - s.truth.imu.gyro.scale_factor(i)), 3.5 * t.scale_factor_sd(i));
+    // One seed: the claim is the σ's size; its 3 truth checks get the bound for 3.
+    EXPECT_LT(std::abs(t.scale_factor(i) - s.truth.imu.gyro.scale_factor(i)), test::SigmaBound(3) * t.scale_factor_sd(i));
   }
 }
 

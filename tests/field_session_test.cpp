@@ -65,7 +65,7 @@ std::string RestLines(const ImuPreset& imu, double t0, int n) {
   return s;
 }
 
-TEST(FieldSession, WalksABest6SessionFromASimulatorOnAPseudoTerminalWithinThreeAndAHalfSigmaOfTruth) {
+TEST(FieldSession, WalksABest6SessionFromASimulatorOnAPseudoTerminalWithinTheSigmaBoundOfTruth) {
   const std::string dir = test::TempDir("field_walk");
   const ImuPreset imu = MakeImuPreset("nav-fog", 21);
   FieldSetup setup = SimSetup(imu, 30);
@@ -97,8 +97,9 @@ TEST(FieldSession, WalksABest6SessionFromASimulatorOnAPseudoTerminalWithinThreeA
   int checked = 0;
   for (const ComparisonChannel& ch : c.channels)
     for (const ComparisonEntry& e : ch.entries) {
-      EXPECT_LT(std::abs(e.scale_factor_error_sigma), 3.5) << ch.axis;
-      EXPECT_LT(std::abs(e.bias_error_sigma), 3.5) << ch.axis;
+      // One session (the claim is the walk): its 12 truth checks get the bound for 12.
+      EXPECT_LT(std::abs(e.scale_factor_error_sigma), test::SigmaBound(12)) << ch.axis;
+      EXPECT_LT(std::abs(e.bias_error_sigma), test::SigmaBound(12)) << ch.axis;
       checked += 2;
     }
   EXPECT_EQ(checked, 12);

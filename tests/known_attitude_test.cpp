@@ -80,7 +80,7 @@ double MaxNormalizedError(const TriadCalibration& c, const TriadModel& t, bool m
 
 }  // namespace
 
-TEST(KnownAttitude, Paper24PositionDesignRecoversAccelBiasScaleAndMisalignmentWithin3Point5Sigma) {
+TEST(KnownAttitude, Paper24PositionDesignRecoversAccelBiasScaleAndMisalignmentWithinTheSigmaBound) {
   const Site site = PaperSite();
   const TriadModel truth = PaperImu().accel;
   for (std::uint64_t seed = 1; seed <= 10; ++seed) {
@@ -90,7 +90,7 @@ TEST(KnownAttitude, Paper24PositionDesignRecoversAccelBiasScaleAndMisalignmentWi
     const TriadCalibration& c = r.calibration;
     EXPECT_EQ(c.model, "m12");
     EXPECT_EQ(c.dof, 3 * 24 - 12);
-    EXPECT_LT(MaxNormalizedError(c, truth, true), 3.5) << "seed " << seed;
+    EXPECT_LT(MaxNormalizedError(c, truth, true), strapcal::test::SigmaBound(10 * 12)) << "seed " << seed;
     if (seed == 1) {
       const double g = site.gravity_mps2;
       std::printf("[ figures ] paper24 accel: sd(bias) %.3f ug, sd(K)/K %.3f ppm, sd(E) %.4f arcsec; "
@@ -225,9 +225,10 @@ TEST(KnownAttitude, GyroOn24PositionsRecoversBiasFromEarthRateAndReportsAWeakSca
     EXPECT_EQ(c.model, "m6");
     EXPECT_FALSE(c.misalignment.has_value());
     for (int i = 0; i < 3; ++i) {
-      EXPECT_LT(std::fabs(c.bias(i) - truth.bias(i)), 3.5 * c.bias_sd(i)) << "seed " << seed;
+      const double nsig = strapcal::test::SigmaBound(10 * 6);
+      EXPECT_LT(std::fabs(c.bias(i) - truth.bias(i)), nsig * c.bias_sd(i)) << "seed " << seed;
       // Unmodelled misalignment (tens of arcsec × 15 deg/h) is far below the noise here.
-      EXPECT_LT(std::fabs(c.scale_factor(i) - truth.scale_factor(i)), 3.5 * c.scale_factor_sd(i)) << "seed " << seed;
+      EXPECT_LT(std::fabs(c.scale_factor(i) - truth.scale_factor(i)), nsig * c.scale_factor_sd(i)) << "seed " << seed;
       EXPECT_GT(c.scale_factor_sd(i) / std::fabs(c.scale_factor(i)), 1e-4);  // >= 100 ppm: weak
     }
     if (seed == 1)
@@ -250,9 +251,10 @@ TEST(KnownAttitude, RecoversSecondOrderCoefficientsOnThePaper24PositionDesign) {
     EXPECT_EQ(c.model, "m15");
     EXPECT_TRUE(r.second_order_dropped.empty());
     ASSERT_TRUE(c.second_order.has_value());
-    EXPECT_LT(MaxNormalizedError(c, truth, true), 3.5) << "seed " << seed;
+    const double nsig = strapcal::test::SigmaBound(10 * 15);  // 10 seeds, 15 parameters
+    EXPECT_LT(MaxNormalizedError(c, truth, true), nsig) << "seed " << seed;
     for (int i = 0; i < 3; ++i)
-      EXPECT_LT(std::fabs((*c.second_order)(i) - truth.second_order(i)), 3.5 * (*c.second_order_sd)(i));
+      EXPECT_LT(std::fabs((*c.second_order)(i) - truth.second_order(i)), nsig * (*c.second_order_sd)(i));
   }
 }
 
@@ -268,7 +270,7 @@ TEST(KnownAttitude, DropsTheSecondOrderTermWithAWarningWhenEveryAxisSeesOnlyTwoI
   EXPECT_EQ(r.calibration.warnings[0],
             "second-order term K2_x dropped: this design cannot separate u_x^2 from bias, scale factor and "
             "misalignment (e.g. |u_x| takes only two values)");
-  EXPECT_LT(MaxNormalizedError(r.calibration, truth, true), 3.5);
+  EXPECT_LT(MaxNormalizedError(r.calibration, truth, true), strapcal::test::SigmaBound(12));
 }
 
 TEST(KnownAttitude, RejectsASingularDesignNamingTheUnseenParameters) {

@@ -361,7 +361,8 @@ TEST(Design, ForcingAWeakGyroDesignSolvesWithAWarning) {
 }
 
 // ---- Accuracy against truth --------------------------------------------------
-TEST(NormCalibration, EstimatesAreWithinThreeAndAHalfSigmaOfTruthOverSeedsAndDesigns) {
+// nσ from the number of checks: 9 cases x 5 seeds x 2 estimators x 6 numbers.
+TEST(NormCalibration, EstimatesAreWithinTheSigmaBoundOfTruthOverFiveSeedsAndDesigns) {
   struct Case {
     const char* name;
     std::vector<Matrix3d> design;
@@ -376,6 +377,7 @@ TEST(NormCalibration, EstimatesAreWithinThreeAndAHalfSigmaOfTruthOverSeedsAndDes
       {"accel cube24", Cube24(), Sensor::kAccel, fog, quartz},  {"mems accel best6", Best6(), Sensor::kAccel, fog, mems},
       {"mems accel paper24", Paper24(), Sensor::kAccel, fog, mems},
   };
+  const double nsig = strapcal::test::SigmaBound(static_cast<int>(cases.size()) * 5 * 2 * 6);
   for (const Case& cs : cases) {
     for (std::uint64_t seed = 11; seed < 16; ++seed) {
       Gauss rnd(seed);
@@ -385,11 +387,10 @@ TEST(NormCalibration, EstimatesAreWithinThreeAndAHalfSigmaOfTruthOverSeedsAndDes
       const TriadModel& truth = g ? cs.gyro.truth : cs.accel.truth;
       const TriadCalibration c = NormLM(cs.sensor, pos, R, PriorOf(truth, R), NormOptions{});
       EXPECT_TRUE(c.converged()) << cs.name;
-      ExpectWithinSigma(c, truth, 3.5, std::string(cs.name) + " seed " + std::to_string(seed));
+      ExpectWithinSigma(c, truth, nsig, std::string(cs.name) + " seed " + std::to_string(seed));
       EXPECT_FALSE(c.model_rejected) << cs.name << " chi2 " << c.chi2 << " dof " << c.dof;
-      if (seed >= 14) continue;  // the iteration on fewer seeds: 3.5 sigma is a 5e-4 event per check
       const TriadCalibration it = NormIterative(cs.sensor, pos, R, PriorOf(truth, R), NormOptions{});
-      ExpectWithinSigma(it, truth, 3.5, std::string(cs.name) + " iterative seed " + std::to_string(seed));
+      ExpectWithinSigma(it, truth, nsig, std::string(cs.name) + " iterative seed " + std::to_string(seed));
     }
   }
 }
@@ -427,8 +428,9 @@ TEST(NormCalibration, ConvergesFromAPriorFivePercentOff) {
   prior.bias += Vector3d(0.02, -0.03, 0.01).cwiseProduct(prior.scale_factor) * G();
   const TriadCalibration lm = NormLM(Sensor::kAccel, pos, G(), prior, NormOptions{});
   const TriadCalibration it = NormIterative(Sensor::kAccel, pos, G(), prior, NormOptions{});
-  ExpectWithinSigma(lm, NavAccel(), 3.5, "lm from 5 %");
-  ExpectWithinSigma(it, NavAccel(), 3.5, "iterative from 5 %");
+  // One seed (the claim is convergence): its 12 truth checks get the bound for 12.
+  ExpectWithinSigma(lm, NavAccel(), strapcal::test::SigmaBound(12), "lm from 5 %");
+  ExpectWithinSigma(it, NavAccel(), strapcal::test::SigmaBound(12), "iterative from 5 %");
   std::cout << "[ iterations ] accel paper24 from a 5 % prior: norm-iterative " << it.iterations << ", norm-lm "
             << lm.iterations << "\n";
 }
@@ -438,7 +440,7 @@ TEST(NormCalibration, WithoutStandardErrorsResidualsAreUnweightedAndTheModelChec
   auto pos = Synthesize(Paper24(), Triad{PaperFog(), kFogSigma}, Triad{NavAccel(), kQuartzSigma}, rnd);
   for (auto& p : pos) p.accel_sem.setZero();
   const TriadCalibration c = NormLM(Sensor::kAccel, pos, G(), PriorOf(NavAccel(), G()), NormOptions{});
-  ExpectWithinSigma(c, NavAccel(), 3.5, "unweighted");
+  ExpectWithinSigma(c, NavAccel(), strapcal::test::SigmaBound(6), "unweighted");
   ASSERT_FALSE(c.warnings.empty());
   EXPECT_EQ(c.warnings.back(),
             "no standard errors of the means were given: residuals are unweighted and the chi2 model check is not "
@@ -501,7 +503,9 @@ McStats RunMonteCarlo(Sensor s, const std::vector<Matrix3d>& design, int trials,
   }
   return st;
 }
-void CheckMonteCarlo(const McStats& st, const std::string& name) {
+// Bounds from the number of trials (RatioSigma), nσ for the 12 ratios of a test.
+void CheckMonteCarlo(const McStats& st, const std::string& name, int trials) {
+  const double w = strapcal::test::SigmaBound(12) * strapcal::test::RatioSigma(trials);
   for (int i = 0; i < 3; ++i) {
     const double rk = st.sd_k(i) / st.mean_rep_k(i), rb = st.sd_b(i) / st.mean_rep_b(i);
     const double ck = st.sd_k(i) / st.crlb_k(i), cb = st.sd_b(i) / st.crlb_b(i);
@@ -509,24 +513,17 @@ void CheckMonteCarlo(const McStats& st, const std::string& name) {
               << " ppm, reported " << st.mean_rep_k(i) * 1e6 << ", CRLB " << st.crlb_k(i) * 1e6
               << " (MC/reported " << rk << ", MC/CRLB " << ck << "); bias MC/reported " << rb << ", MC/CRLB " << cb
               << "\n";
-    EXPECT_GT(rk, 0.8) << name << i;
-    EXPECT_LT(rk, 1.25) << name << i;
-    EXPECT_GT(rb, 0.8) << name << i;
-    EXPECT_LT(rb, 1.25) << name << i;
-    EXPECT_LT(ck, 1.25) << name << i;
-    EXPECT_LT(cb, 1.25) << name << i;
-    EXPECT_GT(ck, 0.8) << name << i;
-    EXPECT_GT(cb, 0.8) << name << i;
+    for (double r : {rk, rb, ck, cb}) EXPECT_NEAR(r, 1.0, w) << name << " axis " << i;
   }
 }
 }  // namespace
 
 TEST(NormCalibration, MonteCarloSpreadMatchesReportedSigmaAndCrlbForGyrosOnPolarSix) {
-  CheckMonteCarlo(RunMonteCarlo(Sensor::kGyro, Polar6(), 400, 31), "gyro polar6 nav FOG");
+  CheckMonteCarlo(RunMonteCarlo(Sensor::kGyro, Polar6(), 400, 31), "gyro polar6 nav FOG", 400);
 }
 
 TEST(NormCalibration, MonteCarloSpreadMatchesReportedSigmaAndCrlbForAccelerometersOnPaper24) {
-  CheckMonteCarlo(RunMonteCarlo(Sensor::kAccel, Paper24(), 400, 32), "accel paper24 nav quartz");
+  CheckMonteCarlo(RunMonteCarlo(Sensor::kAccel, Paper24(), 400, 32), "accel paper24 nav quartz", 400);
 }
 
 // ---- Model check -----------------------------------------------------------
@@ -536,6 +533,7 @@ TEST(NormCalibration, UnmodelledNonOrthogonalityIsRejectedByChiSquareAndFittedBy
   // Non-orthogonality 20/-15/30 arcsec plus a rotation of 60 arcsec about z (invisible).
   truth.misalignment << 0, 20 * as + 60 * as, -15 * as, -60 * as, 0, 30 * as, 0, 0, 0;
   const TriadModel tri = TriangularEquivalent(truth);
+  const double nsig = strapcal::test::SigmaBound(8 * 9);  // 8 seeds, K, B and 3 E
   for (std::uint64_t seed = 41; seed < 49; ++seed) {
     Gauss rnd(seed);
     const auto pos = Synthesize(Paper24(), Triad{PaperFog(), kFogSigma}, Triad{truth, kQuartzSigma}, rnd);
@@ -549,9 +547,9 @@ TEST(NormCalibration, UnmodelledNonOrthogonalityIsRejectedByChiSquareAndFittedBy
     EXPECT_FALSE(m9.model_rejected) << "chi2 " << m9.chi2 << " dof " << m9.dof;
     EXPECT_EQ(m9.dof, 24 - 9);
     ASSERT_TRUE(m9.misalignment && m9.misalignment_sd);
-    ExpectWithinSigma(m9, tri, 3.5, "m9 seed " + std::to_string(seed));
+    ExpectWithinSigma(m9, tri, nsig, "m9 seed " + std::to_string(seed));
     for (auto [i, j] : {std::pair{0, 1}, {0, 2}, {1, 2}}) {
-      EXPECT_LT(std::abs((*m9.misalignment)(i, j) - tri.misalignment(i, j)), 3.5 * (*m9.misalignment_sd)(i, j))
+      EXPECT_LT(std::abs((*m9.misalignment)(i, j) - tri.misalignment(i, j)), nsig * (*m9.misalignment_sd)(i, j))
           << i << j << ": " << (*m9.misalignment)(i, j) / as << " vs " << tri.misalignment(i, j) / as << " arcsec";
       EXPECT_LT((*m9.misalignment_sd)(i, j), 2 * as);
     }
@@ -565,24 +563,27 @@ TEST(NormCalibration, M12qRecoversTheQuadraticTermOnPaper24) {
   truth.misalignment(0, 1) = 20 * units::kArcsec;
   truth.second_order = Vector3d(40, -25, 30) * units::kMicroG / (G() * G());  // 40 ug at 1 g ...
   const TriadModel tri = TriangularEquivalent(truth);
-  Gauss rnd(45);
-  const auto pos = Synthesize(Paper24(), Triad{PaperFog(), kFogSigma}, Triad{truth, kQuartzSigma}, rnd);
-  NormOptions o;
-  o.model = NormModel::kM12q;
-  const TriadCalibration c = NormLM(Sensor::kAccel, pos, G(), PriorOf(NavAccel(), G()), o);
-  ASSERT_TRUE(c.second_order && c.second_order_sd);
-  ExpectWithinSigma(c, tri, 3.5, "m12q");
-  for (int i = 0; i < 3; ++i) {
-    EXPECT_LT(std::abs((*c.second_order)(i) - truth.second_order(i)), 3.5 * (*c.second_order_sd)(i)) << i;
-    EXPECT_LT((*c.second_order_sd)(i), 0.3 * std::abs(truth.second_order(i))) << i;
+  const double nsig = strapcal::test::SigmaBound(5 * 9);  // 5 seeds, K, B and K2
+  for (std::uint64_t seed = 45; seed < 50; ++seed) {
+    Gauss rnd(seed);
+    const auto pos = Synthesize(Paper24(), Triad{PaperFog(), kFogSigma}, Triad{truth, kQuartzSigma}, rnd);
+    NormOptions o;
+    o.model = NormModel::kM12q;
+    const TriadCalibration c = NormLM(Sensor::kAccel, pos, G(), PriorOf(NavAccel(), G()), o);
+    ASSERT_TRUE(c.second_order && c.second_order_sd);
+    ExpectWithinSigma(c, tri, nsig, "m12q seed " + std::to_string(seed));
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_LT(std::abs((*c.second_order)(i) - truth.second_order(i)), nsig * (*c.second_order_sd)(i)) << i;
+      EXPECT_LT((*c.second_order_sd)(i), 0.3 * std::abs(truth.second_order(i))) << i;
+    }
+    EXPECT_FALSE(c.model_rejected) << "seed " << seed;
   }
-  EXPECT_FALSE(c.model_rejected);
 }
 
 // ---- Tilt-aided gyro -----------------------------------------------------------
 TEST(NormTiltAided, TableThreeDesignGivesHundredsOfPpmWherePlainNormGivesPercent) {
   const Triad fog{PaperFog(), kFogSigma}, quartz{NavAccel(), kQuartzSigma};
-  for (std::uint64_t seed = 51; seed < 55; ++seed) {
+  for (std::uint64_t seed = 51; seed < 56; ++seed) {
     Gauss rnd(seed);
     // Accelerometers calibrated first, on their own good design.
     const auto apos = Synthesize(Best6(), fog, quartz, rnd);
@@ -591,7 +592,7 @@ TEST(NormTiltAided, TableThreeDesignGivesHundredsOfPpmWherePlainNormGivesPercent
     const TriadModel prior = PriorOf(PaperFog(), Omega());
     const TriadCalibration t = TiltAidedGyro(pos, accel, TestSite(), prior, NormOptions{});
     EXPECT_TRUE(t.converged());
-    ExpectWithinSigma(t, PaperFog(), 3.5, "tilt-aided seed " + std::to_string(seed));
+    ExpectWithinSigma(t, PaperFog(), strapcal::test::SigmaBound(5 * 6), "tilt-aided seed " + std::to_string(seed));
     EXPECT_EQ(t.dof, 12 - 6);
     NormOptions forced;
     forced.accept_weak_design = true;
@@ -630,8 +631,7 @@ TEST(NormTiltAided, MonteCarloSpreadMatchesReportedSigma) {
     const double sd = std::sqrt((k.col(i) - k.col(i).mean()).square().sum() / (trials - 1));
     std::cout << "[ tilt-aided mc ] axis " << i << ": MC sd " << sd * 1e6 << " ppm, mean reported " << rep(i) * 1e6
               << " ppm, ratio " << sd / rep(i) << "\n";
-    EXPECT_GT(sd / rep(i), 0.8);
-    EXPECT_LT(sd / rep(i), 1.25);
+    EXPECT_NEAR(sd / rep(i), 1.0, strapcal::test::SigmaBound(3) * strapcal::test::RatioSigma(trials)) << i;
   }
 }
 
@@ -643,19 +643,23 @@ TEST(NormTiltAided, M9FitsATriangularGyroNonOrthogonalityOnCube24) {
   truth.misalignment(0, 2) = -200 * units::kArcsec;
   truth.misalignment(1, 2) = 250 * units::kArcsec;
   const Triad fog{truth, kFogSigma}, quartz{NavAccel(), kQuartzSigma};
-  Gauss rnd(63);
-  const auto apos = Synthesize(Best6(), fog, quartz, rnd);
-  const TriadCalibration accel = NormLM(Sensor::kAccel, apos, G(), PriorOf(NavAccel(), G()), NormOptions{});
-  const auto pos = Synthesize(Cube24(), fog, quartz, rnd);
-  NormOptions o;
-  o.model = NormModel::kM9;
-  const TriadCalibration c = TiltAidedGyro(pos, accel, TestSite(), PriorOf(PaperFog(), Omega()), o);
-  ASSERT_TRUE(c.misalignment && c.misalignment_sd);
-  ExpectWithinSigma(c, truth, 3.5, "tilt-aided m9");
-  for (auto [i, j] : {std::pair{0, 1}, {0, 2}, {1, 2}})
-    EXPECT_LT(std::abs((*c.misalignment)(i, j) - truth.misalignment(i, j)), 3.5 * (*c.misalignment_sd)(i, j));
-  EXPECT_EQ(c.dof, 48 - 9);
-  EXPECT_FALSE(c.model_rejected);
+  const double nsig = strapcal::test::SigmaBound(5 * 9);  // 5 seeds, K, B and 3 E
+  for (std::uint64_t seed = 63; seed < 68; ++seed) {
+    Gauss rnd(seed);
+    const auto apos = Synthesize(Best6(), fog, quartz, rnd);
+    const TriadCalibration accel = NormLM(Sensor::kAccel, apos, G(), PriorOf(NavAccel(), G()), NormOptions{});
+    const auto pos = Synthesize(Cube24(), fog, quartz, rnd);
+    NormOptions o;
+    o.model = NormModel::kM9;
+    const TriadCalibration c = TiltAidedGyro(pos, accel, TestSite(), PriorOf(PaperFog(), Omega()), o);
+    ASSERT_TRUE(c.misalignment && c.misalignment_sd);
+    ExpectWithinSigma(c, truth, nsig, "tilt-aided m9 seed " + std::to_string(seed));
+    for (auto [i, j] : {std::pair{0, 1}, {0, 2}, {1, 2}})
+      EXPECT_LT(std::abs((*c.misalignment)(i, j) - truth.misalignment(i, j)), nsig * (*c.misalignment_sd)(i, j))
+          << "seed " << seed << " E" << i << j;
+    EXPECT_EQ(c.dof, 48 - 9);
+    EXPECT_FALSE(c.model_rejected) << "seed " << seed;
+  }
 }
 
 TEST(NormTiltAided, MemsGyroNoiseAboveATenthOfEarthRateIsWarned) {

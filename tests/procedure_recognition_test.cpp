@@ -49,12 +49,15 @@ CalibrateOptions ByProcedure(RecordedProcedure p = RecordedProcedure::kAuto) {
   return o;
 }
 
-// Counts how many of the checks fall outside k reported sigma.
+// Counts how many of the checks fall outside k reported sigma, k the
+// Bonferroni bound for the test's number of checks (test_util.hpp SigmaBound).
 struct SigmaChecks {
+  explicit SigmaChecks(int checks) : k(strapcal::test::SigmaBound(checks)) {}
+  double k;
   int n = 0, outside = 0;
   double worst = 0;
   std::string worst_name;
-  void Check(const std::string& name, double est, double truth, double sd, double k = 3.5) {
+  void Check(const std::string& name, double est, double truth, double sd) {
     ++n;
     const double z = sd > 0 ? std::abs(est - truth) / sd : std::numeric_limits<double>::infinity();
     if (z > worst) worst = z, worst_name = name;
@@ -100,11 +103,12 @@ TEST(ProcedureRecognition, RecognisesTheSixRestsOfASimulatedFog) {
   EXPECT_EQ(pr.faces.size(), 6u);
 }
 
-// Ferraris on a simulated MEMS: every parameter within 3.5 reported sigma of
-// truth over several seeds, and each whole turn, calibrated, within 3 sigma
-// of the angle it really turned.
+// Ferraris on a simulated MEMS: every parameter within the nσ bound for the
+// number of checks of truth over five seeds, and each whole turn, calibrated,
+// within the bound for 15 turns of the angle it really turned.
 TEST(FerrarisCalibration, RecoversEveryParameterOfSimulatedMemsImusWithinTheirReportedSigma) {
-  SigmaChecks c;
+  SigmaChecks c(5 * 3 * 8);  // 5 seeds, 3 axes: accel K, B, K2, 2 E; gyro K, 2 E
+  const double turn_bound = strapcal::test::SigmaBound(15);
   int turns = 0, turns_outside = 0;
   for (std::uint64_t seed : {1, 2, 3, 4, 5}) {
     const Sim s = SimulateProcedure("ferraris", "mems", seed);
@@ -147,11 +151,12 @@ TEST(FerrarisCalibration, RecoversEveryParameterOfSimulatedMemsImusWithinTheirRe
       std::printf("seed %d turn %s: calibrated %.4f deg, true %.4f deg, sd %.4f deg (%.2f sigma)\n",
                   static_cast<int>(seed), t.label.c_str(), t.angle_rad / units::kDeg, truth / units::kDeg,
                   t.angle_sd_rad / units::kDeg, z);
-      if (z > 3) ++turns_outside;
+      if (z > turn_bound) ++turns_outside;
     }
   }
-  std::printf("%d parameter checks, %d outside 3.5 sigma; worst %.2f sigma (%s); %d turns, %d outside 3 sigma\n", c.n,
-              c.outside, c.worst, c.worst_name.c_str(), turns, turns_outside);
+  std::printf("%d parameter checks, %d outside %.2f sigma; worst %.2f sigma (%s); %d turns, %d outside %.2f sigma\n",
+              c.n, c.outside, c.k, c.worst, c.worst_name.c_str(), turns, turns_outside, turn_bound);
+  EXPECT_EQ(c.n, 5 * 3 * 8);
   EXPECT_EQ(turns, 15);
   EXPECT_EQ(turns_outside, 0);
 }

@@ -87,10 +87,11 @@ Synthetic Synthesize(const std::vector<RunSpec>& specs, const TriadModel& truth,
 
 }  // namespace
 
-TEST(RateTest, RecoversGyroScaleFactorCrossCouplingAndBiasWithin3Point5Sigma) {
+TEST(RateTest, RecoversGyroScaleFactorCrossCouplingAndBiasWithinTheSigmaBound) {
   const Site site = PaperSite();
   const TriadModel truth = PaperImu().gyro;
   double worst = 0.0;
+  const double nsig = strapcal::test::SigmaBound(6 * 18);  // 6 seeds, 3 B, 3 K, 6 coupling, 6 E
   for (std::uint64_t seed = 1; seed <= 6; ++seed) {
     Normal rnd(seed);
     const Synthetic s = Synthesize(SixRuns(), truth, site, rnd);
@@ -103,16 +104,16 @@ TEST(RateTest, RecoversGyroScaleFactorCrossCouplingAndBiasWithin3Point5Sigma) {
     for (int j = 0; j < 3; ++j) {
       const double zb = std::fabs(c.bias(j) - truth.bias(j)) / c.bias_sd(j);
       const double zk = std::fabs(c.scale_factor(j) - truth.scale_factor(j)) / c.scale_factor_sd(j);
-      EXPECT_LT(zb, 3.5) << "seed " << seed << " axis " << j;
-      EXPECT_LT(zk, 3.5) << "seed " << seed << " axis " << j;
+      EXPECT_LT(zb, nsig) << "seed " << seed << " axis " << j;
+      EXPECT_LT(zk, nsig) << "seed " << seed << " axis " << j;
       worst = std::max({worst, zb, zk});
       for (int i = 0; i < 3; ++i) {
         if (i == j) continue;
         const double k_true = truth.scale_factor(j) * truth.misalignment(j, i);
         const double zc = std::fabs(r.coupling(j, i) - k_true) / r.coupling_sd(j, i);
         const double ze = std::fabs((*c.misalignment)(j, i) - truth.misalignment(j, i)) / (*c.misalignment_sd)(j, i);
-        EXPECT_LT(zc, 3.5) << "seed " << seed << " K_" << j << i;
-        EXPECT_LT(ze, 3.5) << "seed " << seed << " E_" << j << i;
+        EXPECT_LT(zc, nsig) << "seed " << seed << " K_" << j << i;
+        EXPECT_LT(ze, nsig) << "seed " << seed << " E_" << j << i;
         worst = std::max({worst, zc, ze});
       }
     }
@@ -156,7 +157,7 @@ TEST(RateTest, AveragesOverTheLongestWholeTurnSpanSoTheHorizontalEarthRateCancel
   double naive = 0.0;
   for (std::size_t k = i0; k < i1; ++k) naive += s.rec.gyro[k].x() / static_cast<double>(i1 - i0);
   const double expected = truth.bias.x() + truth.scale_factor.x() * (z.mean_input.x() + truth.misalignment(0, 2) * z.mean_input.z());
-  EXPECT_LT(std::fabs(z.mean_output.x() - expected), 3.5 * z.sem.x());
+  EXPECT_LT(std::fabs(z.mean_output.x() - expected), strapcal::test::SigmaBound(1) * z.sem.x());
   EXPECT_GT(std::fabs(naive - expected), 20 * z.sem.x());
   std::printf("[ figures ] z+ x-gyro mean vs truth: whole turns %.3f sigma, whole window %.1f sigma\n",
               std::fabs(z.mean_output.x() - expected) / z.sem.x(), std::fabs(naive - expected) / z.sem.x());
@@ -165,13 +166,14 @@ TEST(RateTest, AveragesOverTheLongestWholeTurnSpanSoTheHorizontalEarthRateCancel
 TEST(RateTest, HandlesARateThatIsNotCommensurateWithTheSampleRate) {
   const Site site = PaperSite();
   const TriadModel truth = PaperImu().gyro;
-  for (std::uint64_t seed = 1; seed <= 3; ++seed) {
+  const double nsig = strapcal::test::SigmaBound(5 * 6);
+  for (std::uint64_t seed = 1; seed <= 5; ++seed) {
     Normal rnd(100 + seed);
     const Synthetic s = Synthesize(SixRuns(9.7), truth, site, rnd, 137.0);
     const RateTestResult r = RateTestCalibrate(s.rec, s.runs, site);
     for (int j = 0; j < 3; ++j) {
-      EXPECT_LT(std::fabs(r.calibration.scale_factor(j) - truth.scale_factor(j)), 3.5 * r.calibration.scale_factor_sd(j));
-      EXPECT_LT(std::fabs(r.calibration.bias(j) - truth.bias(j)), 3.5 * r.calibration.bias_sd(j));
+      EXPECT_LT(std::fabs(r.calibration.scale_factor(j) - truth.scale_factor(j)), nsig * r.calibration.scale_factor_sd(j));
+      EXPECT_LT(std::fabs(r.calibration.bias(j) - truth.bias(j)), nsig * r.calibration.bias_sd(j));
     }
   }
 }
@@ -285,7 +287,8 @@ TEST(RateTest, DownPointingAxisRunsGiveTheSameScaleFactor) {
   EXPECT_EQ(r.runs[0].up_axis, 2);
   EXPECT_EQ(r.runs[0].up_sign, -1.0);
   for (int j = 0; j < 3; ++j)
-    EXPECT_LT(std::fabs(r.calibration.scale_factor(j) - truth.scale_factor(j)), 3.5 * r.calibration.scale_factor_sd(j));
+    EXPECT_LT(std::fabs(r.calibration.scale_factor(j) - truth.scale_factor(j)),
+              strapcal::test::SigmaBound(3) * r.calibration.scale_factor_sd(j));
 }
 
 TEST(RateRunsFromSession, KeepsTheRotationsAboutTheVertical) {

@@ -419,12 +419,61 @@ TEST(SigmaMonteCarlo, AllanBiasInstabilitySigmaMatchesTheScatter) {
   s.Expect("Allan bias instability");
 }
 
-// KNOWN GAP (docs/testing.md): the term σ are those of a weighted fit that
-// treats the Allan variances at different τ as independent; they are not
-// (overlapping clusters share samples), and the scatter of N is about 2x its
-// reported σ (K about 1.3x). Disabled until the fit uses their covariance;
-// run it with --gtest_also_run_disabled_tests.
-TEST(SigmaMonteCarlo, DISABLED_AllanWhiteNoiseAndRandomWalkTermSigmaMatchesTheScatter) {
+// The covariance of the Allan variances at different τ (AllanVarianceCovariance,
+// docs/allan.md "Term uncertainty") against the Monte Carlo covariance of
+// σ̂²(τ_i), σ̂²(τ_j) over independent records of white FM plus RW FM. Each MC
+// covariance is a mean of products, whose standard error is their scatter/√n
+// (no Gaussian assumption): the bound is nσ of that, nσ for the pairs checked.
+TEST(SigmaMonteCarlo, AllanVarianceCovarianceAcrossTauMatchesTheScatter) {
+  const int n = test::McTrials(400);
+  const double rate = 50.0, N = 1e-3, K = 2e-3, dt = 1 / rate;
+  const std::size_t len = 1 << 12;
+  AllanOptions o;
+  o.sample_rate_hz = rate;
+  o.num_threads = 1;
+  o.fit_terms = false;
+  test::Normal g(83);
+  std::vector<std::vector<double>> v;  // σ̂² per trial and τ
+  std::vector<double> taus;
+  for (int k = 0; k < n; ++k) {
+    std::vector<double> y(len);
+    double rw = 0;
+    for (double& x : y) {
+      x = N / std::sqrt(dt) * g() + rw;
+      rw += K * std::sqrt(dt) * g();
+    }
+    const AllanCurve c = Allan(y, o);
+    taus = c.tau_s;
+    std::vector<double> a2;
+    for (double a : c.adev) a2.push_back(a * a);
+    v.push_back(a2);
+  }
+  const std::array<double, 5> coef = {0, N * N, 0, K * K / 3, 0};
+  const std::vector<std::pair<std::size_t, std::size_t>> pairs = {{0, 0}, {0, 1}, {0, 3}, {2, 3}, {3, 5},
+                                                                  {5, 6}, {6, 6}, {6, 8}, {4, 8}};
+  const double nsig = test::SigmaBound(static_cast<int>(pairs.size()));
+  for (auto [i, j] : pairs) {
+    ASSERT_LT(j, taus.size());
+    double mi = 0, mj = 0;
+    for (const auto& t : v) mi += t[i] / n, mj += t[j] / n;
+    double c = 0, c2 = 0;
+    for (const auto& t : v) {
+      const double p = (t[i] - mi) * (t[j] - mj);
+      c += p / n;
+      c2 += p * p / n;
+    }
+    const double se = std::sqrt((c2 - c * c) / n);
+    const std::size_t m_i = std::llround(taus[i] / dt), m_j = std::llround(taus[j] / dt);
+    const double pred = AllanVarianceCovariance(m_i, m_j, len, dt, coef);
+    const double corr = pred / std::sqrt(AllanVarianceCovariance(m_i, m_i, len, dt, coef) *
+                                         AllanVarianceCovariance(m_j, m_j, len, dt, coef));
+    std::printf("Allan cov m %zu, %zu: MC %.4g +- %.2g, predicted %.4g (correlation %.3f), z %.2f\n", m_i, m_j, c, se,
+                pred, corr, (c - pred) / se);
+    EXPECT_LT(std::abs(c - pred), nsig * se) << "m " << m_i << ", " << m_j;
+  }
+}
+
+TEST(SigmaMonteCarlo, AllanWhiteNoiseAndRandomWalkTermSigmaMatchesTheScatter) {
   // White rate noise N plus rate random walk K: the fitted terms' reported σ
   // against their scatter over independent records.
   const int n = test::McTrials(400);

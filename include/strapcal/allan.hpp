@@ -89,6 +89,9 @@ struct AllanCurve {
   std::vector<double> edf;          ///< equivalent χ² degrees of freedom (1)
   std::vector<int> noise_alpha;     ///< noise type used for the EDF: 2 white PM, 0 white FM, −1 flicker FM, −2 RW FM
   std::vector<std::size_t> n_clusters;  ///< number of overlapping second differences N + 1 − 2m (1)
+  /// τ₀, the sample interval (s); with n_clusters it lets the term fit use the
+  /// covariance of the Allan variances (0: unknown, points taken as independent).
+  double sample_interval_s = 0;
   AllanTerms terms;
 };
 
@@ -125,6 +128,16 @@ std::vector<std::size_t> AllanAveragingFactors(std::size_t n, const AllanOptions
 
 /// Fits the IEEE 952 terms to a curve whose tau_s/adev/edf are filled.
 AllanTerms FitAllanTerms(const AllanCurve& curve);
+
+/// Covariance of the overlapping Allan variance estimates σ̂²(m_i τ₀) and
+/// σ̂²(m_j τ₀) of one record of `n_samples` samples (u⁴) for Gaussian noise
+/// with σ²(τ) = Σ_p c_p τ^p, `c` as AllanTerms::coefficients (Q, N, B and K
+/// terms; the rate ramp is deterministic and adds none). Overlapping estimates
+/// at different τ share samples, so they are correlated; the diagonal is
+/// 2σ⁴/edf. Derivation and approximations: docs/allan.md, "Term uncertainty".
+/// NaN when m_i, m_j do not fit in the record.
+double AllanVarianceCovariance(std::size_t m_i, std::size_t m_j, std::size_t n_samples, double tau0_s,
+                               const std::array<double, 5>& c);
 
 /// Equivalent degrees of freedom of the overlapping Allan variance for power-law
 /// noise α (2, 1, 0, −1, −2), `n_phase` = N + 1 phase points and factor m

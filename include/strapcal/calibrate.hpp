@@ -131,6 +131,11 @@ struct CalibrateOptions {
   /// --turn-heading-sd: 1-sigma of how far a whole turn ends from its start
   /// about the vertical (deg); see RotationIntegrationOptions.
   double turn_heading_sd_deg = 0.1;
+  /// --placement-error-deg: 1σ of each angle of the table's placement
+  /// (pointing) error per position (deg), known to the table methods
+  /// (known-attitude, six-position, pos24, rate), whose reported 1σ then
+  /// include it (docs/known_attitude.md, docs/rate_table.md). 0: noise only.
+  double placement_error_deg = 0.0;
   /// --init, --window, --multipliers, --min-duration, --edge-trim, --min-intervals:
   /// static detection of a recording without a session (its `reference` is set from the site).
   StaticDetectorOptions detector;

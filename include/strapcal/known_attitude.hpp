@@ -35,6 +35,11 @@ struct KnownAttitudeOptions {
   /// error per position (arcsec); only used to report its effect
   /// (pointing_bias_sd …): 1 arcsec ≈ 4.85 µg of accelerometer input.
   double table_pointing_error_arcsec = 0.0;
+  /// 1σ of each of the three angles of the table's pointing (placement)
+  /// error per position, known to the estimator (arcsec): each position's
+  /// variance gets |∂y/∂θ|²σ² (1 arcsec ≈ 4.85 µg at 1 g), so the weights and
+  /// every reported 1σ include it (docs/known_attitude.md). 0: noise only.
+  double pointing_sd_arcsec = 0.0;
   /// A design direction counts as unseen when its singular value of the
   /// column-normalized, weighted design is below this times the largest (1).
   double rank_tolerance = 1e-8;

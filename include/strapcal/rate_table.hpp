@@ -29,6 +29,12 @@ struct RateTestOptions {
   /// flicker floor kFlickerFactor * 0.664 B of the noise specification, which
   /// the batch means of one run cannot see (position_mean.hpp). 0: none.
   Eigen::Vector3d sem_floor_counts = Eigen::Vector3d::Zero();
+  /// 1σ of each angle of the IMU's placement on the table per axis-up
+  /// mounting (the +w and −w runs share it), known to the estimator (arcsec):
+  /// a tilt δ of the up axis puts ω·δ on each other axis, so each
+  /// cross-coupling K_ji gets K_jj σ and each misalignment E_ji gets σ in
+  /// quadrature (docs/rate_table.md). 0: noise only.
+  double placement_sd_arcsec = 0.0;
   /// Fewest samples in the whole-turn span of a run (1).
   std::size_t min_samples = 20;
   /// Empty when valid, else e.g. "invalid option: batches = 1 (1); expected >= 2".
