@@ -282,17 +282,32 @@ TEST(Allan, WhiteNoiseAloneGivesSlopeMinusOneHalfWithinTwoHundredthsUpToTauOfNOv
     }
     const double slope = (sw * sxy - sx * sy) / (sw * sxx - sx * sx);
     EXPECT_NEAR(slope, -0.5, 0.02) << "seed " << seed;
-    EXPECT_NEAR(c.terms.white_noise_density.value, 0.01 / std::sqrt(100.0), 0.02 * 0.001) << "seed " << seed;
+    // N within nσ (4 seeds) of truth, σ from the record length: σ̂²(τ₀) has
+    // ν = AllanEdf(n + 1, 1, white FM) ≈ 2n/3 degrees of freedom, so N from it
+    // alone has relative σ √(2/ν)/2 = 0.085 % here; the fit over several τ,
+    // each less precise, is allowed twice that.
+    const double n0 = 0.01 / std::sqrt(100.0);
+    const double rel = std::sqrt(2 / strapcal::AllanEdf(y.size() + 1, 1, 0)) / 2;
+    const double tol = strapcal::test::SigmaBound(4) * 2 * rel * n0;
+    EXPECT_NEAR(c.terms.white_noise_density.value, n0, tol) << "seed " << seed;
+    std::printf("seed %d: N/N0 - 1 = %.5f, tolerance %.5f, reported sd/N %.5f\n", static_cast<int>(seed),
+                c.terms.white_noise_density.value / n0 - 1, tol / n0, c.terms.white_noise_density.sd / n0);
   }
 }
 
-TEST(Allan, RecoversArwWithinFivePercentRrwWithinFivePercentAndBiasInstabilityWithinFifteenPercent) {
+// N within 2 %: its σ here is 0.19 %, but the truth kN is not quite the white
+// level of this signal (the Gauss-Markov stand-in for flicker is not flicker
+// at short τ: N reads 0.9-1.5 % low on every seed). The pure white-noise test
+// above checks N to a few σ from the record length.
+TEST(Allan, RecoversArwWithinTwoPercentRrwWithinFivePercentAndBiasInstabilityWithinFifteenPercent) {
   const double b_true = Simulated::TrueBiasInstability();
   for (std::uint64_t seed : {101, 202, 303}) {
     const std::vector<double> y = Simulated::Make(1 << 21, seed);
     const AllanCurve c = Allan(y, Options(Simulated::kRate));
     const auto& t = c.terms;
-    EXPECT_NEAR(t.white_noise_density.value / Simulated::kN, 1.0, 0.05) << "seed " << seed;
+    EXPECT_NEAR(t.white_noise_density.value / Simulated::kN, 1.0, 0.02) << "seed " << seed;
+    std::printf("seed %d: sd(N)/N %.5f, sd(K)/K %.5f\n", static_cast<int>(seed), t.white_noise_density.sd / t.white_noise_density.value,
+                t.random_walk.sd / t.random_walk.value);
     EXPECT_NEAR(t.random_walk.value / Simulated::kK, 1.0, 0.05) << "seed " << seed;
     EXPECT_NEAR(t.bias_instability.value / b_true, 1.0, 0.15) << "seed " << seed;
     std::printf("seed %d: N/N0 = %.4f  K/K0 = %.4f  B/B0 = %.4f (B0 = %.4g)\n", static_cast<int>(seed),
@@ -320,7 +335,8 @@ TEST(AllanCovariance, DiagonalIsTwoSigmaToTheFourthOverTheEdfForEachNoiseType) {
   };
   for (const Noise& z : {Noise{0, {0, 1e-6, 0, 0, 0}, 0.03}, Noise{-2, {0, 0, 0, 4e-8, 0}, 0.10},
                          Noise{-1, {0, 0, 1e-6, 0, 0}, 0.12}}) {
-    for (std::size_t m = 1; m <= n / 8; m *= 4) {
+    // RW FM from m = 4: its g is the continuous-time one (relative error of order 1/m²).
+    for (std::size_t m = z.alpha == -2 ? 4 : 1; m <= n / 8; m *= 4) {
       const double tau = m * dt;
       double s2 = 0;
       for (int p = 0; p < 5; ++p) s2 += z.c[p] * std::pow(tau, p - 2);

@@ -495,7 +495,26 @@ TEST(SigmaMonteCarlo, AllanWhiteNoiseAndRandomWalkTermSigmaMatchesTheScatter) {
     s.Add("N", c.terms.white_noise_density.value, c.terms.white_noise_density.sd);
     if (std::isfinite(c.terms.random_walk.sd)) s.Add("K", c.terms.random_walk.value, c.terms.random_walk.sd);
   }
-  s.Expect("Allan terms");
+  // The σ propagate the points' covariance through the fit (docs/allan.md,
+  // "Term uncertainty"). They must never be too small: scatter/σ below 1 +
+  // nσ/√(2(n−1)). They are conservative where the NNLS keeps a near-zero
+  // term the noise does not have (Q or B here, in most records): the
+  // linearization then counts that term's full variance, which its bound at 0
+  // does not let it have (measured 0.86 for N, 0.92 for K over 400 and 2000
+  // records), hence the lower bound 0.80 less the same trial-count margin.
+  const double nsig = test::SigmaBound(4);  // two ratios, two sides
+  for (std::size_t i = 0; i < s.names.size(); ++i) {
+    const int m = static_cast<int>(s.est[i].size());
+    double mean = 0, v = 0, r = 0;
+    for (int k = 0; k < m; ++k) mean += s.est[i][k] / m;
+    for (int k = 0; k < m; ++k) v += (s.est[i][k] - mean) * (s.est[i][k] - mean) / (m - 1), r += s.sd[i][k] * s.sd[i][k] / m;
+    const double ratio = std::sqrt(v / r), margin = nsig * test::RatioSigma(m);
+    std::printf("MC Allan term %s: scatter/reported sigma = %.3f (n = %d, bounds %.3f to %.3f)\n", s.names[i].c_str(),
+                ratio, m, 0.80 - margin, 1 + margin);
+    EXPECT_LT(ratio, 1 + margin) << s.names[i] << ": reported sigma too small";
+    EXPECT_GT(ratio, 0.80 - margin) << s.names[i] << ": reported sigma too large";
+  }
+  EXPECT_EQ(s.names.size(), 2u);
 }
 
 }  // namespace
