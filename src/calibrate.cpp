@@ -302,6 +302,7 @@ void RunKnownAttitude(Run& run, bool gyro, bool accel) {
     KnownAttitudeOptions ko;
     ko.sensor = s;
     ko.mean_covariance = run.mean_cov.Of(s);
+    ko.pointing_sd_arcsec = run.o.placement_error_deg * 3600.0;
     if (run.o.model == "auto") {
       if (!Keep(run, KnownAttitudeAuto(run, means, &ko).calibration)) return;
       continue;
@@ -387,6 +388,7 @@ CalibrationResult Finish(Run& run) {
                               run.session ? "the session lists none" : "give --session FILE"));
     RateTestOptions ro;
     ro.sem_floor_counts = FlickerFloor(run.spec.gyro);
+    ro.placement_sd_arcsec = o.placement_error_deg * 3600.0;
     Keep(run, RateTestCalibrate(run.rec, RateRunsFromSession(*run.session), run.site.site, ro).calibration);
     return run.r;
   }
@@ -584,6 +586,8 @@ std::string CalibrateOptions::Validate() const {
   if (const std::string e = detector.Validate(); !e.empty()) return e;
   if (!(turn_heading_sd_deg > 0) || !std::isfinite(turn_heading_sd_deg))
     return fmt::format("invalid option: turn_heading_sd = {} (deg); expected > 0", turn_heading_sd_deg);
+  if (!(placement_error_deg >= 0 && placement_error_deg <= 30))
+    return fmt::format("invalid option: placement_error = {} (deg); expected 0 to 30", placement_error_deg);
   return {};
 }
 

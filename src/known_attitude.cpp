@@ -100,6 +100,8 @@ KnownAttitudeModel ParseKnownAttitudeModel(const std::string& word) {
 }
 
 std::string KnownAttitudeOptions::Validate() const {
+  if (!(pointing_sd_arcsec >= 0.0) || !std::isfinite(pointing_sd_arcsec))
+    return fmt::format("invalid option: pointing_sd_arcsec = {} (arcsec); expected >= 0", pointing_sd_arcsec);
   if (!(table_pointing_error_arcsec >= 0.0) || !std::isfinite(table_pointing_error_arcsec))
     return fmt::format("invalid option: table_pointing_error_arcsec = {} (arcsec); expected >= 0",
                        table_pointing_error_arcsec);
@@ -258,11 +260,41 @@ KnownAttitudeResult KnownAttitudeCalibrate(const std::vector<PositionMean>& posi
   for (int i = 0; i < 3; ++i) {
     const AxisDesign& d = design[i];
     const Eigen::MatrixXd A = DesignMatrix(u, i, d);
-    const Eigen::MatrixXd Aw = Wm[i] * A;
+    Eigen::MatrixXd Aw = Wm[i] * A;
     Eigen::VectorXd yi(P);
     for (int p = 0; p < P; ++p) yi(p) = y[p](i);
-    const Eigen::VectorXd yw = Wm[i] * yi;
-    const Eigen::VectorXd th = Aw.colPivHouseholderQr().solve(yw);
+    Eigen::VectorXd yw = Wm[i] * yi;
+    Eigen::VectorXd th = Aw.colPivHouseholderQr().solve(yw);
+    // A known pointing error: each position's variance gets |g_p|²σ², g_p = ∂y_i/∂θ_p
+    // at the first fit (docs/known_attitude.md), added to the covariance of the
+    // means (diagonal, or across positions), then the weighted fit again.
+    const double sig_known = options.pointing_sd_arcsec * units::kArcsec;
+    if (sig_known > 0.0 && weighted[i]) {
+      Eigen::Vector3d dydu = Eigen::Vector3d::Zero();
+      for (std::size_t k = 0; k < d.inputs.size(); ++k) dydu(d.inputs[k]) = th(1 + static_cast<int>(k));
+      const double c2_first = d.quad ? th(d.size() - 1) : 0.0;
+      Eigen::MatrixXd C(P, P);
+      if (correlated) {
+        C = options.mean_covariance[i];
+      } else {
+        C.setZero();
+        for (int p = 0; p < P; ++p) C(p, p) = sem[p](i) * sem[p](i);
+      }
+      for (int p = 0; p < P; ++p) {
+        Eigen::Vector3d dp = dydu;
+        if (d.quad) dp(i) += 2.0 * c2_first * u[p](i);
+        const double gp = (dp.transpose() * positions[p].c_b_n->transpose() * Skew(ref_n)).norm();
+        C(p, p) += gp * gp * sig_known * sig_known;
+      }
+      Eigen::LLT<Eigen::MatrixXd> llt(C);
+      if (llt.info() != Eigen::Success)
+        throw Error(fmt::format("{}: the covariance of the {} {} means with the pointing error is not positive "
+                                "definite", who, ToString(sensor), kAxisName[i]));
+      Wm[i] = llt.matrixL().solve(Eigen::MatrixXd::Identity(P, P));
+      Aw = Wm[i] * A;
+      yw = Wm[i] * yi;
+      th = Aw.colPivHouseholderQr().solve(yw);
+    }
     const Eigen::MatrixXd Finv = (Aw.transpose() * Aw).inverse();
     const Eigen::VectorXd r = yi - A * th;
     const double chi2 = (Wm[i] * r).squaredNorm();
