@@ -9,6 +9,7 @@
 #include <csignal>
 #include <chrono>
 #include <cstdio>
+#include <filesystem>
 #include <fmt/format.h>
 #include <memory>
 #include <nlohmann/json.hpp>
@@ -124,6 +125,8 @@ int Run(const Args& a) {
     so.rate_hz = a.sim_rate;
     so.speed = a.speed;
     so.placement_error_deg = a.placement;
+    so.truth_path = (std::filesystem::path(a.workdir) / "truth.json").string();
+    so.truth_procedure = setup.procedure.name;
     live = std::make_unique<LiveSimulator>(*sim, StaticAttitudes(setup.procedure), setup.site, so, pty->master,
                                            session.SimResumeRun());
   } else if (!a.replay.empty()) {

@@ -36,17 +36,10 @@ void Run(const Args& a) {
   const std::vector<Eigen::Matrix3d> att = StaticAttitudes(proc);
   if (a.start_run < 0 || a.start_run > static_cast<int>(att.size()))
     throw UsageError(fmt::format("invalid option: start-run = {}; expected 0 to {}", a.start_run, att.size()));
-  if (!a.truth.empty()) {
-    SimulationTruth tr;
-    tr.imu = imu.truth;
-    tr.site = site;
-    tr.seed = a.seed;
-    tr.gyro_session_bias = imu.truth.gyro.bias;
-    tr.accel_session_bias = imu.truth.accel.bias;
-    WriteFileAtomic(a.truth, TruthToJson(tr, proc.name));
-  }
   PseudoTerminal pty = OpenPseudoTerminal();
   LiveSimulatorOptions o;
+  o.truth_path = a.truth;
+  o.truth_procedure = proc.name;
   o.seed = a.seed;
   o.speed = a.speed;
   o.rate_hz = a.rate;
@@ -98,7 +91,9 @@ void AddSimulateLive(CLI::App& app) {
   cmd->add_option("--placement-error-deg", a->placement, "1-sigma placement error per axis (deg)")->capture_default_str();
   cmd->add_option("--start-run", a->start_run, "Start as if placed at position N already (0: resting, as unpacked)")
       ->capture_default_str();
-  cmd->add_option("--truth", a->truth, "Write the simulated unit's truth.json here");
+  cmd->add_option("--truth", a->truth, "Write the simulated unit's truth.json here, rewritten every second and at quit: its "
+                  "session_bias is the turn-on bias plus the mean drift (bias instability, random walk) over the "
+                  "samples at placed positions so far");
   cmd->callback([a] { Run(*a); });
 }
 

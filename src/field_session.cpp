@@ -12,6 +12,7 @@
 #include <cerrno>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <ctime>
 #include <filesystem>
@@ -170,10 +171,39 @@ LiveSimulator::LiveSimulator(const ImuPreset& imu, std::vector<Eigen::Matrix3d> 
   if (const std::string e = o_.Validate(); !e.empty()) throw UsageError(e);
   if (start_run < 0 || start_run > static_cast<int>(att_.size())) throw UsageError("live simulator: bad start run");
   run_ = requested_ = start_run;
+  noise_ = MakeNoiseState();
+  WriteTruth();
   thread_ = std::thread([this] { Loop(); });
 }
 
 LiveSimulator::~LiveSimulator() { Stop(); }
+
+LiveDrift LiveSimulator::mean_drift() const {
+  std::lock_guard<std::mutex> lock(drift_mu_);
+  LiveDrift d;
+  d.samples = drift_n_;
+  if (drift_n_ > 0) {
+    d.gyro = drift_sum_gyro_ / static_cast<double>(drift_n_);
+    d.accel = drift_sum_accel_ / static_cast<double>(drift_n_);
+  }
+  return d;
+}
+
+std::string LiveSimulator::TruthJson() const {
+  const LiveDrift d = mean_drift();
+  SimulationTruth tr;
+  tr.imu = imu_.truth;
+  tr.site = site_;
+  tr.seed = o_.seed;
+  tr.gyro_session_bias = imu_.truth.gyro.bias + d.gyro;
+  tr.accel_session_bias = imu_.truth.accel.bias + d.accel;
+  return TruthToJson(tr, o_.truth_procedure);
+}
+
+void LiveSimulator::WriteTruth() const {
+  if (o_.truth_path.empty()) return;
+  WriteFileAtomic(o_.truth_path, TruthJson());
+}
 
 void LiveSimulator::Stop() {
   stop_ = true;
@@ -197,6 +227,17 @@ void LiveSimulator::Loop() {
   double t_base = 0;
   bool header = true;
   std::string buf;
+  auto truth_written = std::chrono::steady_clock::now();
+  // The thread must not end on a full disk: the truth file keeps its last good version.
+  bool truth_warned = false;
+  auto WriteTruthLogged = [&] {
+    try {
+      WriteTruth();
+    } catch (const std::exception& e) {
+      if (!truth_warned) std::fprintf(stderr, "strapcal: live simulator: %s\n", e.what());
+      truth_warned = true;
+    }
+  };
   while (!stop_) {
     const int r = requested_;
     run_ = r;
@@ -214,6 +255,7 @@ void LiveSimulator::Loop() {
     so.rate_hz = o_.rate_hz;
     so.placement_error_deg = o_.placement_error_deg;
     so.dwell_s = 1;
+    so.noise_state = noise_;
     auto wall0 = std::chrono::steady_clock::now();
     double sim0 = 0, t_last = -dt;
     auto flush = [&] {
@@ -245,6 +287,13 @@ void LiveSimulator::Loop() {
                  buf += fmt::format("{:.6f},{},{},{},{},{},{}\n", t_base + t, g(0), g(1), g(2), acc(0), acc(1), acc(2));
                  ++lines_;
                  t_last = t;
+                 if (r > 0 && LastNoiseSample(*noise_).static_step == 1) {  // at the placed position
+                   const NoiseSample ns = LastNoiseSample(*noise_);
+                   std::lock_guard<std::mutex> lock(drift_mu_);
+                   drift_sum_gyro_ += ns.gyro_drift;
+                   drift_sum_accel_ += ns.accel_drift;
+                   ++drift_n_;
+                 }
                  // Pace: sleep when ahead of the wall clock by more than 5 ms.
                  const double ahead_s =
                      (t - sim0) / o_.speed -
@@ -253,6 +302,10 @@ void LiveSimulator::Loop() {
                    flush();
                    if (ahead_s > 0.005) std::this_thread::sleep_for(std::chrono::duration<double>(ahead_s));
                  }
+                 if (const auto now = std::chrono::steady_clock::now(); now - truth_written >= std::chrono::seconds(1)) {
+                   truth_written = now;
+                   WriteTruthLogged();
+                 }
                },
                nullptr);
     } catch (const RunInterrupted&) {
@@ -260,6 +313,7 @@ void LiveSimulator::Loop() {
     flush();
     t_base += t_last + dt;
   }
+  WriteTruthLogged();
 }
 
 Replayer::Replayer(const std::vector<std::string>& files, const ReaderOptions& reader, double speed, int fd)
@@ -369,7 +423,8 @@ FieldSession::FieldSession(std::string workdir, FieldSetup setup) : dir_(std::mo
     tr.imu = *s_.truth;
     tr.site = s_.site;
     tr.seed = 0;
-    tr.gyro_session_bias = s_.truth->gyro.bias;  // each live run's drift averages about the turn-on bias
+    // The turn-on bias until a live simulator (LiveSimulatorOptions::truth_path) rewrites it with its drift.
+    tr.gyro_session_bias = s_.truth->gyro.bias;
     tr.accel_session_bias = s_.truth->accel.bias;
     WriteFileAtomic((fs::path(dir_) / "truth.json").string(), TruthToJson(tr, s_.procedure.name));
   }
@@ -969,7 +1024,10 @@ std::string FieldSession::CalibrateJson() {
   in.title = fmt::format("strapcal field calibration: {} ({})", s_.prior.name, s_.procedure.name);
   in.results.push_back(r);
   in.sessions.push_back(snap.string());
-  if (s_.truth) in.truth = *s_.truth;
+  if (s_.truth) {  // with the session bias the live simulator wrote, when it did
+    const fs::path tf = fs::path(dir_) / "truth.json";
+    in.truth = fs::exists(tf) ? LoadTruthForComparison(tf.string()) : *s_.truth;
+  }
   std::string report_error;
   try {
     WriteFileAtomic((dir / "report.html").string(), ReportHtml(in));

@@ -293,6 +293,17 @@ class ChannelNoise {
 
 }  // namespace
 
+struct SimulationNoiseState {
+  std::vector<ChannelNoise> noise;  // gyro x, y, z, accel x, y, z; empty until drawn
+  std::array<double, 6> carry{};    // quantization remainder (counts; counts·s for increments)
+  double dt = 0;                    // sample interval it was drawn for (s)
+  NoiseSample last;
+};
+
+std::shared_ptr<SimulationNoiseState> MakeNoiseState() { return std::make_shared<SimulationNoiseState>(); }
+
+NoiseSample LastNoiseSample(const SimulationNoiseState& state) { return state.last; }
+
 const char* ToString(SampleOutput o) { return o == SampleOutput::kIncrements ? "increments" : "rates"; }
 
 SampleOutput ParseSampleOutput(const std::string& word) {
@@ -494,14 +505,22 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
 
   // Noise per channel: gyro x, y, z, accel x, y, z.
   const double dt = 1.0 / opt.rate_hz;
-  std::vector<ChannelNoise> noise;
+  SimulationNoiseState local;  // a state of this call only, unless the caller shares one
+  SimulationNoiseState& ns = opt.noise_state ? *opt.noise_state : local;
+  const bool fresh = ns.noise.empty();
+  if (!fresh && ns.dt != dt)
+    throw UsageError(fmt::format("a continued noise state was drawn at {} Hz, not {} Hz", 1.0 / ns.dt, opt.rate_hz));
   for (int ch = 0; ch < 6; ++ch) {
     const TriadModel& m = ch < 3 ? imu.truth.gyro : imu.truth.accel;
     const int i = ch % 3;
-    noise.emplace_back(m.white_noise_density(i), m.bias_instability(i), m.random_walk(i), dt, rng.Split(ch));
+    Rng ch_rng = rng.Split(ch);  // drawn also when continuing: the streams after it keep their seeds
+    if (fresh) ns.noise.emplace_back(m.white_noise_density(i), m.bias_instability(i), m.random_walk(i), dt, ch_rng);
   }
+  ns.dt = dt;
+  std::vector<ChannelNoise>& noise = ns.noise;
+  std::array<double, 6>& carry = ns.carry;
+  const bool track = opt.noise_state != nullptr;
   Rng temp_rng = rng.Split(200);
-  std::array<double, 6> carry{};
   std::array<double, 6> drift_sum{};  // stochastic bias over static dwells (counts)
   long drift_n = 0;
   const Eigen::Vector3d w_ie_n = site.EarthRateEnu();
@@ -552,6 +571,13 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
         y = c_out * q;
       }
       out[ch / 3](i) = y;
+    }
+    if (track) {
+      for (int i = 0; i < 3; ++i) {
+        ns.last.gyro_drift(i) = imu.truth.gyro.scale_factor(i) * noise[i].slow();
+        ns.last.accel_drift(i) = imu.truth.accel.scale_factor(i) * noise[i + 3].slow();
+      }
+      ns.last.static_step = in_dwell ? segs[si].step : -1;
     }
     const double temp = opt.temperature ? 25.0 + 2.0 * (1.0 - std::exp(-tk / 1800.0)) + 0.01 * temp_rng.Gaussian() : 0.0;
     sink(increments ? tk + dt : tk, out[0], out[1], temp);

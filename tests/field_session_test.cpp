@@ -3,8 +3,10 @@
 #include "strapcal/field_session.hpp"
 
 #include <gtest/gtest.h>
+#include <poll.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <chrono>
 #include <filesystem>
 #include <fstream>
@@ -75,6 +77,7 @@ TEST(FieldSession, WalksABest6SessionFromASimulatorOnAPseudoTerminalWithinThreeA
   LiveSimulatorOptions so;
   so.seed = 21;
   so.speed = 100;
+  so.truth_path = dir + "/truth.json";  // as serve --simulate: with the drift of this unit
   LiveSimulator sim(imu, StaticAttitudes(setup.procedure), setup.site, so, pty.master);
   LineReader reader(fd, &session, pty.slave_name);
   for (int k = 0; k < 6; ++k) {
@@ -93,7 +96,7 @@ TEST(FieldSession, WalksABest6SessionFromASimulatorOnAPseudoTerminalWithinThreeA
   ASSERT_EQ(cal["status"], "converged") << cal["message"];
   EXPECT_TRUE(fs::exists(dir + "/report.html"));
   const CalibrationResult r = LoadCalibration(dir + "/calibration.json");
-  const Comparison c = Compare({r}, {"field"}, imu.truth);
+  const Comparison c = Compare({r}, {"field"}, LoadTruthForComparison(dir + "/truth.json"));
   int checked = 0;
   for (const ComparisonChannel& ch : c.channels)
     for (const ComparisonEntry& e : ch.entries) {
@@ -235,6 +238,62 @@ TEST(FieldSession, TheDwellReachesTheAccuracyAskedFor) {
   EXPECT_NEAR(RequiredDwell(o, imu.nominal), 57600, 1e-3);
   o.settle_s = 0;
   EXPECT_NE(o.Validate(), "");
+}
+
+}  // namespace
+}  // namespace strapcal
+
+namespace strapcal {
+namespace {
+
+TEST(LiveSimulator, WritesTheTurnOnBiasPlusTheMeanDriftAtThePlacedPositionsAsTheSessionBias) {
+  const std::string dir = test::TempDir("live_drift");
+  const ImuPreset imu = MakeImuPreset("mems", 6);  // drift large against its bias resolution
+  const Procedure proc = ProcedurePreset("best6", 43.88);
+  PseudoTerminal pty = OpenPseudoTerminal();
+  const int fd = OpenSerialPort(pty.slave_name, 115200);
+  std::atomic<bool> draining{true};
+  std::thread drain([&] {  // the reader a real session would be
+    char buf[65536];
+    while (draining) {
+      pollfd p{fd, POLLIN, 0};
+      if (::poll(&p, 1, 20) > 0 && ::read(fd, buf, sizeof buf) <= 0) break;
+    }
+  });
+  LiveSimulatorOptions so;
+  so.seed = 3;
+  so.speed = 200;
+  so.truth_path = dir + "/truth.json";
+  so.truth_procedure = proc.name;
+  LiveSimulator sim(imu, StaticAttitudes(proc), Site::At(43.88, 220), so, pty.master);
+  // Written at once, with the turn-on bias: nothing placed yet.
+  ImuModel t = LoadTruthForComparison(so.truth_path);
+  EXPECT_EQ(t.gyro.bias, imu.truth.gyro.bias);
+  ASSERT_TRUE(WaitFor([&] { return sim.lines_written() > 2000; }, 60));
+  EXPECT_EQ(sim.mean_drift().samples, 0u);  // the unpacked rest is no position
+  for (int k = 0; k < 3; ++k) {
+    const std::size_t n0 = sim.lines_written();
+    sim.Place(k);
+    ASSERT_TRUE(WaitFor([&] { return sim.lines_written() > n0 + 6000; }, 60));
+  }
+  // Rewritten as the session goes: within a few wall seconds it holds drift.
+  ASSERT_TRUE(WaitFor([&] { return LoadTruthForComparison(so.truth_path).accel.bias != imu.truth.accel.bias; }, 10));
+  sim.Stop();
+  const LiveDrift d = sim.mean_drift();
+  EXPECT_GT(d.samples, 3u * 3000u);
+  EXPECT_LT(d.samples + 2000u + 3u * 800u, sim.lines_written());  // not the unpacked rest, not the moves (>= 4 s)
+  t = LoadTruthForComparison(so.truth_path);  // as at the stop
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_DOUBLE_EQ(t.gyro.bias(i), imu.truth.gyro.bias(i) + d.gyro(i)) << i;
+    EXPECT_DOUBLE_EQ(t.accel.bias(i), imu.truth.accel.bias(i) + d.accel(i)) << i;
+    EXPECT_NE(d.accel(i), 0) << i;
+  }
+  EXPECT_EQ(sim.TruthJson(), ReadFile(so.truth_path));
+  draining = false;
+  drain.join();
+  ::close(fd);
+  ::close(pty.master);
+  ::close(pty.slave);
 }
 
 }  // namespace

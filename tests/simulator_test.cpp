@@ -429,3 +429,110 @@ TEST(SimulateCli, WritesIncrementsWithTheirOwnColumnNames) {
   EXPECT_NE(bad.err.find("--output"), std::string::npos) << bad.err;
   EXPECT_FALSE(fs::exists(d + "/x"));
 }
+
+namespace {
+// One static step of `dwell_s` at the level attitude: the unit left alone.
+Procedure Rest(double dwell_s) {
+  Procedure p;
+  p.name = "rest";
+  p.steps.resize(1);
+  p.steps[0].label = "level";
+  p.steps[0].duration_s = dwell_s;
+  return p;
+}
+}  // namespace
+
+TEST(Simulator, ACarriedNoiseStateSplitInTwoEqualsOneRunSampleForSample) {
+  const Site site = Site::At(43.88, 220);
+  for (const char* name : {"nav-fog", "mems"}) {
+    ImuPreset imu = MakeImuPreset(name, 5);
+    imu.truth.accel.quantization_counts.setConstant(0.37);  // the carry of a pulse output too
+    SimulationOptions o;
+    o.seed = 11;
+    o.rate_hz = 100;
+    o.placement_error_deg = 0;
+    Session s;
+    SimulationTruth whole_truth;
+    const Recording whole = RunSim(imu, Rest(26), site, o, &s, &whole_truth);
+    ASSERT_EQ(whole.size(), 2600u);
+    // The same unit in two calls, the first one stopped by its sink at sample 1000 (drawn, not
+    // delivered), as the live simulator stops a run when the unit is moved.
+    o.noise_state = MakeNoiseState();
+    std::vector<Eigen::Vector3d> g, a;
+    struct Stop {};
+    try {
+      Simulate(imu, Rest(25), site, o,
+               [&](double, const Eigen::Vector3d& gy, const Eigen::Vector3d& ac, double) {
+                 if (g.size() == 1000) throw Stop{};
+                 g.push_back(gy);
+                 a.push_back(ac);
+               },
+               nullptr);
+      FAIL() << "the sink did not stop the run";
+    } catch (const Stop&) {
+    }
+    Eigen::Vector3d drift_sum = Eigen::Vector3d::Zero();
+    long drift_n = 0;
+    const Recording second = [&] {
+      Recording rec;
+      Simulate(imu, Rest(15), site, o,
+               [&](double t, const Eigen::Vector3d& gy, const Eigen::Vector3d& ac, double) {
+                 rec.t.push_back(t);
+                 rec.gyro.push_back(gy);
+                 rec.accel.push_back(ac);
+                 const NoiseSample n = LastNoiseSample(*o.noise_state);
+                 EXPECT_EQ(n.static_step, 0);
+                 drift_sum += n.gyro_drift;
+                 ++drift_n;
+               },
+               nullptr);
+      return rec;
+    }();
+    ASSERT_EQ(second.size(), 1500u);
+    for (std::size_t k = 0; k < 1000; ++k) {
+      ASSERT_EQ(g[k], whole.gyro[k]) << name << " sample " << k;
+      ASSERT_EQ(a[k], whole.accel[k]) << name << " sample " << k;
+    }
+    for (std::size_t k = 0; k < second.size(); ++k) {
+      ASSERT_EQ(second.gyro[k], whole.gyro[k + 1001]) << name << " sample " << k + 1001;
+      ASSERT_EQ(second.accel[k], whole.accel[k + 1001]) << name << " sample " << k + 1001;
+    }
+    // The drift is there, and the state says what it was.
+    EXPECT_GT((drift_sum / drift_n).norm(), 0) << name;
+    // A state drawn at one rate is not continued at another.
+    o.rate_hz = 200;
+    EXPECT_THROW(Simulate(imu, Rest(1), site, o, [](double, const Eigen::Vector3d&, const Eigen::Vector3d&, double) {}, nullptr),
+                 UsageError);
+  }
+}
+
+TEST(Simulator, TheSessionBiasIsTheTurnOnBiasPlusTheMeanDriftTheNoiseStateReports) {
+  const Site site = Site::At(43.88, 220);
+  const ImuPreset imu = MakeImuPreset("mems", 9);
+  SimulationOptions o;
+  o.seed = 4;
+  o.rate_hz = 50;
+  o.noise_state = MakeNoiseState();
+  Eigen::Vector3d gs = Eigen::Vector3d::Zero(), as = Eigen::Vector3d::Zero();
+  long n = 0, moving = 0;
+  SimulationTruth truth;
+  Simulate(imu, ProcedurePreset("six-rest", 43.88), site, o,
+           [&](double, const Eigen::Vector3d&, const Eigen::Vector3d&, double) {
+             const NoiseSample s = LastNoiseSample(*o.noise_state);
+             if (s.static_step < 0) {
+               ++moving;
+               return;
+             }
+             gs += s.gyro_drift;
+             as += s.accel_drift;
+             ++n;
+           },
+           &truth);
+  ASSERT_GT(n, 0);
+  EXPECT_GT(moving, 0);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_NEAR(truth.gyro_session_bias(i), imu.truth.gyro.bias(i) + gs(i) / n, 1e-9 * (1 + std::abs(gs(i) / n)));
+    EXPECT_NEAR(truth.accel_session_bias(i), imu.truth.accel.bias(i) + as(i) / n, 1e-9 * (1 + std::abs(as(i) / n)));
+    EXPECT_NE(truth.accel_session_bias(i), imu.truth.accel.bias(i));
+  }
+}

@@ -16,6 +16,7 @@
 #include <atomic>
 #include <cstdint>
 #include <deque>
+#include <memory>
 #include <mutex>
 #include <optional>
 #include <string>
@@ -32,6 +33,7 @@
 #include "strapcal/recording.hpp"
 #include "strapcal/reader.hpp"
 #include "strapcal/sensor_model.hpp"
+#include "strapcal/simulator.hpp"
 
 namespace strapcal {
 
@@ -58,15 +60,33 @@ struct LiveSimulatorOptions {
   double rate_hz = 200;                ///< output rate (Hz)
   double speed = 1;                    ///< simulated seconds per wall-clock second (1 = real time)
   double placement_error_deg = 0.5;    ///< 1-sigma per axis of each placement by hand (deg)
+  /// When not empty: the unit's truth.json, written at the start, then
+  /// rewritten atomically at most once per wall-clock second while samples
+  /// go out and once when the simulator stops, with session_bias = turn-on
+  /// bias + mean_drift() (counts).
+  std::string truth_path;
+  std::string truth_procedure;         ///< the procedure name written in truth.json
   std::string Validate() const;        ///< empty when valid
+};
+
+/// The mean bias drift (bias instability + random walk) of a live unit over
+/// its samples at placed positions: every sample of a run k+1 >= 1 once the
+/// unit rests at position k (not the move there, not the unpacked rest).
+struct LiveDrift {
+  Eigen::Vector3d gyro = Eigen::Vector3d::Zero();   ///< (counts)
+  Eigen::Vector3d accel = Eigen::Vector3d::Zero();  ///< (counts)
+  std::size_t samples = 0;                          ///< samples it is the mean of; 0: none yet (the means are 0)
 };
 
 /// The simulator as a live IMU: writes strapcal imu.csv lines (a header first)
 /// into `fd` at the pace of `speed`. Run 0 is the unit resting in an
 /// attitude of no position (as unpacked); Place(k) is the operator moving it
-/// to position k: run k+1 slews there from where it was and stays. A run's
-/// samples depend on the seed and the run only, so a session resumed after a
-/// crash sees the same samples again.
+/// to position k: run k+1 slews there from where it was and stays. The noise
+/// (white noise, bias instability, random walk, quantization carry) is one
+/// process across the runs, as in a real unit (SimulationOptions::noise_state):
+/// a run's placement error depends on the seed and the run only, its drift on
+/// everything the unit output before. A new LiveSimulator (a session resumed
+/// after a crash) starts a new process from its seed and start run.
 class LiveSimulator {
  public:
   /// `attitudes`: C_b^n of the procedure's positions. `start_run`: the run to
@@ -84,9 +104,14 @@ class LiveSimulator {
   void Pause(bool paused) { paused_ = paused; }
   int run() const { return run_; }
   std::size_t lines_written() const { return lines_; }
+  /// The mean drift so far over the samples at placed positions; thread-safe.
+  LiveDrift mean_drift() const;
+  /// truth.json text of the unit with session_bias = turn-on bias + mean_drift().
+  std::string TruthJson() const;
 
  private:
   void Loop();
+  void WriteTruth() const;  // to options.truth_path, if given
   ImuPreset imu_;
   std::vector<Eigen::Matrix3d> att_;
   Site site_;
@@ -96,6 +121,10 @@ class LiveSimulator {
   std::atomic<int> requested_{0};
   std::atomic<bool> stop_{false}, paused_{false};
   std::atomic<std::size_t> lines_{0};
+  std::shared_ptr<SimulationNoiseState> noise_;  // the unit's noise, continued run after run
+  mutable std::mutex drift_mu_;
+  Eigen::Vector3d drift_sum_gyro_ = Eigen::Vector3d::Zero(), drift_sum_accel_ = Eigen::Vector3d::Zero();  // (counts)
+  std::size_t drift_n_ = 0;
   std::thread thread_;
 };
 

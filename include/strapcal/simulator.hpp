@@ -6,6 +6,7 @@
 /// Gauss-Markov processes), random walk and quantization with remainder carry.
 #include <cstdint>
 #include <functional>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -26,6 +27,21 @@ const char* ToString(SampleOutput o);  ///< "rates", "increments"
 /// Parses "rates" or "increments"; throws UsageError naming both.
 SampleOutput ParseSampleOutput(const std::string& word);
 
+/// The stochastic state of a simulated unit (opaque): the six channels' noise
+/// processes (white noise stream, bias-instability Gauss-Markov components,
+/// random walk) and the quantization carry. Shared by consecutive Simulate()
+/// calls, it makes them one continuous recording of the same unit.
+struct SimulationNoiseState;
+
+/// What the last sample drawn with a noise state held (after a Simulate() with it).
+struct NoiseSample {
+  Eigen::Vector3d gyro_drift = Eigen::Vector3d::Zero();   ///< bias instability + random walk (counts)
+  Eigen::Vector3d accel_drift = Eigen::Vector3d::Zero();  ///< bias instability + random walk (counts)
+  int static_step = -1;  ///< the procedure step of the static dwell it was in; -1: moving, or no sample yet
+};
+/// Thread-compatible (not synchronised): read it from the sink of the Simulate() that uses the state.
+NoiseSample LastNoiseSample(const SimulationNoiseState& state);
+
 struct SimulationOptions {
   std::uint64_t seed = 1;
   double dwell_s = 300;             ///< default static dwell (s), for steps without their own
@@ -41,8 +57,20 @@ struct SimulationOptions {
   /// sample interval, as a pulse-output FOG gives; quantization then applies
   /// to the increment, in counts·s).
   SampleOutput output = SampleOutput::kRates;
+  /// Null (the default): the noise starts afresh from the seed. Given and
+  /// empty (from MakeNoiseState()): Simulate
+  /// draws it from the seed and leaves it in its final state, also when the
+  /// sink throws (the sample whose sink threw has its noise drawn). Given
+  /// and drawn already: Simulate continues it (the seed then sets only the
+  /// placement errors, turns and temperature, and the noise figures stay
+  /// those it was drawn with), so that consecutive calls are
+  /// one unit whose drift goes on; the rate must be the one it was drawn at.
+  std::shared_ptr<SimulationNoiseState> noise_state;
   std::string Validate() const;     ///< empty when valid
 };
+
+/// An empty noise state for SimulationOptions::noise_state.
+std::shared_ptr<SimulationNoiseState> MakeNoiseState();
 
 /// What the simulator knows and the calibration does not.
 struct SimulationTruth {
