@@ -172,6 +172,7 @@ LiveSimulator::LiveSimulator(const ImuPreset& imu, std::vector<Eigen::Matrix3d> 
   if (start_run < 0 || start_run > static_cast<int>(att_.size())) throw UsageError("live simulator: bad start run");
   run_ = requested_ = start_run;
   noise_ = MakeNoiseState();
+  if (start_run > 0) ContinueDriftFromTruthFile();
   WriteTruth();
   thread_ = std::thread([this] { Loop(); });
 }
@@ -197,7 +198,33 @@ std::string LiveSimulator::TruthJson() const {
   tr.seed = o_.seed;
   tr.gyro_session_bias = imu_.truth.gyro.bias + d.gyro;
   tr.accel_session_bias = imu_.truth.accel.bias + d.accel;
-  return TruthToJson(tr, o_.truth_procedure);
+  nlohmann::json j = nlohmann::json::parse(TruthToJson(tr, o_.truth_procedure));
+  // The sums behind the mean, for a simulator resumed on this file (ContinueDriftFromTruthFile).
+  j["live_drift"] = {{"seed", o_.seed},
+                     {"placed_samples", d.samples},
+                     {"gyro_mean_counts", {d.gyro(0), d.gyro(1), d.gyro(2)}},
+                     {"accel_mean_counts", {d.accel(0), d.accel(1), d.accel(2)}}};
+  return j.dump(2) + "\n";
+}
+
+void LiveSimulator::ContinueDriftFromTruthFile() {
+  // A resumed session: the samples placed before the restart count, as the calibration keeps their captures.
+  std::error_code ec;
+  if (o_.truth_path.empty() || !fs::exists(o_.truth_path, ec)) return;
+  try {
+    const nlohmann::json j = nlohmann::json::parse(ReadFile(o_.truth_path));
+    if (!j.contains("live_drift") || j["live_drift"].at("seed").get<std::uint64_t>() != o_.seed) return;
+    const nlohmann::json& d = j["live_drift"];
+    drift_n_ = d.at("placed_samples").get<std::size_t>();
+    for (int i = 0; i < 3; ++i) {
+      drift_sum_gyro_(i) = d.at("gyro_mean_counts").at(i).get<double>() * static_cast<double>(drift_n_);
+      drift_sum_accel_(i) = d.at("accel_mean_counts").at(i).get<double>() * static_cast<double>(drift_n_);
+    }
+  } catch (const std::exception&) {  // not ours (another tool's file): start the mean afresh
+    drift_n_ = 0;
+    drift_sum_gyro_.setZero();
+    drift_sum_accel_.setZero();
+  }
 }
 
 void LiveSimulator::WriteTruth() const {
@@ -276,6 +303,10 @@ void LiveSimulator::Loop() {
                  if (stop_ || requested_ != r) throw RunInterrupted{};
                  while (paused_ && !stop_) {
                    flush();
+                   if (const auto now = std::chrono::steady_clock::now(); now - truth_written >= std::chrono::seconds(1)) {
+                     truth_written = now;
+                     WriteTruthLogged();
+                   }
                    std::this_thread::sleep_for(std::chrono::milliseconds(10));
                    wall0 = std::chrono::steady_clock::now();
                    sim0 = t;
@@ -418,7 +449,8 @@ FieldSession::FieldSession(std::string workdir, FieldSetup setup) : dir_(std::mo
   }
   if (pos_.empty()) throw Error(fmt::format("procedure \"{}\" has no static positions", s_.procedure.name));
   dwell_s_ = RequiredDwell(s_.options, s_.prior);
-  if (s_.truth) {
+  // A resumed folder keeps its truth file: the live simulator continues its mean drift from it.
+  if (s_.truth && !(fs::exists(fs::path(dir_) / kStateFile) && fs::exists(fs::path(dir_) / "truth.json"))) {
     SimulationTruth tr;
     tr.imu = *s_.truth;
     tr.site = s_.site;

@@ -289,6 +289,24 @@ TEST(LiveSimulator, WritesTheTurnOnBiasPlusTheMeanDriftAtThePlacedPositionsAsThe
     EXPECT_NE(d.accel(i), 0) << i;
   }
   EXPECT_EQ(sim.TruthJson(), ReadFile(so.truth_path));
+  {  // A simulator resumed on the file (a restarted server) continues the mean; another seed does not.
+    LiveSimulatorOptions ro = so;
+    ro.speed = 1;  // its first placed sample comes after the 0.5 s and the slew (>= 4 s)
+    LiveSimulator resumed(imu, StaticAttitudes(proc), Site::At(43.88, 220), ro, pty.master, 3);
+    const LiveDrift r = resumed.mean_drift();
+    EXPECT_EQ(r.samples, d.samples);
+    EXPECT_NEAR((r.accel - d.accel).norm(), 0, 1e-9 * d.accel.norm());
+    resumed.Stop();
+  }
+  {
+    LiveSimulatorOptions ro = so;
+    ro.seed = 4;
+    ro.truth_path = dir + "/truth-copy.json";
+    fs::copy_file(so.truth_path, ro.truth_path);
+    LiveSimulator other(imu, StaticAttitudes(proc), Site::At(43.88, 220), ro, pty.master, 3);
+    EXPECT_EQ(other.mean_drift().samples, 0u);
+    other.Stop();
+  }
   draining = false;
   drain.join();
   ::close(fd);

@@ -63,7 +63,9 @@ struct LiveSimulatorOptions {
   /// When not empty: the unit's truth.json, written at the start, then
   /// rewritten atomically at most once per wall-clock second while samples
   /// go out and once when the simulator stops, with session_bias = turn-on
-  /// bias + mean_drift() (counts).
+  /// bias + mean_drift() (counts), and the mean with its sample count under
+  /// "live_drift". A simulator started at a run > 0 (a resumed session)
+  /// continues the mean of the file it finds there for the same seed.
   std::string truth_path;
   std::string truth_procedure;         ///< the procedure name written in truth.json
   std::string Validate() const;        ///< empty when valid
@@ -112,6 +114,7 @@ class LiveSimulator {
  private:
   void Loop();
   void WriteTruth() const;  // to options.truth_path, if given
+  void ContinueDriftFromTruthFile();
   ImuPreset imu_;
   std::vector<Eigen::Matrix3d> att_;
   Site site_;

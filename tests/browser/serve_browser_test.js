@@ -2,8 +2,10 @@
 // session through the page with the live simulator writing into a pseudo-terminal (strapcal
 // simulate-live) that the server reads as a serial device (--device), calibrates, checks the result against the
 // simulator's truth (3.5 sigma), saves it; then walks it again, kill -9 of the server in the middle
-// of the fourth position, resumes on the same folder and checks the result against the first
-// (0.5 sigma). No console errors, no requests outside 127.0.0.1; screenshots of each step.
+// of the fourth position, resumes on the same folder and checks the result against its truth
+// (3.5 sigma: the drift of that walk, continued across the restart) and against the first walk
+// (3.5 sigma of their combined errors: the unit's drift goes on, so two walks are two recordings).
+// No console errors, no requests outside 127.0.0.1; screenshots of each step.
 // Usage: node serve_browser_test.js --chromium PATH --cli STRAPCAL --work DIR
 "use strict";
 const fs = require("fs");
@@ -200,16 +202,27 @@ function errorSigmas(obj, out = []) {
     const b = await calibrateAndSave(pc, "resume", "NAV-FOG-11");
     if (!b.saved.earlier.length) problems.push("resume: the store lists no earlier calibration of NAV-FOG-11");
     else console.log(`store: earlier calibration ${b.saved.earlier[0].file} differs by at most ${b.saved.earlier[0].max_sigma.toFixed(3)} sigma`);
+    // Against the resumed folder's truth: session_bias is the mean drift over the placed samples
+    // of both server processes (the restarted simulator continues the mean it finds there).
+    const cmpB = path.join(work, "resume-compare.json");
+    execFileSync(cli, ["compare", b.saved.saved, "--truth", path.join(dirB, "truth.json"), "--json", cmpB, "--quiet", "--force"]);
+    const sigB = errorSigmas(JSON.parse(fs.readFileSync(cmpB, "utf8")));
+    const worstT = sigB.reduce((w, s) => (Math.abs(s[1]) > Math.abs(w[1]) ? s : w), ["none", 0]);
+    console.log(`resume: ${sigB.length} errors against truth, largest ${worstT[1].toFixed(2)} sigma (${worstT[0]})`);
+    if (sigB.length < 12) problems.push(`resume: only ${sigB.length} errors against truth`);
+    for (const [k, v] of sigB) if (Math.abs(v) > 3.5) problems.push(`resume: ${k} = ${v.toFixed(2)} sigma from truth (> 3.5)`);
+    // Against the first walk: the same unit, but its drift went on between other placement times,
+    // so the two agree within their combined errors, not sample for sample.
     const A = JSON.parse(fs.readFileSync(a.saved.saved, "utf8")), B = JSON.parse(fs.readFileSync(b.saved.saved, "utf8"));
     let worstB = 0;
     for (const t of ["gyro", "accel"])
       for (let i = 0; i < 3; ++i) {
-        const ds = Math.abs(A[t].scale_factor[i] - B[t].scale_factor[i]) / A[t].scale_factor_sd[i];
-        const db = Math.abs(A[t].bias[i] - B[t].bias[i]) / A[t].bias_sd[i];
+        const ds = Math.abs(A[t].scale_factor[i] - B[t].scale_factor[i]) / Math.hypot(A[t].scale_factor_sd[i], B[t].scale_factor_sd[i]);
+        const db = Math.abs(A[t].bias[i] - B[t].bias[i]) / Math.hypot(A[t].bias_sd[i], B[t].bias_sd[i]);
         worstB = Math.max(worstB, ds, db);
-        if (ds > 0.5 || db > 0.5) problems.push(`resume: ${t}[${i}] differs from the uninterrupted run by ${ds.toFixed(2)} (K), ${db.toFixed(2)} (B) sigma`);
+        if (ds > 3.5 || db > 3.5) problems.push(`resume: ${t}[${i}] differs from the uninterrupted walk by ${ds.toFixed(2)} (K), ${db.toFixed(2)} (B) combined sigma`);
       }
-    console.log(`resume: result differs from the uninterrupted run by at most ${worstB.toFixed(4)} sigma`);
+    console.log(`resume: result differs from the uninterrupted walk by at most ${worstB.toFixed(2)} combined sigma`);
     await pc.close();
     srvB.proc.kill("SIGTERM");
   } finally {
