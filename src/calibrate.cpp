@@ -598,7 +598,7 @@ CalibrationResult Calibrate(const Session& session, const Recording& recording, 
   Session resolved = session;  // sample windows as times, for every method alike
   ResolveWindows(&resolved, recording);
   CheckSessionWindows(resolved, recording);
-  Run run{recording, &resolved, {}, ResolveSite(session.site, options), options, {}, {}, false, {}, {}};
+  Run run{recording, &resolved, {}, ResolveSite(session.site, options), options, {}, {}, false, {}, {}, {}};
   ResolvePrior(run, session.nominal, prior);
   if (options.method != Method::kRate)
   {
@@ -618,7 +618,7 @@ CalibrationResult CalibrateDetected(const Recording& recording, const CalibrateO
                                  "use a norm method (norm-lm, norm-iterative, tilt-aided), or give --session FILE with "
                                  "orientations (docs/session.md)", ToString(options.method)));
   CheckRecording(recording);
-  Run run{recording, nullptr, {}, ResolveSite(std::nullopt, options), options, {}, {}, true, {}, {}};
+  Run run{recording, nullptr, {}, ResolveSite(std::nullopt, options), options, {}, {}, true, {}, {}, {}};
   if (!run.site.gravity) throw UsageError(fmt::format("calibrate RECORDING... needs the local gravity: {}", kGravityAdvice));
   ResolvePrior(run, std::nullopt, prior);
   StaticDetectorOptions det = options.detector;
@@ -643,7 +643,7 @@ CalibrationResult CalibrateDetected(const Recording& recording, const CalibrateO
 // a long first rest, recognition, then the procedure's methods.
 CalibrationResult CalibrateByProcedure(const Recording& recording, const CalibrateOptions& options, const Prior& prior) {
   CheckRecording(recording);
-  Run run{recording, nullptr, {}, ResolveSite(std::nullopt, options), options, {}, {}, true, {}, {}};
+  Run run{recording, nullptr, {}, ResolveSite(std::nullopt, options), options, {}, {}, true, {}, {}, {}};
   if (!run.site.gravity) throw UsageError(fmt::format("calibrate RECORDING... needs the local gravity: {}", kGravityAdvice));
   ResolvePrior(run, std::nullopt, prior);
   StaticDetectorOptions det = options.detector;

@@ -1,10 +1,12 @@
 // strapcal serve in headless Chromium (playwright-core, the system's Chromium): walks a best6
 // session through the page with the live simulator writing into a pseudo-terminal (strapcal
 // simulate-live) that the server reads as a serial device (--device), calibrates, checks the result against the
-// simulator's truth (3.5 sigma), saves it; then walks it again, kill -9 of the server in the middle
+// simulator's truth, saves it; then walks it again, kill -9 of the server in the middle
 // of the fourth position, resumes on the same folder and checks the result against its truth
-// (3.5 sigma: the drift of that walk, continued across the restart) and against the first walk
-// (3.5 sigma of their combined errors: the unit's drift goes on, so two walks are two recordings).
+// (the drift of that walk, continued across the restart) and its scale factors against the first
+// walk's (their combined sigma: the unit's drift goes on, so two walks are two recordings, and only
+// the scale factors, not the biases, are the same quantity in both). Every check is at the bound
+// for the number of checks (as SigmaBound in tests/test_util.hpp: a family-wise 1e-3).
 // No console errors, no requests outside 127.0.0.1; screenshots of each step.
 // Usage: node serve_browser_test.js --chromium PATH --cli STRAPCAL --work DIR
 "use strict";
@@ -20,6 +22,24 @@ for (let i = 0; i < args.length; i += 2) opt[args[i].replace(/^--/, "")] = args[
 const work = path.resolve(opt.work), cli = path.resolve(opt.cli);
 const SEED = "11", DWELL = 45;
 const problems = [];
+
+// erfc, fractional error below 1.2e-7 (the Chebyshev fit of Numerical Recipes' erfcc).
+function erfc(x) {
+  const z = Math.abs(x), t = 1 / (1 + 0.5 * z);
+  const r = t * Math.exp(-z * z - 1.26551223 + t * (1.00002368 + t * (0.37409196 + t * (0.09678418 +
+            t * (-0.18628806 + t * (0.27886807 + t * (-1.13520398 + t * (1.48851587 +
+            t * (-0.82215223 + t * 0.17087277)))))))));
+  return x >= 0 ? r : 2 - r;
+}
+// The |z| that `checks` Gaussian checks all stay within with probability 1 - 1e-3.
+function sigmaBound(checks) {
+  const p = 1e-3 / Math.max(checks, 1);
+  let lo = 0, hi = 40;
+  for (let i = 0; i < 200; ++i) { const mid = 0.5 * (lo + hi); if (erfc(mid / Math.SQRT2) > p) lo = mid; else hi = mid; }
+  return hi;
+}
+// 12 errors against truth per walk (K and B of both triads), 6 scale factors between the walks.
+const BOUND = sigmaBound(12 + 12 + 6);
 const children = [];
 
 // The simulated unit on a pseudo-terminal; its stdin is the operator's hand ("place N").
@@ -160,7 +180,7 @@ function errorSigmas(obj, out = []) {
     const worst = sig.reduce((w, s) => (Math.abs(s[1]) > Math.abs(w[1]) ? s : w), ["none", 0]);
     console.log(`walk: ${sig.length} errors against truth, largest ${worst[1].toFixed(2)} sigma (${worst[0]})`);
     if (sig.length < 12) problems.push(`walk: only ${sig.length} errors against truth`);
-    for (const [k, v] of sig) if (Math.abs(v) > 3.5) problems.push(`walk: ${k} = ${v.toFixed(2)} sigma from truth (> 3.5)`);
+    for (const [k, v] of sig) if (Math.abs(v) > BOUND) problems.push(`walk: ${k} = ${v.toFixed(2)} sigma from truth (> ${BOUND.toFixed(2)})`);
     // A stream that stops is shown on the page as an error; the samples stay.
     imu.proc.stdin.write("pause\n");
     await page.waitForFunction(() => /the stream stopped/.test(document.getElementById("errors").textContent), null, { timeout: 20000 });
@@ -210,19 +230,19 @@ function errorSigmas(obj, out = []) {
     const worstT = sigB.reduce((w, s) => (Math.abs(s[1]) > Math.abs(w[1]) ? s : w), ["none", 0]);
     console.log(`resume: ${sigB.length} errors against truth, largest ${worstT[1].toFixed(2)} sigma (${worstT[0]})`);
     if (sigB.length < 12) problems.push(`resume: only ${sigB.length} errors against truth`);
-    for (const [k, v] of sigB) if (Math.abs(v) > 3.5) problems.push(`resume: ${k} = ${v.toFixed(2)} sigma from truth (> 3.5)`);
+    for (const [k, v] of sigB) if (Math.abs(v) > BOUND) problems.push(`resume: ${k} = ${v.toFixed(2)} sigma from truth (> ${BOUND.toFixed(2)})`);
     // Against the first walk: the same unit, but its drift went on between other placement times,
-    // so the two agree within their combined errors, not sample for sample.
+    // so the biases are two different session biases (each checked against its own truth above);
+    // the scale factors are the same quantity and agree within their combined sigma.
     const A = JSON.parse(fs.readFileSync(a.saved.saved, "utf8")), B = JSON.parse(fs.readFileSync(b.saved.saved, "utf8"));
     let worstB = 0;
     for (const t of ["gyro", "accel"])
       for (let i = 0; i < 3; ++i) {
         const ds = Math.abs(A[t].scale_factor[i] - B[t].scale_factor[i]) / Math.hypot(A[t].scale_factor_sd[i], B[t].scale_factor_sd[i]);
-        const db = Math.abs(A[t].bias[i] - B[t].bias[i]) / Math.hypot(A[t].bias_sd[i], B[t].bias_sd[i]);
-        worstB = Math.max(worstB, ds, db);
-        if (ds > 3.5 || db > 3.5) problems.push(`resume: ${t}[${i}] differs from the uninterrupted walk by ${ds.toFixed(2)} (K), ${db.toFixed(2)} (B) combined sigma`);
+        worstB = Math.max(worstB, ds);
+        if (ds > BOUND) problems.push(`resume: ${t} K[${i}] differs from the uninterrupted walk by ${ds.toFixed(2)} combined sigma (> ${BOUND.toFixed(2)})`);
       }
-    console.log(`resume: result differs from the uninterrupted walk by at most ${worstB.toFixed(2)} combined sigma`);
+    console.log(`resume: scale factors differ from the uninterrupted walk by at most ${worstB.toFixed(2)} combined sigma`);
     await pc.close();
     srvB.proc.kill("SIGTERM");
   } finally {
