@@ -58,7 +58,7 @@ sanitize:
 	cd build-asan && ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 \
 	  STRAPCAL_SANITIZED=1 ctest --output-on-failure -j $(JOBS)
 
-# ThreadSanitizer, clang-19: the multi-threaded code (Allan deviation, the batch pool)
+# ThreadSanitizer, clang-19: the multi-threaded code (Allan deviation, the batch pool, the reader's parallel parse)
 # through its tests and the `strapcal allan` CLI they run.
 tsan:
 	@scripts/setup.sh --ci
@@ -66,7 +66,7 @@ tsan:
 	  -DSTRAPCAL_TSAN=ON -DSTRAPCAL_BUILD_BENCH=OFF
 	cmake --build build-tsan -j $(JOBS) --target strapcal_cli strapcal_allan_tests
 	TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1" STRAPCAL_SANITIZED=1 \
-	  build-tsan/tests/strapcal_allan_tests --gtest_filter='Allan*:Batch*'
+	  build-tsan/tests/strapcal_allan_tests --gtest_filter='Allan*:Batch*:Reader.*Threads*'
 
 # libFuzzer targets (fuzz/), clang-19 with ASan + UBSan, each run for FUZZ_SECONDS
 # from its committed seeds (fuzz/corpus/<target>/); new inputs go to build-fuzz/corpus/.
