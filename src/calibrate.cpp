@@ -126,6 +126,12 @@ NormOptions NormOptionsOf(const Run& run) {
   return no;
 }
 
+// `no` with the covariance of the means of triad `s` (docs/theory.md §15).
+NormOptions WithCovariance(NormOptions no, const Run& run, Sensor s) {
+  no.mean_covariance = run.mean_cov.Of(s);
+  return no;
+}
+
 // Why a design did not identify a model, in a few words.
 std::string DesignShortfall(const DesignAnalysis& d) {
   if (d.singular) return fmt::format("rank {} of {}", d.rank, d.n_parameters);
@@ -185,6 +191,33 @@ NormOptions NormOptionsFor(Run& run, Sensor s, const std::vector<PositionMean>& 
     run.left_out.push_back(NormLeftOut(s, it->first, no.model, it->second));
     if (s == Sensor::kAccel && it->first == NormModel::kM9) break;  // m12q also needs m9's terms: one message
   }
+  // Identified is not enough: the data must also support the richer terms.
+  // Akaike's criterion against the next model down: the terms must lower chi2
+  // by more than 2 per term, with chi2 in units of the richer fit's own scatter
+  // when that rejects the noise model (chi2/dof > 1: the rests' sigma is then
+  // too small, and a raw chi2 drop would take noise for terms). Else the terms
+  // fit the noise, and the file, applied to other data, is worse for them.
+  while (no.model != NormModel::kM6) {
+    const NormModel lower = no.model == NormModel::kM12q ? NormModel::kM9 : NormModel::kM6;
+    NormOptions nl = no;
+    nl.model = lower;
+    const TriadCalibration rich = NormLM(s, means, R, prior, WithCovariance(no, run, s));
+    const TriadCalibration low = NormLM(s, means, R, prior, WithCovariance(nl, run, s));
+    if (!rich.converged() || !low.converged() || rich.dof <= 0) break;
+    const int k = ParameterCount(no.model) - ParameterCount(lower);
+    const double scale = std::max(1.0, rich.chi2 / rich.dof);
+    const double drop = (low.chi2 - rich.chi2) / scale;
+    if (drop > 2.0 * k) break;
+    run.left_out.push_back(fmt::format(
+        "{} {} of model {}: identified, but not supported by the data (chi2 {:.1f} with them, {:.1f} without{}: a "
+        "drop of {:.1f} for {} terms, not above 2 per term), so model {} was fitted; record more rests if the terms "
+        "are real",
+        s == Sensor::kGyro ? "gyro" : "accelerometer", no.model == NormModel::kM12q ? "quadratic terms" : "misalignment",
+        ToString(no.model), rich.chi2, low.chi2,
+        scale > 1.0 ? fmt::format(", in units of the fit's scatter chi2/dof = {:.2f}", scale) : std::string(), drop, k,
+        ToString(lower)));
+    no.model = lower;
+  }
   return no;
 }
 
@@ -218,12 +251,6 @@ KnownAttitudeResult KnownAttitudeAuto(Run& run, const std::vector<PositionMean>&
     }
   }
   throw Error("unreachable");
-}
-
-// `no` with the covariance of the means of triad `s` (docs/theory.md §15).
-NormOptions WithCovariance(NormOptions no, const Run& run, Sensor s) {
-  no.mean_covariance = run.mean_cov.Of(s);
-  return no;
 }
 
 // The accelerometer calibration that tilt-aided and rotation integration use.

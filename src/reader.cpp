@@ -897,6 +897,7 @@ bool RecordingReader::NextTable(Sample* s) {
       Skip(e.what());
       continue;
     }
+    row_.line = line;  // the plausibility check names it
     const std::size_t index = rows_++;
     const double t = col_[0] >= 0 ? v[0] * time_factor_ : static_cast<double>(index) / o_.rate_hz;
     if (have_last_ && !(t > last_t_) && !CheckTime(t, *a_, line)) continue;
