@@ -29,12 +29,6 @@ struct Args {
   StaticDetectorOptions det;
 };
 
-bool IsSessionInput(const std::vector<std::string>& in) {
-  if (in.size() != 1) return false;
-  const std::filesystem::path p(in[0]);
-  return std::filesystem::is_directory(p) || p.extension() == ".json";
-}
-
 CalibrateOptions Options(const Args& a) {
   CalibrateOptions o;
   const bool session = !a.session.empty() || IsSessionInput(a.inputs);
@@ -179,9 +173,9 @@ void AddCalibrate(CLI::App& app) {
   AddReaderOptions(cmd, &a->reader);
   AddDetectorOptions(cmd, &a->det);
   cmd->callback([a, cmd] {
+    for (const auto& in : a->inputs) CheckInputPath(in, PathKind::kFileOrDirectory, "a session directory or a recording file");
     const CalibrateOptions o = Options(*a);
     OutputSet outs(a->force);
-    for (const auto& in : a->inputs) CheckInputPath(in, PathKind::kFileOrDirectory, "a session directory or a recording file");
     const bool own = a->session.empty() && IsSessionInput(a->inputs);
     RefuseUnusedCalibrateOptions(*cmd, o, own ? a->inputs[0] : a->session, own);
     if (IsSessionInput(a->inputs))
@@ -193,7 +187,7 @@ void AddCalibrate(CLI::App& app) {
     outs.Input(a->accel_calibration, "--accel-calibration");
     outs.Output(a->out, "--out");
     outs.Output(a->failure_out, "--report-failure");
-    if (!a->session.empty() && IsSessionInput(a->inputs) && std::filesystem::is_directory(a->inputs[0]))
+    if (!a->session.empty() && IsSessionInput(a->inputs) && IsDirectory(a->inputs[0]))
       throw UsageError("--session FILE goes with recording files; " + a->inputs[0] +
                        " is a session directory (calibrate it without --session)");
     CalibrationResult r;

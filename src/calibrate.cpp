@@ -10,6 +10,7 @@
 #include "strapcal/error.hpp"
 #include "strapcal/known_attitude.hpp"
 #include "strapcal/orientation.hpp"
+#include "strapcal/paths.hpp"
 #include "strapcal/procedure.hpp"
 #include "strapcal/norm_calibration.hpp"
 #include "strapcal/position_mean.hpp"
@@ -783,13 +784,11 @@ CalibrationResult CalibrateSession(const std::string& session_path, const Calibr
   return r;
 }
 
-namespace {
 bool IsSessionInput(const std::vector<std::string>& in) {
   if (in.size() != 1) return false;
   const std::filesystem::path p(in[0]);
-  return std::filesystem::is_directory(p) || p.extension() == ".json";
+  return IsDirectory(in[0]) || p.extension() == ".json";
 }
-}  // namespace
 
 CalibrationResult CalibrateInput(const std::vector<std::string>& input, const std::string& session_file,
                                  const CalibrateOptions& options, const Prior& prior, const ReaderOverride& reader) {
@@ -800,7 +799,7 @@ CalibrationResult CalibrateInput(const std::vector<std::string>& input, const st
   for (const auto& in : input)
     if (!std::filesystem::exists(in))
       throw Error(in + ": cannot open the file: No such file or directory (expected a session directory or a recording file)");
-  if (!session_file.empty() && IsSessionInput(input) && std::filesystem::is_directory(input[0]))
+  if (!session_file.empty() && IsSessionInput(input) && IsDirectory(input[0]))
     throw UsageError("--session FILE goes with recording files; " + input[0] +
                      " is a session directory (calibrate it without --session)");
   auto resolve = [&](const ReaderOptions& base) { return reader ? reader(base) : base; };

@@ -179,6 +179,11 @@ CalibrationResult CalibrateSession(const std::string& session_path, const Calibr
 /// (the session's imu.csv preset, or the general defaults); empty: none given.
 using ReaderOverride = std::function<ReaderOptions(const ReaderOptions& base)>;
 
+/// True when `input` is one session: a single directory, or a single `.json`
+/// file. Never throws: a path that cannot be examined (a link loop, no
+/// permission) is not a directory here, and the reader names its cause.
+bool IsSessionInput(const std::vector<std::string>& input);
+
 /// What `strapcal calibrate INPUT... [--session FILE]` does with its inputs,
 /// for every front end: one session directory or session.json (with its own
 /// recording: CalibrateSession), recording files with `session_file`, or
