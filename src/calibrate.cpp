@@ -488,15 +488,14 @@ void RunFerraris(Run& run, const ProcedureRecognition& pr, ProcedureReport* rep)
   if (gs.significant && gyro.converged()) SetGSensitivity(&gyro, gs);
   SetAppliedResidual(run, &gyro, acc);
   Keep(run, std::move(gyro));
+  const std::string gsens =
+      gs.significant ? fmt::format(", g-sensitive through the motions: g-sensitivity from the faces (chi2 of the rest "
+                                   "biases {:.1f} for {} dof without it, {:.1f} for {} with), in the file and applied by "
+                                   "`apply`", gs.chi2_without, gs.dof_without, gs.chi2_with, gs.dof_with)
+                     : std::string();
   rep->gyro_method = fmt::format("rotation integration ({} bias{}) with {} whole turns of known heading (1-sigma {:g} deg)",
-                                 ToString(o.gyro_bias), gs.significant ? ", g-sensitive through the motions" : "",
-                                 pr.whole_turns, o.turn_heading_sd_deg);
-  if (gs.significant)
-    rep->left_out.push_back(fmt::format(
-        "gyro g-sensitivity is estimated from the faces (chi2 of the rest biases {:.1f} for {} dof without it, {:.1f} "
-        "for {} with) and used through the motions, but `apply` does not apply it yet", gs.chi2_without,
-        gs.dof_without, gs.chi2_with, gs.dof_with));
-  else
+                                 ToString(o.gyro_bias), gsens, pr.whole_turns, o.turn_heading_sd_deg);
+  if (!gs.significant)
     rep->left_out.push_back(fmt::format(
         "gyro g-sensitivity: fitting it to the faces' gyro biases does not lower their chi2 significantly ({:.1f} for "
         "{} dof without, {:.1f} for {} with), so it is left out; longer rests on each face would show a smaller one",
