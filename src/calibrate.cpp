@@ -636,6 +636,16 @@ CalibrationResult Calibrate(const Session& session, const Recording& recording, 
 }
 
 namespace {
+// A run on rests still to be detected: the recording checked, the site's
+// gravity required (the detector's reference), the prior resolved.
+Run DetectedRun(const Recording& recording, const CalibrateOptions& options, const Prior& prior) {
+  CheckRecording(recording);
+  Run run{recording, nullptr, {}, ResolveSite(std::nullopt, options), options, {}, {}, true, {}, {}, {}};
+  if (!run.site.gravity) throw UsageError(fmt::format("calibrate RECORDING... needs the local gravity: {}", kGravityAdvice));
+  ResolvePrior(run, std::nullopt, prior);
+  return run;
+}
+
 // A recording without a session and without a procedure: its rests detected
 // with a long first rest; --model auto's omissions go to *left_out.
 CalibrationResult CalibrateDetected(const Recording& recording, const CalibrateOptions& options, const Prior& prior,
@@ -644,10 +654,7 @@ CalibrationResult CalibrateDetected(const Recording& recording, const CalibrateO
     throw UsageError(fmt::format("method {} needs the commanded attitudes of a session; on a recording without one, "
                                  "use a norm method (norm-lm, norm-iterative, tilt-aided), or give --session FILE with "
                                  "orientations (docs/session.md)", ToString(options.method)));
-  CheckRecording(recording);
-  Run run{recording, nullptr, {}, ResolveSite(std::nullopt, options), options, {}, {}, true, {}, {}, {}};
-  if (!run.site.gravity) throw UsageError(fmt::format("calibrate RECORDING... needs the local gravity: {}", kGravityAdvice));
-  ResolvePrior(run, std::nullopt, prior);
+  Run run = DetectedRun(recording, options, prior);
   StaticDetectorOptions det = options.detector;
   det.reference = run.site.site.gravity_mps2;
   if (options.model == "m6") det.criterion_model = "m6";  // the m9 criterion would refuse what m6 can use
@@ -669,10 +676,7 @@ CalibrationResult CalibrateDetected(const Recording& recording, const CalibrateO
 // A recording calibrated by procedure (options.procedure): detection without
 // a long first rest, recognition, then the procedure's methods.
 CalibrationResult CalibrateByProcedure(const Recording& recording, const CalibrateOptions& options, const Prior& prior) {
-  CheckRecording(recording);
-  Run run{recording, nullptr, {}, ResolveSite(std::nullopt, options), options, {}, {}, true, {}, {}, {}};
-  if (!run.site.gravity) throw UsageError(fmt::format("calibrate RECORDING... needs the local gravity: {}", kGravityAdvice));
-  ResolvePrior(run, std::nullopt, prior);
+  Run run = DetectedRun(recording, options, prior);
   StaticDetectorOptions det = options.detector;
   det.reference = run.site.site.gravity_mps2;
   det.init_s = 0;
