@@ -34,6 +34,7 @@ LevenbergMarquardtSummary SolveLevenbergMarquardt(const LeastSquaresProblem& pb,
   double damping = o.initial_damping;
   double last_step = std::numeric_limits<double>::infinity();
   VectorXd rn;
+  MatrixXd Jn;
   while (s.iterations < o.max_iterations) {
     ++s.iterations;
     const MatrixXd H = s.J.transpose() * s.J;
@@ -44,7 +45,7 @@ LevenbergMarquardtSummary SolveLevenbergMarquardt(const LeastSquaresProblem& pb,
     const MatrixXd A = H + damping * MatrixXd(D.asDiagonal());
     const VectorXd step = -A.ldlt().solve(g);
     const VectorXd xn = s.x + step;
-    pb.evaluate(xn, &rn, nullptr);
+    pb.evaluate(xn, &rn, pb.jacobian_with_trial ? &Jn : nullptr);
     const double cn = rn.squaredNorm();
     if (!(std::isfinite(cn) && step.allFinite() && cn <= s.cost)) {
       damping *= 10;
@@ -58,7 +59,12 @@ LevenbergMarquardtSummary SolveLevenbergMarquardt(const LeastSquaresProblem& pb,
     const double dec = s.cost - cn;
     if (pb.accepted) pb.accepted(s.x, xn);
     s.x = xn;
-    pb.evaluate(s.x, &s.r, &s.J);
+    if (pb.jacobian_with_trial) {
+      s.r.swap(rn);
+      s.J.swap(Jn);
+    } else {
+      pb.evaluate(s.x, &s.r, &s.J);
+    }
     s.cost = cn;
     damping = std::max(damping / 10, o.min_damping);
     last_step = pb.step_size ? pb.step_size(s.x, step) : step.cwiseAbs().maxCoeff();

@@ -2,9 +2,11 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <fmt/format.h>
 #include <limits>
+#include <thread>
 
 #include "strapcal/error.hpp"
 #include "strapcal/levenberg_marquardt.hpp"
@@ -55,6 +57,8 @@ struct Transition {
   int whole_turns = 0;           // N > 0: a whole turn back to the start, its angle about the vertical known
   // g-sensitivity: per step, G (f_j - f interpolated between the rests) (counts); empty when not modelled.
   std::vector<Vector3d> dbias;
+  // Gyro samples from..to when they are not the recording's (the time offset's shifted gyro); else empty.
+  std::vector<Vector3d> gyro;
 };
 
 struct Problem {
@@ -64,6 +68,7 @@ struct Problem {
   bool local_bias = false;       // bias interpolated between the rests around each motion
   int n = 9;
   double w_heading = 0;          // weight of a whole turn's heading residual (1): sigma_gravity / sigma_heading
+  unsigned threads = 1;          // transitions integrated in parallel (1)
 };
 
 // Inverse right Jacobian of SO(3) at phi.
@@ -88,41 +93,84 @@ void Unpack(const VectorXd& p, const Vector3d& b_fixed, bool fit_bias, Matrix3d*
 
 // The body rotation over samples [from, to] by the rate M (ȳ_j - b_j) dt_j
 // (midpoint rate, exact exponential per step), the bias b_j interpolated
-// linearly in time from b0 at t[from] to b1 at t[to]. `per_step(R, jr, dt, yb)`
-// sees each step's accumulated R, right Jacobian and rate input (for the Jacobian).
+// linearly in time from b0 at t[from] to b1 at t[to]; y[j - from] is the gyro
+// sample j (counts). `per_step(R, jr, dt, yb)` sees each step's accumulated R,
+// right Jacobian and rate input (for the Jacobian).
 template <typename F>
-Matrix3d Integrate(const Recording& rec, std::size_t from, std::size_t to, const Matrix3d& M, const Vector3d& b0,
-                   const Vector3d& b1, bool want_jr, F&& per_step, const std::vector<Vector3d>* dbias = nullptr) {
+Matrix3d Integrate(const Recording& rec, const Vector3d* y, std::size_t from, std::size_t to, const Matrix3d& M,
+                   const Vector3d& b0, const Vector3d& b1, bool want_jr, F&& per_step,
+                   const std::vector<Vector3d>* dbias = nullptr) {
   const auto& t = rec.t;
-  const auto& y = rec.gyro;
   Matrix3d R = Matrix3d::Identity();
   Matrix3d jr;
   const double t0 = t[from], span = t[to] - t[from];
   for (std::size_t j = from; j < to; ++j) {
     const double dt = t[j + 1] - t[j];
     const Vector3d bj = b0 + (0.5 * (t[j] + t[j + 1]) - t0) / span * (b1 - b0);
-    Vector3d yb = 0.5 * (y[j] + y[j + 1]) - bj;
+    Vector3d yb = 0.5 * (y[j - from] + y[j + 1 - from]) - bj;
     if (dbias && !dbias->empty()) yb -= (*dbias)[j - from];
     R = R * ExpSO3(M * yb * dt, want_jr ? &jr : nullptr);
     per_step(R, jr, dt, yb);
   }
   return R;
 }
+template <typename F>
+Matrix3d Integrate(const Recording& rec, std::size_t from, std::size_t to, const Matrix3d& M, const Vector3d& b0,
+                   const Vector3d& b1, bool want_jr, F&& per_step, const std::vector<Vector3d>* dbias = nullptr) {
+  return Integrate(rec, &rec.gyro[from], from, to, M, b0, b1, want_jr, std::forward<F>(per_step), dbias);
+}
+
+// Runs task(k) for k in [0, n) on up to `threads` threads (the caller is one
+// of them), each k once; the first exception is rethrown after all joined.
+template <typename F>
+void ParallelFor(std::size_t n, unsigned threads, F&& task) {
+  const std::size_t k = std::min<std::size_t>(threads, n);
+  if (k <= 1) {
+    for (std::size_t i = 0; i < n; ++i) task(i);
+    return;
+  }
+  std::atomic<std::size_t> next{0};
+  std::vector<std::exception_ptr> fatal(k);
+  auto work = [&](std::size_t w) {
+    try {
+      for (std::size_t i; (i = next.fetch_add(1, std::memory_order_relaxed)) < n;) task(i);
+    } catch (...) {
+      fatal[w] = std::current_exception();
+      next.store(n, std::memory_order_relaxed);
+    }
+  };
+  std::vector<std::thread> pool;
+  pool.reserve(k - 1);
+  for (std::size_t w = 1; w < k; ++w) pool.emplace_back(work, w);
+  work(0);
+  for (auto& th : pool) th.join();
+  for (const auto& e : fatal)
+    if (e) std::rethrow_exception(e);
+}
 
 // Residuals (3 per transition) and optionally the Jacobian (3T x n).
 // Rows: 3 per transition (gravity direction), then 1 per whole turn in
 // `which` (its rotation about the vertical, weighted by w_heading).
+// Each transition is integrated on its own and writes only its own rows, so
+// the transitions run in parallel (pb.threads) with results bit-identical to
+// one thread.
 void Evaluate(const Problem& pb, const Matrix3d& M, const Vector3d& b, const std::vector<std::size_t>& which,
               VectorXd* r, MatrixXd* J, std::vector<Eigen::RowVectorXd>* heading_rows = nullptr) {
-  Eigen::Index turns = 0;
-  for (std::size_t k : which) turns += pb.tr[k].whole_turns > 0;
-  r->resize(3 * static_cast<Eigen::Index>(which.size()) + turns);
-  if (J) J->setZero(r->size(), pb.n);
+  std::vector<Eigen::Index> hrows(which.size(), -1);  // each whole turn's heading row
   Eigen::Index hrow = 3 * static_cast<Eigen::Index>(which.size());
+  std::size_t steps = 0;
   for (std::size_t w = 0; w < which.size(); ++w) {
+    if (pb.tr[which[w]].whole_turns > 0) hrows[w] = hrow++;
+    steps += pb.tr[which[w]].to - pb.tr[which[w]].from;
+  }
+  r->resize(hrow);
+  if (J) J->setZero(r->size(), pb.n);
+  std::vector<Eigen::RowVectorXd> rows(heading_rows ? which.size() : 0);
+  auto one = [&](std::size_t w) {
     const Transition& T = pb.tr[which[w]];
     Eigen::Matrix<double, 3, 12> S = Eigen::Matrix<double, 3, 12>::Zero();
-    const Matrix3d R = Integrate(*pb.rec, T.from, T.to, M, pb.local_bias ? T.b0 : b, pb.local_bias ? T.b1 : b,
+    const Vector3d* y = T.gyro.empty() ? &pb.rec->gyro[T.from] : T.gyro.data();
+    const Matrix3d R = Integrate(*pb.rec, y, T.from, T.to, M, pb.local_bias ? T.b0 : b, pb.local_bias ? T.b1 : b,
                                  J != nullptr || heading_rows != nullptr,
                                  [&](const Matrix3d& Rj, const Matrix3d& jr, double dt, const Vector3d& yb) {
                                    if (!J && !heading_rows) return;
@@ -138,15 +186,20 @@ void Evaluate(const Problem& pb, const Matrix3d& M, const Vector3d& b, const std
       // N x 360 deg is the identity: what is left is the miss, seen by gravity
       // except about the vertical, where it is known to turn_heading_sd.
       const Vector3d phi = LogSO3(R);
-      (*r)(hrow) = pb.w_heading * T.v0.dot(phi);
+      (*r)(hrows[w]) = pb.w_heading * T.v0.dot(phi);
       if (J || heading_rows) {
         const Eigen::RowVectorXd row = T.v0.transpose() * JrInv(phi) * R.transpose() * S.leftCols(pb.n);
-        if (J) J->row(hrow) = pb.w_heading * row;
-        if (heading_rows) heading_rows->push_back(row);
+        if (J) J->row(hrows[w]) = pb.w_heading * row;
+        if (heading_rows) rows[w] = row;
       }
-      ++hrow;
     }
-  }
+  };
+  // Threads only for work that pays for starting them (about 1 ms of steps each).
+  const unsigned threads = static_cast<unsigned>(std::min<std::size_t>(pb.threads, 1 + steps / 4096));
+  ParallelFor(which.size(), threads, one);
+  if (heading_rows)
+    for (std::size_t w = 0; w < which.size(); ++w)
+      if (hrows[w] >= 0) heading_rows->push_back(std::move(rows[w]));
 }
 
 double Cost(const Problem& pb, const Matrix3d& M, const Vector3d& b, const std::vector<std::size_t>& which) {
@@ -171,29 +224,28 @@ VectorXd Reported(const VectorXd& p, const Vector3d& b_fixed, bool fit_bias) {
   return q;
 }
 
-// The recording with the gyro channel moved earlier by tau (s): gyro sample j
+// The gyro samples [from, to] of `rec` moved earlier by tau (s): sample j
 // becomes the gyro at t_j + tau, linear between samples (held at the ends).
-// A gyro that lags the accelerometers by tau is aligned by it.
-Recording ShiftGyro(const Recording& rec, double tau) {
-  // Time and accelerometers are viewed (rec outlives the result), only the gyro is new.
-  Recording out;
-  out.t = SampleColumn<double>::View(rec.t.data(), rec.size(), nullptr);
-  out.accel = SampleColumn<Eigen::Vector3d>::View(rec.accel.data(), rec.size(), nullptr);
-  out.gyro.resize(rec.size());
+// A gyro that lags the accelerometers by tau is aligned by it. Only the span
+// is made: the recording is not copied.
+std::vector<Vector3d> ShiftGyro(const Recording& rec, std::size_t from, std::size_t to, double tau) {
   const auto& t = rec.t;
   const std::size_t n = rec.size();
-  std::size_t k = 0;
-  for (std::size_t j = 0; j < n; ++j) {
+  std::vector<Vector3d> out(to - from + 1);
+  // The last sample at or before t_from + tau, then walked along as j grows.
+  std::size_t k = static_cast<std::size_t>(std::upper_bound(t.begin(), t.end(), t[from] + tau) - t.begin());
+  k = k > 0 ? k - 1 : 0;
+  for (std::size_t j = from; j <= to; ++j) {
     const double tj = t[j] + tau;
     while (k + 1 < n && t[k + 1] <= tj) ++k;
     while (k > 0 && t[k] > tj) --k;
     if (tj <= t[0]) {
-      out.gyro[j] = rec.gyro[0];
+      out[j - from] = rec.gyro[0];
     } else if (k + 1 >= n) {
-      out.gyro[j] = rec.gyro[n - 1];
+      out[j - from] = rec.gyro[n - 1];
     } else {
       const double x = (tj - t[k]) / (t[k + 1] - t[k]);
-      out.gyro[j] = rec.gyro[k] + x * (rec.gyro[k + 1] - rec.gyro[k]);
+      out[j - from] = rec.gyro[k] + x * (rec.gyro[k + 1] - rec.gyro[k]);
     }
   }
   return out;
@@ -358,6 +410,7 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
   pb.fit_bias = o.bias == GyroBiasMode::kFit;
   pb.local_bias = o.bias == GyroBiasMode::kRestInterpolated;
   pb.n = pb.fit_bias ? 12 : 9;
+  pb.threads = o.threads > 0 ? o.threads : std::clamp(std::thread::hardware_concurrency(), 1u, 8u);
   const bool fit_bias = pb.fit_bias;
 
   // Bias from the rest periods: sample-weighted mean of the gyro outputs.
@@ -497,6 +550,7 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
     if (fit_bias) big_step = std::max(big_step, step.segment<3>(9).cwiseAbs().maxCoeff() * ms);
     return big_step;
   };
+  lsq.jacobian_with_trial = true;  // most steps are accepted: one integration per step, not two
   LevenbergMarquardtOptions lo;
   lo.max_iterations = o.max_iterations;
   lo.step_tolerance = o.tolerance;
@@ -643,10 +697,11 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
     std::nth_element(dts.begin(), dts.begin() + static_cast<long>(dts.size() / 2), dts.end());
     const double h = dts[dts.size() / 2];
     VectorXd rp, rm;
-    const Recording ahead = ShiftGyro(rec, h), behind = ShiftGyro(rec, -h);
     Problem pp = pb, pm = pb;
-    pp.rec = &ahead;
-    pm.rec = &behind;
+    for (std::size_t k = 0; k < pb.tr.size(); ++k) {
+      pp.tr[k].gyro = ShiftGyro(rec, pb.tr[k].from, pb.tr[k].to, h);
+      pm.tr[k].gyro = ShiftGyro(rec, pb.tr[k].from, pb.tr[k].to, -h);
+    }
     Evaluate(pp, M, b, all, &rp, nullptr);
     Evaluate(pm, M, b, all, &rm, nullptr);
     const VectorXd jt = (rp - rm) / (2 * h);

@@ -314,3 +314,65 @@ TEST(RotationIntegration, DISABLED_RecoversTheGyroGSensitivityOfSimulatedPosesWi
 
 }  // namespace
 }  // namespace strapcal
+
+namespace strapcal {
+namespace {
+
+// Each transition is integrated on its own thread's share and writes only its
+// own rows, so any number of threads gives the single-thread fit bit for bit:
+// on the Xsens pair (37 motions, ~35,000 steps), with the interpolated and the
+// fitted bias, g-sensitivity through the motions, and whole-turn rows.
+TEST(RotationIntegration, GivesTheSameFitWithAnyNumberOfThreads) {
+  const Recording rec = ReadRecording({kXsensAcc, kXsensGyro}, {});
+  const double g = 9.81744;
+  StaticDetectorOptions o;
+  o.init_s = 50;
+  o.reference = g;
+  const StaticDetection d = DetectStatic(rec, o);
+  std::vector<PositionMean> means;
+  for (const auto& iv : d.intervals) means.push_back(iv.mean);
+  NormOptions no;
+  no.model = NormModel::kM9;
+  const TriadCalibration acc = NormLM(Sensor::kAccel, means, g, EllipsoidPrior(Sensor::kAccel, means, g), no);
+  for (int variant = 0; variant < 3; ++variant) {
+    RotationIntegrationOptions ro;
+    if (variant == 1) {
+      ro.bias = GyroBiasMode::kFit;
+      ro.g_sensitivity_counts = Eigen::Matrix3d::Constant(0.3);
+    }
+    if (variant == 2) {
+      // Whole-turn rows on two transitions (not real turns here: only the arithmetic is compared).
+      ro.whole_turns.assign(d.intervals.size() - 1, 0);
+      ro.whole_turns[3] = ro.whole_turns[10] = 1;
+    }
+    ro.threads = 1;
+    const TriadCalibration one = RotationIntegrationGyro(rec, d.intervals, acc, ro);
+    for (unsigned threads : {2u, 3u, 8u}) {
+      SCOPED_TRACE(fmt::format("variant {}, {} threads", variant, threads));
+      ro.threads = threads;
+      const TriadCalibration many = RotationIntegrationGyro(rec, d.intervals, acc, ro);
+      EXPECT_EQ(many.status, one.status);
+      EXPECT_EQ(many.iterations, one.iterations);
+      EXPECT_EQ(many.termination, one.termination);
+      for (int i = 0; i < 3; ++i) {
+        EXPECT_EQ(many.scale_factor(i), one.scale_factor(i));
+        EXPECT_EQ(many.bias(i), one.bias(i));
+        EXPECT_EQ(many.scale_factor_sd(i), one.scale_factor_sd(i));
+      }
+      EXPECT_EQ(*many.misalignment, *one.misalignment);
+      EXPECT_EQ(many.covariance, one.covariance);
+      EXPECT_EQ(many.time_offset_s, one.time_offset_s);
+      ASSERT_EQ(many.residuals.size(), one.residuals.size());
+      for (std::size_t k = 0; k < one.residuals.size(); ++k) EXPECT_EQ(many.residuals[k].norm_after, one.residuals[k].norm_after);
+      ASSERT_EQ(many.turns.size(), one.turns.size());
+      for (std::size_t k = 0; k < one.turns.size(); ++k) {
+        EXPECT_EQ(many.turns[k].angle_rad, one.turns[k].angle_rad);
+        EXPECT_EQ(many.turns[k].angle_sd_rad, one.turns[k].angle_sd_rad);
+      }
+    }
+    if (variant == 2) EXPECT_EQ(one.turns.size(), 2u);
+  }
+}
+
+}  // namespace
+}  // namespace strapcal

@@ -51,6 +51,11 @@ struct LeastSquaresProblem {
   std::function<std::string(const Eigen::VectorXd& x)> at_roundoff;
   /// Optional: called after every accepted step (a trace of the iterations).
   std::function<void(const Eigen::VectorXd& x_old, const Eigen::VectorXd& x_new)> accepted;
+  /// Evaluate the Jacobian with every trial's residuals and keep it when the
+  /// step is accepted, instead of evaluating again at the accepted point: one
+  /// evaluation per accepted step instead of two, the same iterates. Pays
+  /// when r and J share most of their work and most steps are accepted.
+  bool jacobian_with_trial = false;
 };
 
 /// How a run ended.

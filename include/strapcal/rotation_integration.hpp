@@ -73,6 +73,10 @@ struct RotationIntegrationOptions {
   /// then follows G (f(t) - f interpolated between the rests), f the
   /// calibrated specific force at each sample.
   std::optional<Eigen::Matrix3d> g_sensitivity_counts;
+  /// Threads integrating the transitions (each on its own; the result does
+  /// not depend on it, bit for bit): 0 = one per core, at most 8. Small
+  /// problems (under ~4000 samples of motion per thread) use fewer.
+  unsigned threads = 0;
   std::string Validate() const;   ///< empty when valid
 };
 
