@@ -18,7 +18,6 @@
 #include <string>
 #include <vector>
 
-#include "strapcal/calibrate.hpp"
 #include "strapcal/norm_calibration.hpp"
 #include "strapcal/reader.hpp"
 #include "strapcal/static_detector.hpp"
@@ -44,7 +43,8 @@ std::vector<StaticInterval> CheckIntervals(const Recording& rec, double g) {
 }
 
 std::vector<Rest> FitRests(const Recording& rec, const std::vector<StaticInterval>& check, double g, double trim_s) {
-  StaticDetectorOptions o = CalibrateOptions().detector;
+  StaticDetectorOptions o;  // as RotationIntegration.XsensBeatsImuTkOnAccelNormAndGyroResidual
+  o.init_s = 50;
   o.reference = g;
   o.trim_s = trim_s;
   std::vector<Rest> out;

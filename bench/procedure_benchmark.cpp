@@ -2,12 +2,16 @@
 // options.procedure): detection, recognition and both triads, on a 146 s
 // 100 Hz simulated Ferraris recording and on the imu_tk Xsens pair. Baseline
 // from the same run: static detection alone on the same recordings.
+// The gyro fit by rotation integration alone on the Xsens rests, by thread
+// count (Arg; 1 is the baseline), wall and CPU time of all threads.
 // Run: build/bench/procedure_benchmark [XSENS_DIR]  (default build/test_data/imu_tk_xsens)
 #include <benchmark/benchmark.h>
 
 #include <filesystem>
 
 #include "strapcal/calibrate.hpp"
+#include "strapcal/norm_calibration.hpp"
+#include "strapcal/rotation_integration.hpp"
 #include "strapcal/reader.hpp"
 #include "strapcal/simulator.hpp"
 
@@ -73,8 +77,28 @@ void BM_CalibrateXsens(benchmark::State& st) {
   for (auto _ : st) benchmark::DoNotOptimize(Calibrate(*Xsens(), o));
 }
 
+void BM_RotationIntegrationXsens(benchmark::State& st) {
+  if (!Xsens()) return st.SkipWithError("run from the build directory (needs test_data/imu_tk_xsens)");
+  static const auto fixture = [] {
+    StaticDetectorOptions d;
+    d.init_s = 50;
+    d.reference = 9.81744;
+    const StaticDetection det = DetectStatic(*Xsens(), d);
+    std::vector<PositionMean> means;
+    for (const auto& iv : det.intervals) means.push_back(iv.mean);
+    NormOptions no;
+    no.model = NormModel::kM9;
+    return std::make_pair(det.intervals, NormLM(Sensor::kAccel, means, 9.81744,
+                                                EllipsoidPrior(Sensor::kAccel, means, 9.81744), no));
+  }();
+  RotationIntegrationOptions o;
+  o.threads = static_cast<unsigned>(st.range(0));
+  for (auto _ : st) benchmark::DoNotOptimize(RotationIntegrationGyro(*Xsens(), fixture.first, fixture.second, o));
+}
+
 }  // namespace
 
+BENCHMARK(BM_RotationIntegrationXsens)->Arg(1)->Arg(2)->MeasureProcessCPUTime()->UseRealTime()->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DetectFerraris)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_CalibrateFerraris)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_DetectXsens)->Unit(benchmark::kMillisecond);
