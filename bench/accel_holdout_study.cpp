@@ -18,6 +18,7 @@
 #include <string>
 #include <vector>
 
+#include "strapcal/error.hpp"
 #include "strapcal/norm_calibration.hpp"
 #include "strapcal/reader.hpp"
 #include "strapcal/static_detector.hpp"
@@ -67,8 +68,10 @@ TriadCalibration Fit(std::vector<PositionMean> means, double g, NormModel model,
                      const std::function<double(double)>& weight) {
   NormOptions no;
   no.model = model;
+  no.accept_weak_design = true;  // half the rests of one recording: weak for some terms, solved all the same
   const std::vector<PositionMean> base = means;
   TriadCalibration c = NormLM(Sensor::kAccel, means, g, EllipsoidPrior(Sensor::kAccel, means, g), no);
+  if (!c.converged()) std::printf("  (fit on %zu rests: %s)\n", base.size(), c.message.substr(0, 100).c_str());
   if (!weight) return c;
   for (int it = 0; it < 20; ++it) {
     std::vector<double> e, a;
@@ -130,8 +133,15 @@ int main(int argc, char** argv) {
   for (int k = 0; k < n; ++k) (k % 2 ? odd : even).push_back(k), (k < n / 2 ? first : second).push_back(k);
   std::printf("%-22s %10s | %10s %10s %10s | %10s %10s %10s\n", "variant (m/s^2)", "all, in", "even->odd",
               "odd->even", "interl.", "1st->2nd", "2nd->1st", "in time");
+  std::setvbuf(stdout, nullptr, _IONBF, 0);
   for (const Variant& v : variants) {
-    std::vector<Rest> rests = FitRests(rec, check, g, v.trim_s);
+    std::vector<Rest> rests;
+    try {
+      rests = FitRests(rec, check, g, v.trim_s);
+    } catch (const Error& e) {
+      std::printf("%-22s detection failed: %.80s\n", v.name.c_str(), e.what());
+      continue;
+    }
     if (v.equal) {
       std::vector<double> s;
       for (const auto& r : rests) s.push_back(r.mean.accel_sem.norm());
