@@ -27,14 +27,37 @@ struct Args {
   bool force = false, accept_weak_design = false, keep_unconverged = false, quiet = false, brief = false;
   ReaderArgs reader;
   StaticDetectorOptions det;
+  SystematicOptions sys;  // --method systematic
+  std::string sys_samples = "rates", sys_frame = "accelerometers";
 };
+
+// --method systematic: each flag's value against its range and unit (exit 2
+// naming the flag), before the library checks the options themselves.
+void CheckSystematicFlags(const Args& a) {
+  struct Range {
+    const char* flag;
+    double v, lo, hi;
+    bool lo_open;
+    const char* unit;
+  };
+  const Range ranges[] = {{"--zupt-interval-s", a.sys.zupt_interval_s, 0, 60, true, "s"},
+                          {"--rest-trim-s", a.sys.trim_s, 0, 60, false, "s"},
+                          {"--min-rest-s", a.sys.min_rest_s, 0, 600, false, "s"},
+                          {"--max-passes", static_cast<double>(a.sys.max_passes), 1, 100, false, "1"},
+                          {"--zupt-noise-mps", a.sys.zupt_noise_mps, 0, 1, false, "m/s"},
+                          {"--max-sigma-ratio", a.sys.max_sigma_ratio, 0, 1, true, "1"}};
+  for (const Range& r : ranges)
+    if (!(r.lo_open ? r.v > r.lo : r.v >= r.lo) || !(r.v <= r.hi))
+      throw UsageError(fmt::format("invalid option: {} = {} ({}); expected {} {:g} and at most {:g}", r.flag, r.v,
+                                   r.unit, r.lo_open ? "more than" : "at least", r.lo, r.hi));
+}
 
 CalibrateOptions Options(const Args& a) {
   CalibrateOptions o;
   const bool session = !a.session.empty() || IsSessionInput(a.inputs);
   if (a.method.empty() && a.procedure.empty() && session)
     throw UsageError("a session needs --method (norm-iterative, norm-lm, tilt-aided, rate, known-attitude, "
-                     "six-position, pos24)");
+                     "six-position, pos24, systematic)");
   if (!a.method.empty()) o.method = ParseMethod(a.method);
   // A recording alone, with neither: the procedure it holds decides (--procedure auto); an
   // explicit --method without --procedure keeps the detected-rests path of before.
@@ -60,6 +83,12 @@ CalibrateOptions Options(const Args& a) {
   o.latitude_deg = a.latitude;
   o.height_m = a.height;
   o.detector = a.det;
+  if (o.method == Method::kSystematic) {
+    CheckSystematicFlags(a);
+    o.systematic = a.sys;
+    o.systematic.samples = ParseSampleOutput(a.sys_samples);
+    o.systematic.frame = ParseSystematicFrame(a.sys_frame);
+  }
   if (!a.accel_calibration.empty()) {
     const CalibrationResult prev = LoadCalibration(a.accel_calibration);
     o.accel_calibration = UsableTriad(prev, Sensor::kAccel, a.accel_calibration, "--accel-calibration");
@@ -112,7 +141,7 @@ void AddCalibrate(CLI::App& app) {
   cmd->add_option("--session", a->session,
                   "The positions and rotations of the recording(s) given (session.json, docs/session.md): no detection");
   cmd->add_option("--method,-m", a->method,
-                  "norm-iterative, norm-lm, tilt-aided, rate, known-attitude, six-position, pos24; required with a "
+                  "norm-iterative, norm-lm, tilt-aided, rate, known-attitude, six-position, pos24, systematic; required with a "
                   "session. A recording without --method is calibrated by --procedure auto; with --method and no "
                   "--procedure, by the method on its detected rests (default norm-lm where a procedure uses a norm "
                   "method)");
@@ -170,6 +199,40 @@ void AddCalibrate(CLI::App& app) {
   cmd->add_option("--report-failure", a->failure_out,
                   "When the calibration fails, write this failure record (JSON) for strapcal report; "
                   "the exit code stays that of the error");
+  cmd->add_option("--samples", a->sys_samples,
+                  "Method systematic: what the recording holds: rates (instantaneous outputs, counts) or increments "
+                  "(their integral over each sample interval, counts*s; strapcal's imu.csv then names its columns "
+                  "dtheta_x..dv_z)")
+      ->check(CLI::IsMember({"rates", "increments"}))
+      ->capture_default_str();
+  cmd->add_option("--frame", a->sys_frame,
+                  "Method systematic: the triad that defines the body frame (its misalignment is lower triangular): "
+                  "accelerometers or gyros")
+      ->check(CLI::IsMember({"accelerometers", "gyros"}))
+      ->capture_default_str();
+  cmd->add_flag("--second-order", a->sys.second_order, "Method systematic: also estimate the accelerometer second-order terms K2");
+  cmd->add_option("--zupt-interval-s", a->sys.zupt_interval_s,
+                  "Method systematic: zero-velocity updates at rest every this long, and the longest covariance step "
+                  "(s, more than 0, at most 60)")
+      ->capture_default_str();
+  cmd->add_option("--rest-trim-s", a->sys.trim_s,
+                  "Method systematic: time dropped at each end of a rest before its updates (s, 0 to 60)")
+      ->capture_default_str();
+  cmd->add_option("--min-rest-s", a->sys.min_rest_s,
+                  "Method systematic: rests shorter than this after trimming are not used (s, 0 to 600)")
+      ->capture_default_str();
+  cmd->add_option("--max-passes", a->sys.max_passes,
+                  "Method systematic: passes of the filter over the whole sequence (1 to 100)")
+      ->capture_default_str();
+  cmd->add_option("--zupt-noise-mps", a->sys.zupt_noise_mps,
+                  "Method systematic: zero-velocity measurement noise (m/s, 0 to 1; 0: from the accelerometer "
+                  "quantization of the prior)")
+      ->capture_default_str();
+  cmd->add_option("--max-sigma-ratio", a->sys.max_sigma_ratio,
+                  "Method systematic: a term whose 1-sigma after the first pass is above this fraction of its prior "
+                  "1-sigma is not determined by the sequence, and the calibration is refused naming it (1, more than "
+                  "0, at most 1; 1 accepts terms that stay at the prior)")
+      ->capture_default_str();
   AddReaderOptions(cmd, &a->reader);
   AddDetectorOptions(cmd, &a->det);
   cmd->callback([a, cmd] {

@@ -69,6 +69,24 @@ void RefuseUnusedCalibrateOptions(const CLI::App& cmd, const CalibrateOptions& o
                 "it trims a session's windows; the rests of a recording without a session are found by static "
                 "detection (--edge-trim trims them)");
   }
+  const std::initializer_list<const char*> kSystematicFlags = {
+      "--samples", "--frame", "--second-order", "--zupt-interval-s", "--rest-trim-s", "--min-rest-s", "--max-passes",
+      "--zupt-noise-mps", "--max-sigma-ratio"};
+  if (o.method == Method::kSystematic) {
+    RefuseGiven(cmd, !detected, {"--trim"}, "method systematic uses each static window whole, less --rest-trim-s at each end");
+    RefuseGiven(cmd, detected, {"--init", "--min-intervals"},
+                "method systematic detects rests from the quietest part of the recording, and needs only a few");
+    RefuseGiven(cmd, true, {"--sensor", "--gyro-method", "--gyro-bias", "--accel-calibration"},
+                "method systematic estimates both triads together in one navigation filter");
+    RefuseGiven(cmd, true, {"--max-iterations", "--accept-weak-design"},
+                "method systematic repeats its passes up to --max-passes, and names a term the sequence does not "
+                "determine instead of solving it");
+    RefuseGiven(cmd, true, {"--position-noise", "--placement-error-deg", "--turn-heading-sd"},
+                "method systematic averages no positions and commands no attitudes: its noise comes from the prior's "
+                "noise figures");
+    return;
+  }
+  RefuseGiven(cmd, true, kSystematicFlags, fmt::format("it is an option of --method systematic, not of {}", method));
   const bool gravity_used = detected || accel || o.method == Method::kTiltAided ||
                             (rotation_integration && !o.accel_calibration);
   RefuseGiven(cmd, !gravity_used, {"--gravity"},

@@ -27,7 +27,7 @@ constexpr SensorChoice kSensorChoices[] = {SensorChoice::kAuto, SensorChoice::kG
 constexpr GyroMethod kGyroMethods[] = {GyroMethod::kAuto, GyroMethod::kMethod, GyroMethod::kRotationIntegration,
                                        GyroMethod::kNone};
 constexpr Method kMethods[] = {Method::kNormIterative, Method::kNormLM, Method::kTiltAided, Method::kRate,
-                               Method::kKnownAttitude, Method::kSixPosition, Method::kPos24};
+                               Method::kKnownAttitude, Method::kSixPosition, Method::kPos24, Method::kSystematic};
 
 // The site of a calibration, and what of it is known.
 struct SiteInfo {
@@ -523,6 +523,7 @@ const char* ToString(Method m) {
     case Method::kKnownAttitude: return "known-attitude";
     case Method::kSixPosition: return "six-position";
     case Method::kPos24: return "pos24";
+    case Method::kSystematic: return "systematic";
   }
   return "?";
 }
@@ -615,12 +616,28 @@ std::string CalibrateOptions::Validate() const {
     return fmt::format("invalid option: turn_heading_sd = {} (deg); expected > 0", turn_heading_sd_deg);
   if (!(placement_error_deg >= 0 && placement_error_deg <= 30))
     return fmt::format("invalid option: placement_error = {} (deg); expected 0 to 30", placement_error_deg);
+  if (method == Method::kSystematic) {
+    if (const std::string e = systematic.Validate(); !e.empty()) return e;
+    if (sensor == SensorChoice::kGyro || sensor == SensorChoice::kAccel)
+      return "method systematic calibrates both triads together (each sees the other's errors); drop --sensor";
+    if (!model.empty())
+      return "method systematic has no --model (it estimates bias, scale factor and misalignment of both triads; "
+             "--second-order adds the accelerometer second-order terms); drop --model " + model;
+    if (procedure)
+      return "method systematic takes the rests of a recording from static detection; drop --procedure";
+  }
   return {};
 }
+
+namespace {
+CalibrationResult CalibrateSystematic(const Session* session, const Recording& rec, const CalibrateOptions& o,
+                                      const Prior& prior);
+}  // namespace
 
 CalibrationResult Calibrate(const Session& session, const Recording& recording, const CalibrateOptions& options,
                             const Prior& prior) {
   if (const std::string e = options.Validate(); !e.empty()) throw UsageError(e);
+  if (options.method == Method::kSystematic) return CalibrateSystematic(&session, recording, options, prior);
   CheckRecording(recording);
   Session resolved = session;  // sample windows as times, for every method alike
   ResolveWindows(&resolved, recording);
@@ -669,6 +686,60 @@ CalibrationResult CalibrateDetected(const Recording& recording, const CalibrateO
   if (prior.gyro || prior.accel) AddFlickerFloor(&run.intervals, run.spec);
   CalibrationResult r = Finish(run);
   *left_out = run.left_out;
+  return r;
+}
+}  // namespace
+
+namespace {
+// Method systematic (systematic.hpp): both triads at once by the navigation
+// filter, on the session's static windows or, without a session, on the
+// rests that static detection finds (no long first rest needed: the filter
+// aligns at the first rest of min_align_s).
+CalibrationResult CalibrateSystematic(const Session* session, const Recording& rec, const CalibrateOptions& o,
+                                      const Prior& prior) {
+  CheckRecording(rec);
+  Run run{rec, session, {}, ResolveSite(session ? session->site : std::nullopt, o), o, {}, {}, session == nullptr,
+          {}, {}, {}};
+  if (!run.site.latitude)
+    throw UsageError(fmt::format("method systematic navigates at the site and needs its latitude (the Earth rate's "
+                                 "direction, normal gravity): give --latitude DEG [--height M] [--gravity G]{}",
+                                 session ? ", or a site in the session" : ""));
+  ResolvePrior(run, session ? session->nominal : std::nullopt, prior);
+  if (!run.prior[0] || !run.prior[1])
+    throw UsageError(fmt::format("method systematic starts from the factory values and the noise figures "
+                                 "(white_noise_density, bias_instability) of both triads; {} has no {}: give --prior "
+                                 "FILE with \"gyro\" and \"accel\"{}",
+                                 run.Source().empty() ? "the input" : run.Source(),
+                                 !run.prior[0] && !run.prior[1] ? "prior" : !run.prior[0] ? "gyro prior" : "accelerometer prior",
+                                 session ? ", or nominal values in the session" : ""));
+  ImuModel pm;
+  pm.gyro = *run.prior[0];
+  pm.accel = *run.prior[1];
+  std::vector<RestWindow> rests;
+  if (session) {
+    Session resolved = *session;
+    ResolveWindows(&resolved, rec);
+    CheckSessionWindows(resolved, rec);
+    rests = RestsFromSession(resolved, rec, o.systematic.samples);
+  } else {
+    StaticDetectorOptions det = o.detector;
+    det.reference = run.site.site.gravity_mps2;
+    det.init_s = 0;
+    det.criterion_model = "stable";  // the rests' scale (rates or increments) need not fit a norm
+    det.min_intervals = std::min<std::size_t>(det.min_intervals, 3);
+    rests = RestsFromIntervals(DetectStatic(rec, det).intervals);
+  }
+  const SystematicResult sr = SystematicCalibrate(rec, rests, run.site.site, pm, o.systematic);
+  CalibrationResult r = sr.ToCalibrationResult(run.site.site, run.Source());
+  for (const auto& rest : sr.rests) r.positions.push_back(rest.label);
+  r.status = sr.converged ? CalibrationStatus::kConverged : CalibrationStatus::kNoConvergence;
+  r.message = sr.converged ? "" : fmt::format("systematic: no convergence after {} passes ({}); --max-passes allows "
+                                              "more", sr.passes, sr.termination);
+  if (sr.model_rejected)
+    r.warnings.push_back(fmt::format(
+        "the zero-velocity innovations reject the noise model: chi2 {:.1f} for {} dof (p = {:.2g}); the prior's noise "
+        "figures are too small for this IMU, or a term the filter does not estimate is present{}",
+        sr.chi2, sr.dof, sr.chi2_p_value, o.systematic.second_order ? "" : " (accelerometer second order: --second-order)"));
   return r;
 }
 }  // namespace
@@ -769,6 +840,7 @@ CalibrationResult CalibrateByProcedure(const Recording& recording, const Calibra
 
 CalibrationResult Calibrate(const Recording& recording, const CalibrateOptions& options, const Prior& prior) {
   if (const std::string e = options.Validate(); !e.empty()) throw UsageError(e);
+  if (options.method == Method::kSystematic) return CalibrateSystematic(nullptr, recording, options, prior);
   if (options.procedure) return CalibrateByProcedure(recording, options, prior);
   std::vector<std::string> left_out;
   CalibrationResult r = CalibrateDetected(recording, options, prior, &left_out);
@@ -776,12 +848,34 @@ CalibrationResult Calibrate(const Recording& recording, const CalibrateOptions& 
   return r;
 }
 
+namespace {
+// strapcal's imu.csv of increments names its columns dtheta_x..dv_z (simulate
+// --output increments): method systematic on increments reads those.
+ReaderOptions ForSamples(ReaderOptions r, const CalibrateOptions& o) {
+  if (o.method != Method::kSystematic || o.systematic.samples != SampleOutput::kIncrements) return r;
+  constexpr const char* kIncrementNames[] = {"dtheta_x", "dtheta_y", "dtheta_z", "dv_x", "dv_y", "dv_z"};
+  for (std::size_t c = 1; c < 7; ++c)
+    if (r.columns[c] == kChannelNames[c]) r.columns[c] = kIncrementNames[c - 1];
+  return r;
+}
+}  // namespace
+
 CalibrationResult CalibrateSession(const std::string& session_path, const CalibrateOptions& options,
                                    const Prior& prior, const std::optional<ReaderOptions>& reader) {
   if (const std::string e = options.Validate(); !e.empty()) throw UsageError(e);
   const Session session = LoadSession(session_path);
-  const Recording rec =
-      ReadRecording(SessionRecordingFiles(session_path, session), reader ? *reader : SessionReaderOptions(session));
+  Recording rec;
+  try {
+    rec = ReadRecording(SessionRecordingFiles(session_path, session),
+                        reader ? *reader : ForSamples(SessionReaderOptions(session), options));
+  } catch (const Error& e) {
+    // strapcal's imu.csv of increments, read as rates: say how to read it.
+    const std::string m = e.what();
+    if (options.method != Method::kSystematic || options.systematic.samples != SampleOutput::kRates ||
+        m.find("found \"t, dtheta_x") == std::string::npos)
+      throw;
+    throw Error(m + "; or, for these increments (dtheta_x..dv_z), give --samples increments", e.code());
+  }
   CalibrationResult r = Calibrate(session, rec, options, prior);
   r.source = session_path;
   return r;
@@ -822,7 +916,7 @@ CalibrationResult CalibrateInput(const std::vector<std::string>& input, const st
   }
   if (IsSessionInput(input)) {  // a session with its own recording
     std::optional<ReaderOptions> ro;
-    if (reader) ro = reader(SessionReaderOptions(LoadSession(input[0])));
+    if (reader) ro = reader(ForSamples(SessionReaderOptions(LoadSession(input[0])), options));
     return CalibrateSession(input[0], options, prior, ro);
   }
   ReadReport rep;

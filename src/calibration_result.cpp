@@ -471,6 +471,15 @@ std::string CalibrationResult::BriefReport() const {
   return s;
 }
 
+std::pair<double, std::string> StateTermEngineeringUnit(const std::string& unit) {
+  if (unit == "rad/s") return {1.0 / units::kDegPerHour, "deg/h"};
+  if (unit == "m/s^2") return {1.0 / units::kMicroG, "ug"};
+  if (unit == "1") return {1e6, "ppm"};
+  if (unit == "rad") return {1.0 / units::kArcsec, "arcsec"};
+  if (unit == "1/(m/s^2)") return {units::kStandardGravity / 1e-6, "ug/g^2"};
+  return {1.0, unit};
+}
+
 std::string CalibrationResult::FullReport() const {
   std::string s = fmt::format("strapcal calibration, method {}\n", method);
   if (!source.empty()) s += fmt::format("source: {}\n", source);
@@ -491,6 +500,17 @@ std::string CalibrationResult::FullReport() const {
                        c.label, c.whole_turns, c.angle_rad / units::kDeg, c.angle_sd_rad / units::kDeg, c.axis(0),
                        c.axis(1), c.axis(2));
   if (accel) s += TriadReport(method, *accel);
+  if (state_trace) {
+    const StateTrace& st = *state_trace;
+    s += fmt::format("filter terms ({}, value [1-sigma] prior 1-sigma; scale factors relative to the prior's):\n",
+                     st.terms.size());
+    for (std::size_t i = 0; i < st.terms.size(); ++i) {
+      const auto [f, u] = StateTermEngineeringUnit(st.units[i]);
+      const Eigen::Index k = static_cast<Eigen::Index>(i);
+      s += fmt::format("  {:<26} {:>12.4g} [{:>9.3g}] {:>9.3g} {}\n", st.terms[i], st.value(k) * f, st.sd(k) * f,
+                       st.prior_sd(k) * f, u);
+    }
+  }
   for (const std::string& w : warnings) s += "warning: " + w + "\n";
   return s;
 }
@@ -515,6 +535,22 @@ std::string ToJson(const CalibrationResult& r) {
     j["procedure"] = {{"name", r.procedure->name},          {"recognized", r.procedure->recognized},
                       {"reason", r.procedure->reason},      {"accel_method", r.procedure->accel_method},
                       {"gyro_method", r.procedure->gyro_method}, {"left_out", r.procedure->left_out}};
+  if (r.state_trace) {
+    const StateTrace& st = *r.state_trace;
+    json rows = json::array();
+    for (Eigen::Index k = 0; k < st.sd_vs_time.rows(); ++k) {
+      json row = json::array();
+      for (Eigen::Index i = 0; i < st.sd_vs_time.cols(); ++i) row.push_back(Num(st.sd_vs_time(k, i)));
+      rows.push_back(row);
+    }
+    auto vec = [](const Eigen::VectorXd& v) {
+      json a = json::array();
+      for (Eigen::Index i = 0; i < v.size(); ++i) a.push_back(Num(v(i)));
+      return a;
+    };
+    j["state_trace"] = {{"terms", st.terms}, {"units", st.units},     {"value", vec(st.value)}, {"sd", vec(st.sd)},
+                        {"prior_sd", vec(st.prior_sd)}, {"t_s", st.t_s}, {"sd_vs_time", rows}};
+  }
   return j.dump(2) + "\n";
 }
 
@@ -551,6 +587,26 @@ CalibrationResult CalibrationFromJson(const std::string& text, const std::string
     pr.gyro_method = rd.String(pj, "procedure.", "gyro_method");
     pr.left_out = rd.Strings(pj, "procedure.", "left_out");
     r.procedure = pr;
+  }
+  if (j.contains("state_trace")) {
+    const json& sj = j["state_trace"];
+    if (!sj.is_object()) rd.Fail("state_trace", "expected an object");
+    StateTrace st;
+    st.terms = rd.Strings(sj, "state_trace.", "terms");
+    st.units = rd.Strings(sj, "state_trace.", "units");
+    const int n = static_cast<int>(st.terms.size());
+    if (static_cast<int>(st.units.size()) != n)
+      rd.Fail("state_trace.units", fmt::format("expected {} units, one per term, got {}", n, st.units.size()));
+    st.value = rd.Vector(rd.Get(sj, "state_trace.", "value"), "state_trace.value", n);
+    st.sd = rd.Vector(rd.Get(sj, "state_trace.", "sd"), "state_trace.sd", n);
+    st.prior_sd = rd.Vector(rd.Get(sj, "state_trace.", "prior_sd"), "state_trace.prior_sd", n);
+    const Eigen::VectorXd t = rd.Vector(rd.Get(sj, "state_trace.", "t_s"), "state_trace.t_s");
+    st.t_s.assign(t.data(), t.data() + t.size());
+    st.sd_vs_time.resize(0, n);
+    if (t.size() > 0)
+      st.sd_vs_time = rd.Matrix(rd.Get(sj, "state_trace.", "sd_vs_time"), "state_trace.sd_vs_time",
+                                static_cast<int>(t.size()), n);
+    r.state_trace = st;
   }
   if (j.contains("status")) {
     try {

@@ -137,6 +137,83 @@ void ConvergenceCharts(const TriadCalibration& t, const std::string& who, std::v
   charts->push_back(r);
 }
 
+// A filter's state 1-sigma against time (method systematic), one chart per
+// group of terms in engineering units on a log axis, and the rms
+// zero-velocity innovation per rest (first and last pass, with the predicted).
+void StateCharts(const CalibrationResult& r, const std::string& who, std::vector<Chart>* charts) {
+  if (!r.state_trace || r.state_trace->t_s.empty()) return;
+  const StateTrace& st = *r.state_trace;
+  const char* colors[] = {"#d62728", "#2ca02c", "#1f77b4", "#ff7f0e", "#9467bd", "#8c564b"};
+  const char* groups[][2] = {{"gyro_bias_", "gyro bias"},
+                             {"gyro_scale_factor_", "gyro scale factor"},
+                             {"gyro_misalignment_", "gyro misalignment"},
+                             {"accel_bias_", "accelerometer bias"},
+                             {"accel_scale_factor_", "accelerometer scale factor"},
+                             {"accel_misalignment_", "accelerometer misalignment"},
+                             {"accel_second_order_", "accelerometer second order"}};
+  for (const auto& g : groups) {
+    const std::string prefix = g[0];
+    std::vector<std::size_t> idx;
+    for (std::size_t i = 0; i < st.terms.size(); ++i)
+      if (st.terms[i].rfind(prefix, 0) == 0) idx.push_back(i);
+    if (idx.empty()) continue;
+    const auto [f, unit] = StateTermEngineeringUnit(st.units[idx[0]]);
+    Chart c("state", fmt::format("{}: {} 1-sigma", who, g[1]), "time (s)", fmt::format("1-sigma ({})", unit));
+    c.X(st.t_s);
+    for (std::size_t k = 0; k < idx.size(); ++k) {
+      std::vector<double> y;
+      for (Eigen::Index row = 0; row < st.sd_vs_time.rows(); ++row)
+        y.push_back(st.sd_vs_time(row, static_cast<Eigen::Index>(idx[k])) * f);
+      c.Series(st.terms[idx[k]].substr(prefix.size()), colors[k % 6], "line", y);
+    }
+    c.j["y"]["log"] = true;
+    charts->push_back(c);
+  }
+  const std::optional<TriadCalibration>& t = r.gyro ? r.gyro : r.accel;
+  if (!t || t->residuals.empty()) return;
+  std::vector<double> x, first, last, predicted;
+  json ticks = json::array();
+  for (std::size_t i = 0; i < t->residuals.size(); ++i) {
+    const PositionResidual& p = t->residuals[i];
+    x.push_back(static_cast<double>(i));
+    ticks.push_back(p.label);
+    first.push_back(p.norm_before * 1e3);
+    last.push_back(p.norm_after * 1e3);
+    predicted.push_back(p.sigma * 1e3);
+  }
+  Chart c("state", fmt::format("{}: rms zero-velocity innovation per rest", who), "rest", "rms innovation (mm/s)");
+  c.X(x);
+  c.Series("first pass", "#d62728", "points", first);
+  c.Series("last pass", "#1f77b4", "points", last);
+  c.Series("predicted 1-sigma", "#999", "line", predicted);
+  c.j["x"]["ticks"] = ticks;
+  c.j["y"]["log"] = true;
+  charts->push_back(c);
+}
+
+// The terms of a filter with their 1-sigma, in engineering units.
+std::string StateTermsHtml(const CalibrationResult& r, const std::string& who) {
+  if (!r.state_trace) return "";
+  const StateTrace& st = *r.state_trace;
+  std::string h = fmt::format("<h3>{}: {} filter terms</h3>\n<table class=\"terms\" id=\"terms-{}\">\n"
+                              "<tr><th>term</th><th>estimate</th><th>1-sigma</th><th>prior 1-sigma</th><th>unit</th></tr>\n",
+                              Esc(who), st.terms.size(), Esc(who));
+  for (std::size_t i = 0; i < st.terms.size(); ++i) {
+    const auto [f, unit] = StateTermEngineeringUnit(st.units[i]);
+    const Eigen::Index k = static_cast<Eigen::Index>(i);
+    h += fmt::format("<tr><td>{}</td><td>{:.4g}</td><td>{:.3g}</td><td>{:.3g}</td><td>{}</td></tr>\n", Esc(st.terms[i]),
+                     st.value(k) * f, st.sd(k) * f, st.prior_sd(k) * f, Esc(unit));
+  }
+  const std::optional<TriadCalibration>& t = r.gyro ? r.gyro : r.accel;
+  h += "</table>\n";
+  if (t)
+    h += fmt::format("<p class=\"note\">Scale factors relative to the prior's. Zero-velocity innovations: chi2 {:.4g} "
+                     "with {} dof, p = {:.3g}: {}.</p>\n",
+                     t->chi2, t->dof, t->chi2_p_value,
+                     t->model_rejected ? "the noise model is rejected (above the 99 % quantile)" : "consistent with the noise model");
+  return h;
+}
+
 void ResidualCharts(const TriadCalibration& t, const std::string& who, std::vector<Chart>* charts) {
   if (t.residuals.empty()) return;
   const double k = SmallUnit(t.sensor);
@@ -380,6 +457,7 @@ constexpr const char* kStyle = R"css(
 body{font:14px/1.4 system-ui,sans-serif;margin:1.5em auto;max-width:1200px;padding:0 1em;color:#222}
 h1{font-size:1.6em}h2{border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:1.6em}
 table.kv td{padding:.1em .8em .1em 0;vertical-align:top}table.kv td:first-child{color:#555}
+table.terms{border-collapse:collapse;font-size:.9em}table.terms td,table.terms th{padding:.1em .7em;text-align:right}table.terms td:first-child{text-align:left}
 pre{background:#f6f6f6;padding:.6em;overflow-x:auto;font-size:12px}
 .verdict{font-size:1.1em;padding:.5em .8em;border-left:5px solid #2ca02c;background:#f0f8f0}
 .verdict.bad{border-color:#d62728;background:#fbeeee}
@@ -533,12 +611,14 @@ std::string ReportHtml(const ReportInput& in, const ReportOptions& o, ReportStat
   std::vector<Chart> charts;
   std::string imu_name = in.truth ? in.truth->name : "";
   for (const auto& dir : in.sessions) RecordingCharts(dir, o, &charts, &st, &imu_name);
+  // A filter's passes and innovations are drawn by StateCharts, not as an estimator's iterations and norms.
   for (std::size_t i = 0; i < in.results.size(); ++i)
     for (const auto& t : {in.results[i].gyro, in.results[i].accel})
-      if (t) ConvergenceCharts(*t, labels[i], &charts);
+      if (t && !in.results[i].state_trace) ConvergenceCharts(*t, labels[i], &charts);
   for (std::size_t i = 0; i < in.results.size(); ++i)
     for (const auto& t : {in.results[i].gyro, in.results[i].accel})
-      if (t) ResidualCharts(*t, labels[i], &charts);
+      if (t && !in.results[i].state_trace) ResidualCharts(*t, labels[i], &charts);
+  for (std::size_t i = 0; i < in.results.size(); ++i) StateCharts(in.results[i], labels[i], &charts);
   std::optional<Comparison> cmp;
   std::string cmp_error;
   if (!in.results.empty()) {
@@ -696,6 +776,13 @@ std::string ReportHtml(const ReportInput& in, const ReportOptions& o, ReportStat
                   std::string("<p class=\"note\">Each method's estimate minus ") +
                       (cmp && cmp->has_truth ? "the truth" : "the first result") +
                       "; bars are its own 1 sigma. Dashed line: zero.</p>\n");
+  std::string terms_html;
+  for (std::size_t i = 0; i < in.results.size(); ++i) terms_html += StateTermsHtml(in.results[i], labels[i]);
+  if (!terms_html.empty()) h += "<h2>Filter terms</h2>\n" + terms_html;
+  h += Chart2Html(charts, "state", "State 1-sigma against time (systematic calibration)",
+                  "<p class=\"note\">The 1-sigma of each filter term along the sequence (last pass), log axis: each "
+                  "falls when a rotation or a rest shows it. Last chart: rms zero-velocity innovation at each rest, "
+                  "first and last pass, against its predicted 1-sigma.</p>\n");
   h += Chart2Html(charts, "convergence", "Convergence (the paper's Figs. 7 and 8)",
                   "<p class=\"note\">lambda -> 1 and mu -> 0 as the estimate settles; rms of the norm error on a "
                   "log axis.</p>\n");

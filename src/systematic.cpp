@@ -1171,8 +1171,8 @@ SystematicResult SystematicCalibrate(const Recording& rec, const std::vector<Res
       }
       if (count > 0)
         throw Error(fmt::format("systematic: the sequence does not determine {} term{}: {}. Add that motion to the "
-                                "sequence (or accept estimates that stay at the prior with max_sigma_ratio = 1; it "
-                                "is {:g})",
+                                "sequence (or accept estimates that stay at the prior with max_sigma_ratio = 1, "
+                                "--max-sigma-ratio 1; it is {:g})",
                                 count, count > 1 ? "s" : "", list, o.max_sigma_ratio));
       if (po.heading_unseen)
         res.warnings.push_back("the gyros cannot see the horizontal Earth rate at the alignment rest: the initial "
@@ -1398,6 +1398,21 @@ CalibrationResult SystematicResult::ToCalibrationResult(const Site& site, const 
     c.model_rejected = model_rejected;
     (gyro ? out.gyro : out.accel) = c;
   }
+  StateTrace st;
+  const int n = static_cast<int>(terms.size());
+  st.value.resize(n);
+  st.sd.resize(n);
+  st.prior_sd.resize(n);
+  for (int i = 0; i < n; ++i) {
+    st.terms.push_back(terms[i].name);
+    st.units.push_back(terms[i].unit);
+    st.value(i) = terms[i].value;
+    st.sd(i) = terms[i].sd;
+    st.prior_sd(i) = terms[i].prior_sd;
+  }
+  st.t_s = trace_t_s;
+  st.sd_vs_time = trace_sd;
+  out.state_trace = std::move(st);
   return out;
 }
 

@@ -44,6 +44,7 @@
 #include "strapcal/sensor_model.hpp"
 #include "strapcal/session.hpp"
 #include "strapcal/static_detector.hpp"
+#include "strapcal/systematic.hpp"
 
 namespace strapcal {
 
@@ -56,6 +57,7 @@ enum class Method {
   kKnownAttitude,  ///< "known-attitude": least squares with the commanded attitudes
   kSixPosition,    ///< "six-position": known-attitude on exactly 6 positions
   kPos24,          ///< "pos24": known-attitude on exactly 24 positions
+  kSystematic,     ///< "systematic": a navigation Kalman filter through the rotations between rests (systematic.hpp)
 };
 const char* ToString(Method m);
 /// Parses the words of ToString; throws UsageError listing them.
@@ -151,6 +153,15 @@ struct CalibrateOptions {
   /// tilt-aided and known-attitude methods (mean_covariance.hpp). Correlated
   /// needs the prior's noise figures; without them the positions stay independent.
   PositionNoise position_noise = PositionNoise::kCorrelated;
+  /// --method systematic: the filter's options (systematic.hpp; flags
+  /// --samples, --frame, --second-order, --zupt-interval-s, --rest-trim-s,
+  /// --min-rest-s, --max-passes, --zupt-noise-mps). It calibrates both
+  /// triads at once on the session's static windows (used whole: the
+  /// filter trims them by systematic.trim_s) or on the detected rests, and
+  /// needs a prior with the noise figures of both triads (the session's
+  /// nominal values or --prior) and the latitude. Its result carries the
+  /// state_trace; the triads' chi2 is that of the zero-velocity innovations.
+  SystematicOptions systematic;
   /// Empty when valid, else e.g. "invalid option: trim = -1 (s); expected >= 0".
   std::string Validate() const;
 };

@@ -8,6 +8,7 @@
 #include <Eigen/Core>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "strapcal/earth.hpp"
@@ -140,6 +141,22 @@ struct ProcedureReport {
   std::vector<std::string> left_out;
 };
 
+/// The terms of a filter (systematic calibration, systematic.hpp) and the
+/// 1-sigma of each against time, for the report's charts and tables.
+struct StateTrace {
+  std::vector<std::string> terms;  ///< "gyro_bias_x", "accel_misalignment_yx", ...
+  /// Unit of each term's value and sd: "rad/s" | "m/s^2" (bias), "1" (scale
+  /// factor relative to the prior's), "rad" (misalignment), "1/(m/s^2)" (second order).
+  std::vector<std::string> units;
+  Eigen::VectorXd value, sd, prior_sd;  ///< final estimate, its 1-sigma, the prior 1-sigma (terms' units)
+  std::vector<double> t_s;              ///< times of the trace (s)
+  Eigen::MatrixXd sd_vs_time;           ///< 1-sigma: one row per t_s, one column per term (terms' units)
+};
+/// The engineering unit of a StateTrace unit as (factor, name), value in it =
+/// value * factor: rad/s -> deg/h, m/s^2 -> ug, 1 -> ppm, rad -> arcsec,
+/// 1/(m/s^2) -> ug/g^2; any other unit stays as it is (1, unit).
+std::pair<double, std::string> StateTermEngineeringUnit(const std::string& unit);
+
 /// Result of a calibration run, both triads optional.
 struct CalibrationResult {
   std::string method;                   ///< "norm-iterative", "norm-lm", "tilt-aided", "rate", ...
@@ -154,6 +171,7 @@ struct CalibrationResult {
   std::string message = "Calibrate() was not called.";
   std::vector<std::string> positions;   ///< labels of the static windows used, in order
   std::optional<ProcedureReport> procedure;  ///< recordings calibrated by procedure (CalibrateOptions::procedure)
+  std::optional<StateTrace> state_trace;     ///< method systematic: its terms and their 1-sigma against time
 
   /// One line per triad, like Ceres' BriefReport.
   std::string BriefReport() const;
