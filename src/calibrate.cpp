@@ -1,5 +1,6 @@
 #include "strapcal/calibrate.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <iterator>
@@ -726,6 +727,9 @@ CalibrationResult CalibrateSystematic(const Session* session, const Recording& r
     det.reference = run.site.site.gravity_mps2;
     det.init_s = 0;
     det.criterion_model = "stable";  // the rests' scale (rates or increments) need not fit a norm
+    // The strictest threshold given: motion inside a rest corrupts the filter's
+    // zero-velocity updates, while a shorter rest only gives fewer of them.
+    if (!det.multipliers.empty()) det.multipliers = {*std::min_element(det.multipliers.begin(), det.multipliers.end())};
     det.min_intervals = std::min<std::size_t>(det.min_intervals, 3);
     rests = RestsFromIntervals(DetectStatic(rec, det).intervals);
   }
@@ -850,12 +854,13 @@ CalibrationResult Calibrate(const Recording& recording, const CalibrateOptions& 
 
 namespace {
 // strapcal's imu.csv of increments names its columns dtheta_x..dv_z (simulate
-// --output increments): method systematic on increments reads those.
+// --output increments): method systematic on increments reads those by
+// default (by header name; --columns maps others).
 ReaderOptions ForSamples(ReaderOptions r, const CalibrateOptions& o) {
   if (o.method != Method::kSystematic || o.systematic.samples != SampleOutput::kIncrements) return r;
   constexpr const char* kIncrementNames[] = {"dtheta_x", "dtheta_y", "dtheta_z", "dv_x", "dv_y", "dv_z"};
   for (std::size_t c = 1; c < 7; ++c)
-    if (r.columns[c] == kChannelNames[c]) r.columns[c] = kIncrementNames[c - 1];
+    if (r.columns[c].empty() || r.columns[c] == kChannelNames[c]) r.columns[c] = kIncrementNames[c - 1];
   return r;
 }
 }  // namespace
@@ -909,7 +914,7 @@ CalibrationResult CalibrateInput(const std::vector<std::string>& input, const st
     base.accel_unit = s.accel_unit;
     if (s.time_unit == TimeUnit::kSamples) base.rate_hz = s.sample_rate_hz;
     ReadReport rep;
-    const Recording rec = ReadRecording(input, resolve(base), &rep);
+    const Recording rec = ReadRecording(input, resolve(ForSamples(base, options)), &rep);
     CalibrationResult r = Calibrate(s, rec, options, prior);
     if (rep.skipped) r.warnings.push_back(rep.Summary());
     return r;
@@ -920,7 +925,7 @@ CalibrationResult CalibrateInput(const std::vector<std::string>& input, const st
     return CalibrateSession(input[0], options, prior, ro);
   }
   ReadReport rep;
-  const Recording rec = ReadRecording(input, resolve(ReaderOptions{}), &rep);
+  const Recording rec = ReadRecording(input, resolve(ForSamples(ReaderOptions{}, options)), &rep);
   CalibrationResult r = Calibrate(rec, options, prior);
   if (rep.skipped) r.warnings.push_back(rep.Summary());
   return r;

@@ -323,7 +323,8 @@ std::string BriefLine(const std::string& method, const TriadCalibration& t) {
     bound = fmt::format(", sigma/bound {:.3g} (max)", r.maxCoeff());
   return fmt::format("{} {} {}: {} positions, {} iterations, rms {:.3g} {}, {}{}", method, ToString(t.sensor), t.model,
                      t.residuals.size(), t.iterations, RmsAfter(t),
-                     t.model == "rotation-integration" ? "rad" : InputUnit(t.sensor), t.termination, bound);
+                     t.model == "rotation-integration" ? "rad" : t.model == "systematic" ? "m/s" : InputUnit(t.sensor),
+                     t.termination, bound);
 }
 
 std::string TriadReport(const std::string& method, const TriadCalibration& t) {
@@ -385,9 +386,12 @@ std::string TriadReport(const std::string& method, const TriadCalibration& t) {
   if (!t.residuals.empty()) {
     // Rotation integration: residuals are gravity-direction angles (rad), shown in deg.
     const bool angle = t.model == "rotation-integration";
-    const double f = angle ? 1.0 / units::kDeg : gyro ? 1.0 / units::kDegPerHour : 1.0 / units::kMicroG;
-    const char* u = angle ? "deg" : gyro ? "deg/h" : "ug";
-    s += fmt::format("{:<10} {:>14} {:>14} {:>12} {:>12}\n", "position", fmt::format("before ({})", u),
+    // Systematic: rms zero-velocity innovation per rest, first and last pass, and its predicted 1-sigma (m/s).
+    const bool zupt = t.model == "systematic";
+    const double f = zupt ? 1e3 : angle ? 1.0 / units::kDeg : gyro ? 1.0 / units::kDegPerHour : 1.0 / units::kMicroG;
+    const char* u = zupt ? "mm/s" : angle ? "deg" : gyro ? "deg/h" : "ug";
+    if (zupt) s += "rms zero-velocity innovation per rest: first pass (before), last pass (after), predicted (sigma)\n";
+    s += fmt::format("{:<10} {:>14} {:>14} {:>12} {:>12}\n", zupt ? "rest" : "position", fmt::format("before ({})", u),
                      fmt::format("after ({})", u), fmt::format("sigma ({})", u), "after/sigma");
     for (const PositionResidual& r : t.residuals)
       s += fmt::format("{:<10} {:>14.4g} {:>14.4g} {:>12.4g} {:>12.3g}\n", r.label, r.norm_before * f, r.norm_after * f,
