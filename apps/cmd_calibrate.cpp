@@ -1,5 +1,6 @@
 // strapcal calibrate: argument parsing and printing around Calibrate() (calibrate.hpp).
 #include <filesystem>
+#include <tuple>
 #include <fmt/format.h>
 
 #include "commands.hpp"
@@ -45,7 +46,13 @@ void CheckSystematicFlags(const Args& a) {
                           {"--min-rest-s", a.sys.min_rest_s, 0, 600, false, "s"},
                           {"--max-passes", static_cast<double>(a.sys.max_passes), 1, 100, false, "1"},
                           {"--zupt-noise-mps", a.sys.zupt_noise_mps, 0, 1, false, "m/s"},
-                          {"--max-sigma-ratio", a.sys.max_sigma_ratio, 0, 1, true, "1"}};
+                          {"--max-sigma-ratio", a.sys.max_sigma_ratio, 0, 1, true, "1"},
+                          {"--prior-gyro-bias-sd-degph", a.sys.gyro_bias_sd_degph, 0, 1e5, true, "deg/h"},
+                          {"--prior-gyro-scale-factor-sd-ppm", a.sys.gyro_scale_factor_sd_ppm, 0, 1e5, true, "ppm"},
+                          {"--prior-gyro-misalignment-sd-arcsec", a.sys.gyro_misalignment_sd_arcsec, 0, 1e4, true, "arcsec"},
+                          {"--prior-accel-bias-sd-ug", a.sys.accel_bias_sd_ug, 0, 1e6, true, "ug"},
+                          {"--prior-accel-scale-factor-sd-ppm", a.sys.accel_scale_factor_sd_ppm, 0, 1e5, true, "ppm"},
+                          {"--prior-accel-misalignment-sd-arcsec", a.sys.accel_misalignment_sd_arcsec, 0, 1e4, true, "arcsec"}};
   for (const Range& r : ranges)
     if (!(r.lo_open ? r.v > r.lo : r.v >= r.lo) || !(r.v <= r.hi))
       throw UsageError(fmt::format("invalid option: {} = {} ({}); expected {} {:g} and at most {:g}", r.flag, r.v,
@@ -233,6 +240,19 @@ void AddCalibrate(CLI::App& app) {
                   "1-sigma is not determined by the sequence, and the calibration is refused naming it (1, more than "
                   "0, at most 1; 1 accepts terms that stay at the prior)")
       ->capture_default_str();
+  // The prior 1-sigma of each term about --prior (or the session's nominal values): loose, so that the data decide.
+  const std::tuple<const char*, double*, const char*> prior_sds[] = {
+      {"--prior-gyro-bias-sd-degph", &a->sys.gyro_bias_sd_degph, "gyro bias (deg/h, more than 0, at most 1e5)"},
+      {"--prior-gyro-scale-factor-sd-ppm", &a->sys.gyro_scale_factor_sd_ppm, "gyro scale factor (ppm, more than 0, at most 1e5)"},
+      {"--prior-gyro-misalignment-sd-arcsec", &a->sys.gyro_misalignment_sd_arcsec,
+       "gyro misalignment (arcsec, more than 0, at most 1e4)"},
+      {"--prior-accel-bias-sd-ug", &a->sys.accel_bias_sd_ug, "accelerometer bias (ug, more than 0, at most 1e6)"},
+      {"--prior-accel-scale-factor-sd-ppm", &a->sys.accel_scale_factor_sd_ppm,
+       "accelerometer scale factor (ppm, more than 0, at most 1e5)"},
+      {"--prior-accel-misalignment-sd-arcsec", &a->sys.accel_misalignment_sd_arcsec,
+       "accelerometer misalignment (arcsec, more than 0, at most 1e4)"}};
+  for (const auto& [flag, value, what] : prior_sds)
+    cmd->add_option(flag, *value, fmt::format("Method systematic: prior 1-sigma of the {}", what))->capture_default_str();
   AddReaderOptions(cmd, &a->reader);
   AddDetectorOptions(cmd, &a->det);
   cmd->callback([a, cmd] {

@@ -71,7 +71,9 @@ void RefuseUnusedCalibrateOptions(const CLI::App& cmd, const CalibrateOptions& o
   }
   const std::initializer_list<const char*> kSystematicFlags = {
       "--samples", "--frame", "--second-order", "--zupt-interval-s", "--rest-trim-s", "--min-rest-s", "--max-passes",
-      "--zupt-noise-mps", "--max-sigma-ratio"};
+      "--zupt-noise-mps", "--max-sigma-ratio", "--prior-gyro-bias-sd-degph", "--prior-gyro-scale-factor-sd-ppm",
+      "--prior-gyro-misalignment-sd-arcsec", "--prior-accel-bias-sd-ug", "--prior-accel-scale-factor-sd-ppm",
+      "--prior-accel-misalignment-sd-arcsec"};
   if (o.method == Method::kSystematic) {
     RefuseGiven(cmd, !detected, {"--trim"}, "method systematic uses each static window whole, less --rest-trim-s at each end");
     RefuseGiven(cmd, detected, {"--init", "--min-intervals"},

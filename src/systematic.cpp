@@ -1124,13 +1124,17 @@ SystematicResult SystematicCalibrate(const Recording& rec, const std::vector<Res
                                 where, df / units::kMilliG, f_tol / units::kMilliG));
       if (wm.norm() > Om + w_mean_tol)
         throw Error(fmt::format("systematic: {} is not at rest: its mean rate is {:.4g} deg/s, not the Earth rate "
-                                "({:.4g} deg/h) within the prior's bias and scale factor; give rests that exclude "
-                                "the motion",
-                                where, units::RadToDeg(wm.norm()), units::RadpsToDegph(Om)));
+                                "({:.4g} deg/h) within the prior's bias and scale factor (1-sigma {:g} deg/h, {:g} ppm); "
+                                "give rests that exclude the motion, or, for gyros whose bias is far from the "
+                                "prior's (MEMS), a wider prior 1-sigma (--prior-gyro-bias-sd-degph)",
+                                where, units::RadToDeg(wm.norm()), units::RadpsToDegph(Om), o.gyro_bias_sd_degph,
+                                o.gyro_scale_factor_sd_ppm));
       if (std::abs(fm.norm() - g) > f_mean_tol)
         throw Error(fmt::format("systematic: {} is not at rest: its mean specific force is {:.6g} m/s^2, not gravity "
-                                "({:.6g} m/s^2) within the prior's bias and scale factor",
-                                where, fm.norm(), g));
+                                "({:.6g} m/s^2) within the prior's bias and scale factor (1-sigma {:g} ug, {:g} ppm); give "
+                                "rests that exclude the motion, or a wider prior 1-sigma (--prior-accel-bias-sd-ug, "
+                                "--prior-accel-scale-factor-sd-ppm)",
+                                where, fm.norm(), g, o.accel_bias_sd_ug, o.accel_scale_factor_sd_ppm));
     }
   }
 
