@@ -66,7 +66,7 @@ TEST(CalibrateCli, ARecordingWithoutMethodIsCalibratedByTheProcedureItHolds) {
   r = RunCli("calibrate " + d + " --out " + dir + "/s.json");
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_EQ(FirstLine(r.err), "strapcal calibrate: a session needs --method (norm-iterative, norm-lm, tilt-aided, rate, "
-                              "known-attitude, six-position, pos24)");
+                              "known-attitude, six-position, pos24, systematic)");
   EXPECT_FALSE(fs::exists(dir + "/s.json"));
 }
 
@@ -160,7 +160,7 @@ TEST(CalibrateCli, RejectsAnUnknownMethodAndAMethodForTheWrongSensorAsBadUsage) 
   auto r = RunCli("calibrate " + d + " -m nonsense --out " + out);
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_EQ(FirstLine(r.err), "strapcal calibrate: unknown method \"nonsense\"; expected one of norm-iterative, norm-lm, "
-                              "tilt-aided, rate, known-attitude, six-position, pos24");
+                              "tilt-aided, rate, known-attitude, six-position, pos24, systematic");
   r = RunCli("calibrate " + d + " -m rate -s accel --out " + out);
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_EQ(FirstLine(r.err), "strapcal calibrate: method rate calibrates gyros only; use --sensor gyro, or "

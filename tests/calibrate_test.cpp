@@ -78,7 +78,7 @@ TEST(CalibrateEnums, ToStringAndParseAreInverse) {
     ParseMethod("magic");
   } catch (const UsageError& e) {
     EXPECT_STREQ(e.what(), "unknown method \"magic\"; expected one of norm-iterative, norm-lm, tilt-aided, rate, "
-                           "known-attitude, six-position, pos24");
+                           "known-attitude, six-position, pos24, systematic");
   }
 }
 
