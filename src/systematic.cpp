@@ -1124,13 +1124,17 @@ SystematicResult SystematicCalibrate(const Recording& rec, const std::vector<Res
                                 where, df / units::kMilliG, f_tol / units::kMilliG));
       if (wm.norm() > Om + w_mean_tol)
         throw Error(fmt::format("systematic: {} is not at rest: its mean rate is {:.4g} deg/s, not the Earth rate "
-                                "({:.4g} deg/h) within the prior's bias and scale factor; give rests that exclude "
-                                "the motion",
-                                where, units::RadToDeg(wm.norm()), units::RadpsToDegph(Om)));
+                                "({:.4g} deg/h) within the prior's bias and scale factor (1-sigma {:g} deg/h, {:g} ppm); "
+                                "give rests that exclude the motion, or, for gyros whose bias is far from the "
+                                "prior's (MEMS), a wider prior 1-sigma (--prior-gyro-bias-sd-degph)",
+                                where, units::RadToDeg(wm.norm()), units::RadpsToDegph(Om), o.gyro_bias_sd_degph,
+                                o.gyro_scale_factor_sd_ppm));
       if (std::abs(fm.norm() - g) > f_mean_tol)
         throw Error(fmt::format("systematic: {} is not at rest: its mean specific force is {:.6g} m/s^2, not gravity "
-                                "({:.6g} m/s^2) within the prior's bias and scale factor",
-                                where, fm.norm(), g));
+                                "({:.6g} m/s^2) within the prior's bias and scale factor (1-sigma {:g} ug, {:g} ppm); give "
+                                "rests that exclude the motion, or a wider prior 1-sigma (--prior-accel-bias-sd-ug, "
+                                "--prior-accel-scale-factor-sd-ppm)",
+                                where, fm.norm(), g, o.accel_bias_sd_ug, o.accel_scale_factor_sd_ppm));
     }
   }
 
@@ -1171,8 +1175,8 @@ SystematicResult SystematicCalibrate(const Recording& rec, const std::vector<Res
       }
       if (count > 0)
         throw Error(fmt::format("systematic: the sequence does not determine {} term{}: {}. Add that motion to the "
-                                "sequence (or accept estimates that stay at the prior with max_sigma_ratio = 1; it "
-                                "is {:g})",
+                                "sequence (or accept estimates that stay at the prior with max_sigma_ratio = 1, "
+                                "--max-sigma-ratio 1; it is {:g})",
                                 count, count > 1 ? "s" : "", list, o.max_sigma_ratio));
       if (po.heading_unseen)
         res.warnings.push_back("the gyros cannot see the horizontal Earth rate at the alignment rest: the initial "
@@ -1398,6 +1402,21 @@ CalibrationResult SystematicResult::ToCalibrationResult(const Site& site, const 
     c.model_rejected = model_rejected;
     (gyro ? out.gyro : out.accel) = c;
   }
+  StateTrace st;
+  const int n = static_cast<int>(terms.size());
+  st.value.resize(n);
+  st.sd.resize(n);
+  st.prior_sd.resize(n);
+  for (int i = 0; i < n; ++i) {
+    st.terms.push_back(terms[i].name);
+    st.units.push_back(terms[i].unit);
+    st.value(i) = terms[i].value;
+    st.sd(i) = terms[i].sd;
+    st.prior_sd(i) = terms[i].prior_sd;
+  }
+  st.t_s = trace_t_s;
+  st.sd_vs_time = trace_sd;
+  out.state_trace = std::move(st);
   return out;
 }
 
