@@ -8,6 +8,8 @@
 #include "strapcal/error.hpp"
 #include "strapcal/parameter_check.hpp"
 #include "strapcal/reader.hpp"
+#include "strapcal/thermal.hpp"
+#include "unused_options.hpp"
 
 namespace strapcal::cli {
 
@@ -18,6 +20,8 @@ void AddApply(CLI::App& app) {
     std::vector<std::string> files;
     ReaderArgs reader;
     bool force = false, quiet = false;
+    std::optional<double> allow_extrapolation_c;
+    std::string temperature_column = kTemperatureColumn;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("--calibration,-c", a->calibration, "Calibration result (strapcal-calibration JSON)")->required();
@@ -27,7 +31,13 @@ void AddApply(CLI::App& app) {
   cmd->add_option("--out,-o", a->out, "Calibrated CSV")->required();
   cmd->add_flag("--force", a->force, "Overwrite an existing output");
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
-  cmd->callback([a] {
+  cmd->add_option("--allow-extrapolation-c", a->allow_extrapolation_c,
+                  "A calibration with thermal terms: go this far beyond its calibrated temperature range (deg C) "
+                  "instead of the margin the file states");
+  cmd->add_option("--temperature-column", a->temperature_column,
+                  "A calibration with thermal terms: the recording's temperature column (deg C)")
+      ->capture_default_str();
+  cmd->callback([a, cmd] {
     const ReaderOptions ro = a->reader.Resolve(ReaderOptions{});
     OutputSet outs(a->force);
     outs.Input(a->calibration, "--calibration");
@@ -50,6 +60,28 @@ void AddApply(CLI::App& app) {
                               "which needs the calibrated specific force, but the file holds no accelerometer "
                               "calibration; calibrate both triads together",
                               a->calibration));
+    // Thermal terms: each sample's temperature from its row's column, checked against the range first.
+    const std::optional<ThermalModel> thermal = LoadThermalModel(a->calibration);
+    RefuseGiven(*cmd, !thermal, {"--allow-extrapolation-c", "--temperature-column"},
+                a->calibration + " has no thermal terms");
+    if (a->allow_extrapolation_c && !(*a->allow_extrapolation_c >= 0))
+      throw UsageError(fmt::format("invalid option: allow extrapolation = {} (deg C); expected >= 0", *a->allow_extrapolation_c));
+    std::optional<ThermalCorrector> corrector;
+    TemperatureSeries temps;
+    if (thermal) {
+      if (a->files.size() != 1)
+        throw Error(fmt::format("{} has thermal terms, which need each sample's temperature; the imu_tk pair has no "
+                                "temperature column: give one table with a {} column",
+                                a->calibration, a->temperature_column));
+      if (ro.skip_bad_lines)
+        throw UsageError("--skip-bad-lines cannot be used with a calibration with thermal terms: each sample's "
+                         "temperature is matched to it by its row");
+      temps = ReadTemperatureColumn(a->files[0], ro, a->temperature_column);
+      corrector.emplace(*thermal, a->allow_extrapolation_c);
+      for (std::size_t k = 0; k < temps.temp_c.size(); ++k)
+        if (const std::string bad = corrector->RangeProblem(temps.temp_c[k]); !bad.empty())
+          throw Error(fmt::format("{}: the sample at t = {} s: {}", a->files[0], temps.t_s[k], bad));
+    }
     RecordingReader reader(a->files, ro);
     AtomicFile out(a->out, true);
     std::string buf;
@@ -57,7 +89,14 @@ void AddApply(CLI::App& app) {
     buf += !cal.gyro ? "t,gx_raw,gy_raw,gz_raw,ax,ay,az\n" : !cal.accel ? "t,gx,gy,gz,ax_raw,ay_raw,az_raw\n"
                      : "t,gx,gy,gz,ax,ay,az\n";
     Sample s;
+    std::size_t k = 0;
     while (reader.Next(&s)) {
+      if (corrector) {
+        if (k >= temps.temp_c.size())
+          throw Error(fmt::format("{}: more samples than temperatures ({})", reader.source(), temps.temp_c.size()));
+        corrector->Correct(temps.t_s[k], temps.temp_c[k], &s.gyro, &s.accel);
+        ++k;
+      }
       Eigen::Vector3d w, f;
       ApplyCalibration(gyro, accel, s.gyro, s.accel, &w, &f);
       if (!w.allFinite() || !f.allFinite())

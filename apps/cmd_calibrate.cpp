@@ -10,6 +10,7 @@
 #include "strapcal/error.hpp"
 #include "strapcal/parameter_check.hpp"
 #include "strapcal/paths.hpp"
+#include "strapcal/thermal.hpp"
 
 namespace strapcal::cli {
 namespace {
@@ -27,6 +28,12 @@ struct Args {
   bool force = false, accept_weak_design = false, keep_unconverged = false, quiet = false, brief = false;
   ReaderArgs reader;
   StaticDetectorOptions det;
+  // --thermal (thermal.hpp): several sessions at different temperatures.
+  bool thermal = false, thermal_rate_term = false;
+  std::string thermal_bias_order = "auto", thermal_scale_factor_order = "auto";
+  std::optional<double> thermal_reference_c;
+  double thermal_margin_c = 5.0;
+  std::string temperature_column = kTemperatureColumn;
 };
 
 CalibrateOptions Options(const Args& a) {
@@ -97,6 +104,46 @@ void WriteFailureRecord(const Args& a, const std::string& message, CalibrationSt
     }
   WriteFileAtomic(a.failure_out, ToJson(f));
   fmt::print(stderr, "strapcal calibrate: failure record: {}\n", a.failure_out);
+}
+
+// calibrate --thermal: each input calibrated as one session, then the thermal fit (thermal.hpp).
+void RunThermal(const Args& a, const CLI::App& cmd) {
+  if (!a.session.empty()) throw UsageError("--session goes with one recording; --thermal takes session directories");
+  Args one = a;
+  one.inputs = {a.inputs.at(0)};
+  const CalibrateOptions o = Options(one);
+  const bool own = IsSessionInput(one.inputs);
+  RefuseUnusedCalibrateOptions(cmd, o, own ? one.inputs[0] : "", own);
+  ThermalOptions t;
+  auto order = [](const std::string& w) { return w == "auto" ? -1 : std::stoi(w); };
+  t.bias_order = order(a.thermal_bias_order);
+  t.scale_factor_order = order(a.thermal_scale_factor_order);
+  t.gyro_rate_term = a.thermal_rate_term;
+  t.reference_c = a.thermal_reference_c;
+  t.extrapolation_margin_c = a.thermal_margin_c;
+  t.temperature_column = a.temperature_column;
+  if (const std::string e = t.Validate(); !e.empty()) throw UsageError(e);
+  OutputSet outs(a.force);
+  for (const auto& in : a.inputs) {
+    if (IsSessionInput({in}))
+      DeclareSessionInputs(outs, in);
+    else
+      DeclareInputs(outs, {in});
+  }
+  outs.Input(a.prior, "--prior");
+  outs.Output(a.out, "--out");
+  const Prior prior = a.prior.empty() ? Prior{} : LoadPrior(a.prior);
+  ReaderOverride reader;
+  if (a.reader.Given()) reader = [&a](const ReaderOptions& base) { return a.reader.Resolve(base); };
+  const ThermalResult r = CalibrateThermal(a.inputs, o, t, prior, reader);
+  if (!r.converged()) throw Error(r.message);
+  WriteFileAtomic(a.out, ToJson(r));
+  outs.Commit();
+  for (const auto& w : r.warnings) fmt::print(stderr, "warning: {}\n", w);
+  if (a.quiet) return;
+  fmt::print("{}", r.BriefReport());
+  if (!a.brief) fmt::print("\n{}", r.FullReport());
+  fmt::print("result: {}\n", a.out);
 }
 
 }  // namespace
@@ -172,8 +219,32 @@ void AddCalibrate(CLI::App& app) {
                   "the exit code stays that of the error");
   AddReaderOptions(cmd, &a->reader);
   AddDetectorOptions(cmd, &a->det);
+  cmd->add_flag("--thermal", a->thermal,
+                "Thermal calibration (docs/thermal.md): each input is one session at its own temperature (its temp_c "
+                "column); bias and scale factor fitted as polynomials in temperature across them");
+  cmd->add_option("--thermal-bias-order", a->thermal_bias_order, "--thermal: order of the bias in temperature (auto, 0, 1, 2)")
+      ->check(CLI::IsMember({"auto", "0", "1", "2"}))
+      ->capture_default_str();
+  cmd->add_option("--thermal-scale-factor-order", a->thermal_scale_factor_order,
+                  "--thermal: order of the scale factor in temperature (auto, 0, 1, 2)")
+      ->check(CLI::IsMember({"auto", "0", "1", "2"}))
+      ->capture_default_str();
+  cmd->add_flag("--thermal-rate-term", a->thermal_rate_term,
+                "--thermal: a gyro bias term in dT/dt (counts per deg C/s); needs sessions at different temperature rates");
+  cmd->add_option("--thermal-reference-c", a->thermal_reference_c,
+                  "--thermal: reference temperature T0 (deg C); default the sessions' mean, rounded");
+  cmd->add_option("--thermal-margin-c", a->thermal_margin_c,
+                  "--thermal: how far beyond the calibrated range apply may go (deg C), written to the file")
+      ->capture_default_str();
+  cmd->add_option("--temperature-column", a->temperature_column, "--thermal: the temperature column (deg C)")
+      ->capture_default_str();
   cmd->callback([a, cmd] {
     for (const auto& in : a->inputs) CheckInputPath(in, PathKind::kFileOrDirectory, "a session directory or a recording file");
+    RefuseGiven(*cmd, !a->thermal,
+                {"--thermal-bias-order", "--thermal-scale-factor-order", "--thermal-rate-term", "--thermal-reference-c",
+                 "--thermal-margin-c", "--temperature-column"},
+                "it sets the thermal calibration; add --thermal");
+    if (a->thermal) return RunThermal(*a, *cmd);
     const CalibrateOptions o = Options(*a);
     OutputSet outs(a->force);
     const bool own = a->session.empty() && IsSessionInput(a->inputs);

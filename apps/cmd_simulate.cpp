@@ -20,7 +20,10 @@ void AddSimulate(CLI::App& app) {
     std::uint64_t seed = 1;
     double latitude = 43.88, height = 220, dwell = 300, rate = 200, placement = 5.0 / 3600.0;
     double turn_rate = 10, turns = 5, max_size_gb = 20;
-    std::optional<double> gravity;
+    std::optional<double> gravity, temperature_c;
+    std::string temperature_profile = "none";
+    std::optional<std::uint64_t> unit_seed;
+    double ramp_c_per_min = 0.5;
     bool temperature = false, quiet = false, force = false;
   };
   auto a = std::make_shared<Args>();
@@ -33,6 +36,10 @@ void AddSimulate(CLI::App& app) {
   cmd->add_option("--seed", a->seed, "Random seed: the same seed gives the same bytes")
       ->check(WholeNumber(~0ULL))
       ->capture_default_str();
+  cmd->add_option("--unit-seed", a->unit_seed,
+                  "Seed of the IMU preset's drawn parameters (default --seed): sessions of one unit (at several "
+                  "temperatures) share it and differ in --seed")
+      ->check(WholeNumber(~0ULL));
   cmd->add_option("--latitude", a->latitude, "Geodetic latitude (deg)")->capture_default_str();
   cmd->add_option("--height", a->height, "Height above the ellipsoid (m)")->capture_default_str();
   cmd->add_option("--gravity", a->gravity, "Local gravity (m/s^2), instead of WGS-84 normal gravity");
@@ -51,12 +58,27 @@ void AddSimulate(CLI::App& app) {
                   "Refuse to start when imu.csv would be larger than this (GB, estimated from the procedure)")
       ->capture_default_str();
   cmd->add_flag("--temperature", a->temperature, "Add a temp_c column (deg C)");
+  cmd->add_option("--temperature-profile", a->temperature_profile,
+                  "none: no temperature terms; constant or soak: the unit at --temperature-c; ramp: from "
+                  "--temperature-c at --ramp-c-per-min. Not none: the IMU's temperature terms apply and temp_c is written")
+      ->check(CLI::IsMember({"none", "constant", "soak", "ramp"}))
+      ->capture_default_str();
+  cmd->add_option("--temperature-c", a->temperature_c,
+                  "Temperature of the profile (deg C): constant, soak (required), ramp start; default 25");
+  cmd->add_option("--ramp-c-per-min", a->ramp_c_per_min, "Ramp rate of --temperature-profile ramp (deg C per min)")
+      ->capture_default_str();
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
   cmd->add_flag("--force", a->force, "Overwrite an existing session in the output directory");
   cmd->add_option("--out,-o", a->out, "Output directory")->required();
   cmd->callback([a, cmd] {
     RefuseGiven(*cmd, a->procedure != "rate", {"--turns", "--turn-rate-deg-s"},
                 "it sets the rate procedure's turns; --procedure " + a->procedure + " has its own motions");
+    RefuseGiven(*cmd, a->temperature_profile == "none", {"--temperature-c", "--ramp-c-per-min"},
+                "it sets the temperature profile; give --temperature-profile constant, soak or ramp");
+    RefuseGiven(*cmd, a->temperature_profile != "ramp", {"--ramp-c-per-min"},
+                "it sets the ramp rate; --temperature-profile " + a->temperature_profile + " holds one temperature");
+    if (a->temperature_profile == "soak" && !a->temperature_c)
+      throw UsageError("--temperature-profile soak needs --temperature-c (deg C): the chamber temperature of this session");
     const auto t0 = std::chrono::steady_clock::now();
     OutputSet outs(a->force);
     if (a->procedure.find(".json") != std::string::npos) outs.Input(a->procedure, "--procedure");
@@ -77,11 +99,14 @@ void AddSimulate(CLI::App& app) {
       proc = ResolveProcedure(a->procedure, a->latitude);
     ImuPreset imu;
     if (std::filesystem::exists(a->imu) && !std::filesystem::is_directory(a->imu)) {
+      if (a->unit_seed)
+        throw UsageError("--unit-seed has no effect here: it draws a preset's parameters; " + a->imu +
+                         " gives them; drop --unit-seed");
       imu.truth = LoadImuModel(a->imu);
       imu.nominal = imu.truth;
       if (imu.truth.name.empty()) imu.truth.name = imu.nominal.name = std::filesystem::path(a->imu).stem().string();
     } else {
-      imu = MakeImuPreset(a->imu, a->seed);
+      imu = MakeImuPreset(a->imu, a->unit_seed.value_or(a->seed));
     }
     SimulationOptions opt;
     opt.seed = a->seed;
@@ -89,6 +114,9 @@ void AddSimulate(CLI::App& app) {
     opt.rate_hz = a->rate;
     opt.placement_error_deg = a->placement;
     opt.temperature = a->temperature;
+    opt.temperature_profile = ParseTemperatureProfile(a->temperature_profile);
+    if (a->temperature_c) opt.temperature_c = *a->temperature_c;
+    opt.ramp_c_per_min = a->ramp_c_per_min;
     opt.output = ParseSampleOutput(a->output);
     if (const std::string err = opt.Validate(); !err.empty()) throw UsageError(err);
     for (const auto& st : proc.steps)  // a step's own duration, like --dwell, must hold samples

@@ -72,6 +72,35 @@ ImuPreset Draw(const std::string& name, const Grade& g, std::uint64_t seed) {
   return p;
 }
 
+// Temperature coefficients of a datasheet class (docs/simulator.md#temperature), in
+// engineering units: gyro bias (deg/h per deg C, per deg C^2; deg/h per (deg C/s)),
+// accel bias (ug per deg C, per deg C^2), scale factors (ppm per deg C, per deg C^2).
+struct ThermalClass {
+  double gyro_b1_dph, gyro_b2_dph, gyro_rate_dph, gyro_s1, gyro_s2;
+  double accel_b1_ug, accel_b2_ug, accel_s1, accel_s2;
+};
+
+// Each axis gets the class value times a factor drawn in [0.5, 1.5) with a random
+// sign, from a stream of its own: the other drawn parameters keep their values.
+void SetThermal(ImuPreset& p, const ThermalClass& c, std::uint64_t seed) {
+  Rng rng(seed ^ 0x7e3a5ca1u);
+  auto draw = [&rng](double v) { return v * (0.5 + rng.Uniform()) * (rng.Uniform() < 0.5 ? -1.0 : 1.0); };
+  TriadThermalTruth& g = p.truth.gyro.thermal;
+  TriadThermalTruth& a = p.truth.accel.thermal;
+  for (int i = 0; i < 3; ++i) {
+    const double kg = p.truth.gyro.scale_factor(i), ka = p.truth.accel.scale_factor(i);
+    g.bias_per_c(i) = kg * kDegPerHour * draw(c.gyro_b1_dph);
+    g.bias_per_c2(i) = kg * kDegPerHour * draw(c.gyro_b2_dph);
+    g.bias_per_c_per_s(i) = kg * kDegPerHour * draw(c.gyro_rate_dph);
+    g.scale_factor_ppm_per_c(i) = draw(c.gyro_s1);
+    g.scale_factor_ppm_per_c2(i) = draw(c.gyro_s2);
+    a.bias_per_c(i) = ka * kMicroG * draw(c.accel_b1_ug);
+    a.bias_per_c2(i) = ka * kMicroG * draw(c.accel_b2_ug);
+    a.scale_factor_ppm_per_c(i) = draw(c.accel_s1);
+    a.scale_factor_ppm_per_c2(i) = draw(c.accel_s2);
+  }
+}
+
 }  // namespace
 
 std::vector<std::string> ImuPresetNames() { return {"paper-fog", "nav-fog", "tactical-fog", "mems", "consumer"}; }
@@ -106,22 +135,31 @@ ImuPreset MakeImuPreset(const std::string& name, std::uint64_t seed) {
     p.nominal.accel.misalignment.setZero();
     return p;
   }
-  if (name == "nav-fog")
-    return Draw(name, {650.0 / kDegPerHour, 1900.0, 0.002 * kDegPerSqrtHour, 0.01 * kDegPerHour, 0.0,
-                       10 * kMicroG, 5 * kMicroG, 0.0, 0.1 * kDegPerHour, 2000 * kMicroG, 300e-6, 20 * kArcsec,
-                       0.0, 0.0},
-                seed);
+  if (name == "nav-fog") {
+    ImuPreset p = Draw(name, {650.0 / kDegPerHour, 1900.0, 0.002 * kDegPerSqrtHour, 0.01 * kDegPerHour, 0.0,
+                              10 * kMicroG, 5 * kMicroG, 0.0, 0.1 * kDegPerHour, 2000 * kMicroG, 300e-6, 20 * kArcsec,
+                              0.0, 0.0},
+                       seed);
+    // Navigation FOG (uncompensated coil) and quartz pendulous accelerometers (QA-2000 class).
+    SetThermal(p, {0.0005, 5e-6, 0.6, 2.0, 0.01, 20.0, 0.05, 100.0, 0.2}, seed);
+    return p;
+  }
   if (name == "tactical-fog")
     return Draw(name, {650.0 / kDegPerHour, 1900.0, 0.05 * kDegPerSqrtHour, 0.5 * kDegPerHour, 0.0,
                        50 * kMicroG, 50 * kMicroG, 0.0, 2 * kDegPerHour, 5000 * kMicroG, 1000e-6, 60 * kArcsec,
                        0.0, 0.0},
                 seed);
-  if (name == "mems")
+  if (name == "mems") {
     // Counts of a 16-bit MEMS part: 131 LSB per deg/s, 16384 LSB per g.
-    return Draw(name, {131.0 / units::kDeg, 16384.0 / units::kStandardGravity, 0.3 * kDegPerSqrtHour,
-                       5 * kDegPerHour, 0.0, 150 * kMicroG, 300 * kMicroG, 0.0, 0.5 * units::kDeg,
-                       30000 * kMicroG, 0.01, 0.3 * units::kDeg, 1e-4, 0.01 * units::kDeg / units::kStandardGravity},
-                seed);
+    ImuPreset p = Draw(name, {131.0 / units::kDeg, 16384.0 / units::kStandardGravity, 0.3 * kDegPerSqrtHour,
+                              5 * kDegPerHour, 0.0, 150 * kMicroG, 300 * kMicroG, 0.0, 0.5 * units::kDeg,
+                              30000 * kMicroG, 0.01, 0.3 * units::kDeg, 1e-4, 0.01 * units::kDeg / units::kStandardGravity},
+                       seed);
+    // Consumer/industrial MEMS (BMI088 / ICM-20602 class): 0.015 deg/s per deg C offset drift
+    // (54 deg/h per deg C), 0.2 mg per deg C, sensitivity 300 and 20 ppm per deg C.
+    SetThermal(p, {54.0, 0.2, 0.0, 300.0, 2.0, 200.0, 1.0, 20.0, 0.2}, seed);
+    return p;
+  }
   if (name == "consumer")
     // A phone-grade MEMS part (+-500 deg/s, +-4 g): 65.5 LSB per deg/s, 8192 LSB per g, with the
     // g-sensitivity such parts specify, 0.1 (deg/s)/g per entry.

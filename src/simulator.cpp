@@ -377,7 +377,28 @@ Segment TurnSegment(const ProcedureTurn& pt, double t, const Eigen::Matrix3d& cu
 
 }  // namespace
 
+const char* ToString(TemperatureProfile p) {
+  switch (p) {
+    case TemperatureProfile::kNone: return "none";
+    case TemperatureProfile::kConstant: return "constant";
+    case TemperatureProfile::kSoak: return "soak";
+    case TemperatureProfile::kRamp: return "ramp";
+  }
+  return "?";
+}
+
+TemperatureProfile ParseTemperatureProfile(const std::string& w) {
+  for (auto p : {TemperatureProfile::kNone, TemperatureProfile::kConstant, TemperatureProfile::kSoak,
+                 TemperatureProfile::kRamp})
+    if (w == ToString(p)) return p;
+  throw UsageError(fmt::format("unknown temperature profile \"{}\"; expected none, constant, soak or ramp", w));
+}
+
 std::string SimulationOptions::Validate() const {
+  if (!(temperature_c >= -60 && temperature_c <= 125))
+    return fmt::format("invalid option: temperature = {} (deg C); expected -60 to 125", temperature_c);
+  if (!(std::abs(ramp_c_per_min) <= 10))
+    return fmt::format("invalid option: ramp = {} (deg C per min); expected at most 10 in magnitude", ramp_c_per_min);
   if (!(dwell_s > 0) || !std::isfinite(dwell_s)) return fmt::format("invalid option: dwell = {} (s); expected a finite number > 0", dwell_s);
   if (!(rate_hz >= 0.01) || rate_hz > 100000)
     return fmt::format("invalid option: rate = {} (Hz); expected 0.01 <= rate <= 100000", rate_hz);
@@ -415,6 +436,11 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
   tr.site = site;
   tr.seed = opt.seed;
   tr.output = opt.output;
+  tr.temperature_profile = opt.temperature_profile;
+  const bool thermal = opt.temperature_profile != TemperatureProfile::kNone;
+  const double ramp_c_per_s = opt.temperature_profile == TemperatureProfile::kRamp ? opt.ramp_c_per_min / 60.0 : 0.0;
+  double temp_sum = 0;
+  tr.temperature_min_c = tr.temperature_max_c = thermal ? opt.temperature_c : 0.0;
 
   // Build the timeline.
   std::vector<Segment> segs;
@@ -522,6 +548,7 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
   const bool track = opt.noise_state != nullptr;
   Rng temp_rng = rng.Split(200);
   std::array<double, 6> drift_sum{};  // stochastic bias over static dwells (counts)
+  std::array<double, 6> thermal_bias_sum{};  // thermal bias over static dwells (counts)
   long drift_n = 0;
   const Eigen::Vector3d w_ie_n = site.EarthRateEnu();
   const Eigen::Vector3d f_n = site.SpecificForceEnu();
@@ -549,6 +576,23 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
       in_dwell = segs[si].kind == Segment::Kind::kStatic && tk >= segs[si].t0 && tk < segs[si].t1;
     }
     Eigen::Vector3d out[2] = {exact[0], exact[1]};
+    // The true temperature at the sample (increments: the middle of its interval).
+    const double temp_true = opt.temperature_c + ramp_c_per_s * (increments ? tk + 0.5 * dt : tk);
+    if (thermal) {
+      out[0] = imu.truth.gyro.thermal.Apply(out[0], imu.truth.gyro.bias, temp_true, ramp_c_per_s);
+      out[1] = imu.truth.accel.thermal.Apply(out[1], imu.truth.accel.bias, temp_true, ramp_c_per_s);
+      temp_sum += temp_true;
+      tr.temperature_min_c = std::min(tr.temperature_min_c, temp_true);
+      tr.temperature_max_c = std::max(tr.temperature_max_c, temp_true);
+      if (in_dwell)
+        for (int i = 0; i < 3; ++i) {  // what the thermal terms add to the bias there (counts)
+          const double d = temp_true - imu.truth.gyro.thermal.reference_c;
+          thermal_bias_sum[i] += imu.truth.gyro.thermal.bias_per_c(i) * d + imu.truth.gyro.thermal.bias_per_c2(i) * d * d +
+                                 imu.truth.gyro.thermal.bias_per_c_per_s(i) * ramp_c_per_s;
+          const double da = temp_true - imu.truth.accel.thermal.reference_c;
+          thermal_bias_sum[i + 3] += imu.truth.accel.thermal.bias_per_c(i) * da + imu.truth.accel.thermal.bias_per_c2(i) * da * da;
+        }
+    }
     drift_n += in_dwell;
     for (int ch = 0; ch < 6; ++ch) {
       const TriadModel& m = ch < 3 ? imu.truth.gyro : imu.truth.accel;
@@ -579,7 +623,9 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
       }
       ns.last.static_step = in_dwell ? segs[si].step : -1;
     }
-    const double temp = opt.temperature ? 25.0 + 2.0 * (1.0 - std::exp(-tk / 1800.0)) + 0.01 * temp_rng.Gaussian() : 0.0;
+    const double temp = thermal ? temp_true + 0.01 * temp_rng.Gaussian()
+                        : opt.temperature ? 25.0 + 2.0 * (1.0 - std::exp(-tk / 1800.0)) + 0.01 * temp_rng.Gaussian()
+                                          : 0.0;
     sink(increments ? tk + dt : tk, out[0], out[1], temp);
   }
   tr.gyro_session_bias = imu.truth.gyro.bias;
@@ -588,7 +634,10 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
     for (int i = 0; i < 3; ++i) {
       tr.gyro_session_bias(i) += drift_sum[i] / drift_n;
       tr.accel_session_bias(i) += drift_sum[i + 3] / drift_n;
+      tr.gyro_session_bias(i) += thermal_bias_sum[i] / drift_n;
+      tr.accel_session_bias(i) += thermal_bias_sum[i + 3] / drift_n;
     }
+  if (thermal && n_samples > 0) tr.temperature_mean_c = temp_sum / n_samples;
   if (truth) *truth = tr;
   return session;
 }
@@ -613,6 +662,22 @@ std::string TruthToJson(const SimulationTruth& t, const std::string& procedure_n
   // White noise averages out; what a static calibration of this session sees is this.
   j["gyro"]["session_bias"] = {t.gyro_session_bias(0), t.gyro_session_bias(1), t.gyro_session_bias(2)};
   j["accel"]["session_bias"] = {t.accel_session_bias(0), t.accel_session_bias(1), t.accel_session_bias(2)};
+  if (t.temperature_profile != TemperatureProfile::kNone) {
+    j["temperature"] = {{"profile", ToString(t.temperature_profile)},
+                        {"mean_c", t.temperature_mean_c},
+                        {"min_c", t.temperature_min_c},
+                        {"max_c", t.temperature_max_c}};
+    for (const char* name : {"gyro", "accel"}) {
+      const TriadThermalTruth& th = name[0] == 'g' ? t.imu.gyro.thermal : t.imu.accel.thermal;
+      auto v = [](const Eigen::Vector3d& x) { return nlohmann::json::array({x(0), x(1), x(2)}); };
+      j[name]["thermal"] = {{"reference_c", th.reference_c},
+                            {"bias_counts_per_c", v(th.bias_per_c)},
+                            {"bias_counts_per_c2", v(th.bias_per_c2)},
+                            {"scale_factor_ppm_per_c", v(th.scale_factor_ppm_per_c)},
+                            {"scale_factor_ppm_per_c2", v(th.scale_factor_ppm_per_c2)}};
+      if (name[0] == 'g') j[name]["thermal"]["bias_counts_per_c_per_s"] = v(th.bias_per_c_per_s);
+    }
+  }
   nlohmann::json att = nlohmann::json::array();
   for (std::size_t i = 0; i < t.labels.size(); ++i) {
     const Eigen::Vector4d q = QuaternionFromOrientation(t.c_b_n_true[i]);
@@ -635,9 +700,10 @@ Session SimulateToDirectory(const ImuPreset& imu, const Procedure& procedure, co
   std::vector<char> buf(std::size_t{1} << 21);
   std::size_t used = 0;
   const bool increments = options.output == SampleOutput::kIncrements;
+  const bool thermal = options.temperature_profile != TemperatureProfile::kNone;
   const std::string header =
       fmt::format("{}{}\n", increments ? "t,dtheta_x,dtheta_y,dtheta_z,dv_x,dv_y,dv_z" : "t,gx,gy,gz,ax,ay,az",
-                  options.temperature ? ",temp_c" : "");
+                  options.temperature || thermal ? ",temp_c" : "");
   csv.Write(header);
   const bool qg = (imu.truth.gyro.quantization_counts.array() == 1.0).all();
   const bool qa = (imu.truth.accel.quantization_counts.array() == 1.0).all();
@@ -663,7 +729,7 @@ Session SimulateToDirectory(const ImuPreset& imu, const Procedure& procedure, co
             *p++ = ',';
             p = append_value(p, (*v)(i), v == &g ? qg : qa);
           }
-        if (options.temperature) {
+        if (options.temperature || thermal) {
           *p++ = ',';
           p = AppendFixed(p, temp, 3);
         }

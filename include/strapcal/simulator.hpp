@@ -42,6 +42,17 @@ struct NoiseSample {
 /// Thread-compatible (not synchronised): read it from the sink of the Simulate() that uses the state.
 NoiseSample LastNoiseSample(const SimulationNoiseState& state);
 
+/// How the unit's temperature runs through a simulated session (docs/simulator.md#temperature).
+enum class TemperatureProfile {
+  kNone,      ///< no temperature terms applied (with `temperature`: the legacy warm-up column only)
+  kConstant,  ///< T = temperature_c throughout (an oven-stabilised unit)
+  kSoak,      ///< T = temperature_c throughout: the unit soaked in a chamber at that temperature (one per session)
+  kRamp,      ///< T = temperature_c + ramp_c_per_min * t / 60
+};
+const char* ToString(TemperatureProfile p);  ///< "none", "constant", "soak", "ramp"
+/// Parses the words of ToString; throws UsageError naming them.
+TemperatureProfile ParseTemperatureProfile(const std::string& word);
+
 struct SimulationOptions {
   std::uint64_t seed = 1;
   double dwell_s = 300;             ///< default static dwell (s), for steps without their own
@@ -52,7 +63,13 @@ struct SimulationOptions {
   /// 1-sigma per-axis placement error of each position (deg): 0.0014 (5 arcsec)
   /// for a precision table, 0.5-2 for positions set by hand.
   double placement_error_deg = 5.0 / 3600.0;
-  bool temperature = false;         ///< add a temp_c column (deg C); the model has no temperature terms
+  bool temperature = false;         ///< add a temp_c column (deg C); without a profile the model has no temperature terms
+  /// Not kNone: the unit's temperature follows this profile, its truth
+  /// temperature terms (TriadModel::thermal) apply, and the temp_c column
+  /// (always written then) reads the temperature with 0.01 deg C 1-sigma noise.
+  TemperatureProfile temperature_profile = TemperatureProfile::kNone;
+  double temperature_c = 25.0;      ///< start (ramp) or constant temperature (deg C), -60 to 125
+  double ramp_c_per_min = 0.5;      ///< ramp rate (deg C per min), |rate| <= 10
   /// Rates (instantaneous outputs) or increments (their integral over each
   /// sample interval, as a pulse-output FOG gives; quantization then applies
   /// to the increment, in counts·s).
@@ -85,6 +102,9 @@ struct SimulationTruth {
   Eigen::Vector3d gyro_session_bias = Eigen::Vector3d::Zero();
   Eigen::Vector3d accel_session_bias = Eigen::Vector3d::Zero();
   SampleOutput output = SampleOutput::kRates;  ///< what imu.csv holds ("samples" in truth.json when increments)
+  TemperatureProfile temperature_profile = TemperatureProfile::kNone;  ///< the profile simulated
+  double temperature_mean_c = 0;           ///< mean true temperature over the samples (deg C)
+  double temperature_min_c = 0, temperature_max_c = 0;  ///< its range (deg C)
 };
 
 /// Receives each sample: time (s), gyro and accel outputs (counts; increments:
