@@ -85,8 +85,8 @@ struct ThermalClass {
 void SetThermal(ImuPreset& p, const ThermalClass& c, std::uint64_t seed) {
   Rng rng(seed ^ 0x7e3a5ca1u);
   auto draw = [&rng](double v) { return v * (0.5 + rng.Uniform()) * (rng.Uniform() < 0.5 ? -1.0 : 1.0); };
-  TriadThermalTruth& g = p.truth.gyro.thermal;
-  TriadThermalTruth& a = p.truth.accel.thermal;
+  TriadThermalTruth& g = p.gyro_thermal;
+  TriadThermalTruth& a = p.accel_thermal;
   for (int i = 0; i < 3; ++i) {
     const double kg = p.truth.gyro.scale_factor(i), ka = p.truth.accel.scale_factor(i);
     g.bias_per_c(i) = kg * kDegPerHour * draw(c.gyro_b1_dph);
@@ -102,6 +102,19 @@ void SetThermal(ImuPreset& p, const ThermalClass& c, std::uint64_t seed) {
 }
 
 }  // namespace
+
+bool TriadThermalTruth::any() const {
+  return !(bias_per_c.isZero(0) && bias_per_c2.isZero(0) && scale_factor_ppm_per_c.isZero(0) &&
+           scale_factor_ppm_per_c2.isZero(0) && bias_per_c_per_s.isZero(0));
+}
+
+Eigen::Vector3d TriadThermalTruth::Apply(const Eigen::Vector3d& y, const Eigen::Vector3d& bias, double t_c,
+                                         double rate_c_per_s) const {
+  const double d = t_c - reference_c;
+  const Eigen::Vector3d s = 1e-6 * (scale_factor_ppm_per_c * d + scale_factor_ppm_per_c2 * d * d);
+  return bias + bias_per_c * d + bias_per_c2 * d * d + bias_per_c_per_s * rate_c_per_s +
+         (y - bias).cwiseProduct(Eigen::Vector3d::Ones() + s);
+}
 
 std::vector<std::string> ImuPresetNames() { return {"paper-fog", "nav-fog", "tactical-fog", "mems", "consumer"}; }
 

@@ -41,14 +41,6 @@ Eigen::Vector3d TriadModel::Output(const Eigen::Vector3d& u, const Eigen::Vector
   return scale_factor.cwiseProduct(sensed) + bias;
 }
 
-Eigen::Vector3d TriadThermalTruth::Apply(const Eigen::Vector3d& y, const Eigen::Vector3d& bias, double t_c,
-                                         double rate_c_per_s) const {
-  const double d = t_c - reference_c;
-  const Eigen::Vector3d s = 1e-6 * (scale_factor_ppm_per_c * d + scale_factor_ppm_per_c2 * d * d);
-  return bias + bias_per_c * d + bias_per_c2 * d * d + bias_per_c_per_s * rate_c_per_s +
-         (y - bias).cwiseProduct(Eigen::Vector3d::Ones() + s);
-}
-
 Eigen::Vector3d TriadModel::Input(const Eigen::Vector3d& y) const {
   return (Eigen::Matrix3d::Identity() + misalignment)
       .partialPivLu()

@@ -437,6 +437,8 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
   tr.seed = opt.seed;
   tr.output = opt.output;
   tr.temperature_profile = opt.temperature_profile;
+  tr.gyro_thermal = imu.gyro_thermal;
+  tr.accel_thermal = imu.accel_thermal;
   const bool thermal = opt.temperature_profile != TemperatureProfile::kNone;
   const double ramp_c_per_s = opt.temperature_profile == TemperatureProfile::kRamp ? opt.ramp_c_per_min / 60.0 : 0.0;
   double temp_sum = 0;
@@ -579,18 +581,18 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
     // The true temperature at the sample (increments: the middle of its interval).
     const double temp_true = opt.temperature_c + ramp_c_per_s * (increments ? tk + 0.5 * dt : tk);
     if (thermal) {
-      out[0] = imu.truth.gyro.thermal.Apply(out[0], imu.truth.gyro.bias, temp_true, ramp_c_per_s);
-      out[1] = imu.truth.accel.thermal.Apply(out[1], imu.truth.accel.bias, temp_true, ramp_c_per_s);
+      out[0] = imu.gyro_thermal.Apply(out[0], imu.truth.gyro.bias, temp_true, ramp_c_per_s);
+      out[1] = imu.accel_thermal.Apply(out[1], imu.truth.accel.bias, temp_true, ramp_c_per_s);
       temp_sum += temp_true;
       tr.temperature_min_c = std::min(tr.temperature_min_c, temp_true);
       tr.temperature_max_c = std::max(tr.temperature_max_c, temp_true);
       if (in_dwell)
         for (int i = 0; i < 3; ++i) {  // what the thermal terms add to the bias there (counts)
-          const double d = temp_true - imu.truth.gyro.thermal.reference_c;
-          thermal_bias_sum[i] += imu.truth.gyro.thermal.bias_per_c(i) * d + imu.truth.gyro.thermal.bias_per_c2(i) * d * d +
-                                 imu.truth.gyro.thermal.bias_per_c_per_s(i) * ramp_c_per_s;
-          const double da = temp_true - imu.truth.accel.thermal.reference_c;
-          thermal_bias_sum[i + 3] += imu.truth.accel.thermal.bias_per_c(i) * da + imu.truth.accel.thermal.bias_per_c2(i) * da * da;
+          const double d = temp_true - imu.gyro_thermal.reference_c;
+          thermal_bias_sum[i] += imu.gyro_thermal.bias_per_c(i) * d + imu.gyro_thermal.bias_per_c2(i) * d * d +
+                                 imu.gyro_thermal.bias_per_c_per_s(i) * ramp_c_per_s;
+          const double da = temp_true - imu.accel_thermal.reference_c;
+          thermal_bias_sum[i + 3] += imu.accel_thermal.bias_per_c(i) * da + imu.accel_thermal.bias_per_c2(i) * da * da;
         }
     }
     drift_n += in_dwell;
@@ -668,7 +670,7 @@ std::string TruthToJson(const SimulationTruth& t, const std::string& procedure_n
                         {"min_c", t.temperature_min_c},
                         {"max_c", t.temperature_max_c}};
     for (const char* name : {"gyro", "accel"}) {
-      const TriadThermalTruth& th = name[0] == 'g' ? t.imu.gyro.thermal : t.imu.accel.thermal;
+      const TriadThermalTruth& th = name[0] == 'g' ? t.gyro_thermal : t.accel_thermal;
       auto v = [](const Eigen::Vector3d& x) { return nlohmann::json::array({x(0), x(1), x(2)}); };
       j[name]["thermal"] = {{"reference_c", th.reference_c},
                             {"bias_counts_per_c", v(th.bias_per_c)},

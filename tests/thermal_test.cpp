@@ -44,7 +44,7 @@ const std::vector<double> kSoaks = {-20, 0, 20, 40, 60};
 
 struct SoakFit {
   ThermalResult fit;
-  ImuModel truth;
+  SimulationTruth truth;
 };
 
 // Five soak sessions of one unit, fitted with order 2 for both terms at the truth's reference.
@@ -57,17 +57,17 @@ SoakFit FitSoaks(std::uint64_t unit_seed, const std::string& name) {
   ThermalOptions t;
   t.bias_order = 2;
   t.scale_factor_order = 2;
-  t.reference_c = truth.imu.gyro.thermal.reference_c;
-  return {CalibrateThermal(dirs, NormLm(), t), truth.imu};
+  t.reference_c = truth.gyro_thermal.reference_c;
+  return {CalibrateThermal(dirs, NormLm(), t), truth};
 }
 
 // The truth coefficients c0, c1, c2 of one axis at the truth's reference.
-Eigen::Vector3d TruthBias(const TriadModel& m, int i) {
-  return {m.bias(i), m.thermal.bias_per_c(i), m.thermal.bias_per_c2(i)};
+Eigen::Vector3d TruthBias(const TriadModel& m, const TriadThermalTruth& th, int i) {
+  return {m.bias(i), th.bias_per_c(i), th.bias_per_c2(i)};
 }
-Eigen::Vector3d TruthScale(const TriadModel& m, int i) {
+Eigen::Vector3d TruthScale(const TriadModel& m, const TriadThermalTruth& th, int i) {
   const double k = m.scale_factor(i);
-  return {k, 1e-6 * k * m.thermal.scale_factor_ppm_per_c(i), 1e-6 * k * m.thermal.scale_factor_ppm_per_c2(i)};
+  return {k, 1e-6 * k * th.scale_factor_ppm_per_c(i), 1e-6 * k * th.scale_factor_ppm_per_c2(i)};
 }
 
 const std::vector<std::uint64_t> kUnits = {3, 11, 29};
@@ -79,10 +79,11 @@ TEST(Thermal, RecoversTheCoefficientsOfSimulatedSoakSessionsWithinTheirSigma) {
     ASSERT_TRUE(s.fit.converged()) << s.fit.message;
     ASSERT_TRUE(s.fit.model.gyro && s.fit.model.accel);
     for (const TriadThermal* th : {&*s.fit.model.gyro, &*s.fit.model.accel}) {
-      const TriadModel& m = s.truth.triad(th->sensor);
+      const TriadModel& m = s.truth.imu.triad(th->sensor);
+      const TriadThermalTruth& tt = th->sensor == Sensor::kGyro ? s.truth.gyro_thermal : s.truth.accel_thermal;
       for (int i = 0; i < 3; ++i) {
         const ThermalAxis& a = th->axes[static_cast<std::size_t>(i)];
-        const Eigen::Vector3d tb = TruthBias(m, i), tk = TruthScale(m, i);
+        const Eigen::Vector3d tb = TruthBias(m, tt, i), tk = TruthScale(m, tt, i);
         for (int k = 0; k < 3; ++k) {
           const double zb = (a.bias.coefficients(k) - tb(k)) / a.bias.Sd()(k);
           const double zk = (a.scale_factor.coefficients(k) - tk(k)) / a.scale_factor.Sd()(k);
@@ -298,8 +299,8 @@ TEST(Thermal, ASoakProfileHoldsItsTemperatureAndTheTruthCarriesTheCoefficients) 
   j << std::ifstream(dir + "/truth.json").rdbuf();
   EXPECT_NE(j.str().find("\"scale_factor_ppm_per_c\""), std::string::npos);
   EXPECT_NE(j.str().find("\"profile\": \"soak\""), std::string::npos);
-  EXPECT_TRUE(truth.imu.gyro.thermal.any());
-  EXPECT_TRUE(truth.imu.accel.thermal.any());
+  EXPECT_TRUE(truth.gyro_thermal.any());
+  EXPECT_TRUE(truth.accel_thermal.any());
 }
 
 }  // namespace

@@ -11,11 +11,33 @@
 
 namespace strapcal {
 
+/// Temperature dependence of one triad's bias and scale factor (the
+/// simulator's truth; docs/model.md#temperature, docs/simulator.md#temperature),
+/// per axis, in dT = T - reference_c (deg C), for the triad's B and K:
+///     B(T) = B + b1 dT + b2 dT^2 + r dT/dt      (counts)
+///     K(T) = K (1 + 1e-6 (s1 dT + s2 dT^2))     (counts per unit)
+/// Zero (the default) is a sensor without temperature terms.
+struct TriadThermalTruth {
+  double reference_c = 25.0;                                   ///< T0 (deg C): B and K hold here
+  Eigen::Vector3d bias_per_c = Eigen::Vector3d::Zero();        ///< b1 (counts per deg C)
+  Eigen::Vector3d bias_per_c2 = Eigen::Vector3d::Zero();       ///< b2 (counts per deg C^2)
+  Eigen::Vector3d scale_factor_ppm_per_c = Eigen::Vector3d::Zero();   ///< s1 (ppm per deg C)
+  Eigen::Vector3d scale_factor_ppm_per_c2 = Eigen::Vector3d::Zero();  ///< s2 (ppm per deg C^2)
+  Eigen::Vector3d bias_per_c_per_s = Eigen::Vector3d::Zero();  ///< r (counts per (deg C/s)): gyros' Shupe-like term
+  bool any() const;  ///< a coefficient is not zero
+  /// The ideal output `y` (counts) of the triad at reference_c, as it is at
+  /// temperature `t_c` (deg C) changing at `rate_c_per_s` (deg C/s); `bias` is B (counts).
+  Eigen::Vector3d Apply(const Eigen::Vector3d& y, const Eigen::Vector3d& bias, double t_c, double rate_c_per_s) const;
+};
+
 /// An IMU preset: the nominal (datasheet) values, and the spread from which
 /// a unit's true parameters are drawn for a given seed.
 struct ImuPreset {
   ImuModel nominal;  ///< datasheet values: the default prior of a calibration
   ImuModel truth;    ///< the simulated unit (drawn from the seed, or fixed)
+  /// Temperature terms of the unit (nav-fog, mems; zero for the others): applied
+  /// only with a temperature profile (SimulationOptions::temperature_profile).
+  TriadThermalTruth gyro_thermal, accel_thermal;
 };
 
 /// Names: paper-fog, nav-fog, tactical-fog, mems.

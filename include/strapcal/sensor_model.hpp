@@ -27,28 +27,6 @@ const char* ToString(Sensor s);  ///< "gyro" or "accel"
 /// Physical unit of a triad's input, for messages: "rad/s" or "m/s^2".
 const char* InputUnit(Sensor s);
 
-/// Temperature dependence of one triad's bias and scale factor (the
-/// simulator's truth; docs/model.md#temperature, docs/thermal.md), per axis,
-/// in dT = T - reference_c (deg C):
-///     B(T) = B + b1 dT + b2 dT^2 + r dT/dt      (counts)
-///     K(T) = K (1 + 1e-6 (s1 dT + s2 dT^2))     (counts per unit)
-/// Zero (the default) is a sensor without temperature terms.
-struct TriadThermalTruth {
-  double reference_c = 25.0;                                   ///< T0 (deg C): B and K hold here
-  Eigen::Vector3d bias_per_c = Eigen::Vector3d::Zero();        ///< b1 (counts per deg C)
-  Eigen::Vector3d bias_per_c2 = Eigen::Vector3d::Zero();       ///< b2 (counts per deg C^2)
-  Eigen::Vector3d scale_factor_ppm_per_c = Eigen::Vector3d::Zero();   ///< s1 (ppm per deg C)
-  Eigen::Vector3d scale_factor_ppm_per_c2 = Eigen::Vector3d::Zero();  ///< s2 (ppm per deg C^2)
-  Eigen::Vector3d bias_per_c_per_s = Eigen::Vector3d::Zero();  ///< r (counts per (deg C/s)): gyros' Shupe-like term
-  bool any() const {
-    return !(bias_per_c.isZero(0) && bias_per_c2.isZero(0) && scale_factor_ppm_per_c.isZero(0) &&
-             scale_factor_ppm_per_c2.isZero(0) && bias_per_c_per_s.isZero(0));
-  }
-  /// The ideal output `y` (counts) of the triad at reference_c, as it is at
-  /// temperature `t_c` (deg C) changing at `rate_c_per_s` (deg C/s); `bias` is B (counts).
-  Eigen::Vector3d Apply(const Eigen::Vector3d& y, const Eigen::Vector3d& bias, double t_c, double rate_c_per_s) const;
-};
-
 /// True (or nominal) parameters of one triad. Defaults are an ideal sensor
 /// with unit scale factor.
 struct TriadModel {
@@ -61,9 +39,6 @@ struct TriadModel {
   Eigen::Vector3d bias_instability = Eigen::Vector3d::Zero();     ///< flicker floor B, ADEV min = kBiasInstabilityAdev B (unit)
   Eigen::Vector3d random_walk = Eigen::Vector3d::Zero();          ///< rate/accel random walk K: ADEV = K sqrt(tau/3) (unit/sqrt(s))
   Eigen::Vector3d quantization_counts = Eigen::Vector3d::Zero();  ///< output step (counts); 0 = continuous
-  /// Temperature terms: applied by the simulator only with a temperature
-  /// profile (SimulationOptions::temperature_profile); not in TriadToJson.
-  TriadThermalTruth thermal;
 
   /// Ideal output without noise for input u and specific force f (counts).
   Eigen::Vector3d Output(const Eigen::Vector3d& u, const Eigen::Vector3d& f) const;

@@ -65,7 +65,7 @@ struct SimulationOptions {
   double placement_error_deg = 5.0 / 3600.0;
   bool temperature = false;         ///< add a temp_c column (deg C); without a profile the model has no temperature terms
   /// Not kNone: the unit's temperature follows this profile, its truth
-  /// temperature terms (TriadModel::thermal) apply, and the temp_c column
+  /// temperature terms (ImuPreset::gyro_thermal, accel_thermal) apply, and the temp_c column
   /// (always written then) reads the temperature with 0.01 deg C 1-sigma noise.
   TemperatureProfile temperature_profile = TemperatureProfile::kNone;
   double temperature_c = 25.0;      ///< start (ramp) or constant temperature (deg C), -60 to 125
@@ -103,6 +103,7 @@ struct SimulationTruth {
   Eigen::Vector3d accel_session_bias = Eigen::Vector3d::Zero();
   SampleOutput output = SampleOutput::kRates;  ///< what imu.csv holds ("samples" in truth.json when increments)
   TemperatureProfile temperature_profile = TemperatureProfile::kNone;  ///< the profile simulated
+  TriadThermalTruth gyro_thermal, accel_thermal;  ///< the unit's temperature terms (applied with a profile)
   double temperature_mean_c = 0;           ///< mean true temperature over the samples (deg C)
   double temperature_min_c = 0, temperature_max_c = 0;  ///< its range (deg C)
 };
