@@ -172,10 +172,9 @@ TEST(Thermal, FitsAKnownPolynomialExactlyAndItsSigmaFromTheWeights) {
 }
 
 TEST(Thermal, TheOrderIsChosenBySignificance) {
-  // A straight line with noise-free values: order 1 lowers chi2 hugely, order 2 not at all.
-  const std::vector<ThermalSession> none;
+  // A straight bias line (order 1 lowers chi2 hugely, order 2 not at all) and a curved scale factor.
   ThermalOptions o;
-  const std::vector<double> t = {-20, 0, 20, 40, 60}, r(5, 0.0);
+  const std::vector<double> t = {-20, 0, 20, 40, 60};
   std::vector<ThermalSession> sessions;
   test::Normal normal(5);
   for (double x : t) {
@@ -185,7 +184,7 @@ TEST(Thermal, TheOrderIsChosenBySignificance) {
     TriadCalibration c;
     c.sensor = Sensor::kAccel;
     for (int i = 0; i < 3; ++i) {
-      c.bias(i) = 10 + 0.5 * (x - 20) + 0.01 * normal();
+      c.bias(i) = 10 + 0.5 * (x - 20);  // noise-free: order 2 lowers chi2 by nothing
       c.scale_factor(i) = 1900 * (1 + 1e-4 * (x - 20) + 1e-6 * (x - 20) * (x - 20)) + 0.001 * normal();
     }
     c.bias_sd.setConstant(0.01);
@@ -276,7 +275,7 @@ TEST(Thermal, ATemperatureColumnWithAGapOrNaNIsAnErrorAtItsLineAndColumn) {
     return std::string("no error");
   };
   EXPECT_EQ(message(write("nan.csv", "t,gx,gy,gz,ax,ay,az,temp_c\n0,1,2,3,4,5,6,20.5\n1,1,2,3,4,5,6,nan\n")),
-            dir + "/nan.csv:3:15: \"temp_c\" (temperature, deg C): expected a finite number, found \"nan\"");
+            dir + "/nan.csv:3:15: column 8 \"temp_c\" (temperature, deg C): expected a finite number, found \"nan\"");
   const std::string gap = message(write("gap.csv", "t,gx,gy,gz,ax,ay,az,temp_c\n0,1,2,3,4,5,6,20.5\n1,1,2,3,4,5,6,\n"));
   EXPECT_EQ(gap.rfind(dir + "/gap.csv:3:", 0), 0u) << gap;
   const std::string none = message(write("none.csv", "t,gx,gy,gz,ax,ay,az\n0,1,2,3,4,5,6\n"));
