@@ -184,14 +184,15 @@ std::string ThermalDesignProblem(const std::vector<double>& temps, const std::ve
   std::string list;
   for (double t : sorted) list += fmt::format("{}{:.2f}", list.empty() ? "" : ", ", t);
   const int n_coef = order + 1 + (rate_term ? 1 : 0);
+  const char* flag = term.find("scale factor") != std::string::npos ? "--thermal-scale-factor-order" : "--thermal-bias-order";
   if (levels < order + 1)
     return fmt::format("thermal design: the {} of order {} needs sessions at {} temperatures at least {:g} deg C apart; "
-                       "the {} session(s) give {} ({} deg C): record a session at another temperature, or ask for order {}",
-                       term, order, order + 1, o.min_separation_c, temps.size(), levels, list, std::max(levels - 1, 0));
+                       "the {} session(s) give {} ({} deg C): record a session at another temperature, or ask for {} {}",
+                       term, order, order + 1, o.min_separation_c, temps.size(), levels, list, flag, std::max(levels - 1, 0));
   if (order >= 1 && !sorted.empty() && sorted.back() - sorted.front() < o.min_span_c)
     return fmt::format("thermal design: the {} of order {} needs temperatures spanning {:g} deg C at least; the sessions "
-                       "span {:.2f} deg C ({} deg C): widen the range, or ask for order 0",
-                       term, order, o.min_span_c, sorted.back() - sorted.front(), list);
+                       "span {:.2f} deg C ({} deg C): widen the range, or ask for {} 0",
+                       term, order, o.min_span_c, sorted.back() - sorted.front(), list, flag);
   if (static_cast<int>(temps.size()) < n_coef)
     return fmt::format("thermal design: the {} has {} coefficients but only {} sessions", term, n_coef, temps.size());
   if (rate_term) {
