@@ -302,5 +302,30 @@ TEST(Thermal, ASoakProfileHoldsItsTemperatureAndTheTruthCarriesTheCoefficients) 
   EXPECT_TRUE(truth.accel_thermal.any());
 }
 
+TEST(Thermal, ARampProfileRisesAtItsRateInTheTemperatureColumn) {
+  const std::string dir = test::TempDir("thermal_ramp");
+  SimulationOptions o;
+  o.seed = 4;
+  o.dwell_s = 60;
+  o.rate_hz = 20;
+  o.temperature_profile = TemperatureProfile::kRamp;
+  o.temperature_c = 10;
+  o.ramp_c_per_min = 1.0;
+  SimulationTruth truth;
+  SimulateToDirectory(MakeImuPreset("nav-fog", 4), ResolveProcedure("best6", kLatitude), Site::At(kLatitude, 220), o,
+                      dir, &truth);
+  const TemperatureSeries s = ReadTemperatureColumn(dir + "/imu.csv", ImuCsvReaderOptions());
+  ThermalSession ts;
+  MeasureTemperature(s, &ts);
+  // The slope's sigma: each reading's 0.01 deg C noise and its 0.001 deg C text step, over n samples spanning D s.
+  const double n = static_cast<double>(s.t_s.size()), span = s.t_s.back() - s.t_s.front();
+  const double sd_reading = std::sqrt(0.01 * 0.01 + 0.001 * 0.001 / 12);
+  const double sd_slope = sd_reading * std::sqrt(12.0 / (n * span * span));
+  EXPECT_LT(std::abs(ts.rate_c_per_s - 1.0 / 60), test::SigmaBound(1) * sd_slope) << ts.rate_c_per_s;
+  EXPECT_DOUBLE_EQ(truth.temperature_min_c, 10.0);
+  EXPECT_NEAR(truth.temperature_max_c, 10.0 + s.t_s.back() / 60, 1.0 / 60 / o.rate_hz);
+  EXPECT_EQ(truth.temperature_profile, TemperatureProfile::kRamp);
+}
+
 }  // namespace
 }  // namespace strapcal
