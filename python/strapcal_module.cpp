@@ -156,6 +156,8 @@ py::object TriadDict(const std::optional<TriadCalibration>& c) {
   d["misalignment"] = c->misalignment ? py::object(Mat(*c->misalignment)) : py::object(py::none());
   d["misalignment_sd"] = c->misalignment_sd ? py::object(Mat(*c->misalignment_sd)) : py::object(py::none());
   d["second_order"] = c->second_order ? py::object(Vec(*c->second_order)) : py::object(py::none());
+  d["g_sensitivity"] = c->g_sensitivity ? py::object(Mat(*c->g_sensitivity)) : py::object(py::none());
+  d["g_sensitivity_sd"] = c->g_sensitivity_sd ? py::object(Mat(*c->g_sensitivity_sd)) : py::object(py::none());
   d["iterations"] = c->iterations;
   d["termination"] = c->termination;
   d["chi2"] = c->chi2;
@@ -185,25 +187,55 @@ py::object TraceDict(const std::optional<TriadCalibration>& c) {
   return d;
 }
 
-// The calibrated input of every row of an (n, 3) array (rad/s or m/s^2).
-py::array ApplyTriad(const TriadCalibration& c, py::handle samples, const std::string& name) {
-  CArray y = AsCArray(samples, name);
-  if (y.ndim() != 2 || y.shape(1) != 3)
-    throw UsageError(fmt::format("{}: expected shape (n, 3) (samples x axes x, y, z)", name));
-  const std::size_t n = static_cast<std::size_t>(y.shape(0));
-  py::array_t<double> out({n, std::size_t{3}});
-  const double* in = y.data();
-  double* o = out.mutable_data();
+// The calibrated inputs of (n, 3) arrays of outputs, through ApplyCalibration (what
+// `strapcal apply` writes): a triad is applied when its calibration is given and its
+// array is not None; the rate (rad/s) is less G f when the gyro has a g-sensitivity,
+// f the calibrated specific force (m/s^2) of the same sample, which then needs the
+// accelerometer array and calibration.
+std::pair<py::object, py::object> ApplyTriads(const TriadCalibration* gyro, const TriadCalibration* accel,
+                                              py::handle gyro_samples, py::handle accel_samples) {
+  const bool want_g = gyro && !gyro_samples.is_none(), want_a = accel && !accel_samples.is_none();
+  const bool with_g = want_g && gyro->g_sensitivity;
+  if (with_g && !accel)
+    throw Error("the gyro calibration has a g-sensitivity G and the result no accelerometer calibration to give the "
+                "specific force");
+  if (with_g && accel_samples.is_none())
+    throw UsageError("the gyro calibration has a g-sensitivity G: its rate is corrected by G f, f the specific force "
+                     "of the same sample; give the accelerometer outputs too (accel=...)");
+  const bool read_a = want_a || with_g;
+  CArray yg, ya;
+  auto take = [](py::handle h, const char* name) {
+    CArray y = AsCArray(h, name);
+    if (y.ndim() != 2 || y.shape(1) != 3)
+      throw UsageError(fmt::format("{}: expected shape (n, 3) (samples x axes x, y, z)", name));
+    return y;
+  };
+  if (want_g) yg = take(gyro_samples, "gyro");
+  if (read_a) ya = take(accel_samples, "accel");
+  if (want_g && read_a && ya.shape(0) != yg.shape(0))
+    throw UsageError(fmt::format("gyro has {} samples and accel {}; give the outputs of the same samples",
+                                 yg.shape(0), ya.shape(0)));
+  const std::size_t n = static_cast<std::size_t>(want_g ? yg.shape(0) : read_a ? ya.shape(0) : 0);
+  py::array_t<double> og({want_g ? n : 0, std::size_t{3}}), oa({want_a ? n : 0, std::size_t{3}});
+  const double* pg = want_g ? yg.data() : nullptr;
+  const double* pa = read_a ? ya.data() : nullptr;
+  double* qg = og.mutable_data();
+  double* qa = oa.mutable_data();
   {
     py::gil_scoped_release nogil;
+    const Eigen::Vector3d zero = Eigen::Vector3d::Zero();
     for (std::size_t i = 0; i < n; ++i) {
-      const Eigen::Vector3d u = CalibratedInput(c, Eigen::Vector3d(in[3 * i], in[3 * i + 1], in[3 * i + 2]));
-      o[3 * i] = u(0);
-      o[3 * i + 1] = u(1);
-      o[3 * i + 2] = u(2);
+      const Eigen::Vector3d g = pg ? Eigen::Vector3d(pg[3 * i], pg[3 * i + 1], pg[3 * i + 2]) : zero;
+      const Eigen::Vector3d a = pa ? Eigen::Vector3d(pa[3 * i], pa[3 * i + 1], pa[3 * i + 2]) : zero;
+      Eigen::Vector3d w, f;
+      ApplyCalibration(want_g ? gyro : nullptr, read_a ? accel : nullptr, g, a, &w, &f);
+      for (int k = 0; k < 3; ++k) {
+        if (want_g) qg[3 * i + k] = w(k);
+        if (want_a) qa[3 * i + k] = f(k);
+      }
     }
   }
-  return out;
+  return {want_g ? py::object(og) : py::object(py::none()), want_a ? py::object(oa) : py::object(py::none())};
 }
 
 struct Simulation {
@@ -390,8 +422,17 @@ PYBIND11_MODULE(_strapcal, m) {
           throw UsageError(fmt::format("unknown sensor \"{}\"; expected gyro or accel", sensor));
         if (!c || !c->converged())
           throw Error(fmt::format("the result has no {} calibration to apply", sensor == "gyro" ? "gyro" : "accelerometer"));
-        return ApplyTriad(*c, samples, sensor);
-      });
+        const TriadCalibration* acc = r.accel && r.accel->converged() ? &*r.accel : nullptr;
+        if (sensor == "accel") return ApplyTriads(nullptr, acc, py::none(), samples).second;
+        return ApplyTriads(&*c, acc, samples, py::none()).first;  // a gyro with G: apply_triads
+      }, py::arg("sensor"), py::arg("samples"))
+      .def("apply_triads", [](const CalibrationResult& r, py::handle gyro, py::handle accel) {
+        // Both triads of the same samples: the gyro's G takes the calibrated specific force.
+        const TriadCalibration* g = r.gyro && r.gyro->converged() ? &*r.gyro : nullptr;
+        const TriadCalibration* a = r.accel && r.accel->converged() ? &*r.accel : nullptr;
+        auto [w, f] = ApplyTriads(g, a, gyro, accel);
+        return py::make_tuple(w, f);
+      }, py::arg("gyro"), py::arg("accel"));
 
   m.def("calibrate_recording", [](std::shared_ptr<Recording> rec, std::shared_ptr<Session> session,
                                   py::object prior, py::dict settings) {

@@ -1,5 +1,6 @@
 #include "strapcal/calibrate.hpp"
 
+#include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <iterator>
@@ -275,19 +276,42 @@ bool AccelForGyro(Run& run, const std::vector<PositionMean>& means, const NormOp
   return Keep(run, std::move(c));
 }
 
-// A gyro g-sensitivity G (counts per m/s^2) into the result, in (rad/s)/(m/s^2)
-// through the fitted gyro map; the file's bias becomes the bias at zero
-// specific force, since apply subtracts G f itself.
-void SetGSensitivity(TriadCalibration* gyro, const GSensitivityFit& gs) {
-  const Eigen::Matrix3d M =
+// A gyro g-sensitivity G into the result, refitted on the rests with the
+// fitted gyro map (rad/s per m/s^2, the Earth rate's vertical part removed
+// when the latitude is known, its horizontal part in the weights: docs/theory.md
+// §9.6); the file's bias becomes the bias at zero specific force, since apply
+// subtracts G f itself, in bias_sd and in the covariance's B entries.
+void SetGSensitivity(const Run& run, TriadCalibration* gyro, const TriadCalibration& acc) {
+  GSensitivityEarth earth;
+  earth.gyro_map =
       (Eigen::Matrix3d::Identity() + *gyro->misalignment).inverse() * gyro->scale_factor.cwiseInverse().asDiagonal();
-  gyro->g_sensitivity = M * gs.g;
-  Eigen::Matrix3d sd;
   for (int i = 0; i < 3; ++i)
-    for (int j = 0; j < 3; ++j) sd(i, j) = gs.g_sd(i, j) / std::abs(gyro->scale_factor(i));
-  gyro->g_sensitivity_sd = sd;
+    for (int j = 0; j < 3; ++j)
+      earth.gyro_map_relative_sd(i, j) = i == j ? gyro->scale_factor_sd(i) / std::abs(gyro->scale_factor(i))
+                                                : gyro->misalignment_sd.value_or(Eigen::Matrix3d::Zero())(i, j);
+  earth.earth_rate_radps = run.site.site.earth_rate_radps;
+  earth.gravity_mps2 = run.site.site.gravity_mps2;
+  if (run.site.latitude) earth.latitude_deg = run.site.site.latitude_deg;
+  const GSensitivityFit gs = GyroGSensitivityFromRests(run.intervals, acc, &earth);
+  gyro->g_sensitivity = *gs.g_si;
+  gyro->g_sensitivity_sd = *gs.g_si_sd;
   gyro->bias = gs.b0;
   gyro->bias_sd = gs.b0_sd;
+  for (int i = 0; i < 3; ++i) {
+    const auto it = std::find(gyro->parameter_names.begin(), gyro->parameter_names.end(), std::string("B_") + "xyz"[i]);
+    if (it == gyro->parameter_names.end()) continue;
+    const Eigen::Index k = it - gyro->parameter_names.begin();
+    if (k >= gyro->covariance.rows()) continue;
+    // b0 comes from the rests' means alone, not from the integration: uncorrelated with the map.
+    gyro->covariance.row(k).setZero();
+    gyro->covariance.col(k).setZero();
+    gyro->covariance(k, k) = gs.b0_sd(i) * gs.b0_sd(i);
+  }
+  if (!run.site.latitude)
+    gyro->model_notes.push_back(fmt::format(
+        "gyro g-sensitivity: the latitude is not known, so the diagonal of G holds the Earth rate's vertical "
+        "component (up to {:.3g} (rad/s)/(m/s^2), in its sigma); give --latitude to remove it",
+        earth.earth_rate_radps / earth.gravity_mps2));
 }
 
 // What the file gives when applied, next to the fitted residual (issue: accuracy that survives apply).
@@ -309,7 +333,7 @@ void RunRotationIntegration(Run& run, const std::vector<PositionMean>& means, co
   if (gs && gs->used) ro.g_sensitivity_counts = gs->fit.g;
   const auto& gp = run.PriorOf(Sensor::kGyro);
   TriadCalibration gyro = RotationIntegrationGyro(run.rec, run.intervals, acc, ro, gp ? &*gp : nullptr);
-  if (gs && gs->used && gyro.converged()) SetGSensitivity(&gyro, gs->fit);
+  if (gs && gs->used && gyro.converged()) SetGSensitivity(run, &gyro, acc);
   gyro.model_notes.push_back(gs ? gs->reason : "gyro g-sensitivity left out: fewer than 10 rests, or rests not spanning "
                                                "three axes, cannot identify it");
   SetAppliedResidual(run, &gyro, acc);
@@ -485,7 +509,7 @@ void RunFerraris(Run& run, const ProcedureRecognition& pr, ProcedureReport* rep)
   if (gs.significant) ro.g_sensitivity_counts = gs.g;
   const auto& gp = run.PriorOf(Sensor::kGyro);
   TriadCalibration gyro = RotationIntegrationGyro(run.rec, run.intervals, acc, ro, gp ? &*gp : nullptr);
-  if (gs.significant && gyro.converged()) SetGSensitivity(&gyro, gs);
+  if (gs.significant && gyro.converged()) SetGSensitivity(run, &gyro, acc);
   SetAppliedResidual(run, &gyro, acc);
   Keep(run, std::move(gyro));
   const std::string gsens =

@@ -2,6 +2,7 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <fmt/format.h>
 #include <limits>
@@ -199,6 +200,14 @@ Recording ShiftGyro(const Recording& rec, double tau) {
   return out;
 }
 
+// 1-sigma of each entry of δM M⁻¹ for a calibration's map M = (I + E)⁻¹ diag(1/K):
+// the relative sigma of K on the diagonal, that of E off it (1).
+Matrix3d RelativeMapSd(const TriadCalibration& c) {
+  Matrix3d s = c.misalignment_sd.value_or(Matrix3d::Zero());
+  for (int i = 0; i < 3; ++i) s(i, i) = c.scale_factor(i) != 0 ? c.scale_factor_sd(i) / std::abs(c.scale_factor(i)) : 0.0;
+  return s;
+}
+
 }  // namespace
 
 const char* ToString(GyroBiasMode m) {
@@ -229,7 +238,8 @@ std::string RotationIntegrationOptions::Validate() const {
   return {};
 }
 
-GSensitivityFit GyroGSensitivityFromRests(const std::vector<StaticInterval>& rests, const TriadCalibration& accel) {
+GSensitivityFit GyroGSensitivityFromRests(const std::vector<StaticInterval>& rests, const TriadCalibration& accel,
+                                          const GSensitivityEarth* earth) {
   const int n = static_cast<int>(rests.size());
   if (n < 5) throw Error(fmt::format("gyro g-sensitivity: {} rests; need at least 5 (six faces)", n));
   GSensitivityFit fit;
@@ -238,13 +248,29 @@ GSensitivityFit GyroGSensitivityFromRests(const std::vector<StaticInterval>& res
     A(k, 0) = 1;
     A.block<1, 3>(k, 1) = CalibratedInput(accel, rests[k].mean.accel).transpose();
   }
+  // The Earth rate at each rest, in counts (docs/theory.md §9.6): its vertical
+  // part removed when the latitude is known, its horizontal part a variance.
+  std::vector<Vector3d> earth_vertical(n, Vector3d::Zero()), earth_var(n, Vector3d::Zero());
+  if (earth) {
+    const Matrix3d Minv = earth->gyro_map.inverse();
+    const double W = earth->earth_rate_radps;
+    const double sinl = earth->latitude_deg ? std::sin(units::DegToRad(*earth->latitude_deg)) : 0.0;
+    const double cos2 = earth->latitude_deg ? 1 - sinl * sinl : 2.0 / 3.0;
+    for (int k = 0; k < n; ++k) {
+      const Vector3d u = A.block<1, 3>(k, 1).transpose().normalized();
+      earth_vertical[k] = Minv * (W * sinl * u);
+      const Matrix3d Ch = Minv * (0.5 * W * W * cos2 * (Matrix3d::Identity() - u * u.transpose())) * Minv.transpose();
+      earth_var[k] = Ch.diagonal();
+    }
+  }
+  std::array<MatrixXd, 3> cov;  // per gyro axis: of (b0, G row), counts and counts per m/s^2
   double without = 0, with = 0;
   for (int i = 0; i < 3; ++i) {
     VectorXd y(n), w(n);
     for (int k = 0; k < n; ++k) {
-      y(k) = rests[k].mean.gyro(i);
-      const double sem = rests[k].mean.gyro_sem(i);
-      w(k) = sem > 0 ? 1.0 / (sem * sem) : 1.0;
+      y(k) = rests[k].mean.gyro(i) - earth_vertical[k](i);
+      const double sem = rests[k].mean.gyro_sem(i), v = sem * sem + earth_var[k](i);
+      w(k) = v > 0 ? 1.0 / v : 1.0;
     }
     const MatrixXd N = A.transpose() * w.asDiagonal() * A;
     Eigen::FullPivLU<MatrixXd> lu(N);
@@ -257,6 +283,7 @@ GSensitivityFit GyroGSensitivityFromRests(const std::vector<StaticInterval>& res
     const double c = (w.array() * r.array().square()).sum();
     with += c;
     const MatrixXd C = lu.inverse() * std::max(1.0, n > 4 ? c / (n - 4) : 1.0);
+    cov[i] = C;
     fit.b0(i) = x(0);
     fit.b0_sd(i) = std::sqrt(std::max(0.0, C(0, 0)));
     for (int j = 0; j < 3; ++j) {
@@ -270,6 +297,24 @@ GSensitivityFit GyroGSensitivityFromRests(const std::vector<StaticInterval>& res
   fit.dof_with = 3 * (n - 4);
   const double scale = fit.dof_with > 0 ? std::max(1.0, with / fit.dof_with) : 1.0;
   fit.significant = Chi2PValue((without - with) / scale, 9) < 0.01;
+  if (earth) {
+    // G in rad/s per m/s^2 through the map, rows mixed by M; the axes' fits are independent.
+    const Matrix3d& M = earth->gyro_map;
+    Matrix3d var = Matrix3d::Zero();
+    for (int a = 0; a < 3; ++a)
+      for (int j = 0; j < 3; ++j)
+        for (int i = 0; i < 3; ++i) var(a, j) += M(a, i) * M(a, i) * cov[i](1 + j, 1 + j);
+    if (!earth->latitude_deg) var.diagonal().array() += std::pow(earth->earth_rate_radps / earth->gravity_mps2, 2) / 3;
+    fit.g_si = M * fit.g;
+    // The maps' own errors, first order, entries independent: G -> (I + Δg) G (I - Δa).
+    const Matrix3d& G = *fit.g_si;
+    const Matrix3d Sg = earth->gyro_map_relative_sd, Sa = RelativeMapSd(accel);
+    for (int a = 0; a < 3; ++a)
+      for (int j = 0; j < 3; ++j)
+        for (int k = 0; k < 3; ++k)
+          var(a, j) += std::pow(Sg(a, k) * G(k, j), 2) + std::pow(G(a, k) * Sa(k, j), 2);
+    fit.g_si_sd = var.cwiseSqrt();
+  }
   return fit;
 }
 

@@ -266,49 +266,62 @@ TEST(RotationIntegration, EstimatesTheGyroLagOfSimulatedPosesWithinItsSigma) {
   EXPECT_EQ(n, 10);
 }
 
+// G as the calibration can know it: in the frame of its calibrated
+// accelerometers, f_cal = Q f_true with Q = A_est A_true⁻¹ (a norm fit knows
+// the accelerometer frame up to a rotation), and the gyro map in that frame too
+// (RecoversTheGyroMapOfASimulatedMemsImu): Q (I + E)⁻¹ G Q⁻¹ (rad/s)/(m/s^2).
+Eigen::Matrix3d GSensitivityInTheCalibratedFrame(const CalibrationResult& r, const SimulationTruth& truth) {
+  const TriadModel& tg = truth.imu.gyro;
+  const Eigen::Matrix3d Q = MapOf(*r.accel) * MapOf(truth.imu.accel).inverse();
+  return Q * (Eigen::Matrix3d::Identity() + tg.misalignment).inverse() * tg.g_sensitivity * Q.inverse();
+}
+
 // Gyro g-sensitivity on many poses (issue 12): a consumer IMU (0.1 (deg/s)/g)
-// has it chosen on every seed, and each diagonal entry (the large ones) has
-// the sign of the truth ((I + E)^-1 G, the calibrated frame) and is within 35 %
-// of it (measured: at most 22 % with g++, 29 % with clang). Its reported sigma
-// is not yet honest: the next test, disabled, states the claim it fails.
-TEST(RotationIntegration, ChoosesTheGyroGSensitivityOfSimulatedPosesAndRecoversItsDiagonal) {
+// has it chosen on every seed (F test and hold-out), with the Earth rate's
+// vertical part removed at the known latitude (docs/theory.md §9.6). Its
+// accuracy is the next test's.
+TEST(RotationIntegration, ChoosesTheGyroGSensitivityOfSimulatedPosesOnEverySeed) {
   for (std::uint64_t seed : {1, 2, 3, 4, 5}) {
     const Sim s = SimulateMultiPose("consumer", seed, 0);
     const CalibrationResult r = Calibrate(s.rec, AtTheSimulatedSite());
     ASSERT_TRUE(r.gyro && r.gyro->converged()) << r.message;
-    ASSERT_TRUE(r.gyro->g_sensitivity && r.gyro->g_sensitivity_sd)
+    EXPECT_TRUE(r.gyro->g_sensitivity && r.gyro->g_sensitivity_sd)
         << "seed " << seed << ": " << fmt::format("{}", fmt::join(r.gyro->model_notes, "; "));
-    const TriadModel& tg = s.truth.imu.gyro;
-    const Eigen::Matrix3d truth = (Eigen::Matrix3d::Identity() + tg.misalignment).inverse() * tg.g_sensitivity;
-    for (int i = 0; i < 3; ++i) {
-      const double est = (*r.gyro->g_sensitivity)(i, i);
-      EXPECT_GT(est * truth(i, i), 0.0) << "seed " << seed << " G[" << i << "][" << i << "]";
-      EXPECT_LE(std::abs(est - truth(i, i)), 0.35 * std::abs(truth(i, i)))
-          << fmt::format("seed {} G[{}][{}]: {:.4g} against {:.4g}", seed, i, i, est, truth(i, i));
-    }
   }
 }
 
-// Known gap (docs/testing.md): every entry within SigmaBound of its sigma of
-// the truth over 5 seeds. It fails: G[2][2] is 0.3-3.8 sigma high on every
-// seed with g++ (5 sigma on one with clang). The sigma comes from the rests'
-// gyro means alone; the accelerometer calibration it rests on (chi2 72-292 for
-// 19 dof without a prior) and the bias drift between rests are not in it.
-TEST(RotationIntegration, DISABLED_RecoversTheGyroGSensitivityOfSimulatedPosesWithinItsSigma) {
-  const double bound = test::SigmaBound(45);
+// Every entry of G, and the bias at zero specific force b0 that replaces the
+// gyro bias, within SigmaBound of their reported sigma of the truth over 5
+// seeds; the covariance's B entries are b0's. Before the Earth rate was taken
+// out of G (its vertical part is a diagonal (Ω sin L/g) I), G's diagonal was
+// 0.3-3.8 sigma high on every seed (docs/theory.md §9.6).
+TEST(RotationIntegration, RecoversTheGyroGSensitivityOfSimulatedPosesWithinItsSigma) {
+  const double bound = test::SigmaBound(5 * 12);
   for (std::uint64_t seed : {1, 2, 3, 4, 5}) {
     const Sim s = SimulateMultiPose("consumer", seed, 0);
     const CalibrationResult r = Calibrate(s.rec, AtTheSimulatedSite());
-    ASSERT_TRUE(r.gyro && r.gyro->converged()) << r.message;
+    ASSERT_TRUE(r.gyro && r.gyro->converged() && r.accel) << r.message;
     ASSERT_TRUE(r.gyro->g_sensitivity && r.gyro->g_sensitivity_sd);
-    const TriadModel& tg = s.truth.imu.gyro;
-    const Eigen::Matrix3d truth = (Eigen::Matrix3d::Identity() + tg.misalignment).inverse() * tg.g_sensitivity;
+    const Eigen::Matrix3d truth = GSensitivityInTheCalibratedFrame(r, s.truth);
+    std::string z;
     for (int i = 0; i < 3; ++i)
       for (int j = 0; j < 3; ++j) {
         const double est = (*r.gyro->g_sensitivity)(i, j), sd = (*r.gyro->g_sensitivity_sd)(i, j);
+        z += fmt::format(" {:.2f}", (est - truth(i, j)) / sd);
         EXPECT_LE(std::abs(est - truth(i, j)), bound * sd)
             << fmt::format("seed {} G[{}][{}]: {:.4g} against {:.4g}, sd {:.3g}", seed, i, j, est, truth(i, j), sd);
       }
+    const Eigen::Vector3d b0_z = (r.gyro->bias - s.truth.gyro_session_bias).cwiseQuotient(r.gyro->bias_sd);
+    std::printf("seed %d: G error / sigma (rows)%s; b0 error / sigma %s\n", static_cast<int>(seed), z.c_str(),
+                fmt::format("{:.2f}", fmt::join(b0_z, " ")).c_str());
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_LE(std::abs(b0_z(i)), bound) << "seed " << seed << " b0[" << i << "]";
+      const Eigen::Index k = 3 + i;  // B_x, B_y, B_z
+      ASSERT_EQ(r.gyro->parameter_names[k], std::string("B_") + "xyz"[i]);
+      EXPECT_DOUBLE_EQ(r.gyro->covariance(k, k), r.gyro->bias_sd(i) * r.gyro->bias_sd(i));
+      for (Eigen::Index m = 0; m < r.gyro->covariance.rows(); ++m)
+        if (m != k) EXPECT_EQ(r.gyro->covariance(k, m), 0.0) << "seed " << seed << " B_" << "xyz"[i] << " with " << m;
+    }
   }
 }
 

@@ -115,9 +115,34 @@ struct GSensitivityFit {
   /// True when G lowers chi2 significantly (F test at 1 %): the bias differs
   /// between the faces more than its noise explains.
   bool significant = false;
+  /// With a GSensitivityEarth: G in the calibrated frame, M G less the Earth
+  /// rate's vertical part ((rad/s)/(m/s^2)), and its 1-sigma.
+  std::optional<Eigen::Matrix3d> g_si, g_si_sd;
+};
+/// What the fit of G knows once the gyro map is fitted (docs/theory.md §9.6).
+/// A rest's gyro mean holds the Earth rate: Ω sin L along the vertical u =
+/// f/|f|, which is (Ω sin L/g) I in G unless removed, and Ω cos L along the
+/// body's north, unknown without the heading: a scatter between rests of
+/// heading-averaged covariance (Ω cos L)²/2 (I - u uᵀ).
+struct GSensitivityEarth {
+  Eigen::Matrix3d gyro_map = Eigen::Matrix3d::Identity();  ///< M (rad/s per count): w = M (y - B)
+  /// 1-sigma of each entry of δM M⁻¹ (1): the scale factors' relative sigma on
+  /// the diagonal, the misalignment sigma off it. With the accelerometers'
+  /// (from `accel`), it enters G's sigma: G = M G_c moves by δM M⁻¹ G, and a
+  /// specific force off by Δ f moves G by -G Δ.
+  Eigen::Matrix3d gyro_map_relative_sd = Eigen::Matrix3d::Zero();
+  double earth_rate_radps = 7.2921150e-5;                  ///< Ω (rad/s)
+  double gravity_mps2 = 9.80665;                           ///< g (m/s^2)
+  /// Latitude (deg). Unknown: the vertical part stays in G's diagonal and
+  /// its spread over the globe (sin L uniform: variance (Ω/g)²/3) enters
+  /// the diagonal's sigma; the scatter takes cos²L at its mean, 2/3.
+  std::optional<double> latitude_deg;
 };
 /// Throws Error for fewer than 5 rests or a design that does not identify G.
-GSensitivityFit GyroGSensitivityFromRests(const std::vector<StaticInterval>& rests, const TriadCalibration& accel);
+/// Without `earth` the Earth rate is neither removed nor in the weights (the
+/// choice of G, before the gyro map is known).
+GSensitivityFit GyroGSensitivityFromRests(const std::vector<StaticInterval>& rests, const TriadCalibration& accel,
+                                          const GSensitivityEarth* earth = nullptr);
 
 /// Chooses the gyro g-sensitivity of a recording by the data: G from the
 /// rests (GyroGSensitivityFromRests) when it is significant on all of them and,

@@ -154,23 +154,34 @@ class Result:
         rms_norm_error (k,) rms of |u| - R over the positions (rad/s | m/s^2). None without that triad."""
         return self._native.trace(sensor)
 
-    def apply(self, samples: Any, sensor: Optional[str] = None):
-        """Calibrated inputs of raw outputs.
+    def apply(self, samples: Any, sensor: Optional[str] = None, accel: Any = None):
+        """Calibrated inputs of raw outputs, as ``strapcal apply`` writes them.
 
         ``samples``: a Recording or Simulation -> dict t (s), gyro (rad/s), accel (m/s^2)
         for the triads the result holds; or an (n, 3) array of one triad's outputs
         (counts) with ``sensor`` "gyro" or "accel" -> (n, 3) in rad/s or m/s^2.
+        A gyro calibration with a g-sensitivity G gives the rate less G f, f the calibrated
+        specific force of the same sample: with an array, give the accelerometer outputs
+        of the same samples as ``accel``.
         """
         if isinstance(samples, Simulation):
             samples = samples.recording
         if isinstance(samples, Recording):
+            has = {s: getattr(self, s) is not None and getattr(self, s)["status"] == "converged"
+                   for s in ("gyro", "accel")}
+            w, f = self._native.apply_triads(samples.gyro if has["gyro"] else None, samples.accel)
             out = {"t": samples.t}
-            for s in ("gyro", "accel"):
-                if getattr(self, s) is not None and getattr(self, s)["status"] == "converged":
-                    out[s] = self._native.apply_triad(s, getattr(samples, s))
+            if has["gyro"]:
+                out["gyro"] = w
+            if has["accel"]:
+                out["accel"] = f
             return out
         if sensor is None:
             raise UsageError("apply: give sensor=\"gyro\" or \"accel\" with an array of outputs")
+        if sensor == "gyro" and accel is not None:
+            if self.gyro is None or self.gyro["status"] != "converged":
+                return self._native.apply_triad(sensor, samples)  # the library's message
+            return self._native.apply_triads(samples, accel)[0]
         return self._native.apply_triad(sensor, samples)
 
     def __repr__(self) -> str:

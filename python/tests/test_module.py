@@ -162,3 +162,32 @@ def test_calibrate_many_runs_a_batch_and_its_units_recover_their_truth(tmp_path)
     assert json.loads(s.results[1])["format"] == "strapcal-calibration"
     again = strapcal.calibrate_many(manifest, out=tmp_path / "out")
     assert again["skipped_done"] == 5 and again["calibrated"] == 0
+
+
+def test_apply_subtracts_the_gyro_g_sensitivity_with_the_specific_force_of_the_same_sample():
+    # A consumer IMU on many poses: the gyro g-sensitivity G is chosen, and apply gives the library's
+    # ApplyCalibration: (I + E)^-1 ((y - B) / K) - G f, f the calibrated specific force of that sample.
+    sim = strapcal.simulate(procedure="multi-pose", imu="consumer", seed=2)
+    site = sim.truth["site"]
+    r = strapcal.calibrate((sim.t, sim.gyro, sim.accel), latitude_deg=site["latitude_deg"],
+                           height_m=site["height_m"])
+    g = r.gyro
+    assert g["g_sensitivity"] is not None, g
+    G = np.asarray(g["g_sensitivity"])
+    out = r.apply(sim)
+    E = np.asarray(g["misalignment"]) if g["misalignment"] is not None else np.zeros((3, 3))
+    x = (sim.gyro - np.asarray(g["bias"])) / np.asarray(g["scale_factor"])
+    expect = np.linalg.solve(np.eye(3) + E, x.T).T - out["accel"] @ G.T
+    assert np.allclose(out["gyro"], expect, rtol=0, atol=1e-12)
+    # One triad's array: the same numbers with accel=, refused without it (G needs the specific force).
+    assert np.array_equal(r.apply(sim.gyro, sensor="gyro", accel=sim.accel), out["gyro"])
+    with pytest.raises(strapcal.UsageError) as e:
+        r.apply(sim.gyro, sensor="gyro")
+    assert "accel=" in str(e.value)
+    # At the first rest the calibrated rate is the Earth rate: G f (about 3e-3 rad/s) is gone.
+    label, t0, t1 = sim.session.positions[0]
+    sel = (out["t"] > t0 + 2) & (out["t"] < t1 - 2)
+    gf = np.linalg.norm(out["accel"][sel].mean(axis=0) @ G.T)
+    earth_rate = site["earth_rate_radps"]
+    assert gf > 20 * earth_rate
+    assert abs(np.linalg.norm(out["gyro"][sel].mean(axis=0)) - earth_rate) < 0.1 * gf
