@@ -12,6 +12,7 @@
 #include <memory>
 #include <mutex>
 #include <nlohmann/json.hpp>
+#include <span>
 #include <string>
 #include <vector>
 
@@ -24,6 +25,7 @@
 #include "strapcal/error.hpp"
 #include "strapcal/printable.hpp"
 #include "strapcal/reader.hpp"
+#include "strapcal/still_spans.hpp"
 #include "strapcal/units.hpp"
 
 namespace strapcal::cli {
@@ -35,6 +37,7 @@ struct AllanArgs {
   double jitter_tolerance = 0.01;
   bool quiet = false, resample = false, force = false;
   int threads = 0;
+  int rest = 0;  // 1-based: only the K-th detected rest; 0: the whole record
   ReaderArgs reader;
 };
 
@@ -87,6 +90,14 @@ std::vector<std::string> Split(const std::string& s, char sep) {
 struct Loaded {
   std::vector<AllanInput> channels;
   double sample_rate_hz = 0;
+  // The accelerometer channels ax, ay, az for the motion check: indices into
+  // `channels`, or -1 for one kept in `extra` only (not asked for).
+  bool has_accel = false;
+  int accel_index[3] = {-1, -1, -1};
+  std::vector<double> extra[3];
+  std::span<const double> Accel(int k) const {
+    return accel_index[k] >= 0 ? std::span<const double>(channels[accel_index[k]].samples) : std::span<const double>(extra[k]);
+  }
 };
 
 // The reader's defaults for allan: rates in rad/s, specific force in m/s^2,
@@ -129,6 +140,9 @@ Loaded ReadChannels(const AllanArgs& a, Progress& progress) {
     if (!ec) file_size += n;
   }
   Loaded out;
+  out.has_accel = reader.has_channel(4) && reader.has_channel(5) && reader.has_channel(6);
+  for (std::size_t i = 0; i < wanted.size(); ++i)
+    if (wanted[i] >= 4) out.accel_index[wanted[i] - 4] = static_cast<int>(i);
   out.channels.resize(wanted.size());
   for (std::size_t i = 0; i < wanted.size(); ++i) {
     AllanInput& c = out.channels[i];
@@ -142,6 +156,8 @@ Loaded ReadChannels(const AllanArgs& a, Progress& progress) {
   const std::size_t guess = static_cast<std::size_t>(
       std::max<std::uint64_t>(16, file_size / std::max<std::uint64_t>(8, reader.first_line_length() * 7 / 10)));
   for (auto& c : out.channels) c.samples.reserve(guess);
+  for (int k = 0; k < 3; ++k)
+    if (out.has_accel && out.accel_index[k] < 0) out.extra[k].reserve(guess);
   std::vector<double> t_store;
   if (a.resample) t_store.reserve(guess);
 
@@ -160,6 +176,8 @@ Loaded ReadChannels(const AllanArgs& a, Progress& progress) {
       const std::size_t c = wanted[i];
       out.channels[i].samples.push_back(c <= 3 ? s.gyro(static_cast<int>(c - 1)) : s.accel(static_cast<int>(c - 4)));
     }
+    for (int k = 0; k < 3; ++k)
+      if (out.has_accel && out.accel_index[k] < 0) out.extra[k].push_back(s.accel(k));
     if (a.resample) t_store.push_back(s.t);
     ++n;
     if ((n & 0xFFFF) == 0 && file_size > 0)
@@ -194,6 +212,8 @@ Loaded ReadChannels(const AllanArgs& a, Progress& progress) {
   out.sample_rate_hz = 1.0 / interval;
   if (a.resample) {
     for (auto& c : out.channels) c.samples = ResampleUniform(t_store, c.samples, out.sample_rate_hz);
+    for (auto& e : out.extra)
+      if (!e.empty()) e = ResampleUniform(t_store, e, out.sample_rate_hz);
   }
   return out;
 }
@@ -296,6 +316,52 @@ std::string KalibrYaml(const AllanResult& r) {
       sum[1][0] / count[1], sum[1][1] / count[1], sum[0][0] / count[0], sum[0][1] / count[0], r.sample_rate_hz);
 }
 
+// The motion check (still_spans.hpp) on the accelerometer channels: a warning
+// naming --rest when the record moves; with --rest K, the channels cut to the
+// K-th rest, whose JSON ("rest": k, of, t0_s, t1_s from the record's start) is returned.
+std::string CheckMotion(const AllanArgs& a, Loaded* in) {
+  const std::string source = a.inputs.size() == 2 ? a.inputs[0] + " + " + a.inputs[1] : a.inputs[0];
+  if (!in->has_accel) {
+    if (a.rest > 0)
+      throw UsageError(fmt::format("--rest needs the accelerometer columns ax, ay, az to find the rests; {} has none "
+                                   "mapped (--columns ax=NAME,...)", Printable(source, 200)));
+    return {};
+  }
+  const StillSpanOptions so;
+  const std::vector<StillSpan> rests = StillSpans(in->Accel(0), in->Accel(1), in->Accel(2), in->sample_rate_hz, so);
+  const std::size_t n = in->Accel(0).size(), h = static_cast<std::size_t>(so.window_samples / 2);
+  const std::size_t edge = h + static_cast<std::size_t>(std::llround(so.trim_s * in->sample_rate_hz)) + 1;
+  const bool moves = rests.size() != 1 || rests[0].i0 > edge || rests[0].i1 + edge < n;
+  auto t = [&](std::size_t i) { return static_cast<double>(i) / in->sample_rate_hz; };
+  if (a.rest > 0 && rests.empty())
+    throw Error(fmt::format("--rest {}: {} has no rest (accelerometer variance below {:g} times its quiet level for at "
+                            "least {:g} s): it moves throughout or is too short", a.rest, Printable(source, 200),
+                            so.multiplier, so.min_duration_s));
+  if (a.rest > static_cast<int>(rests.size()))
+    throw Error(fmt::format("--rest {}: {} has {} rest{} (accelerometer variance below {:g} times its quiet level for "
+                            "at least {:g} s); give K from 1 to {}", a.rest, Printable(source, 200), rests.size(),
+                            rests.size() == 1 ? "" : "s", so.multiplier, so.min_duration_s, rests.size()));
+  if (a.rest > 0) {
+    const StillSpan sp = rests[static_cast<std::size_t>(a.rest - 1)];
+    for (auto& c : in->channels)
+      c.samples = std::vector<double>(c.samples.begin() + static_cast<long>(sp.i0), c.samples.begin() + static_cast<long>(sp.i1));
+    return nlohmann::json({{"k", a.rest}, {"of", rests.size()}, {"t0_s", t(sp.i0)}, {"t1_s", t(sp.i1)}}).dump();
+  }
+  if (moves) {
+    // The first sample that is not still, for the user to look at.
+    std::size_t first = rests.empty() || rests[0].i0 > edge ? 0 : rests[0].i1;
+    const std::string what = rests.empty() ? "no rest: it moves throughout"
+                             : fmt::format("{} rest{} and motion", rests.size(), rests.size() == 1 ? "" : "s");
+    const std::string advice = rests.empty() ? "record the IMU at rest"
+                               : fmt::format("give --rest K (1 to {}) to use the K-th rest only", rests.size());
+    fmt::print(stderr,
+               "warning: {}: the recording moves, {} (accelerometer variance above {:g} times its quiet level, first at "
+               "{:.1f} s); the Allan deviation of a moving record does not give its noise terms: {}\n",
+               Printable(source, 200), what, so.multiplier, t(first), advice);
+  }
+  return {};
+}
+
 void Run(const AllanArgs& a) {
   if (a.out.empty()) throw UsageError("--out is required");
   OutputSet outs(a.force);
@@ -309,13 +375,16 @@ void Run(const AllanArgs& a) {
   Progress progress(!a.quiet);
   Loaded in = ReadChannels(a, progress);
   o.sample_rate_hz = in.sample_rate_hz;
+  const std::string rest = CheckMotion(a, &in);
   const bool long_input = in.channels.empty() ? false : in.channels[0].samples.size() >= 1'000'000;
   if (long_input) o.progress = [&](double f) { progress.Show("allan", f); };
   const AllanResult r = Allan(std::move(in.channels), o);
   progress.Done();
   std::string kalibr;
   if (!a.kalibr.empty()) kalibr = KalibrYaml(r);
-  WriteFileAtomic(a.out, ToJson(r, a).dump(1) + "\n");
+  nlohmann::json j = ToJson(r, a);
+  if (!rest.empty()) j["rest"] = nlohmann::json::parse(rest);
+  WriteFileAtomic(a.out, j.dump(1) + "\n");
   if (!a.kalibr.empty()) WriteFileAtomic(a.kalibr, kalibr);
   outs.Commit();
   std::fputs(Table(r).c_str(), stdout);
@@ -340,6 +409,10 @@ void AddAllan(CLI::App& app) {
   s->add_option("--threads", args->threads, "worker threads (0: all cores; at most 1024)")
       ->check(CLI::Range(0, 1024))
       ->capture_default_str();
+  s->add_option("--rest", args->rest,
+                 "only the K-th rest the static detector finds (1-based); the recording needs the accelerometer "
+                 "columns")
+      ->check(CLI::Range(1, 1 << 30));
   s->add_flag("--quiet", args->quiet, "no progress bar");
   s->add_flag("--force", args->force, "overwrite existing output files");
   s->callback([args, s] {
