@@ -170,7 +170,7 @@ def test_apply_subtracts_the_gyro_g_sensitivity_with_the_specific_force_of_the_s
     sim = strapcal.simulate(procedure="multi-pose", imu="consumer", seed=2)
     site = sim.truth["site"]
     r = strapcal.calibrate((sim.t, sim.gyro, sim.accel), latitude_deg=site["latitude_deg"],
-                           height_m=site["height_m"])
+                           height_m=site["height_m"], init_s=8)  # its first rest is 10 s
     g = r.gyro
     assert g["g_sensitivity"] is not None, g
     G = np.asarray(g["g_sensitivity"])
