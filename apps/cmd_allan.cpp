@@ -1,6 +1,7 @@
 // strapcal allan: overlapping Allan deviation and IEEE 952 noise terms of a
 // recording read by the one reader (reader.hpp, its flags as every command's). See docs/allan.md.
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -99,6 +100,40 @@ ReaderOptions AllanReaderBase() {
   return o;
 }
 
+// Warnings for what allan cannot know (issue 18, class 9): a triad with a
+// channel missing (a garbled or dropped column is otherwise analysed away
+// silently), and values taken as SI that are all whole numbers, as counts are.
+void WarnMissingChannelsAndCounts(const AllanArgs& a, const RecordingReader& reader,
+                                  const std::vector<std::size_t>& wanted, const Loaded& out) {
+  if (a.channels.empty())
+    for (std::size_t first : {1, 4}) {
+      std::vector<std::string> missing;
+      for (std::size_t c = first; c < first + 3; ++c)
+        if (!reader.has_channel(c)) missing.push_back(kChannelNames[c]);
+      if (!missing.empty() && missing.size() < 3)
+        fmt::print(stderr,
+                   "warning: {}: no {} column ({}); analysing the channels found; map it with --columns {}=NAME, or "
+                   "name the channels to analyse with --channels\n",
+                   reader.source(), fmt::join(missing, ", "), reader.describe_columns(), missing.front());
+    }
+  for (const bool gyro : {true, false}) {
+    if (gyro ? (a.reader.gyro_unit || a.reader.gyro_scale) : (a.reader.accel_unit || a.reader.accel_scale)) continue;
+    bool any = false, whole = true;
+    for (std::size_t i = 0; i < wanted.size() && whole; ++i) {
+      if ((wanted[i] <= 3) != gyro) continue;
+      any = true;
+      for (double x : out.channels[i].samples)
+        if (x != std::floor(x)) { whole = false; break; }
+    }
+    if (any && whole)
+      fmt::print(stderr,
+                 "warning: {}: every {} value is a whole number, as counts are, and no unit was given: they are taken "
+                 "as {}; give the recording's unit with {} ({})\n",
+                 reader.source(), gyro ? "gyro" : "accelerometer", gyro ? "rad/s" : "m/s^2",
+                 gyro ? "--gyro-unit" : "--accel-unit", gyro ? "counts, deg/s, deg/h, rad/s" : "counts, g, mg, m/s^2");
+  }
+}
+
 // Reads the recording with the one reader, streaming: only the selected
 // channels are stored (in SI, or counts); timestamps are checked on the fly
 // and kept only for --resample.
@@ -183,6 +218,7 @@ Loaded ReadChannels(const AllanArgs& a, Progress& progress) {
                               gyro ? "rad/s" : "m/s^2", gyro ? "--gyro-unit" : "--accel-unit",
                               gyro ? "deg/s, deg/h, rad/s" : "g, mg, m/s^2"));
   }
+  WarnMissingChannelsAndCounts(a, reader, wanted, out);
   const double interval = (t_prev - t_first) / static_cast<double>(n - 1);
   const double jitter = std::max(max_dt - interval, interval - min_dt);
   const bool uniform = jitter <= a.jitter_tolerance * interval;

@@ -730,6 +730,15 @@ AllanTerms FitAllanTerms(const AllanCurve& curve) {
           if (a[s] != 0) v += a[r] * a[s] * pcov(r, s);
     return v;
   };
+  // Cov(Σ_r x_r y_r, Σ_r z_r y_r) (sandwich).
+  auto linear_cov = [&](const Eigen::VectorXd& x, const Eigen::VectorXd& z) {
+    double v = 0;
+    for (std::size_t r = 0; r < n; ++r)
+      if (x[r] != 0)
+        for (std::size_t s = 0; s < n; ++s)
+          if (z[s] != 0) v += x[r] * z[s] * pcov(r, s);
+    return v;
+  };
   for (int j = 0; j < 5; ++j) {
     AllanTerm& t = *term[j];
     double c = coef[j], var_c = cov(j, j) * inflate;
@@ -760,13 +769,35 @@ AllanTerms FitAllanTerms(const AllanCurve& curve) {
         var_c = std::max(1.0, red) / den;
         if (correlated) {
           // c = Σ_range a_r (y_r − Σ_{l≠j} c_l f_rl), a_r = w_r f_rj / den, and each
-          // joint c_l = b_l · y: c is linear in y with weights a − Σ_l (Σ_r a_r f_rl) b_l.
+          // joint c_l = b_l · y: c = a·y − Σ_l α_l c_l, α_l = Σ_r a_r f_rl. The c_l
+          // are non-negative: a term kept near zero (a Q or B the noise may not
+          // have) scatters as max(0, X_l), X_l Gaussian with its mean at c_l, not as
+          // X_l. Its variance v_l and, by Stein's lemma, Cov(a·y, max(0, X_l)) =
+          // P(X_l > 0) Cov(a·y, X_l) replace the linear ones (docs/allan.md, "Term
+          // uncertainty"); a term far from zero (P = 1) is plain propagation.
           Eigen::VectorXd a = Eigen::VectorXd::Zero(n);
           for (std::size_t r : rows) a[r] = w[r] * f(r, j) / den;
-          Eigen::VectorXd total = a;
-          for (int l = 0; l < 5; ++l)
-            if (l != j && coef[l] > 0) total -= a.dot(f.col(l)) * w_fit.cwiseProduct(f * cov.col(l));
-          var_c = linear_var(total);
+          std::vector<Eigen::VectorXd> b;
+          std::vector<double> alpha, p, v;
+          for (int l = 0; l < 5; ++l) {
+            if (l == j || !(coef[l] > 0)) continue;
+            b.push_back(w_fit.cwiseProduct(f * cov.col(l)));
+            const double sd = std::sqrt(std::max(linear_var(b.back()), 0.0));
+            const double z = sd > 0 ? coef[l] / sd : INFINITY;
+            const double cdf = 0.5 * std::erfc(-z / std::sqrt(2.0));
+            const double pdf = std::isfinite(z) ? std::exp(-0.5 * z * z) / std::sqrt(2 * M_PI) : 0.0;
+            const double m1 = coef[l] * cdf + sd * pdf, m2 = (coef[l] * coef[l] + sd * sd) * cdf + coef[l] * sd * pdf;
+            alpha.push_back(a.dot(f.col(l)));
+            p.push_back(cdf);
+            v.push_back(std::max(m2 - m1 * m1, 0.0));
+          }
+          var_c = linear_var(a);
+          for (std::size_t q = 0; q < b.size(); ++q) {
+            var_c += alpha[q] * alpha[q] * v[q] - 2 * alpha[q] * p[q] * linear_cov(a, b[q]);
+            for (std::size_t u = 0; u < b.size(); ++u)
+              if (u != q) var_c += alpha[q] * alpha[u] * p[q] * p[u] * linear_cov(b[q], b[u]);
+          }
+          var_c = std::max(var_c, 0.0);
         }
       }
     }

@@ -352,6 +352,36 @@ TEST(AllanCovariance, DiagonalIsTwoSigmaToTheFourthOverTheEdfForEachNoiseType) {
   EXPECT_TRUE(std::isnan(strapcal::AllanVarianceCovariance(n, 1, n, dt, c)));
 }
 
+// Flicker FM is the one noise whose R(h) never vanishes: the covariance must
+// equal the exact sum 2 Σ_h N(h) R(h)² / (4 τ_i² τ_j² M_i M_j) over every lag
+// of the record, computed here from docs/allan.md's g(u) = c₀ u² ln u / (4 ln 2),
+// tail included (beyond 40(m_i + m_j) it is 2e-7 to 5e-7 of the whole here;
+// the sum and the code agree to 2e-10).
+TEST(AllanCovariance, FlickerCovarianceEqualsTheExactSumOverEveryLagOfTheRecord) {
+  const std::size_t n = 50000;
+  const double dt = 0.02, c0 = 1e-6;
+  const std::array<double, 5> c = {0, 0, c0, 0, 0};
+  auto g = [&](double h) {  // long double: far from the centre R is a small difference of large g
+    const long double u = std::abs(h) * static_cast<long double>(dt);
+    return u > 0 ? c0 * u * u * std::log(u) / (4 * std::log(2.0L)) : 0.0L;
+  };
+  for (const auto& [mi, mj] : {std::pair<int, int>{1, 32}, {4, 16}, {8, 8}}) {
+    const double Mi = n + 1.0 - 2 * mi, Mj = n + 1.0 - 2 * mj, alpha[3] = {1, -2, 1};
+    long double sum = 0;
+    for (double h = -(Mi - 1); h <= Mj - 1; h += 1) {
+      long double r = 0;
+      for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 3; ++b) r += alpha[a] * alpha[b] * g(h + b * mj - a * mi);
+      const double pairs = std::min(Mi, Mj - h) - std::max(0.0, -h);
+      if (pairs > 0) sum += pairs * r * r;
+    }
+    const double ti = mi * dt, tj = mj * dt;
+    const double exact = static_cast<double>(2 * sum / (4 * ti * ti * tj * tj * Mi * Mj));
+    const double v = strapcal::AllanVarianceCovariance(mi, mj, n, dt, c);
+    EXPECT_NEAR(v / exact, 1.0, 1e-8) << "m_i " << mi << " m_j " << mj;
+  }
+}
+
 TEST(Allan, ConfidenceIntervalsCoverTheTrueDeviationAboutTwoThirdsOfTheTime) {
   // White FM, 1σ intervals from the EDF: the coverage over 400 records must be near 68.3 %.
   const std::size_t trials = 400, n = 4096;

@@ -41,6 +41,27 @@ TEST(AtomicFile, TemporaryNamesFitTheFileSystemAndStaleOnesAreRemoved) {
   fs::remove_all(d);
 }
 
+TEST(AtomicFile, AnExclusiveCommitRefusesAFileAnotherWriterPlacedAfterTheOpenAndKeepsIt) {
+  // The window between the existence check (at the open) and the placement:
+  // without --force the placement itself must be exclusive (link/renameat2),
+  // not a rename that replaces what another run wrote meanwhile.
+  const std::string d = test::TempDir("atomic_exclusive");
+  {
+    AtomicFile f(d + "/r.json", false);
+    f.Write("mine\n");
+    std::ofstream(d + "/r.json") << "another run's\n";
+    try {
+      f.Commit();
+      ADD_FAILURE() << "an exclusive commit replaced a file that appeared after the open";
+    } catch (const UsageError& e) {
+      EXPECT_EQ(std::string(e.what()), d + "/r.json: exists already; use --force to overwrite it (another run wrote it meanwhile)");
+    }
+  }
+  EXPECT_EQ(Slurp(d + "/r.json"), "another run's\n");
+  for (const auto& e : fs::directory_iterator(d)) EXPECT_EQ(e.path().filename().string().find(".tmp."), std::string::npos);
+  fs::remove_all(d);
+}
+
 TEST(OutputSet, PlacesNothingWhenOneExclusiveOutputAppearedMeanwhile) {
   const std::string d = test::TempDir("atomic_set");
   try {

@@ -60,6 +60,34 @@ TEST(ParameterCheck, RefusesAMisalignmentWhoseIPlusEIsSingular) {
   EXPECT_FALSE(CheckTriadCalibration(c, true));
 }
 
+TEST(ParameterCheck, RefusesAMisalignmentAngleAboveOneRadianAndAcceptsOneJustBelow) {
+  // I + E stays well conditioned here (one off-diagonal term), so only the
+  // magnitude rule can refuse it.
+  TriadCalibration c = Converged(Sensor::kGyro);
+  Eigen::Matrix3d e = Eigen::Matrix3d::Zero();
+  e(0, 1) = 2;
+  c.misalignment = e;
+  const auto p = CheckTriadCalibration(c, true);
+  ASSERT_TRUE(p);
+  EXPECT_EQ(p->field, "misalignment[0][1]");
+  e(0, 1) = 0.99;
+  c.misalignment = e;
+  EXPECT_FALSE(CheckTriadCalibration(c, true));
+}
+
+TEST(ParameterCheck, RefusesAnIPlusEWithAConditionNumberAboveAMillionAndAcceptsOneOfTenThousand) {
+  TriadCalibration c = Converged(Sensor::kGyro);
+  Eigen::Matrix3d e = Eigen::Matrix3d::Zero();
+  e(2, 2) = -(1 - 1e-8);  // I + E = diag(1, 1, 1e-8): not exactly singular
+  c.misalignment = e;
+  const auto p = CheckTriadCalibration(c, true);
+  ASSERT_TRUE(p);
+  EXPECT_EQ(p->field, "misalignment");
+  e(2, 2) = -(1 - 1e-4);  // condition number 1e4
+  c.misalignment = e;
+  EXPECT_FALSE(CheckTriadCalibration(c, true));
+}
+
 TEST(ParameterCheck, RefusesASecondOrderTermThatCannotBeInvertedOverTheRange) {
   TriadCalibration c = Converged(Sensor::kAccel);
   c.second_order = Eigen::Vector3d(0, 1.0 / (2 * SensorRange(Sensor::kAccel)), 0);

@@ -496,12 +496,9 @@ TEST(SigmaMonteCarlo, AllanWhiteNoiseAndRandomWalkTermSigmaMatchesTheScatter) {
     if (std::isfinite(c.terms.random_walk.sd)) s.Add("K", c.terms.random_walk.value, c.terms.random_walk.sd);
   }
   // The σ propagate the points' covariance through the fit (docs/allan.md,
-  // "Term uncertainty"). They must never be too small: scatter/σ below 1 +
-  // nσ/√(2(n−1)). They are conservative where the NNLS keeps a near-zero
-  // term the noise does not have (Q or B here, in most records): the
-  // linearization then counts that term's full variance, which its bound at 0
-  // does not let it have (measured 0.86 for N, 0.92 for K over 400 and 2000
-  // records), hence the lower bound 0.80 less the same trial-count margin.
+  // "Term uncertainty"), with a term the NNLS keeps near zero (Q or B here, in
+  // most records: the noise has none) censored at its bound, not Gaussian.
+  // Scatter/σ must be 1 within nσ/√(2(n−1)) on both sides.
   const double nsig = test::SigmaBound(4);  // two ratios, two sides
   for (std::size_t i = 0; i < s.names.size(); ++i) {
     const int m = static_cast<int>(s.est[i].size());
@@ -510,9 +507,9 @@ TEST(SigmaMonteCarlo, AllanWhiteNoiseAndRandomWalkTermSigmaMatchesTheScatter) {
     for (int k = 0; k < m; ++k) v += (s.est[i][k] - mean) * (s.est[i][k] - mean) / (m - 1), r += s.sd[i][k] * s.sd[i][k] / m;
     const double ratio = std::sqrt(v / r), margin = nsig * test::RatioSigma(m);
     std::printf("MC Allan term %s: scatter/reported sigma = %.3f (n = %d, bounds %.3f to %.3f)\n", s.names[i].c_str(),
-                ratio, m, 0.80 - margin, 1 + margin);
+                ratio, m, 1 - margin, 1 + margin);
     EXPECT_LT(ratio, 1 + margin) << s.names[i] << ": reported sigma too small";
-    EXPECT_GT(ratio, 0.80 - margin) << s.names[i] << ": reported sigma too large";
+    EXPECT_GT(ratio, 1 - margin) << s.names[i] << ": reported sigma too large";
   }
   EXPECT_EQ(s.names.size(), 2u);
 }
