@@ -255,9 +255,10 @@ TEST(RotationIntegrationJacobian, ReportedSigmaEqualsTheFiniteDifferenceCovarian
     G.col(i) = (reported(pp) - reported(pm)) / (2 * h);
   }
   const Eigen::MatrixXd Cq = G * Cp * G.transpose();
-  // Central differences agree to ~1e-8 here (7.6e-9); the analytic Jacobian must match to 1e-5
-  // (a factor-order error in the per-step chain rule, R·Jr vs Jr·R, is small at 100 Hz).
-  const double tol = 1e-5;
+  // Central differences with h = 1e-6 of the scale agree to ~1e-8 here (7.6e-9: their own
+  // error); the analytic Jacobian must match to 1e-7. A factor-order error in the per-step chain
+  // rule (R·Jr vs Jr·R) is second order at 100 Hz but moves the sigma by 6.9e-7.
+  const double tol = 1e-7;
   double worst = 0;
   for (int i = 0; i < 3; ++i) {
     worst = std::max(worst, std::abs(g.scale_factor_sd(i) / std::sqrt(Cq(i, i)) - 1));
