@@ -25,8 +25,9 @@ namespace strapcal {
 namespace {
 
 Eigen::Matrix3d RandRot(Rng& rng) {
-  Eigen::Quaterniond q(rng.Gaussian(), rng.Gaussian(), rng.Gaussian(), rng.Gaussian());
-  return q.normalized().toRotationMatrix();
+  // Named draws (z, y, x, w): argument order is unspecified, and this is the tests' order.
+  const double z = rng.Gaussian(), y = rng.Gaussian(), x = rng.Gaussian(), w = rng.Gaussian();
+  return Eigen::Quaterniond(w, x, y, z).normalized().toRotationMatrix();
 }
 Procedure Poses(int n, std::uint64_t seed) {
   Rng rng(seed);

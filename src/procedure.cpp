@@ -261,7 +261,9 @@ Procedure MultiPose() {
   for (int i = 1; i < 36; ++i) {
     ProcedureTurn t;
     t.frame = "body";
-    Eigen::Vector3d a(g.Gaussian(), g.Gaussian(), g.Gaussian());
+    // Named draws, z first: argument order is unspecified (g++ and clang differ); this keeps g++'s.
+    const double az = g.Gaussian(), ay = g.Gaussian(), ax = g.Gaussian();
+    Eigen::Vector3d a(ax, ay, az);
     t.axis = a.normalized();
     t.angle_rad = units::DegToRad(60 + 90 * g.Uniform()) * (g.Uniform() < 0.5 ? -1 : 1);
     t.duration_s = 1.5 + 1.5 * g.Uniform();

@@ -469,8 +469,10 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
     const ProcedureStep& st = proc.steps[i];
     // A step at the same commanded attitude as the one before (a rotation after
     // its static dwell, the -w run after the +w run) keeps the mounting: same error.
-    Eigen::Vector3d draw(sd_place * place_rng.Gaussian(), sd_place * place_rng.Gaussian(),
-                         sd_place * place_rng.Gaussian());
+    // Named draws, z first: the order of a constructor's arguments is unspecified (g++ and clang
+    // differ), and this is the order of the files written so far (g++).
+    const double dz = place_rng.Gaussian(), dy = place_rng.Gaussian(), dx = place_rng.Gaussian();
+    Eigen::Vector3d draw(sd_place * dx, sd_place * dy, sd_place * dz);
     if ((st.c_b_n - prev_cmd).norm() > 1e-9) dtheta = draw;
     prev_cmd = st.c_b_n;
     Eigen::Matrix3d c_true = SmallRotation(dtheta) * st.c_b_n;

@@ -113,7 +113,7 @@ Rests Synthetic(int poses, double init, double dwell) {
     for (int i = 0; i < samples; ++i, ++k) {
       const double t = 0.01 * static_cast<double>(k);
       Eigen::Vector3d a = 32768 * Eigen::Vector3d::Ones() + 400 * f +
-                          3 * Eigen::Vector3d(rng.Gaussian(), rng.Gaussian(), rng.Gaussian());
+                          3 * test::GaussianVector(rng);
       if (moving) a += Eigen::Vector3d(300 + 200 * std::sin(7 * t), 300 * std::cos(5 * t), 300);
       s.rec.t.push_back(t);
       s.rec.accel.push_back(a);
@@ -174,7 +174,7 @@ TEST(RotationIntegrationJacobian, ReportedSigmaEqualsTheFiniteDifferenceCovarian
     ProcedureStep st;
     st.kind = ProcedureStep::Kind::kStatic;
     st.label = fmt::format("p{:02d}", k);
-    st.c_b_n = Eigen::Quaterniond(rng.Gaussian(), rng.Gaussian(), rng.Gaussian(), rng.Gaussian()).normalized().toRotationMatrix();
+    st.c_b_n = test::RandomRotation(rng);
     st.duration_s = k == 0 ? 40 : 6;
     proc.steps.push_back(st);
   }

@@ -359,8 +359,8 @@ TEST(Apply, InvertsTheErrorModelOnSimulatedData) {
   std::string csv = "t,gx,gy,gz,ax,ay,az\n";
   const double noise_counts = 0.01;
   for (int k = 0; k < 2000; ++k) {
-    const Eigen::Vector3d w(3 * rng.Gaussian(), 3 * rng.Gaussian(), 3 * rng.Gaussian());
-    const Eigen::Vector3d f(9 * rng.Gaussian(), 9 * rng.Gaussian(), 9 * rng.Gaussian());
+    const Eigen::Vector3d w = 3 * test::GaussianVector(rng);
+    const Eigen::Vector3d f = 9 * test::GaussianVector(rng);
     Eigen::Vector3d yg = gt.Output(w, f), ya = at.Output(f, f);
     for (int i = 0; i < 3; ++i) yg(i) += noise_counts * rng.Gaussian(), ya(i) += noise_counts * rng.Gaussian();
     csv += fmt::format("{:.3f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f},{:.6f}\n", 0.01 * k, yg(0), yg(1), yg(2), ya(0), ya(1), ya(2));

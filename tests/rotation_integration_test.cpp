@@ -27,8 +27,7 @@ const std::string kXsensAcc = std::string(STRAPCAL_TEST_DATA_DIR) + "/imu_tk_xse
 const std::string kXsensGyro = std::string(STRAPCAL_TEST_DATA_DIR) + "/imu_tk_xsens/xsens_gyro.mat";
 
 Eigen::Matrix3d RandomRotation(Rng& rng) {
-  Eigen::Quaterniond q(rng.Gaussian(), rng.Gaussian(), rng.Gaussian(), rng.Gaussian());
-  return q.normalized().toRotationMatrix();
+  return test::RandomRotation(rng);
 }
 
 // A hand-calibration-like procedure: 40 s initial rest, then `n` random poses of 6 s.

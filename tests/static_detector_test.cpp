@@ -94,7 +94,7 @@ TEST(StaticDetector, ThirteenRestsInOneAttitudeGetAdviceAboutTheAttitudesNotThei
     for (double t0 = t; t < t0 + (p == 0 ? 30 : 5) + 3; t += 0.01) {
       const bool moving = t > t0 + (p == 0 ? 30 : 5);
       Eigen::Vector3d a = 32768 * Eigen::Vector3d::Ones() + Eigen::Vector3d(0, 0, 3920) +
-                          3 * Eigen::Vector3d(rng.Gaussian(), rng.Gaussian(), rng.Gaussian());
+                          3 * test::GaussianVector(rng);
       if (moving) a += 300 * Eigen::Vector3d(std::sin(7 * t), std::cos(5 * t), std::sin(3 * t));
       r.t.push_back(t);
       r.accel.push_back(a);

@@ -2,6 +2,7 @@
 // Helpers shared by the tests: temporary directories, running the CLI, the
 // one Gaussian generator, and a plain overlapping Allan deviation by direct summation.
 #include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
@@ -17,6 +18,8 @@
 
 #include <sys/wait.h>
 #include <unistd.h>
+
+#include "strapcal/rng.hpp"
 
 namespace strapcal::test {
 
@@ -155,6 +158,22 @@ inline double AdevDirect(const std::vector<double>& x, std::size_t m, double dt)
   }
   const double tau = m * dt;
   return std::sqrt(static_cast<double>(acc / (2.0L * tau * tau * (n - 2 * m))));
+}
+
+// Three Gaussian draws as a vector, z drawn first. Named draws because the
+// order of a constructor's arguments is unspecified (g++ goes right to left,
+// clang left to right): written inline, the two compilers' tests see different
+// data. z first keeps the data the g++ builds have always drawn.
+inline Eigen::Vector3d GaussianVector(Rng& rng) {
+  const double z = rng.Gaussian(), y = rng.Gaussian(), x = rng.Gaussian();
+  return {x, y, z};
+}
+
+// A uniformly random rotation (a normalised Gaussian quaternion), drawn in the
+// same fixed order (z, y, x, w) for the same reason.
+inline Eigen::Matrix3d RandomRotation(Rng& rng) {
+  const double z = rng.Gaussian(), y = rng.Gaussian(), x = rng.Gaussian(), w = rng.Gaussian();
+  return Eigen::Quaterniond(w, x, y, z).normalized().toRotationMatrix();
 }
 
 }  // namespace strapcal::test
