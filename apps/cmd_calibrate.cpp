@@ -156,8 +156,10 @@ void AddCalibrate(CLI::App& app) {
                   "after), rest-mean (all rests), fit (refined, 12 parameters)")
       ->capture_default_str();
   cmd->add_option("--position-noise", a->position_noise,
-                  "Noise of the position means: correlated (across positions, from the prior's noise figures; "
-                  "generalized least squares, docs/theory.md §15) or independent (each its standard error)")
+                  "Noise of the position means: correlated (across positions, the noise fitted to the rests, each "
+                  "term the prior's where the rests do not determine it; generalized least squares, docs/theory.md "
+                  "§15), prior (the prior's noise figures only), rests (the rests' fit only) or independent (each its "
+                  "standard error)")
       ->capture_default_str();
   cmd->add_flag("--accept-weak-design", a->accept_weak_design,
                 "Solve a singular or weak design anyway (with a warning) instead of refusing it");

@@ -5,8 +5,10 @@
 // before), and print rms z = (estimate − session truth)/σ over the scale
 // factors and session biases, and the RMS error over the Cramér–Rao bound.
 //
-//   build/bench/correlated_sigma_study IMU PROCEDURE DWELL_S TRIALS [METHOD] [SENSOR] [MODEL] [RATE_HZ]
-//   e.g. build/bench/correlated_sigma_study nav-fog best6 300 200 norm-lm both m6 10
+//   build/bench/correlated_sigma_study IMU PROCEDURE DWELL_S TRIALS [METHOD] [SENSOR] [MODEL] [RATE_HZ] [NOISE]
+//   e.g. build/bench/correlated_sigma_study nav-fog best6 300 200 norm-lm both m6 10 rests
+//   NOISE: --position-noise of the GLS run: correlated (default: fitted to the
+//   rests, the prior where they do not determine a term), prior or rests.
 //   IMU "nav-fog:white": the preset with white noise only (truth and prior), where
 //   the positions are independent and both noise models must agree.
 //   build/bench/correlated_sigma_study dwell-limits: DwellLimit (docs/theory.md §15.5) of each preset.
@@ -72,7 +74,8 @@ int main(int argc, char** argv) {
     return 0;
   }
   if (argc < 5) {
-    std::fprintf(stderr, "usage: %s IMU PROCEDURE DWELL_S TRIALS [METHOD] [SENSOR] [MODEL] [RATE_HZ]\n", argv[0]);
+    std::fprintf(stderr, "usage: %s IMU PROCEDURE DWELL_S TRIALS [METHOD] [SENSOR] [MODEL] [RATE_HZ] [NOISE]\n",
+                 argv[0]);
     return 2;
   }
   std::string imu_name = argv[1];
@@ -85,11 +88,13 @@ int main(int argc, char** argv) {
   const std::string sensor = argc > 6 ? argv[6] : "both";
   const std::string model = argc > 7 ? argv[7] : "";
   const double rate = argc > 8 ? std::atof(argv[8]) : 10.0;
+  const std::string noise = argc > 9 ? argv[9] : "correlated";
   const Site site = Site::At(52.2, 80.0);  // away from the tests' sites
   CalibrateOptions co;
   co.method = ParseMethod(method);
   co.sensor = ParseSensorChoice(sensor);
   co.model = model;
+  co.position_noise = ParsePositionNoise(noise);
   CalibrateOptions ci = co;
   ci.position_noise = PositionNoise::kIndependent;
   Acc g, a;
@@ -123,6 +128,10 @@ int main(int argc, char** argv) {
         std::fprintf(stderr, "trial %d: %s | %s\n", t, r.message.c_str(), ri.message.c_str());
       continue;
     }
+    if (t == 0)
+      for (const auto* c : {&r.gyro, &r.accel})
+        if (*c) std::printf("trial 0 %s noise: %s: %s\n", ToString((*c)->sensor), (*c)->noise_source.c_str(),
+                            (*c)->noise_model.c_str());
     // A norm method sees the triangular equivalent of the truth; known attitude the truth itself.
     const bool norm = IsNormMethod(co.method);
     const ImuModel& tt = truth.imu;
@@ -136,8 +145,8 @@ int main(int argc, char** argv) {
     std::printf("%-5s rms z %.3f (independent %.3f)  rms error / bound %.3f (independent %.3f)  [%ld values]\n", name,
                 std::sqrt(x.z2 / x.n), std::sqrt(x.zi2 / x.n), std::sqrt(x.e2 / x.b2), std::sqrt(x.ei2 / x.b2), x.n);
   };
-  std::printf("%s%s %s dwell %g s, %d trials (%d failed), %s, site 52.2 deg\n", imu_name.c_str(), white_only ? ":white" : "", proc.c_str(), dwell,
-              trials, failed, method.c_str());
+  std::printf("%s%s %s dwell %g s, %d trials (%d failed), %s, position noise %s, site 52.2 deg\n", imu_name.c_str(),
+              white_only ? ":white" : "", proc.c_str(), dwell, trials, failed, method.c_str(), noise.c_str());
   line("gyro", g);
   line("accel", a);
   return 0;

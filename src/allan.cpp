@@ -730,6 +730,10 @@ AllanTerms FitAllanTerms(const AllanCurve& curve) {
           if (a[s] != 0) v += a[r] * a[s] * pcov(r, s);
     return v;
   };
+  for (int j = 0; j < 5; ++j)
+    if (coef[j] > 0)
+      out.coefficient_sd[j] =
+          std::sqrt(correlated ? linear_var(w_fit.cwiseProduct(f * cov.col(j))) : cov(j, j) * inflate);
   for (int j = 0; j < 5; ++j) {
     AllanTerm& t = *term[j];
     double c = coef[j], var_c = cov(j, j) * inflate;
@@ -792,6 +796,50 @@ AllanTerms FitAllanTerms(const AllanCurve& curve) {
   }
   return out;
 }
+
+namespace {
+// The terms of a curve whose confidence `fill` sets from its noise_alpha; then
+// a second pass with the noise type at each τ from the slope of the fitted model.
+void FitTermsTwice(AllanCurve& cv, const std::function<void(AllanCurve&)>& fill) {
+  cv.terms = FitAllanTerms(cv);
+  bool any = false;
+  for (std::size_t i = 0; i < cv.tau_s.size(); ++i) {
+    double num = 0, den = 0;
+    for (int j = 0; j < 5; ++j) {
+      const double part = cv.terms.coefficients[j] * std::pow(cv.tau_s[i], kPowers[j]);
+      if (!(part > 0)) continue;
+      num += 0.5 * kPowers[j] * part;
+      den += part;
+    }
+    if (den > 0) {
+      cv.noise_alpha[i] = AlphaFromSlope(num / den);
+      any = true;
+    }
+  }
+  if (any) {
+    fill(cv);
+    cv.terms = FitAllanTerms(cv);
+  }
+}
+
+// Confidence of a pooled curve: at point i the EDF is the sum over the records
+// of lengths[i] (samples) that hold it.
+void FillPooledConfidence(AllanCurve& c, const std::vector<std::vector<std::size_t>>& lengths, double confidence) {
+  const double p_lo = 0.5 * (1 - confidence), p_hi = 1 - p_lo;
+  const std::size_t n = c.tau_s.size();
+  c.edf.assign(n, kNaN);
+  c.adev_low.assign(n, kNaN);
+  c.adev_high.assign(n, kNaN);
+  for (std::size_t i = 0; i < n; ++i) {
+    const std::size_t m = static_cast<std::size_t>(std::llround(c.tau_s[i] / c.sample_interval_s));
+    double edf = 0;
+    for (std::size_t len : lengths[i]) edf += AllanEdf(len + 1, m, c.noise_alpha[i]);
+    c.edf[i] = edf;
+    c.adev_low[i] = c.adev[i] * std::sqrt(edf / ChiSquareQuantile(p_hi, edf));
+    c.adev_high[i] = c.adev[i] * std::sqrt(edf / ChiSquareQuantile(p_lo, edf));
+  }
+}
+}  // namespace
 
 // ---------------------------------------------------------------- main entry
 AllanResult Allan(std::vector<AllanInput> channels, const AllanOptions& o) {
@@ -869,27 +917,7 @@ AllanResult Allan(std::vector<AllanInput> channels, const AllanOptions& o) {
   for (AllanCurve& cv : res.channels) {
     cv.noise_alpha = AlphaFromCurve(cv);
     FillConfidence(cv, n, o.confidence);
-    if (!o.fit_terms) continue;
-    cv.terms = FitAllanTerms(cv);
-    // Second pass: the noise type at each τ from the slope of the fitted model.
-    bool any = false;
-    for (std::size_t i = 0; i < nt; ++i) {
-      double num = 0, den = 0;
-      for (int j = 0; j < 5; ++j) {
-        const double part = cv.terms.coefficients[j] * std::pow(cv.tau_s[i], kPowers[j]);
-        if (!(part > 0)) continue;
-        num += 0.5 * kPowers[j] * part;
-        den += part;
-      }
-      if (den > 0) {
-        cv.noise_alpha[i] = AlphaFromSlope(num / den);
-        any = true;
-      }
-    }
-    if (any) {
-      FillConfidence(cv, n, o.confidence);
-      cv.terms = FitAllanTerms(cv);
-    }
+    if (o.fit_terms) FitTermsTwice(cv, [&](AllanCurve& c) { FillConfidence(c, n, o.confidence); });
   }
   return res;
 }
@@ -954,6 +982,57 @@ bool AllanTermEngineering(const std::string& u, const std::string& term, double 
     if (term == "random_walk") { *ev = v / kMicroG * 60.0; *eu = "ug/sqrt(h)"; return true; }
   }
   return false;
+}
+
+AllanCurve PooledAllan(const std::vector<std::span<const double>>& records, const AllanOptions& o,
+                       const std::string& name, const std::string& unit) {
+  if (const std::string e = o.Validate(); !e.empty()) throw Error(e);
+  std::size_t longest = 0;
+  for (const auto& r : records) longest = std::max(longest, r.size());
+  if (longest < 3)
+    throw Error(fmt::format("{}: no record of at least 3 samples among {} to pool an Allan deviation from", name,
+                            records.size()));
+  const double tau0 = 1.0 / o.sample_rate_hz;
+  const std::vector<std::size_t> ms = AllanAveragingFactors(longest, o);
+  std::vector<long double> sum(ms.size(), 0.0L);
+  std::vector<std::size_t> clusters(ms.size(), 0);
+  std::vector<std::vector<std::size_t>> lengths(ms.size());
+  AllanOptions each = o;
+  each.fit_terms = false;
+  each.progress = {};
+  each.taus = TauSelection::kList;
+  each.tau_max_s = std::numeric_limits<double>::infinity();
+  for (const auto& r : records) {
+    if (r.size() < 3) continue;
+    each.tau_list_s.clear();
+    for (std::size_t m : ms)
+      if (m <= (r.size() - 1) / 2) each.tau_list_s.push_back(m * tau0);
+    if (each.tau_list_s.empty()) continue;
+    const AllanCurve c = Allan(r, each, name, unit);
+    for (std::size_t i = 0, k = 0; i < c.tau_s.size(); ++i) {
+      const auto m = static_cast<std::size_t>(std::llround(c.tau_s[i] / tau0));
+      while (ms[k] != m) ++k;
+      sum[k] += static_cast<long double>(c.n_clusters[i]) * c.adev[i] * c.adev[i];
+      clusters[k] += c.n_clusters[i];
+      lengths[k].push_back(r.size());
+    }
+  }
+  AllanCurve out;
+  out.name = name;
+  out.unit = unit;
+  out.sample_interval_s = tau0;
+  std::vector<std::vector<std::size_t>> kept;
+  for (std::size_t k = 0; k < ms.size(); ++k) {
+    if (clusters[k] == 0) continue;
+    out.tau_s.push_back(ms[k] * tau0);
+    out.adev.push_back(static_cast<double>(std::sqrt(sum[k] / clusters[k])));
+    out.n_clusters.push_back(clusters[k]);
+    kept.push_back(lengths[k]);
+  }
+  out.noise_alpha = AlphaFromCurve(out);
+  FillPooledConfidence(out, kept, o.confidence);
+  if (o.fit_terms) FitTermsTwice(out, [&](AllanCurve& c) { FillPooledConfidence(c, kept, o.confidence); });
+  return out;
 }
 
 }  // namespace strapcal

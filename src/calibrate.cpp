@@ -378,6 +378,36 @@ void RunNorm(Run& run, bool gyro, bool accel, GyroMethod gm) {
   }
 }
 
+// The noise model of the position means (docs/theory.md §15.7): fitted to the
+// rests, each term the prior's where the rests do not determine it
+// (--position-noise correlated), or as --position-noise says.
+void SetPositionNoise(Run& run) {
+  const PositionNoise pn = run.o.position_noise;
+  if (pn == PositionNoise::kIndependent) return;
+  if (pn == PositionNoise::kPrior) {
+    run.mean_cov = MeanCovarianceFromSpec(run.Means(), run.spec);
+    return;
+  }
+  RestNoiseOptions no;
+  no.use = pn;
+  const RestNoiseResult fit = FitRestNoise(run.rec, run.intervals, run.spec, no);
+  run.mean_cov = MeanCovarianceFromNoise(run.Means(), fit);
+}
+
+// Each triad says where the noise model of its means came from: that model
+// when its estimator used it (it then has a bound), else independent positions.
+void NameNoiseSource(Run& run) {
+  for (auto* c : {&run.r.gyro, &run.r.accel}) {
+    if (!*c) continue;
+    const Sensor s = (*c)->sensor;
+    const bool used = (*c)->bound_sd.size() > 0 && run.mean_cov.Has(s);
+    (*c)->noise_source = used ? (s == Sensor::kGyro ? run.mean_cov.gyro_source : run.mean_cov.accel_source)
+                              : "independent";
+    (*c)->noise_model = used ? (s == Sensor::kGyro ? run.mean_cov.gyro_model : run.mean_cov.accel_model)
+                             : "each position its batch-means standard error (docs/theory.md §6.1)";
+  }
+}
+
 // The shared part of both entry points, once the windows are averaged.
 CalibrationResult Finish(Run& run) {
   const CalibrateOptions& o = run.o;
@@ -423,7 +453,7 @@ CalibrationResult Finish(Run& run) {
   if (run.intervals.empty())
     throw Error(fmt::format("{}: the session lists no static positions; method {} needs them", run.Source(),
                             ToString(o.method)));
-  if (o.position_noise == PositionNoise::kCorrelated) run.mean_cov = MeanCovarianceFromSpec(run.Means(), run.spec);
+  SetPositionNoise(run);
   if (IsNormMethod(o.method)) RunNorm(run, gyro, accel, gm);
   else {
     for (const auto& iv : run.intervals)
@@ -435,6 +465,7 @@ CalibrationResult Finish(Run& run) {
     if (run.r.status == CalibrationStatus::kConverged && gyro && gm == GyroMethod::kRotationIntegration)
       RunRotationIntegration(run, run.Means(), NormOptionsOf(run));
   }
+  NameNoiseSource(run);
   return run.r;
 }
 

@@ -104,6 +104,8 @@ json TriadToJson(const TriadCalibration& t) {
     j["turns"] = turns;
   }
   j["warnings"] = t.warnings;
+  if (!t.noise_source.empty()) j["noise_source"] = t.noise_source;
+  if (!t.noise_model.empty()) j["noise_model"] = t.noise_model;
   return j;
 }
 
@@ -257,6 +259,8 @@ struct Reader {
       t.g_sensitivity_sd =
           Eigen::Matrix3d(Matrix(j["g_sensitivity_sd_radps_per_mps2"], p + "g_sensitivity_sd_radps_per_mps2", 3, 3));
     t.model_notes = Strings(j, p, "model_notes");
+    if (j.contains("noise_source")) t.noise_source = String(j, p, "noise_source");
+    if (j.contains("noise_model")) t.noise_model = String(j, p, "noise_model");
     if (j.contains("time_offset_s")) t.time_offset_s = Number(j, p, "time_offset_s");
     if (j.contains("time_offset_sd_s")) {
       t.time_offset_sd_s = Number(j, p, "time_offset_sd_s");
@@ -408,6 +412,8 @@ std::string TriadReport(const std::string& method, const TriadCalibration& t) {
     }
   }
   for (const std::string& n : t.model_notes) s += "model: " + n + "\n";
+  if (!t.noise_source.empty())
+    s += "noise of the position means: " + t.noise_source + (t.noise_model.empty() ? "" : ": " + t.noise_model) + "\n";
   for (const std::string& w : t.warnings) s += "warning: " + w + "\n";
   return s;
 }

@@ -5,14 +5,18 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <span>
 
+#include "strapcal/allan.hpp"
 #include "strapcal/error.hpp"
+#include "strapcal/recording.hpp"
 #include "strapcal/simulator.hpp"
 
 namespace strapcal {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 const char kAxis[3] = {'x', 'y', 'z'};
 
 // e^{-z} - 1 + z without cancellation (z >= 0).
@@ -75,12 +79,21 @@ std::string Describe(Sensor s, const TriadModel& spec) {
 
 }  // namespace
 
-const char* ToString(PositionNoise n) { return n == PositionNoise::kIndependent ? "independent" : "correlated"; }
+const char* ToString(PositionNoise n) {
+  switch (n) {
+    case PositionNoise::kIndependent: return "independent";
+    case PositionNoise::kPrior: return "prior";
+    case PositionNoise::kRests: return "rests";
+    case PositionNoise::kCorrelated: break;
+  }
+  return "correlated";
+}
 
 PositionNoise ParsePositionNoise(const std::string& s) {
-  if (s == "correlated") return PositionNoise::kCorrelated;
-  if (s == "independent") return PositionNoise::kIndependent;
-  throw UsageError(fmt::format("unknown position noise \"{}\"; expected correlated or independent", s));
+  for (PositionNoise n : {PositionNoise::kCorrelated, PositionNoise::kIndependent, PositionNoise::kPrior,
+                          PositionNoise::kRests})
+    if (s == ToString(n)) return n;
+  throw UsageError(fmt::format("unknown position noise \"{}\"; expected correlated, independent, prior or rests", s));
 }
 
 ChannelNoiseFigures NoiseInCounts(const TriadModel& spec, int i) {
@@ -148,6 +161,7 @@ MeanCovariance MeanCovarianceFromSpec(const std::vector<PositionMean>& positions
     if (!any || !all_white) continue;  // without white noise on every axis the matrix may be singular
     for (int i = 0; i < 3; ++i) mc.Of(s)[i] = SessionMeanCovariance(NoiseInCounts(t, i), win);
     (s == Sensor::kGyro ? mc.gyro_model : mc.accel_model) = Describe(s, t);
+    (s == Sensor::kGyro ? mc.gyro_source : mc.accel_source) = "prior";
   }
   return mc;
 }
@@ -200,6 +214,173 @@ Eigen::Vector3d DwellLimit(const TriadModel& spec, double gap) {
     out(i) = std::sqrt(lo * hi);
   }
   return out;
+}
+
+const char* ToString(NoiseSource s) {
+  switch (s) {
+    case NoiseSource::kPrior: return "prior";
+    case NoiseSource::kUnresolved: return "unresolved";
+    case NoiseSource::kRests: break;
+  }
+  return "rests";
+}
+
+std::string RestNoiseOptions::Validate() const {
+  if (!(min_value_to_sd > 0) || !std::isfinite(min_value_to_sd))
+    return fmt::format("invalid option: min_value_to_sd = {} (1); expected > 0", min_value_to_sd);
+  if (!(rate_tolerance > 0 && rate_tolerance < 1))
+    return fmt::format("invalid option: rate_tolerance = {} (1); expected in (0, 1)", rate_tolerance);
+  return "";
+}
+
+namespace {
+constexpr const char* kTermWords[3] = {"white", "bias instability", "random walk"};
+double& Term(ChannelNoiseFigures& f, int j) {
+  return j == 0 ? f.white_noise_density : j == 1 ? f.bias_instability : f.random_walk;
+}
+double Term(const ChannelNoiseFigures& f, int j) { return Term(const_cast<ChannelNoiseFigures&>(f), j); }
+}  // namespace
+
+std::string TriadNoiseModel::Source() const {
+  bool rests = false, prior = false, unresolved = false;
+  for (const auto& term : source)
+    for (NoiseSource s : term) {
+      rests = rests || s == NoiseSource::kRests;
+      prior = prior || s == NoiseSource::kPrior;
+      unresolved = unresolved || s == NoiseSource::kUnresolved;
+    }
+  std::string out = rests && prior ? "rests and prior" : prior ? "prior" : "rests";
+  if (unresolved) out += " (unresolved terms)";
+  return out;
+}
+
+std::string TriadNoiseModel::Describe(const std::string& unit) const {
+  const char* units[3] = {"/sqrt(Hz)", "", "/sqrt(s)"};
+  std::string out;
+  for (int j = 0; j < 3; ++j) {
+    std::string src;
+    for (int i = 0; i < 3; ++i) src += std::string(i ? "/" : "") + ToString(source[j][i]);
+    if (source[j][0] == source[j][1] && source[j][1] == source[j][2]) src = ToString(source[j][0]);
+    out += fmt::format("{}{} {:.3g}/{:.3g}/{:.3g} {}{} ({})", j ? ", " : "", kTermWords[j], Term(figures[0], j),
+                       Term(figures[1], j), Term(figures[2], j), unit, units[j], src);
+  }
+  return out + fmt::format(" from {} rests of {:.3g} to {:.3g} s", rests, shortest_rest_s, longest_rest_s);
+}
+
+std::string RestNoiseResult::BriefReport() const {
+  return fmt::format("noise of the position means: gyro from {}, accelerometer from {} ({} rests, {:.4g} Hz)",
+                     gyro.Source(), accel.Source(), gyro.rests, sample_rate_hz);
+}
+
+std::string RestNoiseResult::FullReport() const {
+  std::string out = BriefReport() + "\n";
+  for (Sensor s : {Sensor::kGyro, Sensor::kAccel}) {
+    const TriadNoiseModel& m = Of(s);
+    for (int j = 0; j < 3; ++j)
+      for (int i = 0; i < 3; ++i)
+        out += fmt::format("  {} {} {}: fit {:.4g} +- {:.2g}, used {:.4g} ({})\n", ToString(s), "xyz"[i],
+                           kTermWords[j], Term(m.fitted[i], j), Term(m.fitted_sd[i], j), Term(m.figures[i], j),
+                           ToString(m.source[j][i]));
+  }
+  for (const std::string& k : skipped) out += "  skipped: " + k + "\n";
+  return out;
+}
+
+RestNoiseResult FitRestNoise(const Recording& rec, const std::vector<StaticInterval>& rests, const ImuModel& prior,
+                             const RestNoiseOptions& o) {
+  if (const std::string e = o.Validate(); !e.empty()) throw UsageError(e);
+  RestNoiseResult out;
+  // The sample interval of each rest; the median one is the fit's τ₀.
+  std::vector<double> dt;
+  for (const StaticInterval& r : rests)
+    if (r.i1 >= r.i0 + 3 && r.i1 <= rec.size()) dt.push_back((rec.t[r.i1 - 1] - rec.t[r.i0]) / double(r.i1 - r.i0 - 1));
+  if (dt.empty()) throw Error("the noise model of the rests needs at least one rest of 3 samples or more");
+  std::vector<double> sorted = dt;
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  const double tau0 = sorted[sorted.size() / 2];
+  if (!(tau0 > 0) || !std::isfinite(tau0)) throw Error("the rests' sample times do not increase");
+  out.sample_rate_hz = 1.0 / tau0;
+  std::vector<const StaticInterval*> used;
+  for (std::size_t k = 0, d = 0; k < rests.size(); ++k) {
+    const StaticInterval& r = rests[k];
+    if (!(r.i1 >= r.i0 + 3 && r.i1 <= rec.size())) {
+      out.skipped.push_back(fmt::format("rest {} \"{}\": {} samples, fewer than 3", k + 1, r.mean.label,
+                                        r.i1 > r.i0 ? r.i1 - r.i0 : 0));
+      continue;
+    }
+    if (std::abs(dt[d] - tau0) > o.rate_tolerance * tau0) {
+      out.skipped.push_back(fmt::format("rest {} \"{}\": sample interval {:.6g} s, not the rests' {:.6g} s", k + 1,
+                                        r.mean.label, dt[d], tau0));
+      ++d;
+      continue;
+    }
+    ++d;
+    used.push_back(&r);
+  }
+  if (used.empty()) throw Error("no rest has the rests' common sample interval; the noise model needs uniform samples");
+  AllanOptions ao;
+  ao.sample_rate_hz = out.sample_rate_hz;
+  ao.num_threads = 1;
+  for (Sensor s : {Sensor::kGyro, Sensor::kAccel}) {
+    TriadNoiseModel& m = s == Sensor::kGyro ? out.gyro : out.accel;
+    const TriadModel& spec = s == Sensor::kGyro ? prior.gyro : prior.accel;
+    m.rests = used.size();
+    m.shortest_rest_s = kInf;
+    for (const StaticInterval* r : used) {
+      const double len = (r->i1 - r->i0) * tau0;
+      m.shortest_rest_s = std::min(m.shortest_rest_s, len);
+      m.longest_rest_s = std::max(m.longest_rest_s, len);
+    }
+    for (int i = 0; i < 3; ++i) {
+      std::vector<std::vector<double>> samples;
+      for (const StaticInterval* r : used) {
+        std::vector<double> y(r->i1 - r->i0);
+        for (std::size_t k = r->i0; k < r->i1; ++k) y[k - r->i0] = (s == Sensor::kGyro ? rec.gyro[k] : rec.accel[k])(i);
+        samples.push_back(std::move(y));
+      }
+      std::vector<std::span<const double>> spans(samples.begin(), samples.end());
+      const AllanCurve c = PooledAllan(spans, ao, fmt::format("{} {}", ToString(s), "xyz"[i]), "counts");
+      const AllanTerm* t[3] = {&c.terms.white_noise_density, &c.terms.bias_instability, &c.terms.random_walk};
+      const ChannelNoiseFigures from_prior = NoiseInCounts(spec, i);
+      for (int j = 0; j < 3; ++j) {
+        // The joint fit's coefficient of N², (0.664 B)², K²/3 (docs/allan.md): a
+        // weighted fit over every τ, where the IEEE reading of B (the minimum
+        // point) is biased low by the scatter of the points it picks from.
+        const double scale = j == 0 ? 1.0 : j == 1 ? 0.664 * 0.664 : 1.0 / 3.0;
+        const double cj = c.terms.coefficients[j + 1], sd_cj = c.terms.coefficient_sd[j + 1];
+        const double value = cj > 0 ? std::sqrt(cj / scale) : 0.0;
+        const double sd = cj > 0 ? sd_cj / (2 * std::sqrt(cj * scale)) : kNaN;
+        Term(m.fitted[i], j) = value;
+        Term(m.fitted_sd[i], j) = sd;
+        const bool determined =
+            std::isfinite(t[j]->tau_min_s) && value > 0 && std::isfinite(sd) && value >= o.min_value_to_sd * sd;
+        const double p = Term(from_prior, j);
+        NoiseSource src = determined ? NoiseSource::kRests : p > 0 ? NoiseSource::kPrior : NoiseSource::kUnresolved;
+        if (o.use == PositionNoise::kRests && src == NoiseSource::kPrior) src = NoiseSource::kUnresolved;
+        if (o.use == PositionNoise::kPrior) src = NoiseSource::kPrior;
+        m.source[j][i] = src;
+        Term(m.figures[i], j) = src == NoiseSource::kPrior ? p : value;
+      }
+    }
+  }
+  return out;
+}
+
+MeanCovariance MeanCovarianceFromNoise(const std::vector<PositionMean>& positions, const RestNoiseResult& noise) {
+  MeanCovariance mc;
+  if (positions.empty()) return mc;
+  const std::vector<AveragingWindow> win = WindowsOf(positions);
+  for (Sensor s : {Sensor::kGyro, Sensor::kAccel}) {
+    const TriadNoiseModel& m = noise.Of(s);
+    bool all_white = true;
+    for (int i = 0; i < 3; ++i) all_white = all_white && m.figures[i].white_noise_density > 0;
+    if (!all_white) continue;  // the matrix may be singular
+    for (int i = 0; i < 3; ++i) mc.Of(s)[i] = SessionMeanCovariance(m.figures[i], win);
+    (s == Sensor::kGyro ? mc.gyro_model : mc.accel_model) =
+        m.Describe() + "; positions correlated in time (docs/theory.md §15)";
+    (s == Sensor::kGyro ? mc.gyro_source : mc.accel_source) = m.Source();
+  }
+  return mc;
 }
 
 }  // namespace strapcal

@@ -5,6 +5,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdio>
+#include <fmt/format.h>
 #include <vector>
 
 #include "strapcal/calibrate.hpp"
@@ -12,6 +14,7 @@
 #include "strapcal/mean_covariance.hpp"
 #include "strapcal/position_mean.hpp"
 #include "strapcal/procedure.hpp"
+#include "strapcal/recording.hpp"
 #include "strapcal/simulator.hpp"
 #include "strapcal/units.hpp"
 #include "test_util.hpp"
@@ -191,7 +194,7 @@ double RmsZ(const std::string& imu_name, const std::string& proc, double dwell, 
     if (!c) continue;
     const TriadModel tm = TriangularEquivalent(sensor == Sensor::kGyro ? truth.imu.gyro : truth.imu.accel);
     const Eigen::Vector3d sb = sensor == Sensor::kGyro ? truth.gyro_session_bias : truth.accel_session_bias;
-    if (noise == PositionNoise::kCorrelated) EXPECT_EQ(c->bound_sd.size(), c->covariance.rows());
+    if (noise != PositionNoise::kIndependent) EXPECT_EQ(c->bound_sd.size(), c->covariance.rows());
     for (int i = 0; i < 3; ++i) {
       z2 += std::pow((c->scale_factor(i) - tm.scale_factor(i)) / c->scale_factor_sd(i), 2) +
             std::pow((c->bias(i) - sb(i)) / c->bias_sd(i), 2);
@@ -210,6 +213,142 @@ TEST(CorrelatedSigma, NormLMSigmaIsHonestForNavFogGyrosAndAccelerometersOnBest6W
     // correlated, so the bound is taken on a third of them.
     const double sd = std::sqrt(2.0 / (n / 3.0)) / 2.0;
     EXPECT_NEAR(z, 1.0, SigmaBound(2) * sd) << ToString(s) << " over " << n << " values";
+  }
+}
+
+// The noise model fitted to the rests of one simulated session (FitRestNoise,
+// docs/theory.md §15.7), with the rests' own Allan fit only (no prior).
+struct RestFit {
+  RestNoiseResult fit;
+  ImuModel truth;
+};
+
+RestFit FitSession(const std::string& imu_name, const std::string& proc, double dwell, std::uint64_t seed,
+                   const Site& site) {
+  const ImuPreset imu = MakeImuPreset(imu_name, seed);
+  SimulationOptions so;
+  so.seed = seed;
+  so.rate_hz = 10;
+  so.dwell_s = dwell;
+  Recording rec;
+  SimulationTruth truth;
+  const Session s = Simulate(imu, ProcedurePreset(proc, site.latitude_deg), site, so,
+                             [&](double tt, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
+                               rec.t.push_back(tt);
+                               rec.gyro.push_back(g);
+                               rec.accel.push_back(a);
+                             },
+                             &truth);
+  RestNoiseOptions o;
+  o.use = PositionNoise::kRests;
+  return {FitRestNoise(rec, AverageSessionWindows(rec, s, 2.0), ImuModel{}, o), truth.imu};
+}
+
+TEST(RestNoise, FittedNoiseTermsAreWithinTheirSigmaOfThePresetsTruth) {
+  // Every term the rests determine, against the preset's truth (input units
+  // times |K|: counts); white noise must be determined on every axis. Bias
+  // instability is checked where the rests see it (long enough rests, or a
+  // noisy IMU); random walk is zero in every preset, so a determined one must
+  // be within its σ of 0.
+  const Site site = Site::At(-41.3, 30.0);  // away from the default site and the other tests'
+  const int seeds = McTrials(2) > 10 ? 10 : McTrials(2);
+  struct Check {
+    std::string what;
+    double z;
+  };
+  std::vector<Check> checks;
+  int bias_instability_seen = 0;
+  for (const char* imu : {"nav-fog", "paper-fog", "mems"})
+    for (const char* proc : {"best6", "cube24"})
+      for (double dwell : {30.0, 300.0})
+        for (int k = 0; k < seeds; ++k) {
+          const RestFit r = FitSession(imu, proc, dwell, 4200 + k, site);
+          for (Sensor sensor : {Sensor::kGyro, Sensor::kAccel}) {
+            const TriadNoiseModel& m = r.fit.Of(sensor);
+            const TriadModel& t = sensor == Sensor::kGyro ? r.truth.gyro : r.truth.accel;
+            for (int i = 0; i < 3; ++i) {
+              const ChannelNoiseFigures truth = NoiseInCounts(t, i);
+              const std::string what = fmt::format("{} {} {} s seed {} {} {}", imu, proc, dwell, 4200 + k,
+                                                   ToString(sensor), "xyz"[i]);
+              EXPECT_EQ(m.source[0][i], NoiseSource::kRests) << what << ": white noise not determined";
+              const double fit[3] = {m.fitted[i].white_noise_density, m.fitted[i].bias_instability,
+                                     m.fitted[i].random_walk};
+              const double sd[3] = {m.fitted_sd[i].white_noise_density, m.fitted_sd[i].bias_instability,
+                                    m.fitted_sd[i].random_walk};
+              const double tr[3] = {truth.white_noise_density, truth.bias_instability, truth.random_walk};
+              for (int j = 0; j < 3; ++j) {
+                if (m.source[j][i] != NoiseSource::kRests) continue;
+                bias_instability_seen += j == 1;
+                checks.push_back({what + " term " + std::to_string(j), (fit[j] - tr[j]) / sd[j]});
+              }
+            }
+          }
+        }
+  const double bound = SigmaBound(static_cast<int>(checks.size()));
+  double z2 = 0;
+  for (const Check& c : checks) {
+    EXPECT_LT(std::abs(c.z), bound) << c.what;
+    z2 += c.z * c.z;
+  }
+  std::printf("RestNoise: %zu fitted terms, rms z %.3f, bias instability determined %d times\n", checks.size(),
+              std::sqrt(z2 / checks.size()), bias_instability_seen);
+  EXPECT_GT(bias_instability_seen, 0) << "the test needs rests that see the bias instability";
+}
+
+TEST(RestNoise, EachTermComesFromThePriorOnlyWhereTheRestsDoNotDetermineIt) {
+  // nav-fog gyros on 30 s rests: white noise dominates every τ they hold, so
+  // the bias instability is the prior's; white noise is the rests'.
+  const Site site = Site::At(-41.3, 30.0);
+  const ImuPreset imu = MakeImuPreset("nav-fog", 9);
+  SimulationOptions so;
+  so.seed = 9;
+  so.rate_hz = 10;
+  so.dwell_s = 30;
+  Recording rec;
+  const Session s = Simulate(imu, ProcedurePreset("best6", site.latitude_deg), site, so,
+                             [&](double tt, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
+                               rec.t.push_back(tt);
+                               rec.gyro.push_back(g);
+                               rec.accel.push_back(a);
+                             });
+  const std::vector<StaticInterval> rests = AverageSessionWindows(rec, s, 2.0);
+  const RestNoiseResult with = FitRestNoise(rec, rests, imu.nominal);
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(with.gyro.source[0][i], NoiseSource::kRests);
+    EXPECT_EQ(with.gyro.source[1][i], NoiseSource::kPrior);
+    EXPECT_EQ(with.gyro.figures[i].bias_instability, NoiseInCounts(imu.nominal.gyro, i).bias_instability);
+  }
+  EXPECT_EQ(with.gyro.Source(), "rests and prior");
+  RestNoiseOptions o;
+  o.use = PositionNoise::kRests;
+  EXPECT_EQ(FitRestNoise(rec, rests, imu.nominal, o).gyro.source[1][0], NoiseSource::kUnresolved);
+  o.use = PositionNoise::kPrior;
+  EXPECT_EQ(FitRestNoise(rec, rests, imu.nominal, o).gyro.Source(), "prior");
+  o.min_value_to_sd = -1;
+  EXPECT_THROW(FitRestNoise(rec, rests, imu.nominal, o), UsageError);
+}
+
+TEST(CorrelatedSigma, SigmaFromTheRestsAloneIsHonestForNavFogAndMemsWithoutAPrior) {
+  // The calibration's rms z with the noise model fitted to the rests only
+  // (--position-noise rests: the session's nominal noise figures unused).
+  const int trials = McTrials(20);
+  struct Row {
+    const char* imu;
+    const char* proc;
+    double dwell;
+    Sensor sensor;
+    const char* model;
+  };
+  const Row rows[] = {{"nav-fog", "best6", 300, Sensor::kGyro, "m6"},
+                      {"nav-fog", "cube24", 30, Sensor::kAccel, "m6"},
+                      {"mems", "paper24", 30, Sensor::kAccel, "m12q"}};
+  for (const Row& r : rows) {
+    int n = 0;
+    const double z = RmsZ(r.imu, r.proc, r.dwell, trials, r.sensor, r.model, PositionNoise::kRests, &n);
+    const double sd = std::sqrt(2.0 / (n / 3.0)) / 2.0;  // as above: a third of the values independent
+    std::printf("rests-only %s %s %g s %s: rms z %.3f over %d values\n", r.imu, r.proc, r.dwell, ToString(r.sensor), z,
+                n);
+    EXPECT_NEAR(z, 1.0, SigmaBound(static_cast<int>(std::size(rows))) * sd) << r.imu << " " << r.proc << " " << r.dwell;
   }
 }
 

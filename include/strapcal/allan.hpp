@@ -76,6 +76,13 @@ struct AllanTerms {
   std::array<double, 5> coefficients{std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN(),
                                      std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::quiet_NaN(),
                                      std::numeric_limits<double>::quiet_NaN()};
+  /// 1σ of each joint-fit coefficient (u² s^p), from the covariance of the
+  /// points as the term σ; NaN where the coefficient is 0 or before a fit.
+  std::array<double, 5> coefficient_sd{std::numeric_limits<double>::quiet_NaN(),
+                                       std::numeric_limits<double>::quiet_NaN(),
+                                       std::numeric_limits<double>::quiet_NaN(),
+                                       std::numeric_limits<double>::quiet_NaN(),
+                                       std::numeric_limits<double>::quiet_NaN()};
 };
 
 /// The Allan deviation of one channel.
@@ -121,6 +128,18 @@ AllanResult Allan(std::vector<AllanInput> channels, const AllanOptions& options)
 /// Convenience for one channel; copies `samples` (u).
 AllanCurve Allan(std::span<const double> samples, const AllanOptions& options,
                  const std::string& name = "x", const std::string& unit = "rad/s");
+
+/// The Allan deviation of one channel from several records of the same noise,
+/// e.g. the rests of a calibration, whose constant inputs differ between them
+/// (a second difference removes each one): at each τ = mτ₀ of `options` the
+/// overlapping variances of the records long enough for it, pooled by their
+/// cluster counts; the EDF is the sum of the records' (they are independent
+/// records); confidence and terms as Allan() (FitAllanTerms, whose σ then
+/// take the pooled curve as one record of the summed clusters). Records of
+/// fewer than 3 samples are skipped. Throws Error when none is left, for
+/// invalid options and non-finite samples.
+AllanCurve PooledAllan(const std::vector<std::span<const double>>& records, const AllanOptions& options,
+                       const std::string& name = "x", const std::string& unit = "rad/s");
 
 /// The averaging factors m for `n` samples (1). Throws Error when the record is
 /// too short for the requested τ.

@@ -148,8 +148,9 @@ struct CalibrateOptions {
   /// static detection of a recording without a session (its `reference` is set from the site).
   StaticDetectorOptions detector;
   /// --position-noise: the noise model of the position means of the norm,
-  /// tilt-aided and known-attitude methods (mean_covariance.hpp). Correlated
-  /// needs the prior's noise figures; without them the positions stay independent.
+  /// tilt-aided and known-attitude methods (mean_covariance.hpp). Correlated:
+  /// fitted to the rests, each term the prior's where the rests do not
+  /// determine it (docs/theory.md §15.7); prior, rests: from one of them only.
   PositionNoise position_noise = PositionNoise::kCorrelated;
   /// Empty when valid, else e.g. "invalid option: trim = -1 (s); expected >= 0".
   std::string Validate() const;

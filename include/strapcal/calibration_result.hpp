@@ -105,6 +105,12 @@ struct TriadCalibration {
   /// (docs/theory.md §15.3); empty when the estimator had no noise model.
   Eigen::VectorXd bound_sd;
   std::vector<std::string> warnings;
+  /// Where the noise model of the position means came from (docs/theory.md
+  /// §15.7): "rests" (fitted to the recording's own rests), "prior", "rests and
+  /// prior" (each term from one of them), with " (unresolved terms)" when a term
+  /// had neither; "independent" for independent positions; "" when unknown.
+  std::string noise_source;
+  std::string noise_model;  ///< that model's figures and per-term source, in words
 
   bool converged() const { return status == CalibrationStatus::kConverged; }
 };

@@ -27,15 +27,22 @@ namespace strapcal {
 
 /// The noise model of the position means an estimator uses (CLI --position-noise).
 enum class PositionNoise {
-  /// Correlated across positions, from the prior's noise figures (MeanCovarianceFromSpec):
-  /// generalized least squares, σ and Cramér–Rao bound from that covariance.
+  /// Correlated across positions, from the noise model fitted to the rests
+  /// themselves (FitRestNoise), each term the prior's figure where the rests
+  /// do not determine it (docs/theory.md §15.7): generalized least squares, σ
+  /// and Cramér–Rao bound from that covariance. The default.
   kCorrelated,
   /// Independent positions, each with its batch-means standard error and the
   /// fixed flicker floor (position_mean.hpp, FlickerFloor): the estimators of before.
   kIndependent,
+  /// Correlated, from the prior's noise figures only (MeanCovarianceFromSpec).
+  kPrior,
+  /// Correlated, from the rests' fit only, also for terms they do not determine.
+  kRests,
 };
-const char* ToString(PositionNoise n);                  ///< "correlated", "independent"
-PositionNoise ParsePositionNoise(const std::string& s); ///< throws UsageError naming both
+/// "correlated", "independent", "prior", "rests".
+const char* ToString(PositionNoise n);
+PositionNoise ParsePositionNoise(const std::string& s); ///< throws UsageError naming the words
 
 /// Noise figures of one channel, in the unit u of its samples.
 struct ChannelNoiseFigures {
@@ -81,6 +88,7 @@ struct MeanCovariance {
   std::array<Eigen::MatrixXd, 3> gyro;   ///< P x P per gyro axis (counts²); empty when not known
   std::array<Eigen::MatrixXd, 3> accel;  ///< P x P per accelerometer axis (counts²)
   std::string gyro_model, accel_model;   ///< the noise model each came from, in words
+  std::string gyro_source, accel_source; ///< TriadNoiseModel::Source(), or "prior" (MeanCovarianceFromSpec)
   const std::array<Eigen::MatrixXd, 3>& Of(Sensor s) const { return s == Sensor::kGyro ? gyro : accel; }
   std::array<Eigen::MatrixXd, 3>& Of(Sensor s) { return s == Sensor::kGyro ? gyro : accel; }
   /// True when the triad's three matrices are there.
@@ -105,5 +113,72 @@ void CheckMeanCovariance(const std::string& method, Sensor sensor, const std::ar
 /// apart, equals its white part (docs/theory.md §15.5). Infinite without a
 /// slow term; 0 without white noise.
 Eigen::Vector3d DwellLimit(const TriadModel& spec, double gap_s = 10.0);
+
+/// Where a noise term of a channel's model came from (FitRestNoise).
+enum class NoiseSource {
+  kRests,       ///< the Allan fit of the rests determines it
+  kPrior,       ///< the rests do not determine it: the prior's figure
+  kUnresolved,  ///< neither: the rests' joint-fit value (often 0), a lower estimate
+};
+const char* ToString(NoiseSource s);  ///< "rests", "prior", "unresolved"
+
+/// Options of FitRestNoise.
+struct RestNoiseOptions {
+  /// kCorrelated: the rule of docs/theory.md §15.7 (rests where they determine
+  /// a term, else the prior); kRests: never the prior; kPrior: the prior's
+  /// figures only (the fit is still made and reported).
+  PositionNoise use = PositionNoise::kCorrelated;
+  /// A term is determined by the rests when it is the largest part of their
+  /// pooled Allan variance at some τ and its value is at least this many of
+  /// its 1σ (1).
+  double min_value_to_sd = 2.0;
+  /// Rests whose sample interval differs from the median rest's by more than
+  /// this fraction are left out of the fit (1).
+  double rate_tolerance = 0.01;
+  std::string Validate() const;  ///< "" when valid
+};
+
+/// The noise model of one triad's position means, per axis (unit of the
+/// samples: counts for the estimators). Terms: 0 white noise N (u/√Hz),
+/// 1 bias instability B (u), 2 random walk K (u/√s).
+struct TriadNoiseModel {
+  std::array<ChannelNoiseFigures, 3> figures;    ///< used by the covariance (u)
+  std::array<ChannelNoiseFigures, 3> fitted;     ///< the rests' Allan fit (u); NaN where it gave none
+  std::array<ChannelNoiseFigures, 3> fitted_sd;  ///< its 1σ (u); NaN where it gave none
+  std::array<std::array<NoiseSource, 3>, 3> source{};  ///< [term][axis]
+  std::size_t rests = 0;        ///< rests in the fit
+  double shortest_rest_s = 0;   ///< their lengths (s)
+  double longest_rest_s = 0;
+  /// "rests", "prior", "rests and prior", "rests (unresolved terms)", ... : what
+  /// the terms came from, over the three axes (the result's noise_source).
+  std::string Source() const;
+  /// One line: each term's figures and source, e.g. "white 78.1/77.9/78.3
+  /// counts/sqrt(Hz) (rests), bias instability 6.5/6.5/6.5 counts (prior), ...".
+  std::string Describe(const std::string& unit = "counts") const;
+};
+
+/// Result of FitRestNoise.
+struct RestNoiseResult {
+  TriadNoiseModel gyro, accel;
+  double sample_rate_hz = 0;   ///< of the rests (Hz)
+  std::vector<std::string> skipped;  ///< rests left out of the fit, with why
+  const TriadNoiseModel& Of(Sensor s) const { return s == Sensor::kGyro ? gyro : accel; }
+  std::string BriefReport() const;  ///< one line per triad: its source
+  std::string FullReport() const;   ///< per triad and axis: fit ± 1σ, prior, used, source
+};
+
+/// The noise model of the position means fitted to the recording's own rests
+/// (docs/theory.md §15.7): per channel, the rests' overlapping Allan variances
+/// pooled (PooledAllan) and the IEEE 952 terms fitted to them (FitAllanTerms);
+/// each term taken from that fit where the rests determine it, else from
+/// `prior` (its figures in input units times |scale factor|, counts), as
+/// `options.use` says. Throws Error when fewer than one rest has 3 samples,
+/// UsageError for invalid options.
+RestNoiseResult FitRestNoise(const Recording& rec, const std::vector<StaticInterval>& rests, const ImuModel& prior,
+                             const RestNoiseOptions& options = {});
+
+/// The covariance of `positions` from a fitted noise model (the figures each
+/// triad uses). A triad without white noise on every axis is left empty.
+MeanCovariance MeanCovarianceFromNoise(const std::vector<PositionMean>& positions, const RestNoiseResult& noise);
 
 }  // namespace strapcal
