@@ -835,8 +835,9 @@ void FillPooledConfidence(AllanCurve& c, const std::vector<std::vector<std::size
     double edf = 0;
     for (std::size_t len : lengths[i]) edf += AllanEdf(len + 1, m, c.noise_alpha[i]);
     c.edf[i] = edf;
-    c.adev_low[i] = c.adev[i] * std::sqrt(edf / ChiSquareQuantile(p_hi, edf));
-    c.adev_high[i] = c.adev[i] * std::sqrt(edf / ChiSquareQuantile(p_lo, edf));
+    const double upper = ChiSquareQuantile(p_hi, edf), lower = ChiSquareQuantile(p_lo, edf);
+    c.adev_low[i] = c.adev[i] * std::sqrt(edf / upper);
+    c.adev_high[i] = c.adev[i] * std::sqrt(edf / lower);
   }
 }
 }  // namespace

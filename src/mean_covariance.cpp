@@ -354,11 +354,16 @@ RestNoiseResult FitRestNoise(const Recording& rec, const std::vector<StaticInter
         Term(m.fitted_sd[i], j) = sd;
         const bool determined =
             std::isfinite(t[j]->tau_min_s) && value > 0 && std::isfinite(sd) && value >= o.min_value_to_sd * sd;
+        // A prior with noise figures on this axis gives each term, 0 included
+        // (a datasheet without random walk says there is none).
         const double p = Term(from_prior, j);
-        NoiseSource src = determined ? NoiseSource::kRests : p > 0 ? NoiseSource::kPrior : NoiseSource::kUnresolved;
+        const bool prior_has = !from_prior.Empty();
+        NoiseSource src = determined ? NoiseSource::kRests : prior_has ? NoiseSource::kPrior : NoiseSource::kUnresolved;
         if (o.use == PositionNoise::kRests && src == NoiseSource::kPrior) src = NoiseSource::kUnresolved;
         if (o.use == PositionNoise::kPrior) src = NoiseSource::kPrior;
         m.source[j][i] = src;
+        // Unresolved (no prior figure on this axis): the joint fit's value, biased
+        // up by its non-negativity, so σ errs on the large side (docs/theory.md §15.7).
         Term(m.figures[i], j) = src == NoiseSource::kPrior ? p : value;
       }
     }
