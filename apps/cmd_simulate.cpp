@@ -1,4 +1,5 @@
 // strapcal simulate: a recording with known truth (imu.csv, truth.json, session.json).
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -97,6 +98,14 @@ void AddSimulate(CLI::App& app) {
       proc = ProcedurePreset("rate", a->latitude, units::DegToRad(a->turn_rate), a->turns);
     else
       proc = ResolveProcedure(a->procedure, a->latitude);
+    // --dwell sets the rests that have no duration of their own; where every rest has one, it would do nothing.
+    if (cmd->count("--dwell") > 0 &&
+        std::none_of(proc.steps.begin(), proc.steps.end(), [](const ProcedureStep& st) {
+          return st.kind == ProcedureStep::Kind::kStatic && !(st.duration_s > 0);
+        }))
+      throw UsageError(fmt::format("--dwell has no effect on procedure {}: each of its rests has its own duration "
+                                   "(duration_s); drop --dwell, or give a procedure JSON file with the durations you "
+                                   "want", a->procedure));
     ImuPreset imu;
     if (std::filesystem::exists(a->imu) && !std::filesystem::is_directory(a->imu)) {
       if (a->unit_seed)
