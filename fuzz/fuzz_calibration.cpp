@@ -1,5 +1,6 @@
 // libFuzzer target: calibration result JSON (CalibrationFromJson) and its
-// validator (parameter_check.hpp). What it accepts must be usable: every
+// validator (parameter_check.hpp), and the file's "thermal" object
+// (ThermalModelFromJsonText, what apply reads). What it accepts must be usable: every
 // converged triad turns any output over its sensor's range into a finite
 // input, and the result is written and read back without error.
 #include <cmath>
@@ -9,6 +10,7 @@
 #include "fuzz_main.hpp"
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/parameter_check.hpp"
+#include "strapcal/thermal.hpp"
 
 namespace {
 void Check(const strapcal::TriadCalibration& t) {
@@ -32,6 +34,9 @@ void Check(const strapcal::TriadCalibration& t) {
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
   return strapcal::fuzz::Run(data, size, [](const std::string& text) {
+    // What it accepts, apply builds its corrector from.
+    if (const auto thermal = strapcal::ThermalModelFromJsonText(text, "fuzz/result.json"))
+      (void)strapcal::ThermalCorrector(*thermal);
     const strapcal::CalibrationResult r = strapcal::CalibrationFromJson(text, "fuzz/result.json");
     (void)r.BriefReport();
     if (r.gyro) Check(*r.gyro);
