@@ -258,6 +258,31 @@ TEST(KnownAttitude, RecoversSecondOrderCoefficientsOnThePaper24PositionDesign) {
   }
 }
 
+// A second-order term of a lower-grade accelerometer (about 100-200 ug/g^2),
+// many sigma above zero: the estimate must find it, not only stay within its
+// sigma of it. With K2 at a few sigma (the test above) a wrong regressor for
+// it (u|u| for u^2, which on the ±1 faces equals the scale-factor column)
+// still passes; here it cannot.
+TEST(KnownAttitude, RecoversALargeSecondOrderTermWellAboveItsSigmaOnThePaper24PositionDesign) {
+  const Site site = PaperSite();
+  TriadModel truth = PaperImu().accel;
+  truth.second_order = Eigen::Vector3d(1.0e-5, -2.0e-5, 1.5e-5);  // 1/(m/s^2)
+  KnownAttitudeOptions o;
+  o.model = KnownAttitudeModel::kSecondOrder;
+  const double nsig = strapcal::test::SigmaBound(5 * 3);  // 5 seeds, 3 terms
+  for (std::uint64_t seed = 1; seed <= 5; ++seed) {
+    Normal rnd(seed);
+    const auto r = KnownAttitudeCalibrate(Synthesize(Paper24(), truth, Sensor::kAccel, site, rnd), site, o);
+    const auto& c = r.calibration;
+    ASSERT_TRUE(c.second_order.has_value() && c.second_order_sd.has_value());
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_GT(std::fabs(truth.second_order(i)), 10 * (*c.second_order_sd)(i)) << "the test needs K2 well above sigma";
+      EXPECT_LT(std::fabs((*c.second_order)(i) - truth.second_order(i)), nsig * (*c.second_order_sd)(i))
+          << "seed " << seed << " K2[" << i << "]";
+    }
+  }
+}
+
 TEST(KnownAttitude, DropsTheSecondOrderTermWithAWarningWhenEveryAxisSeesOnlyTwoInputValues) {
   const Site site = PaperSite();
   const TriadModel truth = PaperImu().accel;
