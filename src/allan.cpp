@@ -479,6 +479,10 @@ double AllanEdf(std::size_t n_phase, std::size_t m_in, int alpha) {
 double ChiSquareQuantile(double p, double dof) {
   if (!(p > 0 && p < 1) || !(dof > 0)) return kNaN;
   const double a = 0.5 * dof;
+  // lgamma_r, not std::lgamma: that one writes the global signgam, a data race when several
+  // calibrations run at once (batch units; TSan).
+  int sign = 0;
+  const double log_gamma_a = ::lgamma_r(a, &sign);
   // Wilson–Hilferty start, then safeguarded Newton on P(a, x/2) = p.
   const double z = NormalQuantile(p), h = 2.0 / (9.0 * dof);
   double x = dof * std::pow(std::max(1e-3, 1 - h + z * std::sqrt(h)), 3);
@@ -487,7 +491,7 @@ double ChiSquareQuantile(double p, double dof) {
   for (int it = 0; it < 200; ++it) {
     const double f = RegularizedGammaP(a, 0.5 * x) - p;
     (f < 0 ? lo : hi) = x;
-    const double log_pdf = (a - 1) * std::log(0.5 * x) - 0.5 * x - std::lgamma(a) - std::log(2.0);
+    const double log_pdf = (a - 1) * std::log(0.5 * x) - 0.5 * x - log_gamma_a - std::log(2.0);
     double next = x - f / std::exp(log_pdf);
     if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
     if (std::fabs(next - x) <= 1e-14 * x || hi - lo <= 1e-15 * hi) return next;

@@ -8,10 +8,17 @@
 namespace strapcal {
 namespace {
 
+// log Γ(a) by lgamma_r: std::lgamma writes the global signgam, a data race
+// when several calibrations run at once (batch units, TSan).
+double LogGamma(double a) {
+  int sign = 0;
+  return ::lgamma_r(a, &sign);
+}
+
 // P by its series (x < a + 1) or Q by its continued fraction (otherwise);
 // `lower` says which one was computed.
 double GammaSide(double a, double x, bool* lower) {
-  const double log_pref = -x + a * std::log(x) - std::lgamma(a);
+  const double log_pref = -x + a * std::log(x) - LogGamma(a);
   constexpr double eps = 1e-16;
   constexpr int kMaxTerms = 1000000;
   if (x < a + 1) {
