@@ -72,7 +72,7 @@ tsan:
 # from its committed seeds (fuzz/corpus/<target>/); new inputs go to build-fuzz/corpus/.
 # A crash leaves build-fuzz/artifacts/<target>-crash-* and fails the target.
 FUZZ_SECONDS ?= 60
-FUZZ_TARGETS ?= imu_csv table imu_tk session imu_model procedure calibration field_stream
+FUZZ_TARGETS ?= imu_csv table imu_tk session imu_model procedure calibration field_stream manifest
 fuzz:
 	@scripts/setup.sh --ci
 	CC=clang-19 CXX=clang++-19 cmake -S . -B build-fuzz -DCMAKE_BUILD_TYPE=RelWithDebInfo \

@@ -321,7 +321,26 @@ double BatchUnitResult::Metric(const std::string& name) const {
   return it == n.end() || i >= metrics.size() ? kNaN : metrics[i];
 }
 
+namespace {
+Manifest ManifestFromJson(const std::string& text, const std::string& file, const std::string& base_dir);
+}  // namespace
+
+// A value of the wrong type read with a typed default (j.value("first_seed", 1)
+// on a string) throws the JSON library's type_error: named as the manifest's
+// error, not an internal one (found by fuzz_manifest).
 Manifest ManifestFromJsonText(const std::string& text, const std::string& file, const std::string& base_dir) {
+  try {
+    return ManifestFromJson(text, file, base_dir);
+  } catch (const json::type_error& e) {
+    std::string what = e.what();
+    if (const auto k = what.find("] "); k != std::string::npos) what = what.substr(k + 2);
+    throw UsageError(fmt::format("{}: a value of the wrong type: {}; docs/batch.md gives each key's type", file,
+                                 Printable(what, 120)));
+  }
+}
+
+namespace {
+Manifest ManifestFromJson(const std::string& text, const std::string& file, const std::string& base_dir) {
   json j;
   try {
     j = json_text::Parse(text, file);
@@ -329,7 +348,7 @@ Manifest ManifestFromJsonText(const std::string& text, const std::string& file, 
     throw UsageError(e.what());
   }
   CheckKeys(j, {"format", "version", "defaults", "limits", "units", "simulate_units"}, file, "manifest");
-  if (j.value("format", "") != "strapcal-batch")
+  if (!j.contains("format") || !j["format"].is_string() || j["format"].get<std::string>() != "strapcal-batch")
     throw UsageError(fmt::format("{}: \"format\" is {}; expected \"strapcal-batch\" (docs/batch.md)", file,
                                  j.contains("format") ? Printable(j["format"].dump(), 40) : "missing"));
   if (!j.contains("version") || j["version"] != 1)
@@ -386,6 +405,8 @@ Manifest ManifestFromJsonText(const std::string& text, const std::string& file, 
       throw UsageError(fmt::format("{}: serial \"{}\" appears more than once; each unit needs its own", file, serials[i]));
   return m;
 }
+
+}  // namespace
 
 Manifest LoadManifest(const std::string& file) {
   std::string text;
