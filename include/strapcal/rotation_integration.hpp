@@ -74,9 +74,12 @@ struct RotationIntegrationOptions {
   /// calibrated specific force at each sample.
   std::optional<Eigen::Matrix3d> g_sensitivity_counts;
   /// Threads integrating the transitions (each on its own; the result does
-  /// not depend on it, bit for bit): 0 = one per core, at most 8. Small
-  /// problems (under ~4000 samples of motion per thread) use fewer.
-  unsigned threads = 0;
+  /// not depend on it, bit for bit): 1 = serial (the default), 0 = one per
+  /// core, at most 8. Small problems (under ~4000 samples of motion per
+  /// thread) use fewer. Serial by default because each evaluation waits for
+  /// its slowest thread: on a busy machine two threads took 2-3x the wall
+  /// time of one (docs/rotation_integration.md).
+  unsigned threads = 1;
   std::string Validate() const;   ///< empty when valid
 };
 
