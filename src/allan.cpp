@@ -5,14 +5,11 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
-#include <atomic>
 #include <cctype>
 #include <cmath>
-#include <exception>
 #include <fmt/format.h>
-#include <mutex>
-#include <thread>
 
+#include "parallel.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/units.hpp"
 
@@ -39,35 +36,6 @@ double NormalQuantile(double p) {
 
 // ---------------------------------------------------------------- helpers
 std::string Num(double v) { return fmt::format("{:.6g}", v); }
-
-unsigned ThreadCount(int requested, std::size_t jobs) {
-  unsigned n = requested > 0 ? static_cast<unsigned>(requested) : std::max(1u, std::thread::hardware_concurrency());
-  return static_cast<unsigned>(std::max<std::size_t>(1, std::min<std::size_t>(n, jobs)));
-}
-
-// Runs job(i) for i in [0, n) on `threads` threads; rethrows the first exception (lowest i).
-template <class Job>
-void ParallelFor(std::size_t n, unsigned threads, Job job) {
-  std::atomic<std::size_t> next{0};
-  std::mutex mu;
-  std::size_t err_index = n;
-  std::exception_ptr err;
-  auto worker = [&] {
-    for (std::size_t i; (i = next.fetch_add(1)) < n;) {
-      try {
-        job(i);
-      } catch (...) {
-        std::lock_guard<std::mutex> lock(mu);
-        if (i < err_index) { err_index = i; err = std::current_exception(); }
-      }
-    }
-  };
-  std::vector<std::thread> pool;
-  for (unsigned t = 1; t < threads; ++t) pool.emplace_back(worker);
-  worker();
-  for (auto& t : pool) t.join();
-  if (err) std::rethrow_exception(err);
-}
 
 // ---------------------------------------------------------------- prefix sums
 // Samples y_0..y_{N−1} become θ_1..θ_N in place (in sample units: θ_k = Σ_{i<k} (y_i − ȳ)),

@@ -1,7 +1,6 @@
 #include "strapcal/batch.hpp"
 
 #include <algorithm>
-#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <filesystem>
@@ -9,13 +8,13 @@
 #include <limits>
 #include <mutex>
 #include <nlohmann/json.hpp>
-#include <thread>
 
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/printable.hpp"
 #include "strapcal/units.hpp"
 #include "json_text.hpp"
+#include "parallel.hpp"
 
 namespace strapcal {
 namespace {
@@ -569,8 +568,7 @@ BatchSummary RunBatch(const Manifest& manifest, const BatchOptions& o) {
     }
     todo.push_back(i);
   }
-  unsigned hw = std::max(1u, std::thread::hardware_concurrency());
-  const std::size_t jobs = std::max<std::size_t>(1, std::min<std::size_t>(o.jobs > 0 ? o.jobs : hw, todo.size()));
+  const unsigned jobs = ThreadCount(o.jobs, todo.size());
   sum.jobs = static_cast<int>(jobs);
   std::mutex mu;
   BatchProgress prog;
@@ -582,38 +580,31 @@ BatchSummary RunBatch(const Manifest& manifest, const BatchOptions& o) {
     prog.elapsed_s = 0;
     o.progress(prog);
   }
-  std::atomic<std::size_t> next{0};
-  auto worker = [&] {
-    for (std::size_t k = next++; k < todo.size(); k = next++) {
-      const BatchUnit& unit = manifest.units[todo[k]];
-      BatchUnitResult u = CalibrateUnit(unit, true);
-      if (!o.out_dir.empty()) {
-        try {
-          const bool ok = u.status == CalibrationStatus::kConverged;
-          const std::string result = file_of(unit.serial, ".json"), failure = file_of(unit.serial, ".failure.json");
-          WriteFileAtomic(ok ? result : failure, u.result_json);
-          std::error_code ec;
-          fs::remove(ok ? failure : result, ec);  // what an earlier run left of this unit
-          u.result_file = ok ? result : failure;
-          WriteFileAtomic(file_of(unit.serial, ".unit.json"), RowFileJson(u, unit.fingerprint));
-        } catch (const std::exception& e) {
-          u.verdict = UnitVerdict::kError;
-          u.message = fmt::format("cannot write its result: {}", e.what());
-        }
+  ParallelFor(todo.size(), jobs, [&](std::size_t k) {
+    const BatchUnit& unit = manifest.units[todo[k]];
+    BatchUnitResult u = CalibrateUnit(unit, true);
+    if (!o.out_dir.empty()) {
+      try {
+        const bool ok = u.status == CalibrationStatus::kConverged;
+        const std::string result = file_of(unit.serial, ".json"), failure = file_of(unit.serial, ".failure.json");
+        WriteFileAtomic(ok ? result : failure, u.result_json);
+        std::error_code ec;
+        fs::remove(ok ? failure : result, ec);  // what an earlier run left of this unit
+        u.result_file = ok ? result : failure;
+        WriteFileAtomic(file_of(unit.serial, ".unit.json"), RowFileJson(u, unit.fingerprint));
+      } catch (const std::exception& e) {
+        u.verdict = UnitVerdict::kError;
+        u.message = fmt::format("cannot write its result: {}", e.what());
       }
-      if (!o.keep_results) u.result_json.clear();
-      std::lock_guard<std::mutex> lock(mu);
-      ++prog.done;
-      if (u.verdict != UnitVerdict::kPass) ++prog.failed;
-      sum.units[todo[k]] = std::move(u);
-      prog.elapsed_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-      if (o.progress) o.progress(prog);
     }
-  };
-  std::vector<std::thread> pool;
-  for (std::size_t j = 1; j < jobs; ++j) pool.emplace_back(worker);
-  worker();
-  for (auto& t : pool) t.join();
+    if (!o.keep_results) u.result_json.clear();
+    std::lock_guard<std::mutex> lock(mu);
+    ++prog.done;
+    if (u.verdict != UnitVerdict::kPass) ++prog.failed;
+    sum.units[todo[k]] = std::move(u);
+    prog.elapsed_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    if (o.progress) o.progress(prog);
+  });
   sum.calibrated = todo.size();
   for (const auto& u : sum.units) {
     if (u.verdict == UnitVerdict::kPass) ++sum.passed;

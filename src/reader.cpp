@@ -10,8 +10,8 @@
 #include <filesystem>
 #include <fmt/format.h>
 #include <limits>
-#include <thread>
 
+#include "parallel.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/printable.hpp"
 #include "strapcal/paths.hpp"
@@ -506,8 +506,7 @@ void TableReader::Parse(std::string_view line, long line_no, double* const out) 
 }
 
 void TableReader::SetThreads(unsigned n) {
-  if (n == 0) n = std::clamp(std::thread::hardware_concurrency(), 1u, 8u);
-  threads_ = n;
+  threads_ = n == 0 ? ThreadCount(0, 8, 8) : n;
 }
 
 namespace {
@@ -613,30 +612,7 @@ bool TableReader::FillPieces() {
       pieces_[i].end = to;
       from = to;
     }
-    if (k == 1) {
-      ParsePiece(&pieces_[0]);
-    } else {
-      std::vector<std::thread> workers;
-      workers.reserve(k - 1);
-      for (std::size_t i = 1; i < k; ++i)
-        workers.emplace_back([this, i] {
-          try {
-            ParsePiece(&pieces_[i]);
-          } catch (...) {
-            pieces_[i].fatal = std::current_exception();
-          }
-        });
-      std::exception_ptr fatal;
-      try {
-        ParsePiece(&pieces_[0]);
-      } catch (...) {
-        fatal = std::current_exception();
-      }
-      for (auto& w : workers) w.join();
-      for (std::size_t i = 1; i < k && !fatal; ++i) fatal = pieces_[i].fatal;
-      for (auto& pc : pieces_) pc.fatal = nullptr;
-      if (fatal) std::rethrow_exception(fatal);
-    }
+    ParallelFor(k, static_cast<unsigned>(k), [this](std::size_t i) { ParsePiece(&pieces_[i]); });
     begin_ += take;
     return true;
   }

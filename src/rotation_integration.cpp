@@ -2,13 +2,12 @@
 
 #include <Eigen/Dense>
 #include <algorithm>
-#include <atomic>
 #include <array>
 #include <cmath>
 #include <fmt/format.h>
 #include <limits>
-#include <thread>
 
+#include "parallel.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/levenberg_marquardt.hpp"
 #include "strapcal/statistics.hpp"
@@ -119,34 +118,6 @@ template <typename F>
 Matrix3d Integrate(const Recording& rec, std::size_t from, std::size_t to, const Matrix3d& M, const Vector3d& b0,
                    const Vector3d& b1, bool want_jr, F&& per_step, const std::vector<Vector3d>* dbias = nullptr) {
   return Integrate(rec, &rec.gyro[from], from, to, M, b0, b1, want_jr, std::forward<F>(per_step), dbias);
-}
-
-// Runs task(k) for k in [0, n) on up to `threads` threads (the caller is one
-// of them), each k once; the first exception is rethrown after all joined.
-template <typename F>
-void ParallelFor(std::size_t n, unsigned threads, F&& task) {
-  const std::size_t k = std::min<std::size_t>(threads, n);
-  if (k <= 1) {
-    for (std::size_t i = 0; i < n; ++i) task(i);
-    return;
-  }
-  std::atomic<std::size_t> next{0};
-  std::vector<std::exception_ptr> fatal(k);
-  auto work = [&](std::size_t w) {
-    try {
-      for (std::size_t i; (i = next.fetch_add(1, std::memory_order_relaxed)) < n;) task(i);
-    } catch (...) {
-      fatal[w] = std::current_exception();
-      next.store(n, std::memory_order_relaxed);
-    }
-  };
-  std::vector<std::thread> pool;
-  pool.reserve(k - 1);
-  for (std::size_t w = 1; w < k; ++w) pool.emplace_back(work, w);
-  work(0);
-  for (auto& th : pool) th.join();
-  for (const auto& e : fatal)
-    if (e) std::rethrow_exception(e);
 }
 
 // Residuals (3 per transition) and optionally the Jacobian (3T x n).
@@ -455,7 +426,7 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
   pb.fit_bias = o.bias == GyroBiasMode::kFit;
   pb.local_bias = o.bias == GyroBiasMode::kRestInterpolated;
   pb.n = pb.fit_bias ? 12 : 9;
-  pb.threads = o.threads > 0 ? o.threads : std::clamp(std::thread::hardware_concurrency(), 1u, 8u);
+  pb.threads = ThreadCount(static_cast<int>(o.threads), std::size_t{8}, 8);
   const bool fit_bias = pb.fit_bias;
 
   // Bias from the rest periods: sample-weighted mean of the gyro outputs.

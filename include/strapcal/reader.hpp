@@ -186,7 +186,6 @@ class TableReader {
     long lines_used = 0;             // lines consumed, the failed one included
     std::optional<Error> failure;    // the first bad line (local line number); rows stop there
     const char* resume = nullptr;    // after a failure: the next line
-    std::exception_ptr fatal;        // anything else thrown in a worker thread
   };
   void ParsePiece(Piece* piece) const;
   bool FillPieces();
