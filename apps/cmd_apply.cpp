@@ -1,6 +1,8 @@
 // strapcal apply: writes the calibrated recording t,gx,gy,gz,ax,ay,az (s, rad/s, m/s^2), streaming.
 #include <fmt/format.h>
 
+#include <optional>
+
 #include "commands.hpp"
 #include "recording_options.hpp"
 #include "strapcal/atomic_file.hpp"
@@ -22,6 +24,7 @@ void AddApply(CLI::App& app) {
     bool force = false, quiet = false;
     std::optional<double> allow_extrapolation_c;
     std::string temperature_column = kTemperatureColumn;
+    std::string samples = "rates";
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("--calibration,-c", a->calibration, "Calibration result (strapcal-calibration JSON)")->required();
@@ -29,6 +32,12 @@ void AddApply(CLI::App& app) {
       ->required();
   AddReaderOptions(cmd, &a->reader);
   cmd->add_option("--out,-o", a->out, "Calibrated CSV")->required();
+  cmd->add_option("--samples", a->samples,
+                  "What the recording holds: rates (outputs at t, counts) or increments (their integral over the "
+                  "sample interval ending at t, counts*s; columns dtheta_x..dv_z unless --columns maps others). "
+                  "Increments give calibrated increments t,dtheta_x..dv_z (s, rad, m/s)")
+      ->check(CLI::IsMember({"rates", "increments"}))
+      ->capture_default_str();
   cmd->add_flag("--force", a->force, "Overwrite an existing output");
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
   cmd->add_option("--allow-extrapolation-c", a->allow_extrapolation_c,
@@ -38,7 +47,13 @@ void AddApply(CLI::App& app) {
                   "A calibration with thermal terms: the recording's temperature column (deg C)")
       ->capture_default_str();
   cmd->callback([a, cmd] {
-    const ReaderOptions ro = a->reader.Resolve(ReaderOptions{});
+    ReaderOptions ro = a->reader.Resolve(ReaderOptions{});
+    const bool increments = a->samples == "increments";
+    if (increments) {  // strapcal's imu.csv of increments names its columns dtheta_x..dv_z
+      constexpr const char* kIncrementNames[] = {"dtheta_x", "dtheta_y", "dtheta_z", "dv_x", "dv_y", "dv_z"};
+      for (std::size_t c = 1; c < 7; ++c)
+        if (ro.columns[c].empty() || ro.columns[c] == kChannelNames[c]) ro.columns[c] = kIncrementNames[c - 1];
+    }
     OutputSet outs(a->force);
     outs.Input(a->calibration, "--calibration");
     DeclareInputs(outs, a->files, "the recording");
@@ -82,15 +97,71 @@ void AddApply(CLI::App& app) {
         if (const std::string bad = corrector->RangeProblem(temps.temp_c[k]); !bad.empty())
           throw Error(fmt::format("{}: the sample at t = {} s: {}", a->files[0], temps.t_s[k], bad));
     }
-    RecordingReader reader(a->files, ro);
+    std::optional<RecordingReader> opened;
+    try {
+      opened.emplace(a->files, ro);
+    } catch (const Error& e) {
+      // strapcal's imu.csv of increments, read as rates: say how to read it.
+      const std::string m = e.what();
+      if (increments || m.find("dtheta_x") == std::string::npos) throw;
+      throw Error(m + "; or, for these increments (dtheta_x..dv_z, counts*s), give --samples increments", e.code());
+    }
+    RecordingReader& reader = *opened;
     AtomicFile out(a->out, true);
     std::string buf;
     buf.reserve(1 << 20);
-    buf += !cal.gyro ? "t,gx_raw,gy_raw,gz_raw,ax,ay,az\n" : !cal.accel ? "t,gx,gy,gz,ax_raw,ay_raw,az_raw\n"
-                     : "t,gx,gy,gz,ax,ay,az\n";
+    if (increments)
+      buf += !cal.gyro   ? "t,dtheta_x_raw,dtheta_y_raw,dtheta_z_raw,dv_x,dv_y,dv_z\n"
+             : !cal.accel ? "t,dtheta_x,dtheta_y,dtheta_z,dv_x_raw,dv_y_raw,dv_z_raw\n"
+                          : "t,dtheta_x,dtheta_y,dtheta_z,dv_x,dv_y,dv_z\n";
+    else
+      buf += !cal.gyro ? "t,gx_raw,gy_raw,gz_raw,ax,ay,az\n" : !cal.accel ? "t,gx,gy,gz,ax_raw,ay_raw,az_raw\n"
+                       : "t,gx,gy,gz,ax,ay,az\n";
     Sample s;
     std::size_t k = 0;
-    while (reader.Next(&s)) {
+    // Increments: sample k is the integral over (t_{k-1}, t_k] (counts*s); its mean
+    // output over the interval is y / dt (counts), the first sample's interval that
+    // of the second. The calibration maps mean outputs to mean inputs (exactly for
+    // K, B, E; to first order in the interval for K2 and g-sensitivity).
+    Sample pending;  // the second sample, read to know the first one's interval
+    bool have_pending = false, started = false;
+    double t_prev = 0, dt_pending = 0;
+    auto next = [&](Sample* o, double* dt) {
+      if (!increments) {
+        *dt = 1.0;
+        return reader.Next(o);
+      }
+      if (!started) {
+        started = true;
+        if (!reader.Next(o)) return false;
+        if (!reader.Next(&pending))
+          throw Error(fmt::format("{}: one increment (t = {} s): its interval is not known; --samples increments "
+                                  "needs two samples or more",
+                                  reader.source(), o->t));
+        have_pending = true;
+        dt_pending = *dt = pending.t - o->t;
+        t_prev = pending.t;
+      } else if (have_pending) {
+        have_pending = false;
+        *o = pending;
+        *dt = dt_pending;
+      } else {
+        if (!reader.Next(o)) return false;
+        *dt = o->t - t_prev;
+        t_prev = o->t;
+      }
+      if (!(*dt > 0))
+        throw Error(fmt::format("{}: t = {} s does not follow the sample before; increments need increasing times "
+                                "(the interval of each is the time since the one before)",
+                                reader.source(), o->t));
+      return true;
+    };
+    double dt = 1.0;
+    while (next(&s, &dt)) {
+      if (increments) {  // mean outputs over the interval (counts)
+        s.gyro /= dt;
+        s.accel /= dt;
+      }
       if (corrector) {
         if (k >= temps.temp_c.size())
           throw Error(fmt::format("{}: more samples than temperatures ({})", reader.source(), temps.temp_c.size()));
@@ -99,6 +170,10 @@ void AddApply(CLI::App& app) {
       }
       Eigen::Vector3d w, f;
       ApplyCalibration(gyro, accel, s.gyro, s.accel, &w, &f);
+      if (increments) {
+        w *= dt;
+        f *= dt;
+      }
       if (!w.allFinite() || !f.allFinite())
         throw Error(fmt::format("{}: the sample at t = {} s has no finite calibrated value (gyro {} {} {}, accel {} {} {}: "
                                 "outside the range the calibration can be inverted over?)",

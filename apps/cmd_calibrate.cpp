@@ -31,6 +31,7 @@ struct Args {
   StaticDetectorOptions det;
   SystematicOptions sys;  // --method systematic
   std::string sys_samples = "rates", sys_frame = "accelerometers";
+  std::string trace_out;  // --trace: state 1-sigma against time (CSV)
   // --thermal (thermal.hpp): several sessions at different temperatures.
   bool thermal = false, thermal_rate_term = false;
   std::string thermal_bias_order = "auto", thermal_scale_factor_order = "auto";
@@ -59,7 +60,8 @@ void CheckSystematicFlags(const Args& a) {
                           {"--prior-gyro-misalignment-sd-arcsec", a.sys.gyro_misalignment_sd_arcsec, 0, 1e4, true, "arcsec"},
                           {"--prior-accel-bias-sd-ug", a.sys.accel_bias_sd_ug, 0, 1e6, true, "ug"},
                           {"--prior-accel-scale-factor-sd-ppm", a.sys.accel_scale_factor_sd_ppm, 0, 1e5, true, "ppm"},
-                          {"--prior-accel-misalignment-sd-arcsec", a.sys.accel_misalignment_sd_arcsec, 0, 1e4, true, "arcsec"}};
+                          {"--prior-accel-misalignment-sd-arcsec", a.sys.accel_misalignment_sd_arcsec, 0, 1e4, true, "arcsec"},
+                          {"--prior-lever-arm-sd-mm", a.sys.lever_arm_sd_mm, 0, 1e4, true, "mm"}};
   for (const Range& r : ranges)
     if (!(r.lo_open ? r.v > r.lo : r.v >= r.lo) || !(r.v <= r.hi))
       throw UsageError(fmt::format("invalid option: {} = {} ({}); expected {} {:g} and at most {:g}", r.flag, r.v,
@@ -267,6 +269,15 @@ void AddCalibrate(CLI::App& app) {
       ->check(CLI::IsMember({"accelerometers", "gyros"}))
       ->capture_default_str();
   cmd->add_flag("--second-order", a->sys.second_order, "Method systematic: also estimate the accelerometer second-order terms K2");
+  cmd->add_flag("--lever-arms", a->sys.lever_arms,
+                "Method systematic: also estimate the inner lever arms (size effect): the places of accelerometers x "
+                "and y relative to z (6 terms, mm); they need turns about two body axes or more");
+  cmd->add_option("--prior-lever-arm-sd-mm", a->sys.lever_arm_sd_mm,
+                  "Method systematic: prior 1-sigma of each lever-arm component about 0 (mm, more than 0, at most 1e4)")
+      ->capture_default_str();
+  cmd->add_option("--trace", a->trace_out,
+                  "Method systematic: write each term's 1-sigma against time to this CSV file (t in s, each term in "
+                  "its engineering unit, named in the header)");
   cmd->add_option("--zupt-interval-s", a->sys.zupt_interval_s,
                   "Method systematic: zero-velocity updates at rest every this long, and the longest covariance step "
                   "(s, more than 0, at most 60)")
@@ -343,6 +354,7 @@ void AddCalibrate(CLI::App& app) {
     outs.Input(a->accel_calibration, "--accel-calibration");
     outs.Output(a->out, "--out");
     outs.Output(a->failure_out, "--report-failure");
+    outs.Output(a->trace_out, "--trace");
     if (!a->session.empty() && IsSessionInput(a->inputs) && IsDirectory(a->inputs[0]))
       throw UsageError("--session FILE goes with recording files; " + a->inputs[0] +
                        " is a session directory (calibrate it without --session)");
@@ -366,6 +378,10 @@ void AddCalibrate(CLI::App& app) {
     }
     if (kept) r.warnings.push_back("kept unconverged: " + r.message);
     WriteFileAtomic(a->out, ToJson(r));
+    if (!a->trace_out.empty()) {
+      if (!r.state_trace) throw Error("--trace: the result holds no state trace");  // only systematic has one
+      WriteFileAtomic(a->trace_out, StateTraceToCsv(*r.state_trace));
+    }
     outs.Commit();
     for (const auto& t : {r.gyro, r.accel})
       if (t)

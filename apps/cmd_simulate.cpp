@@ -2,7 +2,9 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <filesystem>
+#include <vector>
 #include <fmt/format.h>
 
 #include "commands.hpp"
@@ -13,6 +15,40 @@
 #include "strapcal/units.hpp"
 
 namespace strapcal::cli {
+
+namespace {
+
+// --lever-arms-mm: "typical" (the preset's) or nine numbers (mm), three per accelerometer.
+Eigen::Matrix3d ParseLeverArmsMm(const std::string& text, const std::string& imu) {
+  if (text == "typical") {
+    if (std::filesystem::exists(imu))
+      throw UsageError("--lever-arms-mm typical: " + imu + " is a parameter file, not a preset with typical lever arms; "
+                       "give the nine values (mm) instead");
+    return TypicalAccelLeverArms(imu);
+  }
+  std::vector<double> v;
+  std::size_t pos = 0;
+  while (pos <= text.size()) {
+    const std::size_t comma = std::min(text.find(',', pos), text.size());
+    const std::string item = text.substr(pos, comma - pos);
+    char* end = nullptr;
+    const double x = std::strtod(item.c_str(), &end);
+    if (item.empty() || end != item.c_str() + item.size() || !std::isfinite(x))
+      throw UsageError(fmt::format("--lever-arms-mm: item {} is \"{}\"; expected a number (mm), or the word typical",
+                                   v.size() + 1, item));
+    v.push_back(x);
+    pos = comma + 1;
+  }
+  if (v.size() != 9)
+    throw UsageError(fmt::format("--lever-arms-mm: {} numbers; expected 9 (x, y, z of accelerometers x, y and z, mm), "
+                                 "or the word typical",
+                                 v.size()));
+  Eigen::Matrix3d m;
+  for (int i = 0; i < 9; ++i) m(i % 3, i / 3) = v[static_cast<std::size_t>(i)] * 1e-3;
+  return m;
+}
+
+}  // namespace
 
 void AddSimulate(CLI::App& app) {
   auto* cmd = app.add_subcommand("simulate", "Simulate an IMU recording with known truth");
@@ -26,6 +62,7 @@ void AddSimulate(CLI::App& app) {
     std::optional<std::uint64_t> unit_seed;
     double ramp_c_per_min = 0.5;
     bool temperature = false, quiet = false, force = false;
+    std::string lever_arms_mm;
   };
   auto a = std::make_shared<Args>();
   cmd->add_option("--procedure,-p", a->procedure,
@@ -68,6 +105,10 @@ void AddSimulate(CLI::App& app) {
                   "Temperature of the profile (deg C): constant, soak (required), ramp start; default 25");
   cmd->add_option("--ramp-c-per-min", a->ramp_c_per_min, "Ramp rate of --temperature-profile ramp (deg C per min)")
       ->capture_default_str();
+  cmd->add_option("--lever-arms-mm", a->lever_arms_mm,
+                  "Inner lever arms (size effect): each accelerometer senses the specific force at its own place. "
+                  "'typical' (the --imu preset's, docs/simulator.md#lever-arms) or nine numbers x1,y1,z1,x2,y2,z2,x3,y3,z3: "
+                  "the positions of accelerometers x, y, z from the navigation point, body frame (mm). Default: none");
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
   cmd->add_flag("--force", a->force, "Overwrite an existing session in the output directory");
   cmd->add_option("--out,-o", a->out, "Output directory")->required();
@@ -127,6 +168,7 @@ void AddSimulate(CLI::App& app) {
     if (a->temperature_c) opt.temperature_c = *a->temperature_c;
     opt.ramp_c_per_min = a->ramp_c_per_min;
     opt.output = ParseSampleOutput(a->output);
+    if (!a->lever_arms_mm.empty()) opt.accel_lever_arms_m = ParseLeverArmsMm(a->lever_arms_mm, a->imu);
     if (const std::string err = opt.Validate(); !err.empty()) throw UsageError(err);
     for (const auto& st : proc.steps)  // a step's own duration, like --dwell, must hold samples
       if (st.kind == ProcedureStep::Kind::kStatic && st.duration_s > 0 && st.duration_s * opt.rate_hz < 2)

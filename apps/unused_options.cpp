@@ -73,7 +73,7 @@ void RefuseUnusedCalibrateOptions(const CLI::App& cmd, const CalibrateOptions& o
       "--samples", "--frame", "--second-order", "--zupt-interval-s", "--rest-trim-s", "--min-rest-s", "--max-passes",
       "--zupt-noise-mps", "--max-sigma-ratio", "--prior-gyro-bias-sd-degph", "--prior-gyro-scale-factor-sd-ppm",
       "--prior-gyro-misalignment-sd-arcsec", "--prior-accel-bias-sd-ug", "--prior-accel-scale-factor-sd-ppm",
-      "--prior-accel-misalignment-sd-arcsec"};
+      "--prior-accel-misalignment-sd-arcsec", "--lever-arms", "--prior-lever-arm-sd-mm", "--trace"};
   if (o.method == Method::kSystematic) {
     RefuseGiven(cmd, !detected, {"--trim"}, "method systematic uses each static window whole, less --rest-trim-s at each end");
     RefuseGiven(cmd, detected, {"--init", "--min-intervals"},

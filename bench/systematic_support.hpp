@@ -21,8 +21,9 @@ struct SimRun {
 };
 
 /// Simulates `procedure` with IMU preset `imu` (unit drawn from `seed`) at 43.88 deg.
+/// `lever_arms_m`: the inner lever arms simulated (SimulationOptions::accel_lever_arms_m; m).
 inline SimRun Simulated(const std::string& imu, const std::string& procedure, std::uint64_t seed, SampleOutput output,
-                        double rate_hz = 200) {
+                        double rate_hz = 200, const Eigen::Matrix3d& lever_arms_m = Eigen::Matrix3d::Zero()) {
   SimRun r;
   r.imu = MakeImuPreset(imu, seed);
   const Site site = Site::At(43.88, 220.0);
@@ -30,6 +31,7 @@ inline SimRun Simulated(const std::string& imu, const std::string& procedure, st
   o.seed = seed;
   o.rate_hz = rate_hz;
   o.output = output;
+  o.accel_lever_arms_m = lever_arms_m;
   r.session = Simulate(r.imu, ProcedurePreset(procedure, site.latitude_deg), site, o,
                        [&](double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
                          r.rec.t.push_back(t);
@@ -56,7 +58,10 @@ inline std::map<std::string, double> TruthTerms(const SystematicResult& res, con
     const TriadModel& m = gyro ? t.gyro : t.accel;
     const TriadModel& p = gyro ? res.prior.gyro : res.prior.accel;
     const int a = static_cast<int>(xyz.find(n.back()));
-    if (n.find("bias") != std::string::npos) out[n] = m.bias(a) / m.scale_factor(a);
+    if (n.rfind("accel_lever_arm_", 0) == 0) {  // accelerometer n[16]'s place relative to z's (m)
+      const int acc = static_cast<int>(xyz.find(n[16]));
+      out[n] = truth.accel_lever_arms_m(a, acc) - truth.accel_lever_arms_m(a, 2);
+    } else if (n.find("bias") != std::string::npos) out[n] = m.bias(a) / m.scale_factor(a);
     else if (n.find("scale_factor") != std::string::npos) out[n] = m.scale_factor(a) / p.scale_factor(a) - 1.0;
     else if (n.find("misalignment") != std::string::npos) out[n] = m.misalignment(xyz.find(n[n.size() - 2]), a);
     else if (n.find("second_order") != std::string::npos) out[n] = m.second_order(a);
@@ -101,6 +106,7 @@ inline std::pair<double, const char*> Eng(const std::string& name) {
   if (name.rfind("accel_bias", 0) == 0) return {1.0 / units::kMicroG, "ug"};
   if (name.find("scale_factor") != std::string::npos) return {1e6, "ppm"};
   if (name.find("misalignment") != std::string::npos) return {1.0 / units::kArcsec, "arcsec"};
+  if (name.find("lever_arm") != std::string::npos) return {1e3, "mm"};
   return {units::kStandardGravity / 1e-6, "ug/g^2"};
 }
 

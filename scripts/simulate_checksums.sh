@@ -50,3 +50,10 @@ run cube24/mems/2 --procedure cube24 --imu mems --seed 2
 run paper24/paper/1full --procedure paper24 --imu paper-fog --seed 1
 run analog/best6 --procedure best6 --imu "$tmp/analog.json" --seed 5 --dwell 20 --temperature
 run steps/rate --procedure rate --imu "$tmp/steps.json" --seed 6 --dwell 20
+# Turn procedures, increments and the consumer preset (stop 26).
+for p in sys19 hand-sequence; do
+  for imu in nav-fog tactical-fog mems; do run "$p/$imu/inc" --procedure $p --imu $imu --seed 3 --output increments; done
+  run "$p/nav-fog/rates" --procedure $p --imu nav-fog --seed 4
+done
+run best6/consumer/1 --procedure best6 --imu consumer --seed 1 --dwell 20
+run best6/nav/inc --procedure best6 --imu nav-fog --seed 2 --dwell 20 --output increments

@@ -487,7 +487,26 @@ std::pair<double, std::string> StateTermEngineeringUnit(const std::string& unit)
   if (unit == "1") return {1e6, "ppm"};
   if (unit == "rad") return {1.0 / units::kArcsec, "arcsec"};
   if (unit == "1/(m/s^2)") return {units::kStandardGravity / 1e-6, "ug/g^2"};
+  if (unit == "m") return {1e3, "mm"};
   return {1.0, unit};
+}
+
+std::string StateTraceToCsv(const StateTrace& st) {
+  std::string s = "t (s)";
+  std::vector<double> f(st.terms.size(), 1.0);
+  for (std::size_t i = 0; i < st.terms.size(); ++i) {
+    const auto [scale, unit] = StateTermEngineeringUnit(i < st.units.size() ? st.units[i] : "");
+    f[i] = scale;
+    s += fmt::format(",{} sd ({})", st.terms[i], unit);
+  }
+  s += "\n";
+  for (std::size_t r = 0; r < st.t_s.size(); ++r) {
+    s += fmt::format("{:.6f}", st.t_s[r]);
+    for (std::size_t i = 0; i < st.terms.size(); ++i)
+      s += fmt::format(",{:.6g}", st.sd_vs_time(static_cast<Eigen::Index>(r), static_cast<Eigen::Index>(i)) * f[i]);
+    s += "\n";
+  }
+  return s;
 }
 
 std::string CalibrationResult::FullReport() const {

@@ -185,4 +185,27 @@ ImuPreset MakeImuPreset(const std::string& name, std::uint64_t seed) {
   throw UsageError(fmt::format("unknown IMU \"{}\"; expected one of {} or a JSON file", name, known));
 }
 
+Eigen::Matrix3d TypicalAccelLeverArms(const std::string& name) {
+  // Columns: accelerometers x, y, z (mm); each sits on its own face of the
+  // block, its proof mass mostly along its own input axis from the centre.
+  Eigen::Matrix3d mm;
+  if (name == "paper-fog" || name == "nav-fog")
+    mm << 30, -5, 5,  //
+        5, 30, -5,    //
+        -10, -10, 25;
+  else if (name == "tactical-fog")
+    mm << 15, -3, 3,  //
+        3, 15, -3,    //
+        -6, -6, 12;
+  else if (name == "mems" || name == "consumer")
+    mm << 0.3, -0.1, 0.1,  //
+        0.1, 0.3, -0.1,    //
+        0, 0, 0.2;
+  else
+    throw UsageError(fmt::format("no typical lever arms for IMU \"{}\"; expected one of paper-fog, nav-fog, "
+                                 "tactical-fog, mems, consumer, or give the nine values (mm)",
+                                 name));
+  return mm * 1e-3;
+}
+
 }  // namespace strapcal

@@ -150,7 +150,8 @@ void StateCharts(const CalibrationResult& r, const std::string& who, std::vector
                              {"accel_bias_", "accelerometer bias"},
                              {"accel_scale_factor_", "accelerometer scale factor"},
                              {"accel_misalignment_", "accelerometer misalignment"},
-                             {"accel_second_order_", "accelerometer second order"}};
+                             {"accel_second_order_", "accelerometer second order"},
+                             {"accel_lever_arm_", "accelerometer lever arms"}};
   for (const auto& g : groups) {
     const std::string prefix = g[0];
     std::vector<std::size_t> idx;

@@ -21,7 +21,8 @@ const std::vector<std::string> kReaderKeys = {"format",    "delimiter",  "header
 const std::vector<std::string> kCalibrateKeys = {
     "method",     "sensor",      "model",         "gyro_method", "gyro_bias",      "trim_s",
     "max_iterations", "accept_weak_design", "gravity_mps2", "latitude_deg", "height_m", "accel_calibration",
-    "init_s",     "window_samples", "multipliers", "min_duration_s", "edge_trim_s", "min_intervals"};
+    "init_s",     "window_samples", "multipliers", "min_duration_s", "edge_trim_s", "min_intervals",
+    "samples", "frame", "second_order", "lever_arms"};
 const std::vector<std::string> kSimulationKeys = {
     "procedure", "imu",     "seed",   "latitude_deg",    "height_m", "gravity_mps2", "dwell_s",     "rate_hz",
     "placement_error_deg", "turn_rate_deg_s", "turns", "output", "temperature", "slew_rate_deg_s", "min_slew_s",
@@ -194,6 +195,11 @@ void ApplyCalibrateSettings(const std::string& json_object, const std::string& w
   f.Number("min_duration_s", "s", &o->detector.min_duration_s);
   f.Number("edge_trim_s", "s", &o->detector.trim_s);
   f.Integer("min_intervals", &o->detector.min_intervals);
+  // Method systematic: what the recordings hold (rates | increments), the frame triad, optional states.
+  if (f.Word("samples", &w)) o->systematic.samples = ParseSampleOutput(w);
+  if (f.Word("frame", &w)) o->systematic.frame = ParseSystematicFrame(w);
+  f.Flag("second_order", &o->systematic.second_order);
+  f.Flag("lever_arms", &o->systematic.lever_arms);
   if (const std::string e = o->Validate(); !e.empty()) throw UsageError(e);
 }
 

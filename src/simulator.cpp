@@ -201,12 +201,34 @@ void TrueInputs(const Segment& s, double t, const Eigen::Vector3d& w_ie_n, const
   *w_b = c.transpose() * w_ie_n + w_table_b;
 }
 
+// Accelerometer outputs (counts) for inputs w_b, f_b at the navigation point
+// at time t of segment s: with inner lever arms (column i: accelerometer i's
+// place, body frame, m), accelerometer i senses f_b + w x (w x r_i) + dw/dt x r_i
+// (dw/dt by a central difference over +-0.1 ms).
+Eigen::Vector3d AccelOutputs(const TriadModel& a, const Segment& s, double t, const Eigen::Vector3d& w_b,
+                             const Eigen::Vector3d& f_b, const Eigen::Vector3d& w_ie_n, const Eigen::Vector3d& f_n,
+                             const Eigen::Matrix3d* levers) {
+  if (!levers) return a.Output(f_b, Eigen::Vector3d::Zero());
+  constexpr double kEps = 1e-4;
+  Eigen::Vector3d w0, w1, unused;
+  TrueInputs(s, t - kEps, w_ie_n, f_n, &w0, &unused);
+  TrueInputs(s, t + kEps, w_ie_n, f_n, &w1, &unused);
+  const Eigen::Vector3d wdot = (w1 - w0) / (2.0 * kEps);
+  Eigen::Vector3d out;
+  for (int i = 0; i < 3; ++i) {
+    const Eigen::Vector3d r = levers->col(i);
+    out(i) = a.Output(f_b + w_b.cross(w_b.cross(r)) + wdot.cross(r), Eigen::Vector3d::Zero())(i);
+  }
+  return out;
+}
+
 // Mean ideal outputs (counts) over [t0, t1]: 3-point Gauss-Legendre on each
 // piece between segment boundaries, exact for the smooth motion within a
 // segment to the order that matters (the K2 term is not linear in u). `si`
 // is the segment holding t0 (advanced as t0 moves on).
 void MeanOutputs(const std::vector<Segment>& segs, std::size_t si, double t0, double t1, const ImuModel& m,
-                 const Eigen::Vector3d& w_ie_n, const Eigen::Vector3d& f_n, Eigen::Vector3d out[2]) {
+                 const Eigen::Vector3d& w_ie_n, const Eigen::Vector3d& f_n, Eigen::Vector3d out[2],
+                 const Eigen::Matrix3d* levers) {
   static const double kX[3] = {-std::sqrt(0.6), 0.0, std::sqrt(0.6)};
   static const double kW[3] = {5.0 / 9.0, 8.0 / 9.0, 5.0 / 9.0};
   out[0].setZero();
@@ -222,7 +244,7 @@ void MeanOutputs(const std::vector<Segment>& segs, std::size_t si, double t0, do
       TrueInputs(segs[si], a + 0.5 * h * (1.0 + kX[q]), w_ie_n, f_n, &w_b, &f_b);
       const double wq = 0.5 * kW[q] * h / (t1 - t0);
       out[0] += wq * m.gyro.Output(w_b, f_b);
-      out[1] += wq * m.accel.Output(f_b, Eigen::Vector3d::Zero());
+      out[1] += wq * AccelOutputs(m.accel, segs[si], a + 0.5 * h * (1.0 + kX[q]), w_b, f_b, w_ie_n, f_n, levers);
     }
     a = b;
   }
@@ -409,6 +431,10 @@ std::string SimulationOptions::Validate() const {
   if (!(placement_error_deg >= 0) || placement_error_deg > 30)
     return fmt::format("invalid option: placement error = {} (deg); expected 0 to 30", placement_error_deg);
   if (!(min_slew_s >= 0) || !(spin_up_s > 0)) return "invalid option: slew and spin-up times must be positive (s)";
+  if (!accel_lever_arms_m.allFinite() || accel_lever_arms_m.cwiseAbs().maxCoeff() > 1.0)
+    return fmt::format("invalid option: accelerometer lever arm of {:g} m; expected finite values of at most 1 m "
+                       "(1000 mm) in magnitude",
+                       accel_lever_arms_m.allFinite() ? accel_lever_arms_m.cwiseAbs().maxCoeff() : NAN);
   return "";
 }
 
@@ -559,6 +585,8 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
   const long n_samples = static_cast<long>(std::floor(t_end * opt.rate_hz));
   std::size_t si = 0;
   const bool increments = opt.output == SampleOutput::kIncrements;
+  const Eigen::Matrix3d* levers = opt.accel_lever_arms_m.isZero(0.0) ? nullptr : &opt.accel_lever_arms_m;
+  tr.accel_lever_arms_m = opt.accel_lever_arms_m;
   Eigen::Vector3d exact[2];                  // outputs without noise (counts)
   std::size_t exact_si = segs.size();        // static segment whose outputs `exact` holds
   for (long k = 0; k < n_samples; ++k) {
@@ -567,14 +595,14 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
     bool in_dwell;
     if (increments) {
       // Interval (tk, tk + dt]: the mean output over it, later times dt.
-      MeanOutputs(segs, si, tk, tk + dt, imu.truth, w_ie_n, f_n, exact);
+      MeanOutputs(segs, si, tk, tk + dt, imu.truth, w_ie_n, f_n, exact, levers);
       in_dwell = segs[si].kind == Segment::Kind::kStatic && tk >= segs[si].t0 && tk + dt <= segs[si].t1 + 1e-9 * dt;
     } else {
       if (segs[si].kind != Segment::Kind::kStatic || si != exact_si) {  // constant over a static dwell
         Eigen::Vector3d w_b, f_b;
         TrueInputs(segs[si], tk, w_ie_n, f_n, &w_b, &f_b);
         exact[0] = imu.truth.gyro.Output(w_b, f_b);
-        exact[1] = imu.truth.accel.Output(f_b, Eigen::Vector3d::Zero());
+        exact[1] = AccelOutputs(imu.truth.accel, segs[si], tk, w_b, f_b, w_ie_n, f_n, levers);
         exact_si = segs[si].kind == Segment::Kind::kStatic ? si : segs.size();
       }
       in_dwell = segs[si].kind == Segment::Kind::kStatic && tk >= segs[si].t0 && tk < segs[si].t1;
@@ -681,6 +709,12 @@ std::string TruthToJson(const SimulationTruth& t, const std::string& procedure_n
                             {"scale_factor_ppm_per_c2", v(th.scale_factor_ppm_per_c2)}};
       if (name[0] == 'g') j[name]["thermal"]["bias_counts_per_c_per_s"] = v(th.bias_per_c_per_s);
     }
+  }
+  if (!t.accel_lever_arms_m.isZero(0.0)) {
+    nlohmann::json la;
+    for (int i = 0; i < 3; ++i)
+      la[std::string(1, "xyz"[i])] = {t.accel_lever_arms_m(0, i), t.accel_lever_arms_m(1, i), t.accel_lever_arms_m(2, i)};
+    j["accel_lever_arms_m"] = la;  // position of each accelerometer from the navigation point (body frame, m)
   }
   nlohmann::json att = nlohmann::json::array();
   for (std::size_t i = 0; i < t.labels.size(); ++i) {

@@ -51,6 +51,7 @@ const std::vector<Pair>& LowerPairs() {
 struct Layout {
   int bg = 6, kg = 9, eg = 12;
   int ba = 0, ka = 0, ea = 0, k2 = -1;
+  int lv = -1;  // 6 lever-arm states: accelerometer x's place (x, y, z), then y's, relative to z's
   std::vector<Pair> g_pairs, a_pairs;
   int n_cal = 0;  // calibration terms, at states 6 .. 6 + n_cal
   struct Drift {
@@ -71,12 +72,21 @@ struct ChannelNoise {
   double lumped = 0;  // PSD of the short Gauss-Markov components, treated as white (unit^2/Hz)
 };
 
+// Lever arms of accelerometers x and y relative to z (columns; body frame, m).
+using Levers = Eigen::Matrix<double, 3, 2>;
+
 // The current calibration, in the form the sample loop needs.
 struct Calib {
   Eigen::Vector3d kg_inv, bg, ka_inv, ba, k2;
   Eigen::Matrix3d lg, la;  // (I + E)^-1
   bool has_k2 = false;
-  explicit Calib(const ImuModel& m) {
+  bool levers_on = false;   // compensate the size effect (and give its Jacobian A)
+  Levers lever = Levers::Zero();
+  explicit Calib(const ImuModel& m, const Levers* levers = nullptr) {
+    if (levers) {
+      levers_on = true;
+      lever = *levers;
+    }
     kg_inv = m.gyro.scale_factor.cwiseInverse();
     ka_inv = m.accel.scale_factor.cwiseInverse();
     bg = m.gyro.bias;
@@ -93,9 +103,16 @@ struct Calib {
 struct Increment {
   Eigen::Vector3d zg, za, dth, dv;
   double dt = 0;
+  // With lever arms: the rate w = dth/dt (rad/s) and the size-effect matrix
+  // A = [w x]^2 dt + [dw x] (1/s), so that accelerometer i's velocity increment
+  // at its place r_i exceeds the navigation point's by e_i^T A r_i.
+  Eigen::Vector3d w = Eigen::Vector3d::Zero();
+  Eigen::Matrix3d A = Eigen::Matrix3d::Zero();
 };
 
-void MakeIncrement(const Recording& rec, SampleOutput mode, const Calib& c, std::size_t k, Increment* o) {
+// `w_prev`: the rate of the sample before (rad/s); null: the same as this one's.
+void MakeIncrement(const Recording& rec, SampleOutput mode, const Calib& c, std::size_t k, Increment* o,
+                   const Eigen::Vector3d* w_prev = nullptr) {
   o->dt = rec.t[k] - rec.t[k - 1];
   if (mode == SampleOutput::kIncrements) {
     o->zg = (rec.gyro[k] - c.bg * o->dt).cwiseProduct(c.kg_inv);
@@ -105,6 +122,13 @@ void MakeIncrement(const Recording& rec, SampleOutput mode, const Calib& c, std:
     o->za = (0.5 * (rec.accel[k - 1] + rec.accel[k]) - c.ba).cwiseProduct(c.ka_inv) * o->dt;
   }
   o->dth = c.lg * o->zg;
+  if (c.levers_on) {
+    o->w = o->dth / o->dt;
+    const Eigen::Matrix3d S = Skew(o->w);
+    o->A = S * S * o->dt;
+    if (w_prev) o->A += Skew(o->w - *w_prev);
+    for (int i = 0; i < 2; ++i) o->za(i) -= o->A.row(i).dot(c.lever.col(i));
+  }
   if (c.has_k2)
     o->dv = c.la * (o->za - c.k2.cwiseProduct(o->za.cwiseAbs2()) / o->dt);
   else
@@ -289,8 +313,9 @@ class Engine {
   }
 
   // Prior offset of the calibration states: the prior model relative to `cur`.
-  Eigen::VectorXd PriorOffset(const ImuModel& cur) const {
+  Eigen::VectorXd PriorOffset(const ImuModel& cur, const Levers& lever) const {
     Eigen::VectorXd x = Eigen::VectorXd::Zero(L_.n_cal);
+    for (int q = 0; L_.lv >= 0 && q < 6; ++q) x(L_.lv - 6 + q) = -lever(q % 3, q / 3);  // the prior is 0
     for (int i = 0; i < 3; ++i) {
       x(L_.bg - 6 + i) = (prior_.gyro.bias(i) - cur.gyro.bias(i)) / cur.gyro.scale_factor(i);
       x(L_.kg - 6 + i) = prior_.gyro.scale_factor(i) / cur.gyro.scale_factor(i) - 1.0;
@@ -335,7 +360,14 @@ class Engine {
     return m;
   }
 
-  PassOutput Run(const ImuModel& cur, int pass) const;
+  // The lever arms after a correction x.
+  Levers ApplyLevers(const Levers& cur, const Eigen::VectorXd& x) const {
+    Levers m = cur;
+    for (int q = 0; L_.lv >= 0 && q < 6; ++q) m(q % 3, q / 3) += x(L_.lv + q);
+    return m;
+  }
+
+  PassOutput Run(const ImuModel& cur, const Levers& lever, int pass) const;
 
  private:
   void BuildLayout();
@@ -373,6 +405,10 @@ void Engine::BuildLayout() {
     L_.k2 = next;
     next += 3;
   }
+  if (o_.lever_arms) {
+    L_.lv = next;
+    next += 6;
+  }
   L_.n_cal = next - 6;
   for (int ch = 0; ch < 6; ++ch) {
     const TriadModel& t = ch < 3 ? prior_.gyro : prior_.accel;
@@ -407,6 +443,11 @@ void Engine::BuildLayout() {
       units_[L_.k2 - 6 + i] = "1/(m/s^2)";
       prior_sd_(L_.k2 - 6 + i) = o_.accel_second_order_sd_ug_per_g2 * 1e-6 / g0;
     }
+  }
+  for (int q = 0; L_.lv >= 0 && q < 6; ++q) {
+    names_[L_.lv - 6 + q] = fmt::format("accel_lever_arm_{}_{}", kAxis[q / 3], kAxis[q % 3]);
+    units_[L_.lv - 6 + q] = "m";
+    prior_sd_(L_.lv - 6 + q) = o_.lever_arm_sd_mm * 1e-3;
   }
   for (std::size_t q = 0; q < L_.g_pairs.size(); ++q) {
     const int s = L_.eg - 6 + static_cast<int>(q);
@@ -506,10 +547,10 @@ void Engine::BuildSchedule() {
   }
 }
 
-PassOutput Engine::Run(const ImuModel& cur, int pass) const {
+PassOutput Engine::Run(const ImuModel& cur, const Levers& lever, int pass) const {
   const Layout& L = L_;
   const int n = L.n, nc = L.n_cal;
-  const Calib cal(cur);
+  const Calib cal(cur, L.lv >= 0 ? &lever : nullptr);
   const SampleOutput mode = o_.samples;
   PassOutput out;
 
@@ -549,7 +590,7 @@ PassOutput Engine::Run(const ImuModel& cur, int pass) const {
   for (int ch = 0; ch < 6; ++ch) sc(L.acc + ch) = drift_scale[ch] > 0 ? drift_scale[ch] : prior_sd_(L.Beta(ch) - 6);
 
   Eigen::VectorXd x = Eigen::VectorXd::Zero(n);
-  x.segment(6, nc) = PriorOffset(cur).cwiseQuotient(prior_sd_);
+  x.segment(6, nc) = PriorOffset(cur, lever).cwiseQuotient(prior_sd_);
   Eigen::MatrixXd P = Eigen::MatrixXd::Zero(n, n);
   P(0, 0) = P(1, 1) = P(2, 2) = 1.0;
   for (int i = 3; i < 6; ++i) P(i, i) = 1e-8;  // (1e-7 m/s)^2: the start is at rest
@@ -602,6 +643,11 @@ PassOutput Engine::Run(const ImuModel& cur, int pass) const {
   };
 
   std::size_t prev = k0_;
+  Eigen::Vector3d w_prev = Eigen::Vector3d::Zero();  // rate of the sample before (lever arms)
+  if (L.lv >= 0 && k0_ >= 1) {
+    MakeIncrement(rec_, mode, cal, k0_, &inc);
+    w_prev = inc.w;
+  }
   const std::size_t total = intervals_.back().end - k0_;
   std::size_t next_progress = 0;
   for (const Interval& iv : intervals_) {
@@ -612,7 +658,8 @@ PassOutput Engine::Run(const ImuModel& cur, int pass) const {
     Dv_sum.setZero();
     const double h = rec_.t[iv.end] - rec_.t[prev];
     for (std::size_t k = prev + 1; k <= iv.end; ++k) {
-      MakeIncrement(rec_, mode, cal, k, &inc);
+      MakeIncrement(rec_, mode, cal, k, &inc, &w_prev);
+      w_prev = inc.w;
       nav.Update(inc.dth, inc.dv, inc.dt);
       const Eigen::Matrix3d& cm = nav.last_c_mid();
       const Eigen::Vector3d& dvn = nav.last_dv_n();
@@ -632,6 +679,8 @@ PassOutput Engine::Run(const ImuModel& cur, int pass) const {
       }
       for (std::size_t q = 0; q < L.g_pairs.size(); ++q)
         T.block<3, 1>(0, L.eg + static_cast<int>(q)) -= Mg.col(L.g_pairs[q][0]) * inc.dth(L.g_pairs[q][1]);
+      if (L.lv >= 0)
+        for (int a = 0; a < 2; ++a) T.block<3, 3>(3, L.lv + 3 * a) += Ma.col(a) * inc.A.row(a);
       for (std::size_t q = 0; q < L.a_pairs.size(); ++q)
         T.block<3, 1>(3, L.ea + static_cast<int>(q)) += Ma.col(L.a_pairs[q][0]) * inc.dv(L.a_pairs[q][1]);
       if (!iso_g_) Dphi_sum += cm * Dg.asDiagonal() * cm.transpose() * inc.dt;
@@ -802,6 +851,7 @@ std::string SystematicOptions::Validate() const {
       {"accel_scale_factor_sd_ppm (ppm)", accel_scale_factor_sd_ppm},
       {"accel_misalignment_sd_arcsec (arcsec)", accel_misalignment_sd_arcsec},
       {"accel_second_order_sd_ug_per_g2 (ug/g^2)", accel_second_order_sd_ug_per_g2},
+      {"lever_arm_sd_mm (mm)", lever_arm_sd_mm},
       {"initial_tilt_sd_deg (deg)", initial_tilt_sd_deg},
       {"initial_heading_sd_deg (deg)", initial_heading_sd_deg},
       {"zupt_interval_s (s)", zupt_interval_s},
@@ -852,6 +902,7 @@ Eng EngOf(const std::string& name) {
   if (name.find("scale_factor") != std::string::npos) return {1e6, "ppm"};
   if (name.find("misalignment") != std::string::npos) return {1.0 / units::kArcsec, "arcsec"};
   if (name.find("second_order") != std::string::npos) return {units::kStandardGravity / 1e-6, "ug/g^2"};
+  if (name.find("lever_arm") != std::string::npos) return {1e3, "mm"};
   return {1.0, "?"};
 }
 
@@ -884,7 +935,10 @@ std::string MotionFor(const std::string& name, const MotionSummary& m) {
   const int j = static_cast<int>(std::string("xyz").find(name.back()));  // the input axis the term acts on
   std::string need;
   bool have = true;
-  if (name.find("gyro_scale_factor") == 0 || name.find("gyro_misalignment") == 0) {
+  if (name.find("accel_lever_arm") == 0) {
+    need = "turns about two body axes or more (the size effect is seen through the rotation)";
+    have = (m.Turned(0) ? 1 : 0) + (m.Turned(1) ? 1 : 0) + (m.Turned(2) ? 1 : 0) >= 2;
+  } else if (name.find("gyro_scale_factor") == 0 || name.find("gyro_misalignment") == 0) {
     need = fmt::format("a rotation about body {}", name.back());
     have = m.Turned(j);
   } else if (name.find("gyro_bias") == 0) {
@@ -1154,11 +1208,12 @@ SystematicResult SystematicCalibrate(const Recording& rec, const std::vector<Res
   const Layout& L = eng.layout();
   const int nc = L.n_cal;
   ImuModel cur = prior;
+  Levers lever = Levers::Zero(), last_lever = lever;
   PassOutput last;
   ImuModel last_cur = cur;
   std::vector<double> first_rms(used.size(), 0.0);
   for (int pass = 1; pass <= o.max_passes; ++pass) {
-    PassOutput po = eng.Run(cur, pass);
+    PassOutput po = eng.Run(cur, lever, pass);
     if (pass == 1) {
       for (std::size_t r = 0; r < used.size(); ++r) first_rms[r] = po.rests[r].rms_innovation_mps;
       // Observability: what the sequence leaves of each term's prior 1-sigma.
@@ -1188,7 +1243,9 @@ SystematicResult SystematicCalibrate(const Recording& rec, const std::vector<Res
     res.pass_steps.push_back(step);
     res.pass_rms_innovation_mps.push_back(po.dof > 0 ? std::sqrt(po.sum_nu2 / po.dof) : 0.0);
     last_cur = cur;
+    last_lever = lever;
     cur = eng.Apply(cur, po.x, false);
+    lever = eng.ApplyLevers(lever, po.x);
     last = std::move(po);
     res.passes = pass;
     if (pass >= 2 && step <= o.step_tolerance) {
@@ -1205,6 +1262,8 @@ SystematicResult SystematicCalibrate(const Recording& rec, const std::vector<Res
 
   // The estimate: the last linearization plus its correction, biases as the mean over the rests.
   res.estimate = eng.Apply(last_cur, last.x, true);
+  const Levers lever_est = eng.ApplyLevers(last_lever, last.x);
+  res.accel_lever_arms_m.leftCols<2>() = lever_est;
   res.estimate.name = prior.name;
   const Eigen::MatrixXd M = eng.ReportMap();
   res.covariance = M * last.P * M.transpose();
@@ -1231,6 +1290,8 @@ SystematicResult SystematicCalibrate(const Recording& rec, const std::vector<Res
       t.value = res.estimate.accel.misalignment(a, b);
     } else if (L.k2 >= 0 && s >= L.k2 && s < L.k2 + 3)
       t.value = res.estimate.accel.second_order(axis(L.k2));
+    else if (L.lv >= 0 && s >= L.lv && s < L.lv + 6)
+      t.value = lever_est(axis(L.lv) % 3, axis(L.lv) / 3);
     res.terms.push_back(t);
   }
   res.trace_t_s = last.trace_t;
@@ -1347,6 +1408,7 @@ CalibrationResult SystematicResult::ToCalibrationResult(const Site& site, const 
       const std::string& nm = terms[i].name;
       if (nm.rfind(prefix, 0) != 0) continue;
       const std::string what = nm.substr(prefix.size());
+      if (what.rfind("lever_arm", 0) == 0) continue;  // not a triad parameter: in state_trace only
       const int a = static_cast<int>(std::string("xyz").find(nm.back()));
       idx.push_back(static_cast<int>(i));
       if (what.rfind("bias", 0) == 0) {

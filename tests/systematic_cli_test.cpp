@@ -4,11 +4,13 @@
 // compare on that result.
 #include <gtest/gtest.h>
 
+#include <array>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <fmt/format.h>
 #include <map>
+#include <sstream>
 #include <nlohmann/json.hpp>
 
 #include "strapcal/calibration_result.hpp"
@@ -142,4 +144,124 @@ TEST(SystematicCli, ReportShowsTheStateSigmaChartsAndTermsAndCompareAcceptsTheRe
       EXPECT_LT(std::abs(e["scale_factor_error_sigma"].get<double>()), bound) << ch.dump();
       EXPECT_LT(std::abs(e["bias_error_sigma"].get<double>()), bound) << ch.dump();
     }
+}
+
+TEST(SystematicCli, EstimatesTheLeverArmsOfASimulatedSizeEffectAndWritesTheTraceAsCsv) {
+  const std::string dir = test::FreshSession(
+      "sys_lever", "--imu nav-fog --procedure sys19 --seed 5 --output increments --lever-arms-mm typical -q");
+  ASSERT_TRUE(std::filesystem::exists(dir + "/truth.json")) << dir;
+  const std::string out = dir + "/lever.json", trace = dir + "/trace.csv";
+  const auto r = test::RunCli(fmt::format(
+      "calibrate {} -m systematic --samples increments --lever-arms --trace {} -q --force --out {}", dir, trace, out));
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  // Every lever-arm term against truth.json's accel_lever_arms_m (relative to accelerometer z's place).
+  const CalibrationResult res = LoadCalibration(out);
+  ASSERT_TRUE(res.state_trace);
+  const StateTrace& st = *res.state_trace;
+  const auto truth = nlohmann::json::parse(std::ifstream(dir + "/truth.json"))["accel_lever_arms_m"];
+  const std::string xyz = "xyz";
+  int levers = 0;
+  const double bound = test::SigmaBound(6);
+  for (std::size_t i = 0; i < st.terms.size(); ++i) {
+    const std::string& n = st.terms[i];
+    if (n.rfind("accel_lever_arm_", 0) != 0) continue;
+    ++levers;
+    const int comp = static_cast<int>(xyz.find(n.back()));
+    const double t = truth[std::string(1, n[16])][comp].get<double>() - truth["z"][comp].get<double>();
+    const Eigen::Index k = static_cast<Eigen::Index>(i);
+    EXPECT_EQ(st.units[i], "m");
+    EXPECT_LT(std::abs(st.value(k) - t), bound * st.sd(k)) << n << " " << st.value(k) << " m, truth " << t << " m";
+  }
+  EXPECT_EQ(levers, 6);
+  // The trace: a header naming each term's unit, one line per point, each 1-sigma in that unit.
+  std::ifstream in(trace);
+  std::string header, line;
+  ASSERT_TRUE(std::getline(in, header));
+  EXPECT_EQ(header.rfind("t (s),gyro_bias_x sd (deg/h),", 0), 0u) << header;
+  EXPECT_NE(header.find(",accel_lever_arm_x_x sd (mm)"), std::string::npos) << header;
+  EXPECT_NE(header.find(",gyro_scale_factor_x sd (ppm)"), std::string::npos) << header;
+  std::size_t rows = 0;
+  std::vector<double> last;
+  while (std::getline(in, line)) {
+    ++rows;
+    last.clear();
+    std::stringstream ss(line);
+    std::string cell;
+    while (std::getline(ss, cell, ',')) last.push_back(std::stod(cell));
+  }
+  EXPECT_EQ(rows, st.t_s.size());
+  ASSERT_EQ(last.size(), st.terms.size() + 1);
+  EXPECT_NEAR(last[0], st.t_s.back(), 1e-5);
+  // The last point's 1-sigma is the reported one (in mm for a lever arm, deg/h for a gyro bias).
+  for (std::size_t i = 0; i < st.terms.size(); ++i) {
+    const auto [f, unit] = StateTermEngineeringUnit(st.units[i]);
+    EXPECT_NEAR(last[i + 1], st.sd(static_cast<Eigen::Index>(i)) * f, 1e-5 * st.sd(static_cast<Eigen::Index>(i)) * f)
+        << st.terms[i] << " (" << unit << ")";
+  }
+}
+
+TEST(SystematicCli, ApplyTurnsIncrementsIntoCalibratedIncrementsAndRefusesToReadThemAsRates) {
+  const std::string dir = Simulated("sys19", 1);
+  const std::string cal = dir + "/apply_cal.json", out = dir + "/applied.csv";
+  ASSERT_EQ(test::RunCli(fmt::format("calibrate {} -m systematic --samples increments -q --force --out {}", dir, cal)).exit_code, 0);
+  // Read as rates: refused, saying how to read it.
+  const auto bad = test::RunCli(fmt::format("apply -c {} {}/imu.csv --force -o {}", cal, dir, out));
+  EXPECT_EQ(bad.exit_code, 1);
+  EXPECT_NE(bad.err.find("give --samples increments"), std::string::npos) << bad.err;
+  EXPECT_FALSE(std::filesystem::exists(out));
+  const auto ok = test::RunCli(fmt::format("apply -c {} {}/imu.csv --samples increments --force -o {}", cal, dir, out));
+  ASSERT_EQ(ok.exit_code, 0) << ok.err;
+  // At each rest the mean calibrated dv/dt is gravity and dtheta/dt the Earth rate, within the bound from
+  // the result's 1-sigma of the accelerometer (gyro) terms and the white noise of the rest's mean.
+  const CalibrationResult res = LoadCalibration(cal);
+  const Session session = LoadSession(dir);
+  const Site site = session.site.value();
+  const nlohmann::json truth = nlohmann::json::parse(std::ifstream(dir + "/truth.json"));
+  double var_f = 0, var_w = 0, white_f = 0, white_w = 0;
+  for (int i = 0; i < 3; ++i) {
+    const double g = site.gravity_mps2, om = site.earth_rate_radps;
+    var_f += std::pow(res.accel->bias_sd(i) / res.accel->scale_factor(i), 2) +
+             std::pow(g * res.accel->scale_factor_sd(i) / res.accel->scale_factor(i), 2) +
+             std::pow(g * res.accel->misalignment_sd.value_or(Eigen::Matrix3d::Zero()).row(i).sum(), 2);
+    var_w += std::pow(res.gyro->bias_sd(i) / res.gyro->scale_factor(i), 2) +
+             std::pow(om * res.gyro->scale_factor_sd(i) / res.gyro->scale_factor(i), 2) +
+             std::pow(om * res.gyro->misalignment_sd.value_or(Eigen::Matrix3d::Zero()).row(i).sum(), 2);
+    white_f += std::pow(truth["accel"]["white_noise_density"][i].get<double>(), 2);
+    white_w += std::pow(truth["gyro"]["white_noise_density"][i].get<double>(), 2);
+    // The drift of one rest's bias about the session's mean (bias instability, an upper bound).
+    var_f += std::pow(truth["accel"]["bias_instability"][i].get<double>(), 2);
+    var_w += std::pow(truth["gyro"]["bias_instability"][i].get<double>(), 2);
+  }
+  std::ifstream in(out);
+  std::string line;
+  ASSERT_TRUE(std::getline(in, line));
+  EXPECT_EQ(line, "t,dtheta_x,dtheta_y,dtheta_z,dv_x,dv_y,dv_z");
+  std::vector<std::array<double, 7>> rows;
+  while (std::getline(in, line)) {
+    std::array<double, 7> v{};
+    std::stringstream ss(line);
+    std::string cell;
+    for (double& x : v) {
+      std::getline(ss, cell, ',');
+      x = std::stod(cell);
+    }
+    rows.push_back(v);
+  }
+  const double bound = test::SigmaBound(2 * static_cast<int>(session.positions.size()));
+  for (const SessionPosition& p : session.positions) {
+    Eigen::Vector3d th = Eigen::Vector3d::Zero(), dv = Eigen::Vector3d::Zero();
+    double t0 = -1, t1 = 0;
+    for (std::size_t k = 1; k < rows.size(); ++k)
+      if (rows[k - 1][0] >= p.start_s + 1 && rows[k][0] <= p.end_s - 1) {
+        if (t0 < 0) t0 = rows[k - 1][0];
+        t1 = rows[k][0];
+        th += Eigen::Vector3d(rows[k][1], rows[k][2], rows[k][3]);
+        dv += Eigen::Vector3d(rows[k][4], rows[k][5], rows[k][6]);
+      }
+    const double T = t1 - t0;
+    ASSERT_GT(T, 5.0) << p.label;
+    const double sd_f = std::sqrt(var_f + white_f / T), sd_w = std::sqrt(var_w + white_w / T);
+    EXPECT_LT(std::abs(dv.norm() / T - site.gravity_mps2), bound * sd_f) << p.label;
+    EXPECT_LT(std::abs(th.norm() / T - site.earth_rate_radps), bound * sd_w) << p.label;
+  }
 }

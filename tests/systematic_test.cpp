@@ -15,6 +15,7 @@
 #include "strapcal/orientation.hpp"
 #include "strapcal/simulator.hpp"
 #include "strapcal/units.hpp"
+#include "test_util.hpp"
 
 using namespace strapcal;
 using namespace strapcal::sys_study;
@@ -317,6 +318,13 @@ TEST(Systematic, NamesTheTermsASequenceWithTooFewRotationsCannotDetermine) {
   EXPECT_NE(m.find("gyro_scale_factor_x"), std::string::npos) << m;
   EXPECT_NE(m.find("a rotation about body x"), std::string::npos) << m;
   EXPECT_EQ(m.find("gyro_scale_factor_z"), std::string::npos) << m;  // that one the z turns see
+  // Lever arms: the z turns see the x-y components (centripetal and tangential), not the z ones.
+  o.lever_arms = true;
+  const std::string ml = ErrorOf(
+      [&] { SystematicCalibrate(rec, RestsFromSession(session, rec, o.samples), site, session.nominal.value(), o); });
+  EXPECT_NE(ml.find("accel_lever_arm_x_z (1-sigma"), std::string::npos) << ml;
+  EXPECT_NE(ml.find("it needs turns about two body axes or more"), std::string::npos) << ml;
+  EXPECT_EQ(ml.find("accel_lever_arm_x_x"), std::string::npos) << ml;  // seen by the z turns' centripetal term
 }
 
 TEST(Systematic, RefusesBadRestsAPriorWithoutNoiseAndBadOptions) {
@@ -408,4 +416,42 @@ TEST(Strapdown, CoarseAlignmentFindsTheAttitudeFromGravityAndTheEarthRate) {
       CoarseAlignment(c.transpose() * site.EarthRateEnu(), c.transpose() * site.SpecificForceEnu());
   EXPECT_LT((a - c).norm(), 1e-12);
   EXPECT_THROW(CoarseAlignment(Eigen::Vector3d::UnitX(), Eigen::Vector3d::Zero()), Error);
+}
+
+TEST(Systematic, EstimatesTheInnerLeverArmsOnSys19WithinTheBoundAndWithoutThoseStatesTheModelCheckShowsThem) {
+  // Typical size effect of each preset (TypicalAccelLeverArms), sys19's 10 deg/s
+  // turns about all three axes. Every term, lever arms included, within the
+  // bound of truth; the same data without the lever-arm states fail the chi2
+  // check of the innovations (or put an accelerometer term beyond the bound).
+  struct Case {
+    const char* imu;
+    std::uint64_t seed;
+  };
+  const Case cases[] = {{"nav-fog", 301}, {"nav-fog", 302}, {"tactical-fog", 303}, {"tactical-fog", 304}};
+  const int terms = 27;
+  const double bound = test::SigmaBound(4 * terms);
+  double worst = 0;
+  for (const Case& c : cases) {
+    const SimRun run =
+        Simulated(c.imu, "sys19", c.seed, SampleOutput::kIncrements, 200, TypicalAccelLeverArms(c.imu));
+    SystematicOptions o;
+    o.lever_arms = true;
+    const SystematicResult res = CalibrateRun(run, o);
+    const std::string what = fmt::format("{} seed {} with lever arms", c.imu, c.seed);
+    ASSERT_EQ(res.terms.size(), static_cast<std::size_t>(terms)) << what;
+    EXPECT_TRUE(res.converged) << what << ": " << res.termination;
+    EXPECT_FALSE(res.model_rejected) << what << ": " << res.BriefReport();
+    const double z = MaxZ(res, run.truth, 3.0, what);
+    EXPECT_LT(z, bound) << what;
+    worst = std::max(worst, z);
+    for (const auto& t : res.terms)
+      if (t.name.rfind("accel_lever_arm", 0) == 0) EXPECT_LT(t.sd, 2e-3) << what << ": " << t.name;  // determined to mm
+
+    const SystematicResult off = CalibrateRun(run);
+    const double z_off = MaxZ(off, run.truth, 1e9, what);
+    std::printf("%s: largest z %.2f; without lever-arm states chi2/dof %.2f (p %.2g), largest z %.1f\n", what.c_str(),
+                z, off.chi2 / off.dof, off.chi2_p_value, z_off);
+    EXPECT_TRUE(off.model_rejected || z_off > bound) << what << ": without the lever-arm states " << off.BriefReport();
+  }
+  std::printf("lever arms: worst |z| %.2f (bound %.2f)\n", worst, bound);
 }

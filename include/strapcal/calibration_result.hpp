@@ -152,7 +152,7 @@ struct ProcedureReport {
 struct StateTrace {
   std::vector<std::string> terms;  ///< "gyro_bias_x", "accel_misalignment_yx", ...
   /// Unit of each term's value and sd: "rad/s" | "m/s^2" (bias), "1" (scale
-  /// factor relative to the prior's), "rad" (misalignment), "1/(m/s^2)" (second order).
+  /// factor relative to the prior's), "rad" (misalignment), "1/(m/s^2)" (second order), "m" (lever arm).
   std::vector<std::string> units;
   Eigen::VectorXd value, sd, prior_sd;  ///< final estimate, its 1-sigma, the prior 1-sigma (terms' units)
   std::vector<double> t_s;              ///< times of the trace (s)
@@ -160,8 +160,12 @@ struct StateTrace {
 };
 /// The engineering unit of a StateTrace unit as (factor, name), value in it =
 /// value * factor: rad/s -> deg/h, m/s^2 -> ug, 1 -> ppm, rad -> arcsec,
-/// 1/(m/s^2) -> ug/g^2; any other unit stays as it is (1, unit).
+/// 1/(m/s^2) -> ug/g^2, m -> mm; any other unit stays as it is (1, unit).
 std::pair<double, std::string> StateTermEngineeringUnit(const std::string& unit);
+/// The trace as CSV for plotting elsewhere: a header "t (s),gyro_bias_x sd
+/// (deg/h),..." naming each term's engineering unit, then one line per t_s
+/// with each term's 1-sigma in that unit.
+std::string StateTraceToCsv(const StateTrace& st);
 
 /// Result of a calibration run, both triads optional.
 struct CalibrationResult {

@@ -47,4 +47,13 @@ std::vector<std::string> ImuPresetNames();
 /// values from `seed`. Throws UsageError for an unknown name.
 ImuPreset MakeImuPreset(const std::string& name, std::uint64_t seed);
 
+/// Typical inner lever arms (size effect) of a preset's accelerometer triad:
+/// column i is the position of accelerometer i's proof mass relative to the
+/// navigation point (body frame, m). paper-fog and nav-fog: 25-mm quartz
+/// pendulous accelerometers on three faces of a block, 20-35 mm from its
+/// centre; tactical-fog: a smaller block, 10-20 mm; mems and consumer: one
+/// die, under 1 mm (docs/simulator.md#lever-arms). Throws UsageError for an
+/// unknown name.
+Eigen::Matrix3d TypicalAccelLeverArms(const std::string& name);
+
 }  // namespace strapcal

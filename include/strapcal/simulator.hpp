@@ -83,6 +83,13 @@ struct SimulationOptions {
   /// those it was drawn with), so that consecutive calls are
   /// one unit whose drift goes on; the rate must be the one it was drawn at.
   std::shared_ptr<SimulationNoiseState> noise_state;
+  /// Inner lever arms (size effect): column i is the position of accelerometer
+  /// i relative to the navigation point (body frame, m), which turns and
+  /// moves as the procedure says; accelerometer i senses the specific force
+  /// at its own place, f + w x (w x r_i) + dw/dt x r_i. Zero (the default):
+  /// all three at the navigation point, and the bytes are those without
+  /// this option. Typical values: TypicalAccelLeverArms() (imu_presets.hpp).
+  Eigen::Matrix3d accel_lever_arms_m = Eigen::Matrix3d::Zero();
   std::string Validate() const;     ///< empty when valid
 };
 
@@ -106,6 +113,9 @@ struct SimulationTruth {
   TriadThermalTruth gyro_thermal, accel_thermal;  ///< the unit's temperature terms (applied with a profile)
   double temperature_mean_c = 0;           ///< mean true temperature over the samples (deg C)
   double temperature_min_c = 0, temperature_max_c = 0;  ///< its range (deg C)
+  /// The inner lever arms simulated (SimulationOptions::accel_lever_arms_m; m):
+  /// "accel_lever_arms_m" in truth.json when not zero.
+  Eigen::Matrix3d accel_lever_arms_m = Eigen::Matrix3d::Zero();
 };
 
 /// Receives each sample: time (s), gyro and accel outputs (counts; increments:

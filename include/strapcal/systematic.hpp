@@ -110,6 +110,14 @@ struct SystematicOptions {
   SampleOutput samples = SampleOutput::kRates;  ///< what the recording holds: rates (counts) or increments (counts·s)
   SystematicFrame frame = SystematicFrame::kAccelerometers;
   bool second_order = false;  ///< estimate the accelerometer second-order terms K2 (3 more states)
+  /// Estimate the inner lever arms (size effect, 6 more states): the places of
+  /// accelerometers x and y relative to accelerometer z, body frame (m). The
+  /// navigation point is accelerometer z's place: a common offset of all three
+  /// leaves the velocity at every rest zero and is not observable. They are
+  /// seen through the centripetal and tangential accelerations of the turns
+  /// (docs/systematic.md#lever-arms), so they need turns about two body axes or more.
+  bool lever_arms = false;
+  double lever_arm_sd_mm = 100;  ///< prior 1-sigma of each lever-arm component about 0 (mm)
   // Prior 1-sigma of each term about the prior ImuModel (loose: the data decide).
   double gyro_bias_sd_degph = 10;             ///< (deg/h)
   double gyro_scale_factor_sd_ppm = 5000;     ///< (ppm)
@@ -152,9 +160,10 @@ struct SystematicOptions {
 
 /// One estimated term.
 struct SystematicTerm {
-  std::string name;  ///< "gyro_bias_x", "gyro_scale_factor_x", "gyro_misalignment_xy", "accel_second_order_z", ...
+  std::string name;  ///< "gyro_bias_x", "gyro_scale_factor_x", "gyro_misalignment_xy", "accel_second_order_z",
+                     ///< "accel_lever_arm_x_y" (accelerometer x's lever arm, its body-y component), ...
   /// Unit of value and sd: bias B/K (rad/s | m/s^2); scale factor K/K_prior - 1
-  /// and its sd sigma_K/K ("1"); misalignment E_ij ("rad"); second order K2 ("1/(m/s^2)").
+  /// and its sd sigma_K/K ("1"); misalignment E_ij ("rad"); second order K2 ("1/(m/s^2)"); lever arm ("m").
   std::string unit;
   double value = 0;
   double sd = 0;        ///< posterior 1-sigma
@@ -176,6 +185,10 @@ struct SystematicRest {
 /// Result of SystematicCalibrate().
 struct SystematicResult {
   ImuModel estimate;                 ///< K, B (mean over the rests), E (frame convention), K2; noise as the prior
+  /// Estimated inner lever arms (options.lever_arms): column i is accelerometer
+  /// i's place relative to accelerometer z, body frame (m); column z is zero.
+  /// Zero when not estimated.
+  Eigen::Matrix3d accel_lever_arms_m = Eigen::Matrix3d::Zero();
   ImuModel prior;
   SystematicFrame frame = SystematicFrame::kAccelerometers;
   std::vector<SystematicTerm> terms;
