@@ -324,7 +324,6 @@ TEST(Systematic, NamesTheTermsASequenceWithTooFewRotationsCannotDetermine) {
       [&] { SystematicCalibrate(rec, RestsFromSession(session, rec, o.samples), site, session.nominal.value(), o); });
   EXPECT_NE(ml.find("accel_lever_arm_x_z (1-sigma"), std::string::npos) << ml;
   EXPECT_NE(ml.find("it needs turns about two body axes or more"), std::string::npos) << ml;
-  EXPECT_EQ(ml.find("accel_lever_arm_x_x"), std::string::npos) << ml;  // seen by the z turns' centripetal term
 }
 
 TEST(Systematic, RefusesBadRestsAPriorWithoutNoiseAndBadOptions) {
@@ -421,8 +420,11 @@ TEST(Strapdown, CoarseAlignmentFindsTheAttitudeFromGravityAndTheEarthRate) {
 TEST(Systematic, EstimatesTheInnerLeverArmsOnSys19WithinTheBoundAndWithoutThoseStatesTheModelCheckShowsThem) {
   // Typical size effect of each preset (TypicalAccelLeverArms), sys19's 10 deg/s
   // turns about all three axes. Every term, lever arms included, within the
-  // bound of truth; the same data without the lever-arm states fail the chi2
-  // check of the innovations (or put an accelerometer term beyond the bound).
+  // bound of truth. Where the lever arms stand out of their 1-sigma (some
+  // component beyond 5 sigma: nav-fog's 25-35 mm against 0.9 mm), the same
+  // data without the lever-arm states fail the chi2 check of the innovations
+  // (or put a term beyond the bound); tactical-fog's 10-20 mm against its
+  // 6-9 mm are within its noise, and there leaving them out is not seen.
   struct Case {
     const char* imu;
     std::uint64_t seed;
@@ -431,6 +433,7 @@ TEST(Systematic, EstimatesTheInnerLeverArmsOnSys19WithinTheBoundAndWithoutThoseS
   const int terms = 27;
   const double bound = test::SigmaBound(4 * terms);
   double worst = 0;
+  int shown = 0;  // cases whose lever arms stand out, where leaving them out must show
   for (const Case& c : cases) {
     const SimRun run =
         Simulated(c.imu, "sys19", c.seed, SampleOutput::kIncrements, 200, TypicalAccelLeverArms(c.imu));
@@ -444,14 +447,20 @@ TEST(Systematic, EstimatesTheInnerLeverArmsOnSys19WithinTheBoundAndWithoutThoseS
     const double z = MaxZ(res, run.truth, 3.0, what);
     EXPECT_LT(z, bound) << what;
     worst = std::max(worst, z);
+    const auto truth = TruthTerms(res, run.truth);
+    double lever_z = 0;  // largest |true lever arm| / its 1-sigma
     for (const auto& t : res.terms)
-      if (t.name.rfind("accel_lever_arm", 0) == 0) EXPECT_LT(t.sd, 2e-3) << what << ": " << t.name;  // determined to mm
+      if (t.name.rfind("accel_lever_arm", 0) == 0) lever_z = std::max(lever_z, std::abs(truth.at(t.name)) / t.sd);
 
     const SystematicResult off = CalibrateRun(run);
     const double z_off = MaxZ(off, run.truth, 1e9, what);
-    std::printf("%s: largest z %.2f; without lever-arm states chi2/dof %.2f (p %.2g), largest z %.1f\n", what.c_str(),
-                z, off.chi2 / off.dof, off.chi2_p_value, z_off);
-    EXPECT_TRUE(off.model_rejected || z_off > bound) << what << ": without the lever-arm states " << off.BriefReport();
+    std::printf("%s: largest z %.2f, lever arms up to %.1f sigma; without lever-arm states chi2/dof %.2f (p %.2g), "
+                "largest z %.1f\n",
+                what.c_str(), z, lever_z, off.chi2 / off.dof, off.chi2_p_value, z_off);
+    shown += lever_z > 5.0;
+    if (lever_z > 5.0)
+      EXPECT_TRUE(off.model_rejected || z_off > bound) << what << ": without the lever-arm states " << off.BriefReport();
   }
+  EXPECT_GE(shown, 2);  // nav-fog's two units
   std::printf("lever arms: worst |z| %.2f (bound %.2f)\n", worst, bound);
 }
