@@ -16,6 +16,7 @@
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/session.hpp"
+#include "strapcal/settings.hpp"
 #include "strapcal/systematic.hpp"
 #include "test_util.hpp"
 
@@ -263,5 +264,23 @@ TEST(SystematicCli, ApplyTurnsIncrementsIntoCalibratedIncrementsAndRefusesToRead
     const double sd_f = std::sqrt(var_f + white_f / T), sd_w = std::sqrt(var_w + white_w / T);
     EXPECT_LT(std::abs(dv.norm() / T - site.gravity_mps2), bound * sd_f) << p.label;
     EXPECT_LT(std::abs(th.norm() / T - site.earth_rate_radps), bound * sd_w) << p.label;
+  }
+}
+
+TEST(SystematicCli, BatchSettingsSetWhatTheRecordingsHoldTheFrameAndTheOptionalStates) {
+  CalibrateOptions o;
+  ApplyCalibrateSettings(R"({"method": "systematic", "samples": "increments", "frame": "gyros", "second_order": true,
+                             "lever_arms": true})",
+                         "manifest.json: calibrate", &o, "");
+  EXPECT_EQ(o.method, Method::kSystematic);
+  EXPECT_EQ(o.systematic.samples, SampleOutput::kIncrements);
+  EXPECT_EQ(o.systematic.frame, SystematicFrame::kGyros);
+  EXPECT_TRUE(o.systematic.second_order);
+  EXPECT_TRUE(o.systematic.lever_arms);
+  try {
+    ApplyCalibrateSettings(R"({"samples": "pulses"})", "manifest.json: calibrate", &o, "");
+    ADD_FAILURE() << "no UsageError";
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("rates or increments"), std::string::npos) << e.what();
   }
 }
