@@ -797,7 +797,12 @@ CalibrationResult CalibrateSystematic(const Session* session, const Recording& r
     r.warnings.push_back(fmt::format(
         "the zero-velocity innovations reject the noise model: chi2 {:.1f} for {} dof (p = {:.2g}); the prior's noise "
         "figures are too small for this IMU, or a term the filter does not estimate is present{}",
-        sr.chi2, sr.dof, sr.chi2_p_value, o.systematic.second_order ? "" : " (accelerometer second order: --second-order)"));
+        sr.chi2, sr.dof, sr.chi2_p_value,
+        !o.systematic.second_order && !o.systematic.lever_arms
+            ? " (accelerometer second order: --second-order; the inner lever arms: --lever-arms)"
+        : !o.systematic.second_order ? " (accelerometer second order: --second-order)"
+        : !o.systematic.lever_arms   ? " (the inner lever arms: --lever-arms)"
+                                     : ""));
   return r;
 }
 }  // namespace
