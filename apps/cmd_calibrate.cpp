@@ -36,6 +36,7 @@ struct Args {
   std::string thermal_bias_order = "auto", thermal_scale_factor_order = "auto";
   std::optional<double> thermal_reference_c;
   double thermal_margin_c = 5.0;
+  int thermal_group_positions = 0;
   std::string temperature_column = kTemperatureColumn;
 };
 
@@ -158,6 +159,10 @@ void RunThermal(const Args& a, const CLI::App& cmd) {
   t.reference_c = a.thermal_reference_c;
   t.extrapolation_margin_c = a.thermal_margin_c;
   t.temperature_column = a.temperature_column;
+  t.group_positions = a.thermal_group_positions;
+  if (t.group_positions > 0 && !(a.inputs.size() == 1 && own))
+    throw UsageError("--thermal-group-positions groups the rests of one session on a ramp; with several inputs each "
+                     "input is one temperature");
   if (const std::string e = t.Validate(); !e.empty()) throw UsageError(e);
   OutputSet outs(a.force);
   for (const auto& in : a.inputs) {
@@ -306,7 +311,8 @@ void AddCalibrate(CLI::App& app) {
   AddDetectorOptions(cmd, &a->det);
   cmd->add_flag("--thermal", a->thermal,
                 "Thermal calibration (docs/thermal.md): each input is one session at its own temperature (its temp_c "
-                "column); bias and scale factor fitted as polynomials in temperature across them");
+                "column), or one session on a ramp whose rests are calibrated in groups; bias and scale factor "
+                "fitted as polynomials in temperature across them");
   cmd->add_option("--thermal-bias-order", a->thermal_bias_order, "--thermal: order of the bias in temperature (auto, 0, 1, 2)")
       ->check(CLI::IsMember({"auto", "0", "1", "2"}))
       ->capture_default_str();
@@ -323,11 +329,15 @@ void AddCalibrate(CLI::App& app) {
       ->capture_default_str();
   cmd->add_option("--temperature-column", a->temperature_column, "--thermal: the temperature column (deg C)")
       ->capture_default_str();
+  cmd->add_option("--thermal-group-positions", a->thermal_group_positions,
+                  "--thermal with one session on a ramp: positions per group, each group calibrated at its "
+                  "temperature (0: one pass of the procedure, from the repeating labels)")
+      ->capture_default_str();
   cmd->callback([a, cmd] {
     for (const auto& in : a->inputs) CheckInputPath(in, PathKind::kFileOrDirectory, "a session directory or a recording file");
     RefuseGiven(*cmd, !a->thermal,
                 {"--thermal-bias-order", "--thermal-scale-factor-order", "--thermal-rate-term", "--thermal-reference-c",
-                 "--thermal-margin-c", "--temperature-column"},
+                 "--thermal-margin-c", "--temperature-column", "--thermal-group-positions"},
                 "it sets the thermal calibration; add --thermal");
     if (a->thermal) return RunThermal(*a, *cmd);
     const CalibrateOptions o = Options(*a);

@@ -12,6 +12,7 @@
 #include "strapcal/error.hpp"
 #include "strapcal/imu_presets.hpp"
 #include "strapcal/report.hpp"
+#include "strapcal/thermal.hpp"
 
 namespace strapcal::cli {
 
@@ -62,6 +63,8 @@ void AddReport(CLI::App& app) {
         in.failures.push_back(CalibrationFailureFromJson(text, f));
       } else {
         in.results.push_back(CalibrationFromJson(text, f));
+        in.thermal.resize(in.results.size());
+        in.thermal.back() = ThermalModelFromJsonText(text, f);
         // Only an estimate is drawn as one: converged, or kept unconverged (its warning says so on the page).
         const CalibrationResult& r = in.results.back();
         std::vector<std::pair<std::string, CalibrationStatus>> statuses = {{"", r.status}};

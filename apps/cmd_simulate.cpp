@@ -61,12 +61,12 @@ void AddSimulate(CLI::App& app) {
   cmd->add_flag("--temperature", a->temperature, "Add a temp_c column (deg C)");
   cmd->add_option("--temperature-profile", a->temperature_profile,
                   "none: no temperature terms; constant or soak: the unit at --temperature-c; ramp: from "
-                  "--temperature-c at --ramp-c-per-min. Not none: the IMU's temperature terms apply and temp_c is written")
-      ->check(CLI::IsMember({"none", "constant", "soak", "ramp"}))
+                  "--temperature-c at --ramp-c-per-min; cycle: that ramp to the middle of the session and back. Not none: the IMU's temperature terms apply and temp_c is written")
+      ->check(CLI::IsMember({"none", "constant", "soak", "ramp", "cycle"}))
       ->capture_default_str();
   cmd->add_option("--temperature-c", a->temperature_c,
                   "Temperature of the profile (deg C): constant, soak (required), ramp start; default 25");
-  cmd->add_option("--ramp-c-per-min", a->ramp_c_per_min, "Ramp rate of --temperature-profile ramp (deg C per min)")
+  cmd->add_option("--ramp-c-per-min", a->ramp_c_per_min, "Ramp rate of --temperature-profile ramp or cycle (deg C per min)")
       ->capture_default_str();
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");
   cmd->add_flag("--force", a->force, "Overwrite an existing session in the output directory");
@@ -76,7 +76,7 @@ void AddSimulate(CLI::App& app) {
                 "it sets the rate procedure's turns; --procedure " + a->procedure + " has its own motions");
     RefuseGiven(*cmd, a->temperature_profile == "none", {"--temperature-c", "--ramp-c-per-min"},
                 "it sets the temperature profile; give --temperature-profile constant, soak or ramp");
-    RefuseGiven(*cmd, a->temperature_profile != "ramp", {"--ramp-c-per-min"},
+    RefuseGiven(*cmd, a->temperature_profile != "ramp" && a->temperature_profile != "cycle", {"--ramp-c-per-min"},
                 "it sets the ramp rate; --temperature-profile " + a->temperature_profile + " holds one temperature");
     if (a->temperature_profile == "soak" && !a->temperature_c)
       throw UsageError("--temperature-profile soak needs --temperature-c (deg C): the chamber temperature of this session");
@@ -111,9 +111,7 @@ void AddSimulate(CLI::App& app) {
       if (a->unit_seed)
         throw UsageError("--unit-seed has no effect here: it draws a preset's parameters; " + a->imu +
                          " gives them; drop --unit-seed");
-      imu.truth = LoadImuModel(a->imu);
-      imu.nominal = imu.truth;
-      if (imu.truth.name.empty()) imu.truth.name = imu.nominal.name = std::filesystem::path(a->imu).stem().string();
+      imu = LoadImuPresetFile(a->imu);
     } else {
       imu = MakeImuPreset(a->imu, a->unit_seed.value_or(a->seed));
     }

@@ -27,6 +27,7 @@
 #include "strapcal/settings.hpp"
 #include "strapcal/simulator.hpp"
 #include "strapcal/static_detector.hpp"
+#include "strapcal/thermal.hpp"
 
 namespace py = pybind11;
 using namespace strapcal;
@@ -467,6 +468,85 @@ PYBIND11_MODULE(_strapcal, m) {
     return r;
   });
 
+  // calibrate --thermal: the sessions (or one ramp session) fitted across temperature; the
+  // result file's text (with its "thermal" object), or the status and message when it stopped.
+  m.def("calibrate_thermal", [](py::handle input, py::object prior, py::dict thermal, py::kwargs kw) {
+    py::dict reader, rest;
+    SplitReader(kw, &reader, &rest);
+    CalibrateOptions o;
+    ApplyCalibrateSettings(JsonOf(rest), "", &o);
+    ThermalOptions t;
+    ApplyThermalSettings(JsonOf(thermal), "thermal", &t);
+    const std::string reader_json = JsonOf(reader);
+    ReaderOverride ro;
+    if (reader_json != "{}")
+      ro = [reader_json](const ReaderOptions& base) {
+        ReaderOptions x = base;
+        ApplyReaderSettings(reader_json, "", &x);
+        return x;
+      };
+    const Prior p = PriorOf(prior);
+    const auto in = PathsOf(input);
+    ThermalResult r;
+    {
+      py::gil_scoped_release nogil;
+      r = CalibrateThermal(in, o, t, p, ro);
+    }
+    return py::make_tuple(ToString(r.status), r.message, r.converged() ? ToJson(r) : std::string());
+  });
+
+  // Raw outputs (counts) at temperatures temp_c (deg C) and times t (s) brought to the
+  // calibration's reference temperature (ThermalCorrector), every temperature checked
+  // against the range first: an Error and no output when one is outside it.
+  m.def("thermal_correct", [](const std::string& text, const std::string& name, py::handle t, py::handle temp_c,
+                              py::handle gyro, py::handle accel, std::optional<double> allow) {
+    const std::optional<ThermalModel> model = ThermalModelFromJsonText(text, name);
+    if (!model) throw UsageError(name + ": the calibration has no thermal terms");
+    const CArray tc = AsCArray(temp_c, "temp_c");
+    if (tc.ndim() != 1) throw UsageError("temp_c: expected shape (n,) (deg C per sample)");
+    const std::size_t n = static_cast<std::size_t>(tc.shape(0));
+    CArray tt;
+    if (!t.is_none()) {
+      tt = AsCArray(t, "t");
+      if (tt.ndim() != 1 || static_cast<std::size_t>(tt.shape(0)) != n)
+        throw UsageError(fmt::format("t: expected shape ({},) (s), one time per temperature", n));
+    }
+    auto take = [n](py::handle h, const char* what) {
+      py::array_t<double> out;
+      if (h.is_none()) return out;
+      const CArray y = AsCArray(h, what);
+      if (y.ndim() != 2 || y.shape(1) != 3 || static_cast<std::size_t>(y.shape(0)) != n)
+        throw UsageError(fmt::format("{}: expected shape ({}, 3), one row per temperature", what, n));
+      out = py::array_t<double>({n, std::size_t{3}});
+      std::copy(y.data(), y.data() + 3 * n, out.mutable_data());
+      return out;
+    };
+    py::array_t<double> g = take(gyro, "gyro"), a = take(accel, "accel");
+    ThermalCorrector corr(*model, allow);
+    const double* pt = tc.data();
+    for (std::size_t i = 0; i < n; ++i) {
+      if (!std::isfinite(pt[i]))
+        throw Error(fmt::format("temp_c[{}]: expected a finite temperature (deg C), found {}", i, pt[i]));
+      if (const std::string why = corr.RangeProblem(pt[i]); !why.empty()) throw Error(fmt::format("temp_c[{}]: {}", i, why));
+    }
+    if (model->HasRateTerm() && t.is_none())
+      throw UsageError("the thermal terms have a dT/dt term: give the samples' times t (s)");
+    double* qg = gyro.is_none() ? nullptr : g.mutable_data();
+    double* qa = accel.is_none() ? nullptr : a.mutable_data();
+    for (std::size_t i = 0; i < n; ++i) {
+      Eigen::Vector3d yg = qg ? Eigen::Vector3d(qg[3 * i], qg[3 * i + 1], qg[3 * i + 2]) : Eigen::Vector3d::Zero();
+      Eigen::Vector3d ya = qa ? Eigen::Vector3d(qa[3 * i], qa[3 * i + 1], qa[3 * i + 2]) : Eigen::Vector3d::Zero();
+      corr.Correct(t.is_none() ? static_cast<double>(i) : tt.data()[i], pt[i], qg ? &yg : nullptr, qa ? &ya : nullptr);
+      for (int k = 0; k < 3; ++k) {
+        if (qg) qg[3 * i + k] = yg(k);
+        if (qa) qa[3 * i + k] = ya(k);
+      }
+    }
+    return py::make_tuple(gyro.is_none() ? py::object(py::none()) : py::object(g),
+                          accel.is_none() ? py::object(py::none()) : py::object(a));
+  }, py::arg("text"), py::arg("name"), py::arg("t"), py::arg("temp_c"), py::arg("gyro"), py::arg("accel"),
+     py::arg("allow_extrapolation_c") = py::none());
+
   m.def("recording_of_arrays", &RecordingOfArrays, py::arg("t"), py::arg("gyro"), py::arg("accel"),
         py::arg("source") = "");
 
@@ -539,4 +619,5 @@ PYBIND11_MODULE(_strapcal, m) {
   m.def("reader_setting_names", &ReaderSettingNames);
   m.def("calibrate_setting_names", &CalibrateSettingNames);
   m.def("simulation_setting_names", &SimulationSettingNames);
+  m.def("thermal_setting_names", &ThermalSettingNames);
 }

@@ -1,4 +1,5 @@
 #include "strapcal/batch.hpp"
+#include "strapcal/thermal.hpp"
 
 #include <algorithm>
 #include <atomic>
@@ -25,7 +26,7 @@ namespace fs = std::filesystem;
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 
 const std::vector<std::string> kUnitKeys = {"serial", "input", "session", "simulate", "previous", "prior",
-                                            "reader", "calibrate", "limits"};
+                                            "reader", "calibrate", "limits", "thermal"};
 const std::vector<std::string> kLimitKeys = {
     "max_gyro_scale_factor_change_ppm", "max_accel_scale_factor_change_ppm", "max_gyro_bias_degph",
     "max_accel_bias_ug", "max_gyro_bias_change_degph", "max_accel_bias_change_ug", "min_chi2_p_value"};
@@ -136,9 +137,11 @@ BatchUnit UnitOf(const json& merged, const std::string& where, const std::string
     throw UsageError(fmt::format("{}.serial: \"{}\" is not a usable serial number; expected 1 to 100 of A-Z a-z 0-9 . _ - "
                                  "(not starting with '.'): it names the unit's files", where, Printable(u.serial, 40)));
   const std::string w = where + " (" + u.serial + ")";
+  // "thermal": the unit's inputs are the sessions of a thermal calibration (thermal.hpp), any number of them.
+  const bool thermal = merged.contains("thermal") && !merged["thermal"].is_null();
   if (const auto it = merged.find("input"); it != merged.end() && !it->is_null()) {
     if (it->is_string()) u.input = {InDir(base_dir, it->get<std::string>())};
-    else if (it->is_array() && !it->empty() && it->size() <= 2 &&
+    else if (it->is_array() && !it->empty() && it->size() <= (thermal ? 1000u : 2u) &&
              std::all_of(it->begin(), it->end(), [](const json& x) { return x.is_string(); }))
       for (const json& x : *it) u.input.push_back(InDir(base_dir, x.get<std::string>()));
     else
@@ -170,6 +173,13 @@ BatchUnit UnitOf(const json& merged, const std::string& where, const std::string
   if (merged.contains("calibrate") && !merged["calibrate"].is_null())
     ApplyCalibrateSettings(merged["calibrate"].dump(), w + ".calibrate", &u.options, base_dir);
   if (merged.contains("limits") && !merged["limits"].is_null()) u.limits = LimitsOf(merged["limits"], w + ".limits");
+  if (thermal) {
+    if (sim)
+      throw UsageError(fmt::format("{}: \"thermal\" calibrates recorded sessions (\"input\"), not \"simulate\": "
+                                   "simulate the sessions with `strapcal simulate --temperature-profile` first", w));
+    u.thermal = ThermalOptions{};
+    ApplyThermalSettings(merged["thermal"].dump(), w + ".thermal", &*u.thermal);
+  }
   json fp = merged;
   fp.erase("limits");
   fp["base_dir"] = base_dir;
@@ -484,6 +494,7 @@ BatchUnitResult CalibrateUnit(const BatchUnit& unit, bool keep_json) {
                                                    : Prior{};
     std::optional<ImuModel> truth;
     CalibrationResult r;
+    std::string thermal_json;  // a thermal unit's file: the calibration with its "thermal" object
     if (unit.simulate) {
       Recording rec;
       SimulationTruth tr;
@@ -500,14 +511,22 @@ BatchUnitResult CalibrateUnit(const BatchUnit& unit, bool keep_json) {
           ApplyReaderSettings(unit.reader_settings, "", &o);
           return o;
         };
-      r = CalibrateInput(unit.input, unit.session, unit.options, prior, ro);
+      if (unit.thermal) {
+        const ThermalResult th = CalibrateThermal(unit.input, unit.options, *unit.thermal, prior, ro);
+        r = th.reference;
+        r.status = th.status;
+        r.message = th.message;
+        if (th.converged() && keep_json) thermal_json = ToJson(th);
+      } else {
+        r = CalibrateInput(unit.input, unit.session, unit.options, prior, ro);
+      }
     }
     u.status = r.status;
     u.source = r.source;
     if (r.status == CalibrationStatus::kConverged) {
       FillMetrics(r, prev, truth, &u.metrics);
       u.verdict = UnitVerdict::kPass;  // until judged
-      if (keep_json) u.result_json = ToJson(r);
+      if (keep_json) u.result_json = thermal_json.empty() ? ToJson(r) : thermal_json;
     } else {
       u.verdict = UnitVerdict::kFail;
       u.message = r.message;

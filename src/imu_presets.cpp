@@ -1,8 +1,11 @@
 #include "strapcal/imu_presets.hpp"
 
 #include <cmath>
+#include <filesystem>
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
+#include "strapcal/atomic_file.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/rng.hpp"
 #include "strapcal/units.hpp"
@@ -117,6 +120,64 @@ Eigen::Vector3d TriadThermalTruth::Apply(const Eigen::Vector3d& y, const Eigen::
 }
 
 std::vector<std::string> ImuPresetNames() { return {"paper-fog", "nav-fog", "tactical-fog", "mems", "consumer"}; }
+
+void ImuThermalFromJsonText(const std::string& text, const std::string& file, TriadThermalTruth* gyro,
+                            TriadThermalTruth* accel) {
+  *gyro = {};
+  *accel = {};
+  nlohmann::json j;
+  try {
+    j = nlohmann::json::parse(text);
+  } catch (const nlohmann::json::exception& e) {
+    throw Error(fmt::format("{}: not JSON: {}", file, e.what()));
+  }
+  if (!j.is_object()) return;
+  for (const char* key : {"gyro", "accel"}) {
+    if (!j.contains(key) || !j[key].is_object() || !j[key].contains("thermal")) continue;
+    const bool is_gyro = key[0] == 'g';
+    const nlohmann::json& t = j[key]["thermal"];
+    const std::string where = fmt::format("{}: {}.thermal", file, key);
+    if (!t.is_object()) throw Error(where + ": expected an object");
+    TriadThermalTruth& th = is_gyro ? *gyro : *accel;
+    for (auto it = t.begin(); it != t.end(); ++it) {
+      const std::string& k = it.key();
+      if (k == "reference_c") {
+        if (!it->is_number() || !std::isfinite(it->get<double>()) || std::abs(it->get<double>()) > 200)
+          throw Error(where + ".reference_c: expected a temperature (deg C), -200 to 200");
+        th.reference_c = it->get<double>();
+        continue;
+      }
+      Eigen::Vector3d* v = k == "bias_counts_per_c" ? &th.bias_per_c
+                           : k == "bias_counts_per_c2" ? &th.bias_per_c2
+                           : k == "scale_factor_ppm_per_c" ? &th.scale_factor_ppm_per_c
+                           : k == "scale_factor_ppm_per_c2" ? &th.scale_factor_ppm_per_c2
+                           : k == "bias_counts_per_c_per_s" && is_gyro ? &th.bias_per_c_per_s
+                                                                       : nullptr;
+      if (!v)
+        throw Error(fmt::format("{}: unknown key \"{}\"; expected reference_c, bias_counts_per_c, bias_counts_per_c2, "
+                                "scale_factor_ppm_per_c, scale_factor_ppm_per_c2{}",
+                                where, k, is_gyro ? ", bias_counts_per_c_per_s" : " (the dT/dt term is the gyros')"));
+      if (!it->is_array() || it->size() != 3)
+        throw Error(fmt::format("{}.{}: expected 3 numbers (x, y, z)", where, k));
+      for (std::size_t i = 0; i < 3; ++i) {
+        const nlohmann::json& x = (*it)[i];
+        if (!x.is_number() || !std::isfinite(x.get<double>()))
+          throw Error(fmt::format("{}.{}[{}]: expected a finite number", where, k, i));
+        (*v)(static_cast<int>(i)) = x.get<double>();
+      }
+    }
+  }
+}
+
+ImuPreset LoadImuPresetFile(const std::string& file) {
+  ImuPreset p;
+  const std::string text = ReadFile(file);
+  p.truth = ImuModelFromJsonText(text, file);
+  p.nominal = p.truth;
+  if (p.truth.name.empty()) p.truth.name = p.nominal.name = std::filesystem::path(file).stem().string();
+  ImuThermalFromJsonText(text, file, &p.gyro_thermal, &p.accel_thermal);
+  return p;
+}
 
 ImuPreset MakeImuPreset(const std::string& name, std::uint64_t seed) {
   if (name == "paper-fog") {

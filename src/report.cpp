@@ -247,6 +247,60 @@ void ResidualCharts(const TriadCalibration& t, const std::string& who, std::vect
   }
 }
 
+// Per triad, the bias (less b0, counts) and the scale factor (ppm from k0) against
+// temperature over the calibrated range: the fitted curve (at dT/dt = 0) with its
+// 1-sigma band per axis, and each session's value with its 1-sigma (less the fitted
+// dT/dt term of a ramp group, so that it compares with the curve).
+void ThermalCharts(const ThermalModel& m, const std::string& who, std::vector<Chart>* charts) {
+  constexpr int kGrid = 41;
+  std::vector<double> x;
+  for (int k = 0; k < kGrid; ++k) x.push_back(m.min_c + (m.max_c - m.min_c) * k / (kGrid - 1));
+  for (const auto& p : m.points) x.push_back(p.temperature_c);
+  std::sort(x.begin(), x.end());
+  for (const auto* th : {&m.gyro, &m.accel}) {
+    if (!*th) continue;
+    const Sensor sensor = (*th)->sensor;
+    for (bool bias : {true, false}) {
+      Chart c("thermal",
+              fmt::format("{}: {} {} against temperature", who, Name(sensor), bias ? "bias less b0" : "scale factor"),
+              "temperature (deg C)", bias ? "B(T) - b0 (counts)" : "K(T)/k0 - 1 (ppm)");
+      c.X(x);
+      json bands = json::array(), errors = json::array();
+      for (int i = 0; i < 3; ++i) {
+        const ThermalAxis& a = (*th)->axes[static_cast<std::size_t>(i)];
+        const ThermalPolynomial& poly = bias ? a.bias : a.scale_factor;
+        const double c0 = poly.coefficients(0), unit = bias ? 1.0 : 1e6 / c0;
+        std::vector<double> curve, hi, lo, pts(x.size(), kNaN), pts_sd(x.size(), kNaN);
+        for (double t : x) {
+          const double v = (poly.Value(t - m.reference_c) - c0) * unit, sd = poly.ValueSd(t - m.reference_c) * std::abs(unit);
+          curve.push_back(v);
+          hi.push_back(v + sd);
+          lo.push_back(v - sd);
+        }
+        for (const auto& p : m.points) {
+          const auto& tp = sensor == Sensor::kGyro ? p.gyro : p.accel;
+          if (!tp) continue;
+          const std::size_t j = static_cast<std::size_t>(std::find(x.begin(), x.end(), p.temperature_c) - x.begin());
+          const double rate = poly.rate_term ? poly.coefficients(poly.order + 1) * p.rate_c_per_s : 0.0;
+          pts[j] = ((bias ? tp->bias(i) : tp->scale_factor(i)) - rate - c0) * unit;
+          pts_sd[j] = (bias ? tp->bias_sd(i) : tp->scale_factor_sd(i)) * std::abs(unit);
+        }
+        const char* axis = i == 0 ? "x" : i == 1 ? "y" : "z";
+        c.Series(fmt::format("{} +1 sigma", axis), kAxisColor[i], "band", hi);
+        c.Series(fmt::format("{} -1 sigma", axis), kAxisColor[i], "band", lo);
+        c.Series(fmt::format("{} fit", axis), kAxisColor[i], "line", curve);
+        c.Series(fmt::format("{} sessions", axis), kAxisColor[i], "points", pts);
+        bands.push_back(json::array({4 * i + 1, 4 * i + 2}));
+        for (int k = 0; k < 3; ++k) errors.push_back(Chart::Array(std::vector<double>(x.size(), kNaN)));
+        errors.push_back(Chart::Array(pts_sd));
+      }
+      c.j["bands"] = bands;
+      c.j["errors"] = errors;
+      charts->push_back(c);
+    }
+  }
+}
+
 void EstimateCharts(const Comparison& cmp, std::vector<Chart>* charts) {
   for (Sensor s : {Sensor::kGyro, Sensor::kAccel}) {
     std::vector<const ComparisonChannel*> chs;
@@ -630,6 +684,8 @@ std::string ReportHtml(const ReportInput& in, const ReportOptions& o, ReportStat
     }
   }
   if (!in.allan_json.empty()) AllanCharts(in.allan_json, in.allan_source.empty() ? "allan" : in.allan_source, &charts);
+  for (std::size_t i = 0; i < in.thermal.size() && i < in.results.size(); ++i)
+    if (in.thermal[i]) ThermalCharts(*in.thermal[i], labels[i], &charts);
 
   // Verdict: failures first, then convergence, then agreement with truth or with the first result.
   std::vector<std::string> bad;
@@ -792,6 +848,10 @@ std::string ReportHtml(const ReportInput& in, const ReportOptions& o, ReportStat
   h += Chart2Html(charts, "recording", "Recordings",
                   "<p class=\"note\">Outputs converted with the session's nominal scale factor and bias. Green: "
                   "commanded static positions; orange: constant-rate rotations.</p>\n");
+  h += Chart2Html(charts, "thermal", "Temperature terms",
+                  "<p class=\"note\">The fitted bias (less b0) and scale factor (ppm from k0) of each axis over the "
+                  "calibrated range, with its 1-sigma band; points: each session's (or ramp group's) calibration at "
+                  "its mean temperature with its 1-sigma, less the fitted dT/dt term.</p>\n");
   h += Chart2Html(charts, "allan", "Allan deviation" + (in.allan_source.empty() ? "" : " (" + in.allan_source + ")"),
                   "<p class=\"note\">Overlapping Allan deviation with its confidence bounds (grey band) and the "
                   "fitted IEEE 952 noise terms (dashed), log-log.</p>\n");

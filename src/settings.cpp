@@ -25,7 +25,9 @@ const std::vector<std::string> kCalibrateKeys = {
 const std::vector<std::string> kSimulationKeys = {
     "procedure", "imu",     "seed",   "latitude_deg",    "height_m", "gravity_mps2", "dwell_s",     "rate_hz",
     "placement_error_deg", "turn_rate_deg_s", "turns", "output", "temperature", "slew_rate_deg_s", "min_slew_s",
-    "spin_up_s"};
+    "spin_up_s", "temperature_profile", "temperature_c", "ramp_c_per_min"};
+const std::vector<std::string> kThermalKeys = {"bias_order", "scale_factor_order", "rate_term", "reference_c",
+                                               "margin_c", "group_positions", "temperature_column"};
 
 std::string Prefix(const std::string& where) { return where.empty() ? "" : where + ": "; }
 
@@ -118,6 +120,7 @@ bool IsIn(const std::vector<std::string>& names, const std::string& s) {
 std::vector<std::string> ReaderSettingNames() { return kReaderKeys; }
 std::vector<std::string> CalibrateSettingNames() { return kCalibrateKeys; }
 std::vector<std::string> SimulationSettingNames() { return kSimulationKeys; }
+std::vector<std::string> ThermalSettingNames() { return kThermalKeys; }
 
 void ApplyReaderSettings(const std::string& json_object, const std::string& where, ReaderOptions* o) {
   const json j = ParseObject(json_object, where, "reader");
@@ -206,14 +209,30 @@ Procedure SimulationSpec::ResolveProcedure() const {
 
 ImuPreset SimulationSpec::ResolveImu() const {
   namespace fs = std::filesystem;
-  ImuPreset p;
-  if (fs::exists(imu) && !fs::is_directory(imu)) {
-    p.truth = LoadImuModel(imu);
-    p.nominal = p.truth;
-    if (p.truth.name.empty()) p.truth.name = p.nominal.name = fs::path(imu).stem().string();
-    return p;
-  }
+  if (fs::exists(imu) && !fs::is_directory(imu)) return LoadImuPresetFile(imu);
   return MakeImuPreset(imu, options.seed);
+}
+
+void ApplyThermalSettings(const std::string& json_object, const std::string& where, ThermalOptions* o) {
+  const json j = ParseObject(json_object, where, "thermal");
+  CheckKeys(j, kThermalKeys, where, "thermal");
+  const Fields f{j, where};
+  // An order: 0, 1, 2 or "auto" (the CLI's words).
+  const auto order = [&](const char* key, int* out) {
+    const json* v = f.Get(key);
+    if (!v) return;
+    if (v->is_string() && v->get<std::string>() == "auto") *out = -1;
+    else if (v->is_number_integer()) *out = v->get<int>();
+    else f.Bad(key, "0, 1, 2 or \"auto\"", *v);
+  };
+  order("bias_order", &o->bias_order);
+  order("scale_factor_order", &o->scale_factor_order);
+  f.Flag("rate_term", &o->gyro_rate_term);
+  f.Number("reference_c", "deg C", &o->reference_c);
+  f.Number("margin_c", "deg C", &o->extrapolation_margin_c);
+  f.Integer("group_positions", &o->group_positions);
+  f.Word("temperature_column", &o->temperature_column);
+  if (const std::string e = o->Validate(); !e.empty()) throw UsageError(e);
 }
 
 void ApplySimulationSettings(const std::string& json_object, const std::string& where, SimulationSpec* s,
@@ -239,6 +258,9 @@ void ApplySimulationSettings(const std::string& json_object, const std::string& 
   f.Number("slew_rate_deg_s", "deg/s", &s->options.slew_rate_deg_s);
   f.Number("min_slew_s", "s", &s->options.min_slew_s);
   f.Number("spin_up_s", "s", &s->options.spin_up_s);
+  if (f.Word("temperature_profile", &w)) s->options.temperature_profile = ParseTemperatureProfile(w);
+  f.Number("temperature_c", "deg C", &s->options.temperature_c);
+  f.Number("ramp_c_per_min", "deg C per min", &s->options.ramp_c_per_min);
   if (const std::string e = s->options.Validate(); !e.empty()) throw UsageError(e);
   if (!(std::abs(s->latitude_deg) <= 90))
     throw UsageError(fmt::format("invalid option: latitude = {} (deg); expected -90 to 90", s->latitude_deg));

@@ -383,15 +383,16 @@ const char* ToString(TemperatureProfile p) {
     case TemperatureProfile::kConstant: return "constant";
     case TemperatureProfile::kSoak: return "soak";
     case TemperatureProfile::kRamp: return "ramp";
+    case TemperatureProfile::kCycle: return "cycle";
   }
   return "?";
 }
 
 TemperatureProfile ParseTemperatureProfile(const std::string& w) {
   for (auto p : {TemperatureProfile::kNone, TemperatureProfile::kConstant, TemperatureProfile::kSoak,
-                 TemperatureProfile::kRamp})
+                 TemperatureProfile::kRamp, TemperatureProfile::kCycle})
     if (w == ToString(p)) return p;
-  throw UsageError(fmt::format("unknown temperature profile \"{}\"; expected none, constant, soak or ramp", w));
+  throw UsageError(fmt::format("unknown temperature profile \"{}\"; expected none, constant, soak, ramp or cycle", w));
 }
 
 std::string SimulationOptions::Validate() const {
@@ -440,7 +441,9 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
   tr.gyro_thermal = imu.gyro_thermal;
   tr.accel_thermal = imu.accel_thermal;
   const bool thermal = opt.temperature_profile != TemperatureProfile::kNone;
-  const double ramp_c_per_s = opt.temperature_profile == TemperatureProfile::kRamp ? opt.ramp_c_per_min / 60.0 : 0.0;
+  const bool cycle = opt.temperature_profile == TemperatureProfile::kCycle;
+  const double ramp_c_per_s =
+      opt.temperature_profile == TemperatureProfile::kRamp || cycle ? opt.ramp_c_per_min / 60.0 : 0.0;
   double temp_sum = 0;
   tr.temperature_min_c = tr.temperature_max_c = thermal ? opt.temperature_c : 0.0;
 
@@ -581,10 +584,14 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
     }
     Eigen::Vector3d out[2] = {exact[0], exact[1]};
     // The true temperature at the sample (increments: the middle of its interval).
-    const double temp_true = opt.temperature_c + ramp_c_per_s * (increments ? tk + 0.5 * dt : tk);
+    // A cycle turns back at the middle of the session (its rate changes sign there).
+    const double t_temp = increments ? tk + 0.5 * dt : tk;
+    const bool down = cycle && t_temp > 0.5 * t_end;
+    const double rate_k = down ? -ramp_c_per_s : ramp_c_per_s;
+    const double temp_true = opt.temperature_c + ramp_c_per_s * (down ? t_end - t_temp : t_temp);
     if (thermal) {
-      out[0] = imu.gyro_thermal.Apply(out[0], imu.truth.gyro.bias, temp_true, ramp_c_per_s);
-      out[1] = imu.accel_thermal.Apply(out[1], imu.truth.accel.bias, temp_true, ramp_c_per_s);
+      out[0] = imu.gyro_thermal.Apply(out[0], imu.truth.gyro.bias, temp_true, rate_k);
+      out[1] = imu.accel_thermal.Apply(out[1], imu.truth.accel.bias, temp_true, rate_k);
       temp_sum += temp_true;
       tr.temperature_min_c = std::min(tr.temperature_min_c, temp_true);
       tr.temperature_max_c = std::max(tr.temperature_max_c, temp_true);
@@ -592,7 +599,7 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
         for (int i = 0; i < 3; ++i) {  // what the thermal terms add to the bias there (counts)
           const double d = temp_true - imu.gyro_thermal.reference_c;
           thermal_bias_sum[i] += imu.gyro_thermal.bias_per_c(i) * d + imu.gyro_thermal.bias_per_c2(i) * d * d +
-                                 imu.gyro_thermal.bias_per_c_per_s(i) * ramp_c_per_s;
+                                 imu.gyro_thermal.bias_per_c_per_s(i) * rate_k;
           const double da = temp_true - imu.accel_thermal.reference_c;
           thermal_bias_sum[i + 3] += imu.accel_thermal.bias_per_c(i) * da + imu.accel_thermal.bias_per_c2(i) * da * da;
         }

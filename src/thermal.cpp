@@ -12,6 +12,7 @@
 #include "strapcal/session.hpp"
 #include "strapcal/statistics.hpp"
 #include "strapcal/units.hpp"
+#include <tuple>
 
 namespace strapcal {
 namespace {
@@ -170,6 +171,10 @@ std::string ThermalOptions::Validate() const {
   if (!(rate_window_s > 0) || !std::isfinite(rate_window_s))
     return fmt::format("invalid option: thermal rate window = {} (s); expected > 0", rate_window_s);
   if (temperature_column.empty()) return "invalid option: temperature column = \"\"; expected a header name";
+  if (group_positions < 0 || group_positions > 10000)
+    return fmt::format("invalid option: thermal group positions = {} (1); expected 0 (auto) to 10000", group_positions);
+  if (ramp_iterations < 0 || ramp_iterations > 10)
+    return fmt::format("invalid option: thermal ramp iterations = {} (1); expected 0 to 10", ramp_iterations);
   return "";
 }
 
@@ -400,6 +405,7 @@ ThermalResult FitThermal(const std::vector<ThermalSession>& sessions, const Ther
 ThermalResult CalibrateThermal(const std::vector<std::string>& inputs, const CalibrateOptions& copt,
                                const ThermalOptions& o, const Prior& prior, const ReaderOverride& reader) {
   if (const std::string e = o.Validate(); !e.empty()) throw UsageError(e);
+  if (inputs.size() == 1 && IsSessionInput(inputs)) return CalibrateThermalRamp(inputs[0], copt, o, prior, reader);
   if (inputs.size() < 2)
     throw Error(fmt::format("thermal design: {} input(s); --thermal fits across sessions at 2 temperatures at least "
                             "(give each session directory or recording)", inputs.size()));
@@ -423,6 +429,116 @@ ThermalResult CalibrateThermal(const std::vector<std::string>& inputs, const Cal
     sessions.push_back(std::move(s));
   }
   return FitThermal(sessions, o);
+}
+
+namespace {
+
+// The smallest period p of the positions' labels (orientation letters, else labels)
+// with at least 2 whole passes; 0 when there is none.
+int LabelPeriod(const std::vector<SessionPosition>& pos) {
+  const auto key = [&](std::size_t i) { return pos[i].orientation.empty() ? pos[i].label : pos[i].orientation; };
+  for (std::size_t p = 1; 2 * p <= pos.size(); ++p) {
+    bool ok = true;
+    for (std::size_t i = 0; ok && i + p < pos.size(); ++i) ok = key(i) == key(i + p) && !key(i).empty();
+    if (ok) return static_cast<int>(p);
+  }
+  return 0;
+}
+
+}  // namespace
+
+ThermalResult CalibrateThermalRamp(const std::string& in, const CalibrateOptions& copt, const ThermalOptions& o,
+                                   const Prior& prior, const ReaderOverride& reader) {
+  if (const std::string e = o.Validate(); !e.empty()) throw UsageError(e);
+  if (const std::string e = copt.Validate(); !e.empty()) throw UsageError(e);
+  Session session = LoadSession(in);
+  const std::vector<std::string> files = SessionRecordingFiles(in, session);
+  ReaderOptions ro = SessionReaderOptions(session);
+  if (reader) ro = reader(ro);
+  if (files.size() != 1)
+    throw Error(fmt::format("{}: a thermal calibration reads the temperature column of a table; the recording is "
+                            "{} files (the imu_tk pair has none)", in, files.size()));
+  const Recording rec = ReadRecording(files, ro);
+  const TemperatureSeries ts = ReadTemperatureColumn(files[0], ro, o.temperature_column);
+  if (ts.temp_c.size() != rec.size())
+    throw Error(fmt::format("{}: {} temperatures for {} samples: each sample needs its temperature (a thermal "
+                            "calibration cannot skip bad lines)", files[0], ts.temp_c.size(), rec.size()));
+  std::vector<SessionPosition> pos = session.positions;
+  for (auto& p : pos) std::tie(p.start_s, p.end_s) = WindowTimes(rec, p);
+  std::stable_sort(pos.begin(), pos.end(), [](const auto& a, const auto& b) { return a.start_s < b.start_s; });
+  const int g = o.group_positions > 0 ? o.group_positions : LabelPeriod(pos);
+  if (g == 0)
+    throw Error(fmt::format("{}: one session with --thermal: its {} positions are calibrated in groups at their "
+                            "temperatures, but their labels do not repeat (no pass of the procedure to group by): "
+                            "give --thermal-group-positions N (positions per group)", in, pos.size()));
+  const std::size_t n_groups = pos.size() / static_cast<std::size_t>(g);
+  if (n_groups < 2)
+    throw Error(fmt::format("thermal design: one session of {} positions in groups of {}: {} group(s); a thermal fit "
+                            "needs 2 temperatures at least: record more passes, or give a smaller "
+                            "--thermal-group-positions", pos.size(), g, n_groups));
+  // Group k: positions [k g, (k + 1) g), the last one taking the remainder; its sample span.
+  struct Group {
+    std::vector<SessionPosition> positions;
+    std::size_t i0 = 0, i1 = 0;  // samples [i0, i1) from its first window's start to its last window's end
+    ThermalSession s;
+  };
+  std::vector<Group> groups(n_groups);
+  for (std::size_t k = 0; k < pos.size(); ++k) groups[std::min(k / static_cast<std::size_t>(g), n_groups - 1)].positions.push_back(pos[k]);
+  for (Group& gr : groups) {
+    gr.i0 = rec.LowerIndex(gr.positions.front().start_s);
+    gr.i1 = rec.LowerIndex(gr.positions.back().end_s);
+    TemperatureSeries sub;
+    for (const auto& p : gr.positions)
+      for (std::size_t i = rec.LowerIndex(p.start_s); i < rec.size() && rec.t[i] <= p.end_s; ++i) {
+        sub.t_s.push_back(ts.t_s[i]);
+        sub.temp_c.push_back(ts.temp_c[i]);
+      }
+    if (sub.temp_c.empty()) throw Error(fmt::format("{}: the positions {} to {} hold no samples", in, gr.positions.front().label, gr.positions.back().label));
+    gr.s.source = fmt::format("{} positions {} ({:.0f} s) to {} ({:.0f} s)", in, gr.positions.front().label,
+                              gr.positions.front().start_s, gr.positions.back().label, gr.positions.back().start_s);
+    MeasureTemperature(sub, &gr.s);
+  }
+  // Calibrates every group from `r` and fits across them.
+  const auto fit = [&](const Recording& r) {
+    std::vector<ThermalSession> sessions;
+    for (Group& gr : groups) {
+      Session sub = session;
+      sub.positions = gr.positions;
+      sub.rotations.clear();
+      for (const auto& rot : session.rotations) {
+        const auto [a, b] = WindowTimes(r, rot);
+        if (a >= gr.positions.front().start_s && b <= gr.positions.back().end_s) sub.rotations.push_back(rot);
+      }
+      gr.s.calibration = Calibrate(sub, r, copt, prior);
+      gr.s.calibration.source = gr.s.source;
+      sessions.push_back(gr.s);
+    }
+    return FitThermal(sessions, o);
+  };
+  ThermalResult res = fit(rec);
+  for (int it = 0; it < o.ramp_iterations && res.converged(); ++it) {
+    // Every sample of a group brought to the group's temperature by the fit so far.
+    std::vector<Eigen::Vector3d> gy(rec.gyro.begin(), rec.gyro.end()), ac(rec.accel.begin(), rec.accel.end());
+    for (const Group& gr : groups) {
+      const double dg = gr.s.temperature_c - res.model.reference_c, rate = gr.s.rate_c_per_s;
+      for (auto [th, y] : {std::pair{&res.model.gyro, &gy}, std::pair{&res.model.accel, &ac}}) {
+        if (!*th) continue;
+        for (std::size_t i = gr.i0; i < gr.i1; ++i) {
+          const double d = ts.temp_c[i] - res.model.reference_c;
+          for (int a = 0; a < 3; ++a) {
+            const ThermalAxis& ax = (*th)->axes[static_cast<std::size_t>(a)];
+            (*y)[i](a) = ((*y)[i](a) - ax.bias.Value(d, rate)) * ax.scale_factor.Value(dg) / ax.scale_factor.Value(d) +
+                         ax.bias.Value(dg, rate);
+          }
+        }
+      }
+    }
+    Recording corrected = rec;
+    corrected.gyro = std::move(gy);
+    corrected.accel = std::move(ac);
+    res = fit(corrected);
+  }
+  return res;
 }
 
 // ---- reports
@@ -563,9 +679,18 @@ std::string ToJson(const ThermalResult& r) {
                 {"scale_factor", "counts per unit, counts per unit per deg C, per deg C^2"},
                 {"ppm_per_c_k", "ppm per deg C, ppm per deg C^2"}};
   nlohmann::json ss = nlohmann::json::array();
-  for (const auto& s : r.sessions)
-    ss.push_back({{"source", s.source}, {"temperature_c", s.temperature_c}, {"temperature_sd_c", s.temperature_sd_c},
-                  {"min_c", s.min_c}, {"max_c", s.max_c}, {"rate_c_per_s", s.rate_c_per_s}});
+  const auto vec = [](const Eigen::Vector3d& v) { return std::vector<double>{v(0), v(1), v(2)}; };
+  for (const auto& s : r.sessions) {
+    nlohmann::json e = {{"source", s.source}, {"temperature_c", s.temperature_c}, {"temperature_sd_c", s.temperature_sd_c},
+                        {"min_c", s.min_c}, {"max_c", s.max_c}, {"rate_c_per_s", s.rate_c_per_s}};
+    // What the fit saw of this session (the report plots it against the curve).
+    for (const auto* c : {&s.calibration.gyro, &s.calibration.accel})
+      if (*c && ((**c).sensor == Sensor::kGyro ? m.gyro : m.accel))
+        e[ToString((**c).sensor)] = {{"bias", vec((**c).bias)}, {"bias_sd", vec((**c).bias_sd)},
+                                     {"scale_factor", vec((**c).scale_factor)},
+                                     {"scale_factor_sd", vec((**c).scale_factor_sd)}};
+    ss.push_back(e);
+  }
   t["sessions"] = ss;
   for (const auto* tt : {&m.gyro, &m.accel}) {
     if (!*tt) continue;
@@ -618,6 +743,29 @@ std::optional<ThermalModel> ThermalModelFromJsonText(const std::string& text, co
     (s == Sensor::kGyro ? m.gyro : m.accel) = th;
   }
   if (!m.gyro && !m.accel) Bad(file, "thermal", "holds neither \"gyro\" nor \"accel\" terms");
+  if (t.contains("sessions") && t["sessions"].is_array())
+    for (std::size_t k = 0; k < t["sessions"].size(); ++k) {
+      const nlohmann::json& e = t["sessions"][k];
+      const std::string p = fmt::format("thermal.sessions[{}].", k);
+      if (!e.is_object()) Bad(file, p.substr(0, p.size() - 1), "expected an object");
+      ThermalPoint pt;
+      pt.temperature_c = Num(e, "temperature_c", file, p);
+      if (e.contains("rate_c_per_s")) pt.rate_c_per_s = Num(e, "rate_c_per_s", file, p);
+      for (Sensor sn : {Sensor::kGyro, Sensor::kAccel}) {
+        const std::string name = ToString(sn);
+        if (!e.contains(name)) continue;
+        ThermalPoint::Triad tr;
+        for (auto [key, v] : {std::pair{"bias", &tr.bias}, std::pair{"bias_sd", &tr.bias_sd},
+                              std::pair{"scale_factor", &tr.scale_factor}, std::pair{"scale_factor_sd", &tr.scale_factor_sd}}) {
+          const nlohmann::json& a = e[name].contains(key) ? e[name][key] : nlohmann::json();
+          if (!a.is_array() || a.size() != 3 || !a[0].is_number() || !a[1].is_number() || !a[2].is_number())
+            Bad(file, p + name + "." + key, "expected 3 numbers");
+          for (std::size_t i = 0; i < 3; ++i) (*v)(static_cast<int>(i)) = a[i].get<double>();
+        }
+        (sn == Sensor::kGyro ? pt.gyro : pt.accel) = tr;
+      }
+      m.points.push_back(pt);
+    }
   return m;
 }
 

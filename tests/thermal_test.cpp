@@ -3,13 +3,17 @@
 #include "strapcal/thermal.hpp"
 
 #include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
 
 #include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
 
+#include "strapcal/batch.hpp"
 #include "strapcal/calibrate.hpp"
+#include "strapcal/report.hpp"
+#include "strapcal/settings.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/procedure.hpp"
 #include "strapcal/simulator.hpp"
@@ -325,6 +329,273 @@ TEST(Thermal, ARampProfileRisesAtItsRateInTheTemperatureColumn) {
   EXPECT_DOUBLE_EQ(truth.temperature_min_c, 10.0);
   EXPECT_NEAR(truth.temperature_max_c, 10.0 + s.t_s.back() / 60, 1.0 / 60 / o.rate_hz);
   EXPECT_EQ(truth.temperature_profile, TemperatureProfile::kRamp);
+}
+
+// ---- one session on a temperature cycle (CalibrateThermalRamp)
+
+// best6 repeated `passes` times: one recording whose rests come back to each attitude once a pass.
+Procedure RepeatedBest6(int passes) {
+  const Procedure one = ResolveProcedure("best6", kLatitude);
+  Procedure p;
+  p.name = "best6x" + std::to_string(passes);
+  for (int k = 0; k < passes; ++k) p.steps.insert(p.steps.end(), one.steps.begin(), one.steps.end());
+  return p;
+}
+
+// One session of unit `unit_seed` (nav-fog) on a cycle from -20 deg C up to about 60 and back:
+// 8 passes of best6 (60 s rests at 25 Hz), 4 rising and 4 falling.
+std::string CycleSession(const std::string& dir, std::uint64_t unit_seed, std::uint64_t seed, SimulationTruth* truth) {
+  SimulationOptions o;
+  o.seed = seed;
+  o.dwell_s = 60;
+  o.rate_hz = 25;
+  o.temperature_profile = TemperatureProfile::kCycle;
+  o.temperature_c = -20;
+  o.ramp_c_per_min = 2.5;
+  SimulateToDirectory(MakeImuPreset("nav-fog", unit_seed), RepeatedBest6(8), Site::At(kLatitude, 220), o, dir, truth);
+  return dir;
+}
+
+struct CycleFit {
+  ThermalResult fit;
+  SimulationTruth truth;
+  std::string dir;
+};
+
+CycleFit FitCycle(std::uint64_t unit_seed, const std::string& name, bool rate_term) {
+  CycleFit c;
+  c.dir = CycleSession(test::TempDir(name), unit_seed, 7 * unit_seed + 1, &c.truth);
+  ThermalOptions t;
+  t.bias_order = 2;
+  t.scale_factor_order = 2;
+  t.gyro_rate_term = rate_term;
+  t.reference_c = c.truth.gyro_thermal.reference_c;
+  c.fit = CalibrateThermal({c.dir}, NormLm(), t);
+  return c;
+}
+
+const std::vector<std::uint64_t> kCycleUnits = {3, 11};
+
+TEST(Thermal, RecoversTheCoefficientsAndTheGyroRateTermFromOneSessionOnATemperatureCycle) {
+  // Per unit: 2 triads x 3 axes x (b0, b1, b2, k0, k1, k2), and the 3 gyro dT/dt terms.
+  const double bound = test::SigmaBound(static_cast<int>(kCycleUnits.size()) * (36 + 3));
+  for (std::uint64_t unit : kCycleUnits) {
+    const CycleFit c = FitCycle(unit, "thermal_cycle_" + std::to_string(unit), true);
+    ASSERT_TRUE(c.fit.converged()) << c.fit.message;
+    ASSERT_TRUE(c.fit.model.gyro && c.fit.model.accel);
+    EXPECT_EQ(c.fit.sessions.size(), 8u);
+    std::printf("thermal cycle unit %llu: %.1f to %.1f deg C, groups %.1f to %.1f deg C\n",
+                static_cast<unsigned long long>(unit), c.truth.temperature_min_c, c.truth.temperature_max_c,
+                c.fit.model.min_c, c.fit.model.max_c);
+    for (const TriadThermal* th : {&*c.fit.model.gyro, &*c.fit.model.accel}) {
+      const TriadModel& m = c.truth.imu.triad(th->sensor);
+      const TriadThermalTruth& tt = th->sensor == Sensor::kGyro ? c.truth.gyro_thermal : c.truth.accel_thermal;
+      for (int i = 0; i < 3; ++i) {
+        const ThermalAxis& a = th->axes[static_cast<std::size_t>(i)];
+        const Eigen::Vector3d tb = TruthBias(m, tt, i), tk = TruthScale(m, tt, i);
+        for (int k = 0; k < 3; ++k) {
+          const double zb = (a.bias.coefficients(k) - tb(k)) / a.bias.Sd()(k);
+          const double zk = (a.scale_factor.coefficients(k) - tk(k)) / a.scale_factor.Sd()(k);
+          EXPECT_LT(std::abs(zb), bound) << "unit " << unit << " " << ToString(th->sensor) << " axis " << i << " b" << k;
+          EXPECT_LT(std::abs(zk), bound) << "unit " << unit << " " << ToString(th->sensor) << " axis " << i << " k" << k;
+          std::printf("thermal cycle z unit %llu %s %d b%d %+.2f k%d %+.2f\n", static_cast<unsigned long long>(unit),
+                      ToString(th->sensor), i, k, zb, k, zk);
+        }
+        if (th->sensor == Sensor::kGyro) {
+          ASSERT_TRUE(a.bias.rate_term);
+          const double r = a.bias.coefficients(3), zr = (r - tt.bias_per_c_per_s(i)) / a.bias.Sd()(3);
+          EXPECT_LT(std::abs(zr), bound) << "unit " << unit << " gyro axis " << i << " dT/dt " << r << " truth "
+                                         << tt.bias_per_c_per_s(i);
+          std::printf("thermal cycle z unit %llu gyro %d r %+.2f (%.4g +- %.3g, truth %.4g counts/(degC/s))\n",
+                      static_cast<unsigned long long>(unit), i, zr, r, a.bias.Sd()(3), tt.bias_per_c_per_s(i));
+        }
+      }
+    }
+  }
+}
+
+TEST(Thermal, ACycleCalibrationPredictsAHeldOutSoakAndTheSameSessionWithoutThermalTermsDoesNot) {
+  // The fit from one cycle session against a soak session at 30 deg C calibrated alone; the
+  // same cycle session calibrated as one (no thermal terms) against the same soak.
+  const double bound = test::SigmaBound(static_cast<int>(kCycleUnits.size()) * 2 * 3 * 2);
+  double worst_without = 0;
+  for (std::uint64_t unit : kCycleUnits) {
+    const CycleFit c = FitCycle(unit, "thermal_cycle_held_" + std::to_string(unit), false);
+    ASSERT_TRUE(c.fit.converged()) << c.fit.message;
+    ASSERT_LT(c.fit.model.min_c, 30.0);
+    ASSERT_GT(c.fit.model.max_c, 30.0);
+    const std::string dir = SoakSession(test::TempDir("thermal_cycle_soak_" + std::to_string(unit)), unit,
+                                        100 * unit + 78, 30.0);
+    const CalibrationResult held = CalibrateSession(dir, NormLm());
+    ASSERT_EQ(held.status, CalibrationStatus::kConverged) << held.message;
+    const CalibrationResult whole = CalibrateSession(c.dir, NormLm());
+    ASSERT_EQ(whole.status, CalibrationStatus::kConverged) << whole.message;
+    const double d = 30.0 - c.fit.model.reference_c;
+    for (const TriadThermal* th : {&*c.fit.model.gyro, &*c.fit.model.accel}) {
+      const TriadCalibration& h = th->sensor == Sensor::kGyro ? *held.gyro : *held.accel;
+      const TriadCalibration& w = th->sensor == Sensor::kGyro ? *whole.gyro : *whole.accel;
+      for (int i = 0; i < 3; ++i) {
+        const ThermalAxis& a = th->axes[static_cast<std::size_t>(i)];
+        const double zb = (h.bias(i) - a.bias.Value(d)) / std::hypot(h.bias_sd(i), a.bias.ValueSd(d));
+        const double zk = (h.scale_factor(i) - a.scale_factor.Value(d)) / std::hypot(h.scale_factor_sd(i), a.scale_factor.ValueSd(d));
+        EXPECT_LT(std::abs(zb), bound) << "unit " << unit << " " << ToString(th->sensor) << " axis " << i << " bias";
+        EXPECT_LT(std::abs(zk), bound) << "unit " << unit << " " << ToString(th->sensor) << " axis " << i << " scale factor";
+        const double wb = (h.bias(i) - w.bias(i)) / std::hypot(h.bias_sd(i), w.bias_sd(i));
+        const double wk = (h.scale_factor(i) - w.scale_factor(i)) / std::hypot(h.scale_factor_sd(i), w.scale_factor_sd(i));
+        worst_without = std::max({worst_without, std::abs(wb), std::abs(wk)});
+        std::printf("thermal cycle held-out unit %llu %s %d: with terms z bias %+.2f sf %+.2f; without z bias %+.1f sf %+.1f\n",
+                    static_cast<unsigned long long>(unit), ToString(th->sensor), i, zb, zk, wb, wk);
+      }
+    }
+  }
+  EXPECT_GT(worst_without, bound);
+}
+
+TEST(Thermal, TheDesignCheckRefusesARampTooSlowForTheOrder) {
+  // 0.02 deg C per min: the 4 passes' temperatures lie within 1 deg C, one level for an order-1 fit.
+  const std::string dir = test::TempDir("thermal_slow_ramp");
+  SimulationOptions o;
+  o.seed = 9;
+  o.dwell_s = 20;
+  o.rate_hz = 10;
+  o.temperature_profile = TemperatureProfile::kRamp;
+  o.temperature_c = 20;
+  o.ramp_c_per_min = 0.02;
+  SimulateToDirectory(MakeImuPreset("nav-fog", 9), RepeatedBest6(4), Site::At(kLatitude, 220), o, dir, nullptr);
+  ThermalOptions t;
+  t.bias_order = 1;
+  const ThermalResult r = CalibrateThermal({dir}, NormLm(), t);
+  EXPECT_EQ(r.status, CalibrationStatus::kRefusedWeakDesign);
+  EXPECT_NE(r.message.find("bias of order 1 needs sessions at 2 temperatures at least 1 deg C apart; the 4 session(s) give 1"),
+            std::string::npos) << r.message;
+  // A constant ramp cannot see the gyro dT/dt term: every group has the same rate.
+  ThermalOptions rate;
+  rate.bias_order = 0;
+  rate.scale_factor_order = 0;
+  rate.gyro_rate_term = true;
+  const ThermalResult rr = CalibrateThermal({dir}, NormLm(), rate);
+  EXPECT_EQ(rr.status, CalibrationStatus::kRefusedWeakDesign);
+  EXPECT_NE(rr.message.find("dT/dt term needs sessions whose temperature rates differ"), std::string::npos) << rr.message;
+}
+
+// ---- thermal terms in an IMU file, a batch unit, the report
+
+std::string FileText(const std::string& f) {
+  std::stringstream ss;
+  ss << std::ifstream(f).rdbuf();
+  return ss.str();
+}
+
+TEST(Thermal, AnImuFileCarriesThermalTermsIntoTheSimulator) {
+  // truth.json of a soaked nav-fog unit read back as --imu: the same terms, and the same samples.
+  const std::string dir = test::TempDir("thermal_imu_file");
+  SoakSession(dir + "/preset", 5, 6, 40.0);
+  const ImuPreset preset = MakeImuPreset("nav-fog", 5);
+  const ImuPreset file = LoadImuPresetFile(dir + "/preset/truth.json");
+  for (auto [a, b] : {std::pair{&file.gyro_thermal, &preset.gyro_thermal}, std::pair{&file.accel_thermal, &preset.accel_thermal}}) {
+    EXPECT_EQ(a->reference_c, b->reference_c);
+    EXPECT_EQ(a->bias_per_c, b->bias_per_c);
+    EXPECT_EQ(a->bias_per_c2, b->bias_per_c2);
+    EXPECT_EQ(a->scale_factor_ppm_per_c, b->scale_factor_ppm_per_c);
+    EXPECT_EQ(a->scale_factor_ppm_per_c2, b->scale_factor_ppm_per_c2);
+    EXPECT_EQ(a->bias_per_c_per_s, b->bias_per_c_per_s);
+  }
+  EXPECT_TRUE(file.accel_thermal.any());
+  SimulationOptions o;
+  o.seed = 6;
+  o.dwell_s = 120;
+  o.rate_hz = 50;
+  o.temperature_profile = TemperatureProfile::kSoak;
+  o.temperature_c = 40.0;
+  SimulateToDirectory(file, ResolveProcedure("best6", kLatitude), Site::At(kLatitude, 220), o, dir + "/file", nullptr);
+  EXPECT_EQ(FileText(dir + "/file/imu.csv"), FileText(dir + "/preset/imu.csv"));
+  // Bad content is named with its field.
+  auto message = [](const std::string& text) {
+    try {
+      TriadThermalTruth g, a;
+      ImuThermalFromJsonText(text, "imu.json", &g, &a);
+    } catch (const Error& e) {
+      return std::string(e.what());
+    }
+    return std::string("no error");
+  };
+  EXPECT_EQ(message(R"({"accel": {"thermal": {"bias_counts_per_c_per_s": [1, 2, 3]}}})"),
+            "imu.json: accel.thermal: unknown key \"bias_counts_per_c_per_s\"; expected reference_c, bias_counts_per_c, "
+            "bias_counts_per_c2, scale_factor_ppm_per_c, scale_factor_ppm_per_c2 (the dT/dt term is the gyros')");
+  EXPECT_EQ(message(R"({"gyro": {"thermal": {"bias_counts_per_c": [1, 2]}}})"),
+            "imu.json: gyro.thermal.bias_counts_per_c: expected 3 numbers (x, y, z)");
+}
+
+// Three short soak sessions of one unit, for the batch and the report.
+std::vector<std::string> ThreeSoaks(const std::string& root) {
+  std::vector<std::string> dirs;
+  const ImuPreset imu = MakeImuPreset("nav-fog", 4);
+  for (int k = 0; k < 3; ++k) {
+    SimulationOptions o;
+    o.seed = 40 + static_cast<std::uint64_t>(k);
+    o.dwell_s = 30;
+    o.rate_hz = 20;
+    o.temperature_profile = TemperatureProfile::kSoak;
+    o.temperature_c = 20.0 * k;
+    dirs.push_back(root + "/s" + std::to_string(k));
+    SimulateToDirectory(imu, ResolveProcedure("best6", kLatitude), Site::At(kLatitude, 220), o, dirs.back(), nullptr);
+  }
+  return dirs;
+}
+
+TEST(Thermal, ABatchUnitWithThermalSettingsFitsItsSessionsAndWritesTheThermalFile) {
+  const std::string dir = test::TempDir("thermal_batch");
+  const std::vector<std::string> dirs = ThreeSoaks(dir);
+  nlohmann::json unit = {{"serial", "T-1"}, {"input", dirs}, {"calibrate", {{"method", "norm-lm"}}},
+                         {"thermal", {{"bias_order", 1}, {"scale_factor_order", "auto"}, {"margin_c", 3}}}};
+  nlohmann::json manifest = {{"format", "strapcal-batch"}, {"version", 1}, {"units", nlohmann::json::array({unit})}};
+  const Manifest m = ManifestFromJsonText(manifest.dump(), "manifest.json", dir);
+  ASSERT_EQ(m.units.size(), 1u);
+  ASSERT_TRUE(m.units[0].thermal);
+  EXPECT_EQ(m.units[0].thermal->bias_order, 1);
+  EXPECT_EQ(m.units[0].thermal->scale_factor_order, -1);
+  const BatchUnitResult u = CalibrateUnit(m.units[0], true);
+  ASSERT_EQ(u.verdict, UnitVerdict::kPass) << u.message;
+  const std::optional<ThermalModel> model = ThermalModelFromJsonText(u.result_json, "T-1.json");
+  ASSERT_TRUE(model);
+  EXPECT_EQ(model->extrapolation_margin_c, 3.0);
+  EXPECT_NEAR(model->min_c, 0.0, 0.01);
+  EXPECT_NEAR(model->max_c, 40.0, 0.01);
+  ASSERT_TRUE(model->accel);
+  EXPECT_EQ(model->accel->axes[0].bias.order, 1);
+  EXPECT_EQ(model->points.size(), 3u);
+  // An unknown thermal key refuses the manifest, naming the unit and the key.
+  unit["thermal"] = {{"order", 1}};
+  manifest["units"] = nlohmann::json::array({unit});
+  try {
+    ManifestFromJsonText(manifest.dump(), "manifest.json", dir);
+    ADD_FAILURE() << "no error";
+  } catch (const UsageError& e) {
+    EXPECT_NE(std::string(e.what()).find("units[0] (T-1).thermal: unknown thermal setting \"order\""), std::string::npos)
+        << e.what();
+  }
+}
+
+TEST(Thermal, TheReportChartsEachTermOverTheCalibratedRangeWithItsBandAndTheSessions) {
+  const std::string dir = test::TempDir("thermal_report");
+  ThermalOptions t;
+  t.bias_order = 1;
+  t.scale_factor_order = 1;
+  const ThermalResult r = CalibrateThermal(ThreeSoaks(dir), NormLm(), t);
+  ASSERT_TRUE(r.converged()) << r.message;
+  const std::string text = ToJson(r);
+  ReportInput in;
+  in.results.push_back(CalibrationFromJson(text, "t.json"));
+  in.thermal.push_back(ThermalModelFromJsonText(text, "t.json"));
+  ReportStats st, plain_st;
+  const std::string h = ReportHtml(in, {}, &st);
+  EXPECT_NE(h.find("<h2>Temperature terms</h2>"), std::string::npos);
+  for (const char* title : {"gyro bias less b0 against temperature", "gyro scale factor against temperature",
+                            "accelerometer bias less b0 against temperature", "accelerometer scale factor against temperature"})
+    EXPECT_NE(h.find(title), std::string::npos) << title;
+  in.thermal.clear();
+  ReportHtml(in, {}, &plain_st);
+  EXPECT_EQ(st.charts, plain_st.charts + 4);  // 2 triads x (bias, scale factor)
 }
 
 }  // namespace

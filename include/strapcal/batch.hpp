@@ -22,6 +22,7 @@
 #include <vector>
 
 #include "strapcal/calibrate.hpp"
+#include "strapcal/thermal.hpp"
 #include "strapcal/settings.hpp"
 
 namespace strapcal {
@@ -51,6 +52,8 @@ struct BatchUnit {
   std::string prior_file;             ///< factory values (LoadPrior), "" = the session's nominal values
   std::string prior_json;             ///< or inline (a prior's JSON text), "" = none
   BatchLimits limits;
+  /// "thermal": the inputs are the sessions of one thermal calibration (CalibrateThermal); nullopt = none.
+  std::optional<ThermalOptions> thermal;
   std::string fingerprint;            ///< of everything above but the limits: a changed unit is done again
 };
 

@@ -40,6 +40,17 @@ struct ImuPreset {
   TriadThermalTruth gyro_thermal, accel_thermal;
 };
 
+/// The temperature terms of an IMU parameter file (`simulate --imu FILE.json`, a batch
+/// unit's "imu", a truth.json): each triad object's optional "thermal" object, with the
+/// keys truth.json writes: "reference_c" (deg C), "bias_counts_per_c", "bias_counts_per_c2",
+/// "scale_factor_ppm_per_c", "scale_factor_ppm_per_c2" (3 numbers each, absent: 0) and,
+/// gyros only, "bias_counts_per_c_per_s". Sets `gyro` and `accel` (zero without it).
+/// Throws Error naming the file and the field: an unknown key, not 3 finite numbers.
+void ImuThermalFromJsonText(const std::string& text, const std::string& file, TriadThermalTruth* gyro,
+                            TriadThermalTruth* accel);
+/// An IMU parameter file as a preset: LoadImuModel for truth and nominal, and its thermal terms.
+ImuPreset LoadImuPresetFile(const std::string& file);
+
 /// Names: paper-fog, nav-fog, tactical-fog, mems.
 std::vector<std::string> ImuPresetNames();
 /// paper-fog: true K and B are the paper's Tables 1 and 2 (docs/theory.md §2.3),

@@ -20,6 +20,7 @@
 #include "strapcal/earth.hpp"
 #include "strapcal/reader.hpp"
 #include "strapcal/sensor_model.hpp"
+#include "strapcal/thermal.hpp"
 
 namespace strapcal {
 
@@ -34,6 +35,9 @@ struct ReportInput {
   std::string allan_source;                   ///< its file name, for the page
   std::vector<std::string> sessions;          ///< sessions (directory or session.json) whose recordings to plot
   CompareOptions compare;                     ///< bias repeatability between sessions (compare.hpp)
+  /// The thermal terms of each result (its file's "thermal" object; nullopt: none),
+  /// charted against temperature with their 1-sigma band and the sessions' points.
+  std::vector<std::optional<ThermalModel>> thermal;
 };
 
 struct ReportOptions {

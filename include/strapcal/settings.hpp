@@ -27,6 +27,7 @@
 #include "strapcal/procedure.hpp"
 #include "strapcal/reader.hpp"
 #include "strapcal/simulator.hpp"
+#include "strapcal/thermal.hpp"
 
 namespace strapcal {
 
@@ -51,6 +52,13 @@ void ApplyReaderSettings(const std::string& json_object, const std::string& wher
 void ApplyCalibrateSettings(const std::string& json_object, const std::string& where, CalibrateOptions* o,
                             const std::string& base_dir = "");
 
+/// Thermal settings (the flags of `calibrate --thermal`, thermal.hpp): bias_order,
+/// scale_factor_order (0, 1, 2 or "auto"), rate_term (--thermal-rate-term),
+/// reference_c (deg C), margin_c (deg C), group_positions (one ramp session),
+/// temperature_column. Validated (ThermalOptions::Validate).
+std::vector<std::string> ThermalSettingNames();
+void ApplyThermalSettings(const std::string& json_object, const std::string& where, ThermalOptions* o);
+
 /// Everything one simulation needs, as `strapcal simulate` resolves its flags.
 struct SimulationSpec {
   std::string procedure = "best6";  ///< preset name or JSON file
@@ -71,7 +79,8 @@ struct SimulationSpec {
 /// Simulation settings: procedure, imu, seed, latitude_deg, height_m,
 /// gravity_mps2, dwell_s, rate_hz, placement_error_deg, turn_rate_deg_s,
 /// turns, output ("rates", "increments"), temperature, and slew_rate_deg_s,
-/// min_slew_s, spin_up_s. Validated (SimulationOptions::Validate).
+/// min_slew_s, spin_up_s, temperature_profile ("none", "constant", "soak", "ramp",
+/// "cycle"), temperature_c (deg C), ramp_c_per_min (deg C per min). Validated (SimulationOptions::Validate).
 /// Relative file names of procedure and imu are taken from `base_dir`.
 void ApplySimulationSettings(const std::string& json_object, const std::string& where, SimulationSpec* s,
                              const std::string& base_dir = "");

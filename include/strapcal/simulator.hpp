@@ -48,8 +48,12 @@ enum class TemperatureProfile {
   kConstant,  ///< T = temperature_c throughout (an oven-stabilised unit)
   kSoak,      ///< T = temperature_c throughout: the unit soaked in a chamber at that temperature (one per session)
   kRamp,      ///< T = temperature_c + ramp_c_per_min * t / 60
+  /// Up and back: T = temperature_c + ramp_c_per_min * t / 60 to the middle of the
+  /// session, then down at the same rate (dT/dt changes sign: the one profile in which
+  /// a gyro's dT/dt term is separable from its bias in one session).
+  kCycle,
 };
-const char* ToString(TemperatureProfile p);  ///< "none", "constant", "soak", "ramp"
+const char* ToString(TemperatureProfile p);  ///< "none", "constant", "soak", "ramp", "cycle"
 /// Parses the words of ToString; throws UsageError naming them.
 TemperatureProfile ParseTemperatureProfile(const std::string& word);
 

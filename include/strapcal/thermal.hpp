@@ -89,6 +89,17 @@ struct TriadThermal {
   std::array<ThermalAxis, 3> axes;
 };
 
+/// One session's (or ramp group's) calibration as the fit saw it, for the report's chart.
+struct ThermalPoint {
+  struct Triad {
+    Eigen::Vector3d bias, bias_sd;                  ///< (counts)
+    Eigen::Vector3d scale_factor, scale_factor_sd;  ///< (counts per unit)
+  };
+  double temperature_c = 0;   ///< (deg C)
+  double rate_c_per_s = 0;    ///< (deg C/s)
+  std::optional<Triad> gyro, accel;
+};
+
 /// What `apply` needs: the terms, their reference and their valid range.
 struct ThermalModel {
   double reference_c = 25;     ///< T0 (deg C)
@@ -98,6 +109,8 @@ struct ThermalModel {
   /// Window of the dT/dt estimate in apply (s): a least-squares slope over the last this many seconds.
   double rate_window_s = 60;
   std::optional<TriadThermal> gyro, accel;
+  /// The sessions' calibrations the terms were fitted to (the file's thermal.sessions; empty when it has none).
+  std::vector<ThermalPoint> points;
   bool HasRateTerm() const;
 };
 
@@ -114,6 +127,13 @@ struct ThermalOptions {
   double extrapolation_margin_c = 5.0;  ///< --thermal-margin-c: written to the file (deg C)
   double rate_window_s = 60;      ///< written to the file: apply's dT/dt window (s)
   std::string temperature_column = kTemperatureColumn;  ///< --temperature-column
+  /// One session on a ramp: its rests are grouped in time order, this many per group
+  /// (--thermal-group-positions); 0 = the period of the positions' labels (one pass of
+  /// a repeated procedure).
+  int group_positions = 0;
+  /// One session on a ramp: how many times the groups are recalibrated with each sample
+  /// brought to its group's temperature by the fit before (1).
+  int ramp_iterations = 2;
   std::string Validate() const;   ///< empty when valid
 };
 
@@ -154,10 +174,24 @@ ThermalResult FitThermal(const std::vector<ThermalSession>& sessions, const Ther
 
 /// `strapcal calibrate INPUT... --thermal`: each input (a session directory or
 /// session.json, or a recording file) calibrated by CalibrateInput, its
-/// temperature from its recording's column, then FitThermal.
+/// temperature from its recording's column, then FitThermal. One input: CalibrateThermalRamp.
 ThermalResult CalibrateThermal(const std::vector<std::string>& inputs, const CalibrateOptions& calibrate,
                                const ThermalOptions& options, const Prior& prior = {},
                                const ReaderOverride& reader = {});
+
+/// One session whose temperature changes through its rests (a ramp, or a cycle up and
+/// back): its positions are grouped in time order (options.group_positions per group),
+/// each group calibrated as a session of its own at the mean temperature and the
+/// temperature rate of its rests, and the thermal terms fitted jointly across the
+/// groups by FitThermal with each group's 1-sigma. Within a group the temperature
+/// moves: the groups are then recalibrated ramp_iterations times with every sample
+/// brought to its group's temperature by the previous fit (y' = (y - B(T)) K(Tg)/K(T) +
+/// B(Tg)), so that each group holds one temperature. The design check applies to the
+/// groups' temperatures and rates. Throws Error when the input is not a session, when
+/// the groups cannot be formed (naming --thermal-group-positions).
+ThermalResult CalibrateThermalRamp(const std::string& input, const CalibrateOptions& calibrate,
+                                   const ThermalOptions& options, const Prior& prior = {},
+                                   const ReaderOverride& reader = {});
 
 /// The JSON of a thermal calibration: the "strapcal-calibration" file of
 /// `reference` with a "thermal" object (reference, range, margin, each term).

@@ -30,6 +30,7 @@ from ._strapcal import Error, Recording, Session, UsageError
 __all__ = [
     "Error", "UsageError", "CalibrationError", "Recording", "Session", "Simulation", "Result", "Detection",
     "Comparison", "BatchSummary", "simulate", "read", "detect", "calibrate", "allan", "compare", "calibrate_many",
+    "calibrate_thermal",
 ]
 __version__ = "0.1.0"
 
@@ -112,17 +113,28 @@ class Result:
     "failed-check", "failed".
     """
 
-    def __init__(self, native: Any):
+    def __init__(self, native: Any, thermal_json: Optional[str] = None, name: str = "result.json"):
         self._native = native
+        self._thermal_json = thermal_json  # the file's text when it has thermal terms
+        self._name = name
 
     @classmethod
     def load(cls, path: PathLike) -> "Result":
         """Reads a result file (``strapcal calibrate --out``)."""
-        return cls(_strapcal.Result.load(path))
+        native = _strapcal.Result.load(path)
+        with open(path, encoding="utf-8") as f:
+            text = f.read()
+        return cls(native, text if '"thermal"' in text else None, str(path))
 
     @classmethod
     def from_json(cls, text: str, name: str = "result.json") -> "Result":
-        return cls(_strapcal.Result.from_json(text, name))
+        return cls(_strapcal.Result.from_json(text, name), text if '"thermal"' in text else None, name)
+
+    @property
+    def thermal(self) -> Optional[dict]:
+        """The thermal terms (the file's "thermal" object: reference_c, valid_range_c, per triad and axis
+        bias and scale_factor polynomials in T - T0 with their sd), or None without them."""
+        return _json.loads(self._thermal_json)["thermal"] if self._thermal_json else None
 
     status = property(lambda self: self._native.status)
     converged = property(lambda self: self._native.converged)
@@ -141,7 +153,7 @@ class Result:
 
     def to_json(self) -> str:
         """The result file's text, byte for byte what ``strapcal calibrate --out`` writes."""
-        return self._native.to_json()
+        return self._thermal_json if self._thermal_json else self._native.to_json()
 
     def save(self, path: PathLike) -> None:
         """Writes the result file (strapcal-calibration JSON)."""
@@ -154,8 +166,15 @@ class Result:
         rms_norm_error (k,) rms of |u| - R over the positions (rad/s | m/s^2). None without that triad."""
         return self._native.trace(sensor)
 
-    def apply(self, samples: Any, sensor: Optional[str] = None, accel: Any = None):
+    def apply(self, samples: Any, sensor: Optional[str] = None, accel: Any = None, *, temp_c: Any = None,
+              t: Any = None, allow_extrapolation_c: Optional[float] = None):
         """Calibrated inputs of raw outputs, as ``strapcal apply`` writes them.
+
+        With thermal terms (a ``calibrate_thermal`` result), ``temp_c`` (n,) gives each sample's
+        temperature (deg C) and is required; ``t`` (s) each sample's time (a Recording's own by
+        default; needed with a dT/dt term). A temperature outside the calibrated range by more
+        than the file's margin (or ``allow_extrapolation_c``, deg C) raises Error before anything
+        is computed.
 
         ``samples``: a Recording or Simulation -> dict t (s), gyro (rad/s), accel (m/s^2)
         for the triads the result holds; or an (n, 3) array of one triad's outputs
@@ -166,6 +185,28 @@ class Result:
         """
         if isinstance(samples, Simulation):
             samples = samples.recording
+        if self._thermal_json is not None:
+            if temp_c is None:
+                raise UsageError("apply: the calibration has thermal terms: give each sample's temperature temp_c (deg C)")
+            if isinstance(samples, Recording):
+                g, a = _strapcal.thermal_correct(self._thermal_json, self._name, samples.t if t is None else t,
+                                                 temp_c, samples.gyro, samples.accel, allow_extrapolation_c)
+                w, f = self._native.apply_triads(g, a)
+                out = {"t": samples.t}
+                for s_, v in (("gyro", w), ("accel", f)):
+                    if getattr(self, s_) is not None and getattr(self, s_)["status"] == "converged":
+                        out[s_] = v
+                return out
+            if sensor not in ("gyro", "accel"):
+                raise UsageError("apply: give sensor=\"gyro\" or \"accel\" with an array of outputs")
+            g, a = _strapcal.thermal_correct(self._thermal_json, self._name, t, temp_c,
+                                             samples if sensor == "gyro" else None,
+                                             samples if sensor == "accel" else accel, allow_extrapolation_c)
+            if sensor == "gyro" and accel is not None:
+                return self._native.apply_triads(g, a)[0]
+            return self._native.apply_triad(sensor, g if sensor == "gyro" else a)
+        if temp_c is not None:
+            raise UsageError("apply: temp_c given, but the calibration has no thermal terms")
         if isinstance(samples, Recording):
             has = {s: getattr(self, s) is not None and getattr(self, s)["status"] == "converged"
                    for s in ("gyro", "accel")}
@@ -282,6 +323,29 @@ def calibrate(data: Any, session: Union[None, Session, PathLike] = None, prior: 
     if raise_on_failure and not r.converged:
         raise CalibrationError(r.message, r)
     return r
+
+
+def calibrate_thermal(inputs: Union[PathLike, Sequence[PathLike]], prior: Union[None, PathLike, dict] = None, *,
+                      method: str = "norm-lm", thermal: Optional[dict] = None, raise_on_failure: bool = True,
+                      **settings: Any) -> Result:
+    """Thermal calibration (``strapcal calibrate --thermal``, docs/thermal.md), returning a Result
+    with thermal terms (``.thermal``; apply it with ``temp_c``).
+
+    inputs: session directories (or recordings) at several temperatures, or one session whose
+    temperature changes through its rests (a ramp or a cycle: its rests calibrated in groups).
+    thermal: the --thermal-* flags by name: bias_order, scale_factor_order (0, 1, 2 or "auto"),
+    rate_term, reference_c (deg C), margin_c (deg C), group_positions, temperature_column.
+    settings: the calibrate flags by name, as for calibrate(). A fit that stops (a weak thermal
+    design names the term) raises Error with its message unless raise_on_failure=False (then None).
+    """
+    settings["method"] = method
+    paths = [inputs] if _is_path(inputs) else list(inputs)
+    status, message, text = _strapcal.calibrate_thermal(paths, prior, thermal or {}, **settings)
+    if status != "converged":
+        if raise_on_failure:
+            raise Error(f"thermal calibration {status}: {message}")
+        return None
+    return Result.from_json(text, "thermal.json")
 
 
 def allan(samples: Any, rate_hz: float, taus: str = "octave", unit: str = "rad/s",
