@@ -376,6 +376,27 @@ CycleFit FitCycle(std::uint64_t unit_seed, const std::string& name, bool rate_te
 
 const std::vector<std::uint64_t> kCycleUnits = {3, 11};
 
+// What b0 of a fit across one session's rests can recover: the turn-on bias plus the mean
+// drift over the session's dwells (truth's session_bias) less the mean thermal bias there,
+// computed from the truth's terms at each dwell sample's temperature and rate (counts).
+Eigen::Vector3d RecoverableB0(const CycleFit& c, Sensor sensor) {
+  const TriadThermalTruth& th = sensor == Sensor::kGyro ? c.truth.gyro_thermal : c.truth.accel_thermal;
+  const Session session = LoadSession(c.dir);
+  const TemperatureSeries ts = ReadTemperatureColumn(c.dir + "/imu.csv", ImuCsvReaderOptions());
+  const double t_end = ts.t_s.back() + (ts.t_s[1] - ts.t_s[0]), rate = 2.5 / 60;
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  long n = 0;
+  for (const auto& p : session.positions)
+    for (std::size_t i = 0; i < ts.t_s.size(); ++i) {
+      if (ts.t_s[i] < p.start_s || ts.t_s[i] >= p.end_s) continue;
+      const double d = ts.temp_c[i] - th.reference_c, r = ts.t_s[i] > 0.5 * t_end ? -rate : rate;
+      sum += th.bias_per_c * d + th.bias_per_c2 * d * d + th.bias_per_c_per_s * r;
+      ++n;
+    }
+  const Eigen::Vector3d& session_bias = sensor == Sensor::kGyro ? c.truth.gyro_session_bias : c.truth.accel_session_bias;
+  return session_bias - sum / static_cast<double>(n);
+}
+
 TEST(Thermal, RecoversTheCoefficientsAndTheGyroRateTermFromOneSessionOnATemperatureCycle) {
   // Per unit: 2 triads x 3 axes x (b0, b1, b2, k0, k1, k2), and the 3 gyro dT/dt terms.
   const double bound = test::SigmaBound(static_cast<int>(kCycleUnits.size()) * (36 + 3));
@@ -390,9 +411,12 @@ TEST(Thermal, RecoversTheCoefficientsAndTheGyroRateTermFromOneSessionOnATemperat
     for (const TriadThermal* th : {&*c.fit.model.gyro, &*c.fit.model.accel}) {
       const TriadModel& m = c.truth.imu.triad(th->sensor);
       const TriadThermalTruth& tt = th->sensor == Sensor::kGyro ? c.truth.gyro_thermal : c.truth.accel_thermal;
+      const Eigen::Vector3d b0 = RecoverableB0(c, th->sensor);
       for (int i = 0; i < 3; ++i) {
         const ThermalAxis& a = th->axes[static_cast<std::size_t>(i)];
-        const Eigen::Vector3d tb = TruthBias(m, tt, i), tk = TruthScale(m, tt, i);
+        Eigen::Vector3d tb = TruthBias(m, tt, i);
+        tb(0) = b0(i);  // one session: its drift is common to every group
+        const Eigen::Vector3d tk = TruthScale(m, tt, i);
         for (int k = 0; k < 3; ++k) {
           const double zb = (a.bias.coefficients(k) - tb(k)) / a.bias.Sd()(k);
           const double zk = (a.scale_factor.coefficients(k) - tk(k)) / a.scale_factor.Sd()(k);
@@ -415,22 +439,22 @@ TEST(Thermal, RecoversTheCoefficientsAndTheGyroRateTermFromOneSessionOnATemperat
 }
 
 TEST(Thermal, ACycleCalibrationPredictsAHeldOutSoakAndTheSameSessionWithoutThermalTermsDoesNot) {
-  // The fit from one cycle session against a soak session at 30 deg C calibrated alone; the
+  // The fit from one cycle session against a soak session at 40 deg C calibrated alone; the
   // same cycle session calibrated as one (no thermal terms) against the same soak.
   const double bound = test::SigmaBound(static_cast<int>(kCycleUnits.size()) * 2 * 3 * 2);
   double worst_without = 0;
   for (std::uint64_t unit : kCycleUnits) {
     const CycleFit c = FitCycle(unit, "thermal_cycle_held_" + std::to_string(unit), false);
     ASSERT_TRUE(c.fit.converged()) << c.fit.message;
-    ASSERT_LT(c.fit.model.min_c, 30.0);
-    ASSERT_GT(c.fit.model.max_c, 30.0);
+    ASSERT_LT(c.fit.model.min_c, 40.0);
+    ASSERT_GT(c.fit.model.max_c, 40.0);
     const std::string dir = SoakSession(test::TempDir("thermal_cycle_soak_" + std::to_string(unit)), unit,
-                                        100 * unit + 78, 30.0);
+                                        100 * unit + 78, 40.0);
     const CalibrationResult held = CalibrateSession(dir, NormLm());
     ASSERT_EQ(held.status, CalibrationStatus::kConverged) << held.message;
     const CalibrationResult whole = CalibrateSession(c.dir, NormLm());
     ASSERT_EQ(whole.status, CalibrationStatus::kConverged) << whole.message;
-    const double d = 30.0 - c.fit.model.reference_c;
+    const double d = 40.0 - c.fit.model.reference_c;
     for (const TriadThermal* th : {&*c.fit.model.gyro, &*c.fit.model.accel}) {
       const TriadCalibration& h = th->sensor == Sensor::kGyro ? *held.gyro : *held.accel;
       const TriadCalibration& w = th->sensor == Sensor::kGyro ? *whole.gyro : *whole.accel;

@@ -1,5 +1,6 @@
 """The Python module against simulated truth and against the CLI (docs/python.md)."""
 import json
+import os
 
 import numpy as np
 import pytest
@@ -191,3 +192,49 @@ def test_apply_subtracts_the_gyro_g_sensitivity_with_the_specific_force_of_the_s
     earth_rate = site["earth_rate_radps"]
     assert gf > 20 * earth_rate
     assert abs(np.linalg.norm(out["gyro"][sel].mean(axis=0)) - earth_rate) < 0.1 * gf
+
+
+def test_calibrate_thermal_equals_the_cli_file_and_apply_needs_each_samples_temperature(tmp_path, cli):
+    dirs = []
+    for k, temp in enumerate((0, 20, 40)):
+        d = tmp_path / f"s{k}"
+        rc, _, err = cli("simulate", "--procedure", "best6", "--imu", "nav-fog", "--unit-seed", "4", "--seed", 40 + k,
+                         "--dwell", "20", "--rate", "20", "--temperature-profile", "soak", "--temperature-c", temp,
+                         "-q", "--out", d)
+        assert rc == 0, err
+        dirs.append(str(d))
+    rc, _, err = cli("calibrate", *dirs, "--method", "norm-lm", "--thermal", "--thermal-bias-order", "1",
+                     "--thermal-scale-factor-order", "1", "-q", "--out", tmp_path / "t.json")
+    assert rc == 0, err
+    r = strapcal.calibrate_thermal(dirs, thermal={"bias_order": 1, "scale_factor_order": 1})
+    assert r.to_json() == (tmp_path / "t.json").read_text()
+    assert r.thermal["valid_range_c"][1] == pytest.approx(40, abs=0.01)
+    assert strapcal.Result.load(tmp_path / "t.json").thermal is not None
+    table = np.genfromtxt(os.path.join(dirs[1], "imu.csv"), delimiter=",", names=True)
+    gyro = np.column_stack([table["gx"], table["gy"], table["gz"]])
+    accel = np.column_stack([table["ax"], table["ay"], table["az"]])
+    with pytest.raises(strapcal.UsageError, match="give each sample's temperature temp_c"):
+        r.apply(accel, sensor="accel")
+    # At the reference temperature the thermal terms change nothing: the plain calibration's output.
+    t0 = r.thermal["reference_c"]
+    at_t0 = r.apply(accel, sensor="accel", temp_c=np.full(len(accel), t0))
+    no_thermal = json.loads(r.to_json())
+    del no_thermal["thermal"]
+    plain = strapcal.Result.from_json(json.dumps(no_thermal))
+    assert np.allclose(at_t0, plain.apply(accel, sensor="accel"), rtol=0, atol=1e-12)
+    # At each sample's temperature: the outputs brought to T0, y' = (y - B(T)) k0 / K(T) + b0 (docs/thermal.md).
+    temp = table["temp_c"]
+    corrected = accel.copy()
+    for i, axis in enumerate(r.thermal["accel"]):
+        b, k = axis["bias"]["coefficients"], axis["scale_factor"]["coefficients"]
+        d = temp - t0
+        corrected[:, i] = (accel[:, i] - (b[0] + b[1] * d)) * k[0] / (k[0] + k[1] * d) + b[0]
+    assert np.allclose(r.apply(accel, sensor="accel", temp_c=temp), plain.apply(corrected, sensor="accel"),
+                       rtol=1e-12, atol=1e-12)
+    # Outside the range by more than the margin: an error, nothing returned.
+    with pytest.raises(strapcal.Error, match="outside the calibrated range"):
+        r.apply(accel, sensor="accel", temp_c=np.full(len(accel), 80.0))
+    with pytest.raises(strapcal.Error, match="expected a finite temperature"):
+        r.apply(gyro, sensor="gyro", accel=accel, temp_c=np.full(len(accel), np.nan))
+    both = r.apply(gyro, sensor="gyro", accel=accel, temp_c=table["temp_c"])
+    assert both.shape == gyro.shape
