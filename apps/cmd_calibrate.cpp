@@ -37,6 +37,7 @@ struct Args {
   std::optional<double> thermal_reference_c;
   double thermal_margin_c = 5.0;
   std::string temperature_column = kTemperatureColumn;
+  std::vector<std::string> max_sigma;  // --max-sigma TERM=VALUE (sigma_target.hpp)
 };
 
 // --method systematic: each flag's value against its range and unit (exit 2
@@ -107,6 +108,7 @@ CalibrateOptions Options(const Args& a) {
     const CalibrationResult prev = LoadCalibration(a.accel_calibration);
     o.accel_calibration = UsableTriad(prev, Sensor::kAccel, a.accel_calibration, "--accel-calibration");
   }
+  for (const auto& m : a.max_sigma) o.max_sigma.push_back(ParseSigmaTarget(m));
   if (const std::string e = o.Validate(); !e.empty()) throw UsageError(e);
   return o;
 }
@@ -248,6 +250,13 @@ void AddCalibrate(CLI::App& app) {
                 "Solve a singular or weak design anyway (with a warning) instead of refusing it");
   cmd->add_flag("--keep-unconverged", a->keep_unconverged,
                 "Write the last iterate when a method does not converge (with a warning) instead of failing");
+  cmd->add_option("--max-sigma", a->max_sigma,
+                  "TERM=VALUE: the largest 1-sigma accepted for a term, else exit 1 naming the rests too short and "
+                  "the dwell they need; TERM accel_scale_ppm, accel_bias_ug, accel_misalignment_arcsec, "
+                  "gyro_scale_ppm, gyro_bias_degph, gyro_misalignment_arcsec (default: the widest factory tolerance, "
+                  "3 %, 100 mg, 10 deg/s, 2 deg; docs/sigma_target.md); repeat it, or separate terms by commas")
+      ->allow_extra_args(false)
+      ->delimiter(',');
   cmd->add_flag("--force", a->force, "Overwrite existing output files");
   cmd->add_flag("--brief", a->brief, "Print the one-line summary only");
   cmd->add_flag("--quiet,-q", a->quiet, "Print nothing on success");

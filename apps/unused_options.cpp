@@ -86,6 +86,7 @@ void RefuseUnusedCalibrateOptions(const CLI::App& cmd, const CalibrateOptions& o
     RefuseGiven(cmd, true, {"--position-noise", "--placement-error-deg", "--turn-heading-sd"},
                 "method systematic averages no positions and commands no attitudes: its noise comes from the prior's "
                 "noise figures");
+    RefuseGiven(cmd, true, {"--max-sigma"}, "method systematic checks each term against --max-sigma-ratio instead");
     return;
   }
   RefuseGiven(cmd, true, kSystematicFlags, fmt::format("it is an option of --method systematic, not of {}", method));
@@ -110,6 +111,8 @@ void RefuseUnusedCalibrateOptions(const CLI::App& cmd, const CalibrateOptions& o
                           gyro ? "calibrates the gyros without it here" : "calibrates no gyros here"));
   RefuseGiven(cmd, !ferraris && !maybe, {"--turn-heading-sd"},
               "it weighs the whole turns of the ferraris procedure (--procedure ferraris or auto)");
+  RefuseGiven(cmd, o.method == Method::kRate, {"--max-sigma"},
+              "the rate method's terms come from its turns, not its rests (sigma_target.hpp checks rest methods)");
 }
 
 }  // namespace strapcal::cli

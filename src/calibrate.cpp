@@ -16,6 +16,7 @@
 #include "strapcal/norm_calibration.hpp"
 #include "strapcal/position_mean.hpp"
 #include "strapcal/rate_table.hpp"
+#include "strapcal/time_offset.hpp"
 #include "enum_words.hpp"
 
 namespace strapcal {
@@ -281,10 +282,11 @@ bool AccelForGyro(Run& run, const std::vector<PositionMean>& means, const NormOp
 // when the latitude is known, its horizontal part in the weights: docs/theory.md
 // §9.6); the file's bias becomes the bias at zero specific force, since apply
 // subtracts G f itself, in bias_sd and in the covariance's B entries.
-void SetGSensitivity(const Run& run, TriadCalibration* gyro, const TriadCalibration& acc) {
+// What the fit of G knows from a fitted gyro map and the site (docs/theory.md §9.6).
+GSensitivityEarth EarthOf(const Run& run, const TriadCalibration* gyro) {
   GSensitivityEarth earth;
-  earth.gyro_map =
-      (Eigen::Matrix3d::Identity() + *gyro->misalignment).inverse() * gyro->scale_factor.cwiseInverse().asDiagonal();
+  const Eigen::Matrix3d e = gyro->misalignment.value_or(Eigen::Matrix3d::Zero());
+  earth.gyro_map = (Eigen::Matrix3d::Identity() + e).inverse() * gyro->scale_factor.cwiseInverse().asDiagonal();
   for (int i = 0; i < 3; ++i)
     for (int j = 0; j < 3; ++j)
       earth.gyro_map_relative_sd(i, j) = i == j ? gyro->scale_factor_sd(i) / std::abs(gyro->scale_factor(i))
@@ -292,6 +294,11 @@ void SetGSensitivity(const Run& run, TriadCalibration* gyro, const TriadCalibrat
   earth.earth_rate_radps = run.site.site.earth_rate_radps;
   earth.gravity_mps2 = run.site.site.gravity_mps2;
   if (run.site.latitude) earth.latitude_deg = run.site.site.latitude_deg;
+  return earth;
+}
+
+void SetGSensitivity(const Run& run, TriadCalibration* gyro, const TriadCalibration& acc) {
+  const GSensitivityEarth earth = EarthOf(run, gyro);
   const GSensitivityFit gs = GyroGSensitivityFromRests(run.intervals, acc, &earth);
   gyro->g_sensitivity = *gs.g_si;
   gyro->g_sensitivity_sd = *gs.g_si_sd;
@@ -318,9 +325,42 @@ void SetGSensitivity(const Run& run, TriadCalibration* gyro, const TriadCalibrat
 void SetAppliedResidual(const Run& run, TriadCalibration* gyro, const TriadCalibration& acc) {
   if (!gyro->converged()) return;
   double s = 0;
-  const std::vector<double> r = AppliedGravityResiduals(run.rec, run.intervals, *gyro, acc);
+  const std::optional<double> d = SignificantTimeOffset(*gyro);  // apply advances the gyro channel by it
+  const std::vector<double> r =
+      AppliedGravityResiduals(d ? AlignGyro(run.rec, *d) : run.rec, run.intervals, *gyro, acc);
   for (double x : r) s += x * x;
   if (!r.empty()) gyro->applied_residual_rms_rad = std::sqrt(s / static_cast<double>(r.size()));
+}
+
+// A significant accelerometer-gyro time offset (time_offset.hpp): the gyros
+// refitted on the gyro channel advanced by it, at most 3 times, the offset the
+// sum of the shifts and the last residual estimate, its sigma the last one's.
+TriadCalibration AlignedRefit(const Run& run, TriadCalibration gyro, const TriadCalibration& acc,
+                              const RotationIntegrationOptions& ro, const TriadModel* gp) {
+  std::optional<double> d = gyro.converged() ? SignificantTimeOffset(gyro) : std::nullopt;
+  if (!d) return gyro;
+  double total = 0;
+  for (int pass = 0; pass < 3 && d; ++pass) {
+    total += *d;
+    TriadCalibration next = RotationIntegrationGyro(AlignGyro(run.rec, total), run.intervals, acc, ro, gp);
+    if (!next.converged()) return gyro;
+    gyro = std::move(next);
+    d = SignificantTimeOffset(gyro);
+  }
+  const double residual = gyro.time_offset_s.value_or(0.0), sd = gyro.time_offset_sd_s.value_or(0.0);
+  auto of_offset = [](const std::string& t) {
+    return t.rfind("accelerometer-gyro time offset", 0) == 0 || t.rfind("the gyro channel lags", 0) == 0;
+  };
+  std::erase_if(gyro.model_notes, of_offset);
+  std::erase_if(gyro.warnings, of_offset);
+  gyro.time_offset_s = total + residual;
+  gyro.time_offset_sd_s = sd;
+  gyro.model_notes.push_back(fmt::format(
+      "accelerometer-gyro time offset (gyro behind) {:.3g} +- {:.3g} ms, {:.2f} sigma: significant, corrected: the "
+      "gyros were fitted on the gyro channel advanced by it, and apply advances it too (gyro.time_offset_s){}",
+      *gyro.time_offset_s * 1e3, sd * 1e3, sd > 0 ? std::abs(*gyro.time_offset_s) / sd : 0.0,
+      d ? "; still significant after 3 refits: check the recording's timestamps" : ""));
+  return gyro;
 }
 
 void RunRotationIntegration(Run& run, const std::vector<PositionMean>& means, const NormOptions& no) {
@@ -329,10 +369,24 @@ void RunRotationIntegration(Run& run, const std::vector<PositionMean>& means, co
   RotationIntegrationOptions ro;
   ro.bias = run.o.gyro_bias;
   // g-sensitivity, when the rests identify it and a hold-out confirms it.
-  const std::optional<GSensitivityChoice> gs = ChooseGyroGSensitivity(run.intervals, acc);
-  if (gs && gs->used) ro.g_sensitivity_counts = gs->fit.g;
+  std::optional<GSensitivityChoice> gs = ChooseGyroGSensitivity(run.intervals, acc);
+  const Eigen::Matrix3d g_counts = gs ? gs->fit.g : Eigen::Matrix3d::Zero();
   const auto& gp = run.PriorOf(Sensor::kGyro);
-  TriadCalibration gyro = RotationIntegrationGyro(run.rec, run.intervals, acc, ro, gp ? &*gp : nullptr);
+  std::optional<TriadCalibration> first;
+  if (gs && run.site.latitude) {
+    // Chosen on the rests less the vertical Earth rate, through a map fitted without G (§9.6).
+    first = RotationIntegrationGyro(run.rec, run.intervals, acc, ro, gp ? &*gp : nullptr);
+    if (first->converged()) {
+      const GSensitivityEarth earth = EarthOf(run, &*first);
+      gs = ChooseGyroGSensitivity(run.intervals, acc, &earth);
+    }
+  }
+  // The motions take G as first fitted: through a motion the vertical Earth rate is sensed.
+  if (gs && gs->used) ro.g_sensitivity_counts = g_counts;
+  TriadCalibration gyro = first && !(gs && gs->used)
+                              ? std::move(*first)
+                              : RotationIntegrationGyro(run.rec, run.intervals, acc, ro, gp ? &*gp : nullptr);
+  gyro = AlignedRefit(run, std::move(gyro), acc, ro, gp ? &*gp : nullptr);
   if (gs && gs->used && gyro.converged()) SetGSensitivity(run, &gyro, acc);
   gyro.model_notes.push_back(gs ? gs->reason : "gyro g-sensitivity left out: fewer than 10 rests, or rests not spanning "
                                                "three axes, cannot identify it");
@@ -432,6 +486,45 @@ void NameNoiseSource(Run& run) {
   }
 }
 
+// Each term's sigma against its target (sigma_target.hpp): a miss refuses the
+// result, naming the rests too short for their noise and the dwell they need
+// (white noise from the rests' own fit, FitRestNoise; the total from what the
+// estimator used: the noise model's covariance, or each rest's SEM).
+void CheckSigmaTargets(Run& run, bool gyro_by_turns) {
+  if (run.r.status != CalibrationStatus::kConverged) return;
+  std::optional<SigmaShortfall> miss = FirstShortfall(run.r.gyro ? &*run.r.gyro : nullptr,
+                                                      run.r.accel ? &*run.r.accel : nullptr,
+                                                      // --accept-weak-design: only the targets asked for
+                                                      run.o.accept_weak_design ? run.o.max_sigma
+                                                                               : SigmaTargets(run.o.max_sigma),
+                                                      gyro_by_turns);
+  if (!miss) return;
+  const bool g = ToString(miss->target.term)[0] == 'g';
+  const Sensor s = g ? Sensor::kGyro : Sensor::kAccel;
+  const bool matrix = miss->target.term == SigmaTerm::kGyroMisalignment ||
+                      miss->target.term == SigmaTerm::kAccelMisalignment;
+  const int i = matrix ? miss->reached.axis / 3 : miss->reached.axis;
+  std::optional<RestNoiseResult> fit;
+  try {
+    fit = FitRestNoise(run.rec, run.intervals, run.spec);
+  } catch (const Error&) {  // too few samples to fit: the dwell model takes the noise as white
+  }
+  const TriadCalibration& c = g ? *run.r.gyro : *run.r.accel;
+  const bool cov = c.noise_source != "independent" && !c.noise_source.empty() && run.mean_cov.Has(s);
+  std::vector<RestVariance> rests;
+  for (std::size_t p = 0; p < run.intervals.size(); ++p) {
+    const PositionMean& m = run.intervals[p].mean;
+    const double sem = g ? m.gyro_sem(i) : m.accel_sem(i);
+    const double n = fit ? fit->Of(s).figures[static_cast<std::size_t>(i)].white_noise_density : 0.0;
+    const double dwell = std::max(m.end_s - m.start_s, 1e-9);
+    rests.push_back({m.start_s, m.end_s, cov ? run.mean_cov.Of(s)[static_cast<std::size_t>(i)](p, p) : sem * sem,
+                     n * n / dwell, m.label});
+  }
+  ExplainShortfall(&*miss, rests);
+  run.r.status = CalibrationStatus::kFailedCheck;
+  run.r.message = miss->message;
+}
+
 // The shared part of both entry points, once the windows are averaged.
 CalibrationResult Finish(Run& run) {
   const CalibrateOptions& o = run.o;
@@ -490,6 +583,7 @@ CalibrationResult Finish(Run& run) {
       RunRotationIntegration(run, run.Means(), NormOptionsOf(run));
   }
   NameNoiseSource(run);
+  CheckSigmaTargets(run, gyro && gm == GyroMethod::kRotationIntegration);
   return run.r;
 }
 
@@ -536,10 +630,23 @@ void RunFerraris(Run& run, const ProcedureRecognition& pr, ProcedureReport* rep)
   ro.turn_heading_sd_deg = o.turn_heading_sd_deg;
   for (const auto& m : pr.motions) ro.whole_turns.push_back(m.whole_turns);
   // g-sensitivity from the faces, used when the bias differs between them more than its noise explains.
-  const GSensitivityFit gs = GyroGSensitivityFromRests(run.intervals, acc);
-  if (gs.significant) ro.g_sensitivity_counts = gs.g;
+  GSensitivityFit gs = GyroGSensitivityFromRests(run.intervals, acc);
+  const Eigen::Matrix3d g_counts = gs.g;  // the motions take G as first fitted (the vertical Earth rate is sensed)
   const auto& gp = run.PriorOf(Sensor::kGyro);
-  TriadCalibration gyro = RotationIntegrationGyro(run.rec, run.intervals, acc, ro, gp ? &*gp : nullptr);
+  std::optional<TriadCalibration> first;
+  if (run.site.latitude) {
+    // Judged on the faces less the vertical Earth rate, through a map fitted without G (§9.6).
+    first = RotationIntegrationGyro(run.rec, run.intervals, acc, ro, gp ? &*gp : nullptr);
+    if (first->converged()) {
+      const GSensitivityEarth earth = EarthOf(run, &*first);
+      gs = GyroGSensitivityFromRests(run.intervals, acc, &earth);
+    }
+  }
+  if (gs.significant) ro.g_sensitivity_counts = g_counts;
+  TriadCalibration gyro = first && !gs.significant
+                              ? std::move(*first)
+                              : RotationIntegrationGyro(run.rec, run.intervals, acc, ro, gp ? &*gp : nullptr);
+  gyro = AlignedRefit(run, std::move(gyro), acc, ro, gp ? &*gp : nullptr);
   if (gs.significant && gyro.converged()) SetGSensitivity(run, &gyro, acc);
   SetAppliedResidual(run, &gyro, acc);
   Keep(run, std::move(gyro));
@@ -681,7 +788,7 @@ std::string CalibrateOptions::Validate() const {
     if (procedure)
       return "method systematic takes the rests of a recording from static detection; drop --procedure";
   }
-  return {};
+  return ValidateSigmaTargets(max_sigma);
 }
 
 namespace {
@@ -892,6 +999,7 @@ CalibrationResult CalibrateByProcedure(const Recording& recording, const Calibra
   run.r.message.clear();
   for (const auto& iv : run.intervals) run.r.positions.push_back(iv.mean.label);
   RunFerraris(run, pr, &rep);
+  CheckSigmaTargets(run, true);
   run.r.procedure = rep;
   return run.r;
 }

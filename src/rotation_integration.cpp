@@ -290,6 +290,28 @@ std::string RotationIntegrationOptions::Validate() const {
   return {};
 }
 
+namespace {
+// The Earth rate at each rest in counts (docs/theory.md §9.6): its vertical
+// part Ω sin L along f/|f| (zero without `earth` or a latitude), and the
+// variance of its horizontal part over headings, per gyro axis.
+void EarthAtRests(const std::vector<StaticInterval>& rests, const TriadCalibration& accel,
+                  const GSensitivityEarth* earth, std::vector<Vector3d>* vertical, std::vector<Vector3d>* var) {
+  vertical->assign(rests.size(), Vector3d::Zero());
+  var->assign(rests.size(), Vector3d::Zero());
+  if (!earth) return;
+  const Matrix3d Minv = earth->gyro_map.inverse();
+  const double W = earth->earth_rate_radps;
+  const double sinl = earth->latitude_deg ? std::sin(units::DegToRad(*earth->latitude_deg)) : 0.0;
+  const double cos2 = earth->latitude_deg ? 1 - sinl * sinl : 2.0 / 3.0;
+  for (std::size_t k = 0; k < rests.size(); ++k) {
+    const Vector3d u = CalibratedInput(accel, rests[k].mean.accel).normalized();
+    (*vertical)[k] = Minv * (W * sinl * u);
+    const Matrix3d Ch = Minv * (0.5 * W * W * cos2 * (Matrix3d::Identity() - u * u.transpose())) * Minv.transpose();
+    (*var)[k] = Ch.diagonal();
+  }
+}
+}  // namespace
+
 GSensitivityFit GyroGSensitivityFromRests(const std::vector<StaticInterval>& rests, const TriadCalibration& accel,
                                           const GSensitivityEarth* earth) {
   const int n = static_cast<int>(rests.size());
@@ -302,19 +324,8 @@ GSensitivityFit GyroGSensitivityFromRests(const std::vector<StaticInterval>& res
   }
   // The Earth rate at each rest, in counts (docs/theory.md §9.6): its vertical
   // part removed when the latitude is known, its horizontal part a variance.
-  std::vector<Vector3d> earth_vertical(n, Vector3d::Zero()), earth_var(n, Vector3d::Zero());
-  if (earth) {
-    const Matrix3d Minv = earth->gyro_map.inverse();
-    const double W = earth->earth_rate_radps;
-    const double sinl = earth->latitude_deg ? std::sin(units::DegToRad(*earth->latitude_deg)) : 0.0;
-    const double cos2 = earth->latitude_deg ? 1 - sinl * sinl : 2.0 / 3.0;
-    for (int k = 0; k < n; ++k) {
-      const Vector3d u = A.block<1, 3>(k, 1).transpose().normalized();
-      earth_vertical[k] = Minv * (W * sinl * u);
-      const Matrix3d Ch = Minv * (0.5 * W * W * cos2 * (Matrix3d::Identity() - u * u.transpose())) * Minv.transpose();
-      earth_var[k] = Ch.diagonal();
-    }
-  }
+  std::vector<Vector3d> earth_vertical, earth_var;
+  EarthAtRests(rests, accel, earth, &earth_vertical, &earth_var);
   std::array<MatrixXd, 3> cov;  // per gyro axis: of (b0, G row), counts and counts per m/s^2
   double without = 0, with = 0;
   for (int i = 0; i < 3; ++i) {
@@ -371,41 +382,47 @@ GSensitivityFit GyroGSensitivityFromRests(const std::vector<StaticInterval>& res
 }
 
 std::optional<GSensitivityChoice> ChooseGyroGSensitivity(const std::vector<StaticInterval>& rests,
-                                                         const TriadCalibration& accel) {
+                                                         const TriadCalibration& accel,
+                                                         const GSensitivityEarth* earth) {
   if (rests.size() < 10) return std::nullopt;
   GSensitivityChoice c;
   const std::size_t h = rests.size() / 2;
   const std::vector<StaticInterval> first(rests.begin(), rests.begin() + static_cast<long>(h));
   GSensitivityFit f1;
   try {
-    c.fit = GyroGSensitivityFromRests(rests, accel);
-    f1 = GyroGSensitivityFromRests(first, accel);
+    c.fit = GyroGSensitivityFromRests(rests, accel, earth);
+    f1 = GyroGSensitivityFromRests(first, accel, earth);
   } catch (const Error&) {
     return std::nullopt;
   }
-  // The first half's constant bias: the SEM-weighted mean, per axis.
+  // The first half's constant bias: the weighted mean, per axis, of the
+  // gyro means less the Earth rate's vertical part (as in the fit).
+  std::vector<Vector3d> ev, evar;
+  EarthAtRests(rests, accel, earth, &ev, &evar);
   Vector3d mean = Vector3d::Zero(), wsum = Vector3d::Zero();
-  auto weight = [](const StaticInterval& x, int i) {
-    const double s = x.mean.gyro_sem(i);
-    return s > 0 ? 1.0 / (s * s) : 1.0;
+  auto weight = [&](std::size_t k, int i) {
+    const double s = rests[k].mean.gyro_sem(i), v = s * s + evar[k](i);
+    return v > 0 ? 1.0 / v : 1.0;
   };
-  for (const auto& x : first)
-    for (int i = 0; i < 3; ++i) mean(i) += weight(x, i) * x.mean.gyro(i), wsum(i) += weight(x, i);
+  auto y = [&](std::size_t k, int i) { return rests[k].mean.gyro(i) - ev[k](i); };
+  for (std::size_t k = 0; k < h; ++k)
+    for (int i = 0; i < 3; ++i) mean(i) += weight(k, i) * y(k, i), wsum(i) += weight(k, i);
   mean = mean.cwiseQuotient(wsum);
   for (std::size_t k = h; k < rests.size(); ++k) {
     const Vector3d f = CalibratedInput(accel, rests[k].mean.accel);
     const Vector3d pred = f1.b0 + f1.g * f;
     for (int i = 0; i < 3; ++i) {
-      c.holdout_ss_without += weight(rests[k], i) * std::pow(rests[k].mean.gyro(i) - mean(i), 2);
-      c.holdout_ss_with += weight(rests[k], i) * std::pow(rests[k].mean.gyro(i) - pred(i), 2);
+      c.holdout_ss_without += weight(k, i) * std::pow(y(k, i) - mean(i), 2);
+      c.holdout_ss_with += weight(k, i) * std::pow(y(k, i) - pred(i), 2);
     }
   }
   c.used = c.fit.significant && c.holdout_ss_with < c.holdout_ss_without;
   c.reason = fmt::format(
-      "gyro g-sensitivity {}: chi2 of the {} rests' gyro means {:.1f} for {} dof without it, {:.1f} for {} dof with it "
+      "gyro g-sensitivity {}: chi2 of the {} rests' gyro means{} {:.1f} for {} dof without it, {:.1f} for {} dof with it "
       "(F test at 1 %: {}); fitted on the first {} rests it {} the other {} (sum of squares {:.1f} against {:.1f} for "
       "a constant bias)",
-      c.used ? "used" : "left out", rests.size(), c.fit.chi2_without, c.fit.dof_without, c.fit.chi2_with,
+      c.used ? "used" : "left out", rests.size(),
+      earth && earth->latitude_deg ? " less the Earth rate's vertical part" : "", c.fit.chi2_without, c.fit.dof_without, c.fit.chi2_with,
       c.fit.dof_with, c.fit.significant ? "significant" : "not significant", h,
       c.holdout_ss_with < c.holdout_ss_without ? "predicts better" : "does not predict better",
       rests.size() - h, c.holdout_ss_with, c.holdout_ss_without);

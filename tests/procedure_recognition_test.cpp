@@ -407,5 +407,25 @@ TEST(ApplyCli, PassesTheOtherTriadThroughAResultOfOneAndSaysSo) {
   EXPECT_EQ(first.substr(first.find(',') + 1, 10).substr(0, 3), r1.substr(r1.find(',') + 1, 3));
 }
 
+// Ferraris faces of a FOG (no g-sensitivity): the vertical Earth rate alone
+// differs between the faces far more than a FOG's noise, as a diagonal G would.
+// Judged with it removed at the known latitude (docs/theory.md §9.6), G is
+// left out on every seed; on a consumer IMU (0.1 (deg/s)/g) it is still used.
+TEST(FerrarisCalibration, LeavesOutTheGSensitivityOfAFogAndKeepsAConsumerImus) {
+  for (std::uint64_t seed : {1, 2, 3}) {
+    for (const char* imu : {"paper-fog", "consumer"}) {
+      const Sim s = SimulateProcedure("ferraris", imu, seed);
+      const ImuPreset preset = MakeImuPreset(imu, seed);
+      const Prior prior{preset.nominal.gyro, preset.nominal.accel, "datasheet"};
+      const CalibrationResult r = Calibrate(s.rec, ByProcedure(RecordedProcedure::kFerraris), prior);
+      ASSERT_EQ(r.status, CalibrationStatus::kConverged) << imu << " seed " << seed << ": " << r.message;
+      ASSERT_TRUE(r.gyro);
+      const bool fog = std::string(imu) == "paper-fog";
+      EXPECT_EQ(r.gyro->g_sensitivity.has_value(), !fog)
+          << imu << " seed " << seed << ": " << (r.procedure ? r.procedure->gyro_method : "");
+    }
+  }
+}
+
 }  // namespace
 }  // namespace strapcal

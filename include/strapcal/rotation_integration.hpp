@@ -161,8 +161,13 @@ struct GSensitivityChoice {
   double holdout_ss_with = 0;    ///< second half: about the first half's b0 + G f (1)
   std::string reason;            ///< one sentence for the report
 };
+/// With `earth` (a gyro map from a fit without G, and the latitude), the
+/// choice is made on the gyro means less the Earth rate's vertical part, its
+/// horizontal part in the weights (docs/theory.md §9.6): on a FOG, the
+/// vertical Earth rate alone would otherwise pass for a diagonal G.
 std::optional<GSensitivityChoice> ChooseGyroGSensitivity(const std::vector<StaticInterval>& rests,
-                                                         const TriadCalibration& accel);
+                                                         const TriadCalibration& accel,
+                                                         const GSensitivityEarth* earth = nullptr);
 
 /// Per transition k -> k+1, the angle (rad) between the gravity direction of
 /// rest k carried over the motion by the applied gyro rate (ApplyCalibration:
