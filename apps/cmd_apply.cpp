@@ -9,7 +9,6 @@
 #include "strapcal/parameter_check.hpp"
 #include "strapcal/reader.hpp"
 #include "strapcal/thermal.hpp"
-#include "strapcal/time_offset.hpp"
 #include "unused_options.hpp"
 
 namespace strapcal::cli {
@@ -89,28 +88,14 @@ void AddApply(CLI::App& app) {
     buf.reserve(1 << 20);
     buf += !cal.gyro ? "t,gx_raw,gy_raw,gz_raw,ax,ay,az\n" : !cal.accel ? "t,gx,gy,gz,ax_raw,ay_raw,az_raw\n"
                      : "t,gx,gy,gz,ax,ay,az\n";
-    // A significant accelerometer-gyro time offset in the file: the gyro channel advanced by it (time_offset.hpp).
-    const std::optional<double> offset = gyro ? SignificantTimeOffset(*gyro) : std::nullopt;
-    if (offset)
-      fmt::print(stderr, "note: the gyro channel is advanced by {:.3g} ms, the time offset of {} (gyro.time_offset_s, "
-                 "{:.1f} sigma), before calibrating\n", *offset * 1e3, a->calibration,
-                 std::abs(*offset) / *gyro->time_offset_sd_s);
-    GyroAligner aligner(offset.value_or(0.0));
-    Sample s, raw;
+    Sample s;
     std::size_t k = 0;
-    bool more = true;
-    while (more || aligner.Pop(&s)) {
-      if (more) {
-        more = reader.Next(&raw);
-        if (more && corrector) {
-          if (k >= temps.temp_c.size())
-            throw Error(fmt::format("{}: more samples than temperatures ({})", reader.source(), temps.temp_c.size()));
-          corrector->Correct(temps.t_s[k], temps.temp_c[k], &raw.gyro, &raw.accel);
-          ++k;
-        }
-        if (more) aligner.Push(raw);
-        else aligner.Finish();
-        if (!aligner.Pop(&s)) continue;
+    while (reader.Next(&s)) {
+      if (corrector) {
+        if (k >= temps.temp_c.size())
+          throw Error(fmt::format("{}: more samples than temperatures ({})", reader.source(), temps.temp_c.size()));
+        corrector->Correct(temps.t_s[k], temps.temp_c[k], &s.gyro, &s.accel);
+        ++k;
       }
       Eigen::Vector3d w, f;
       ApplyCalibration(gyro, accel, s.gyro, s.accel, &w, &f);

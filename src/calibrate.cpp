@@ -16,7 +16,6 @@
 #include "strapcal/norm_calibration.hpp"
 #include "strapcal/position_mean.hpp"
 #include "strapcal/rate_table.hpp"
-#include "strapcal/time_offset.hpp"
 #include "enum_words.hpp"
 
 namespace strapcal {
@@ -325,42 +324,9 @@ void SetGSensitivity(const Run& run, TriadCalibration* gyro, const TriadCalibrat
 void SetAppliedResidual(const Run& run, TriadCalibration* gyro, const TriadCalibration& acc) {
   if (!gyro->converged()) return;
   double s = 0;
-  const std::optional<double> d = SignificantTimeOffset(*gyro);  // apply advances the gyro channel by it
-  const std::vector<double> r =
-      AppliedGravityResiduals(d ? AlignGyro(run.rec, *d) : run.rec, run.intervals, *gyro, acc);
+  const std::vector<double> r = AppliedGravityResiduals(run.rec, run.intervals, *gyro, acc);
   for (double x : r) s += x * x;
   if (!r.empty()) gyro->applied_residual_rms_rad = std::sqrt(s / static_cast<double>(r.size()));
-}
-
-// A significant accelerometer-gyro time offset (time_offset.hpp): the gyros
-// refitted on the gyro channel advanced by it, at most 3 times, the offset the
-// sum of the shifts and the last residual estimate, its sigma the last one's.
-TriadCalibration AlignedRefit(const Run& run, TriadCalibration gyro, const TriadCalibration& acc,
-                              const RotationIntegrationOptions& ro, const TriadModel* gp) {
-  std::optional<double> d = gyro.converged() ? SignificantTimeOffset(gyro) : std::nullopt;
-  if (!d) return gyro;
-  double total = 0;
-  for (int pass = 0; pass < 3 && d; ++pass) {
-    total += *d;
-    TriadCalibration next = RotationIntegrationGyro(AlignGyro(run.rec, total), run.intervals, acc, ro, gp);
-    if (!next.converged()) return gyro;
-    gyro = std::move(next);
-    d = SignificantTimeOffset(gyro);
-  }
-  const double residual = gyro.time_offset_s.value_or(0.0), sd = gyro.time_offset_sd_s.value_or(0.0);
-  auto of_offset = [](const std::string& t) {
-    return t.rfind("accelerometer-gyro time offset", 0) == 0 || t.rfind("the gyro channel lags", 0) == 0;
-  };
-  std::erase_if(gyro.model_notes, of_offset);
-  std::erase_if(gyro.warnings, of_offset);
-  gyro.time_offset_s = total + residual;
-  gyro.time_offset_sd_s = sd;
-  gyro.model_notes.push_back(fmt::format(
-      "accelerometer-gyro time offset (gyro behind) {:.3g} +- {:.3g} ms, {:.2f} sigma: significant, corrected: the "
-      "gyros were fitted on the gyro channel advanced by it, and apply advances it too (gyro.time_offset_s){}",
-      *gyro.time_offset_s * 1e3, sd * 1e3, sd > 0 ? std::abs(*gyro.time_offset_s) / sd : 0.0,
-      d ? "; still significant after 3 refits: check the recording's timestamps" : ""));
-  return gyro;
 }
 
 void RunRotationIntegration(Run& run, const std::vector<PositionMean>& means, const NormOptions& no) {
@@ -386,7 +352,6 @@ void RunRotationIntegration(Run& run, const std::vector<PositionMean>& means, co
   TriadCalibration gyro = first && !(gs && gs->used)
                               ? std::move(*first)
                               : RotationIntegrationGyro(run.rec, run.intervals, acc, ro, gp ? &*gp : nullptr);
-  gyro = AlignedRefit(run, std::move(gyro), acc, ro, gp ? &*gp : nullptr);
   if (gs && gs->used && gyro.converged()) SetGSensitivity(run, &gyro, acc);
   gyro.model_notes.push_back(gs ? gs->reason : "gyro g-sensitivity left out: fewer than 10 rests, or rests not spanning "
                                                "three axes, cannot identify it");
@@ -646,7 +611,6 @@ void RunFerraris(Run& run, const ProcedureRecognition& pr, ProcedureReport* rep)
   TriadCalibration gyro = first && !gs.significant
                               ? std::move(*first)
                               : RotationIntegrationGyro(run.rec, run.intervals, acc, ro, gp ? &*gp : nullptr);
-  gyro = AlignedRefit(run, std::move(gyro), acc, ro, gp ? &*gp : nullptr);
   if (gs.significant && gyro.converged()) SetGSensitivity(run, &gyro, acc);
   SetAppliedResidual(run, &gyro, acc);
   Keep(run, std::move(gyro));

@@ -17,7 +17,6 @@
 #include "strapcal/rng.hpp"
 #include "strapcal/simulator.hpp"
 #include "strapcal/static_detector.hpp"
-#include "strapcal/time_offset.hpp"
 #include "strapcal/units.hpp"
 #include "test_util.hpp"
 
@@ -400,7 +399,9 @@ TEST(RotationIntegration, DoesNotChooseAGSensitivityOfAFogFromTheEarthRate) {
   for (std::uint64_t seed : {1, 2, 3}) {
     const Sim s = SimulateMultiPose("paper-fog", seed, 0);
     ASSERT_TRUE(s.truth.imu.gyro.g_sensitivity.isZero());
-    const CalibrationResult r = Calibrate(s.rec, AtTheSimulatedSite());
+    const ImuPreset preset = MakeImuPreset("paper-fog", seed);
+    const Prior prior{preset.nominal.gyro, preset.nominal.accel, "datasheet"};  // a FOG's counts need its scale
+    const CalibrationResult r = Calibrate(s.rec, AtTheSimulatedSite(), prior);
     ASSERT_TRUE(r.gyro && r.gyro->converged()) << r.message;
     EXPECT_FALSE(r.gyro->g_sensitivity) << "seed " << seed << ": " << fmt::format("{}", fmt::join(r.gyro->model_notes, "; "));
   }
@@ -408,46 +409,4 @@ TEST(RotationIntegration, DoesNotChooseAGSensitivityOfAFogFromTheEarthRate) {
 }  // namespace
 }  // namespace strapcal
 
-namespace strapcal {
-namespace {
-// A gyro channel 50 ms behind (5 samples): the calibration finds the lag
-// within SigmaBound of its sigma, corrects it (refits on the advanced
-// channel, says so), and its gyro map is within SigmaBound of truth; applied
-// with the file's offset (AlignGyro, as `apply` does), the lagged recording
-// gives the rates of the unlagged one to within the offset's error: the rms
-// difference at most k·σ_τ/τ of the uncorrected one's, plus 5 % for linear
-// interpolation between samples 10 ms apart (a tenth of a sample of a bell
-// turn's rate curvature, at most).
-TEST(TimeOffset, ACalibratedLagIsCorrectedAndApplyAdvancesTheGyroChannel) {
-  constexpr int kSeeds = 3;
-  const double k = test::SigmaBound(kSeeds * 4);
-  for (std::uint64_t seed = 1; seed <= kSeeds; ++seed) {
-    SCOPED_TRACE(seed);
-    const Sim lagged = SimulateMultiPose("mems", seed, 5), truth = SimulateMultiPose("mems", seed, 0);
-    const CalibrationResult r = Calibrate(lagged.rec, AtTheSimulatedSite());
-    ASSERT_TRUE(r.gyro && r.gyro->converged()) << r.message;
-    const double est = *r.gyro->time_offset_s, sd = *r.gyro->time_offset_sd_s;
-    EXPECT_LE(std::abs(est - 0.05), k * sd) << est << " +- " << sd;
-    ASSERT_TRUE(SignificantTimeOffset(*r.gyro)) << est << " +- " << sd;
-    EXPECT_NE(fmt::format("{}", fmt::join(r.gyro->model_notes, "; ")).find("significant, corrected"), std::string::npos);
-    const Eigen::Matrix3d M_expect =
-        MapOf(*r.accel) * MapOf(lagged.truth.imu.accel).inverse() * MapOf(lagged.truth.imu.gyro);
-    const Eigen::Matrix3d M_est = MapOf(*r.gyro);
-    for (int i = 0; i < 3; ++i)  // the map's diagonal, relative, against the scale factor's relative sigma
-      EXPECT_LE(std::abs(M_est(i, i) / M_expect(i, i) - 1),
-                k * r.gyro->scale_factor_sd(i) / std::abs(r.gyro->scale_factor(i))) << "axis " << i;
-    const Recording aligned = AlignGyro(lagged.rec, est);
-    double with = 0, without = 0;
-    for (std::size_t j = 100; j + 100 < truth.rec.size(); ++j) {
-      Eigen::Vector3d w_true, w_al, w_raw, f;
-      ApplyCalibration(&*r.gyro, &*r.accel, truth.rec.gyro[j], truth.rec.accel[j], &w_true, &f);
-      ApplyCalibration(&*r.gyro, &*r.accel, aligned.gyro[j], aligned.accel[j], &w_al, &f);
-      ApplyCalibration(&*r.gyro, &*r.accel, lagged.rec.gyro[j], lagged.rec.accel[j], &w_raw, &f);
-      with += (w_al - w_true).squaredNorm();
-      without += (w_raw - w_true).squaredNorm();
-    }
-    EXPECT_LE(std::sqrt(with), std::sqrt(without) * (k * sd / 0.05 + 0.05));
-  }
-}
-}  // namespace
-}  // namespace strapcal
+

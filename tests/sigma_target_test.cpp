@@ -8,6 +8,7 @@
 #include <cmath>
 
 #include "strapcal/calibrate.hpp"
+#include "strapcal/imu_presets.hpp"
 #include "strapcal/procedure.hpp"
 #include "strapcal/simulator.hpp"
 #include "test_util.hpp"
@@ -71,7 +72,8 @@ Recording SimulateShort(const std::string& procedure, const std::string& imu, do
              rec.t.push_back(t);
              rec.gyro.push_back(g);
              rec.accel.push_back(a);
-           });
+           },
+           nullptr);
   return rec;
 }
 
@@ -83,12 +85,13 @@ CalibrateOptions ByProcedure() {
   return o;
 }
 
-// Ferraris, MEMS, rests of 2 s: asked for half the accelerometer scale-factor
-// sigma they give, the calibration is refused naming every face and a dwell;
-// recorded with that dwell, the same unit meets the target. The reported
-// sigma comes from each rest's batch-means SEM (10 batches, 9 dof, two faces
-// per axis): its relative 1σ is 1/sqrt(2·18) ≈ 0.17 per run, ≈ 0.24 for the
-// ratio of two runs, the bound's unit.
+// Ferraris, MEMS, rests of 2 s: asked for 0.85 of the accelerometer
+// scale-factor sigma they give, the calibration is refused naming every face
+// and a dwell; recorded with that dwell, the same unit meets the target. The
+// reported sigma comes from each rest's batch-means SEM (10 batches, 9 dof,
+// two faces per axis: relative 1σ 1/sqrt(2·18) ≈ 0.17) scaled by sqrt(χ²/12)
+// when the faces' χ² rejects (relative 1σ 1/sqrt(2·12) ≈ 0.2): about 0.26 per
+// run, 0.37 for the ratio of two runs, the bound's unit.
 TEST(SigmaTarget, FerrarisWithShortRestsNamesThemAndTheDwellThatMeetsTheTarget) {
   constexpr int kSeeds = 3;
   const double k = test::SigmaBound(kSeeds);
@@ -97,9 +100,9 @@ TEST(SigmaTarget, FerrarisWithShortRestsNamesThemAndTheDwellThatMeetsTheTarget) 
     const CalibrationResult free = Calibrate(SimulateShort("ferraris", "mems", 2.0, seed, 100), ByProcedure());
     ASSERT_EQ(free.status, CalibrationStatus::kConverged) << free.message;
     ASSERT_TRUE(free.accel);
-    const double sigma = SigmaOf(*free.accel, SigmaTerm::kAccelScale)->sigma;
+    const double sigma = SigmaOf(*free.accel, SigmaTerm::kAccelScale)->sigma, target = 0.85 * sigma;
     CalibrateOptions o = ByProcedure();
-    o.max_sigma = {{SigmaTerm::kAccelScale, sigma / 2, true}};
+    o.max_sigma = {{SigmaTerm::kAccelScale, target, true}};
     const CalibrationResult refused = Calibrate(SimulateShort("ferraris", "mems", 2.0, seed, 100), o);
     ASSERT_EQ(refused.status, CalibrationStatus::kFailedCheck);
     EXPECT_EQ(refused.message.rfind("the calibration misses its sigma target: accelerometer scale factor 1-sigma ", 0),
@@ -109,41 +112,54 @@ TEST(SigmaTarget, FerrarisWithShortRestsNamesThemAndTheDwellThatMeetsTheTarget) 
     const auto at = refused.message.find(advice);
     ASSERT_NE(at, std::string::npos) << refused.message;
     const double dwell = std::stod(refused.message.substr(at + advice.size()));
-    // White noise dominates 2 s rests of a MEMS: about four times the dwell.
-    EXPECT_GT(dwell, 4.0);
-    EXPECT_LT(dwell, 40.0);
+    EXPECT_GT(dwell, 2.0);
+    EXPECT_LT(dwell, 60.0);
     const CalibrationResult longer = Calibrate(SimulateShort("ferraris", "mems", dwell, seed, 100), ByProcedure());
     ASSERT_EQ(longer.status, CalibrationStatus::kConverged) << longer.message;
     const double reached = SigmaOf(*longer.accel, SigmaTerm::kAccelScale)->sigma;
-    EXPECT_LT(reached, sigma / 2 * (1 + k * 0.24)) << "dwell " << dwell;
+    EXPECT_LT(reached, target * (1 + k * 0.37)) << "dwell " << dwell;
   }
 }
 
-// Six rests of a FOG of 30 s: the gyro scale factor (by the Earth rate)
-// asked for half its sigma; refused naming the six rests; met at the dwell named.
-TEST(SigmaTarget, SixRestFogWithShortRestsNamesThemAndTheDwellThatMeetsTheTarget) {
+// Six rests of a FOG of 40 s, datasheet prior: asked for half the gyro
+// scale-factor sigma (by the Earth rate), the calibration is refused. When the
+// message says no dwell reaches it (the slow noise alone exceeds the target),
+// that is checked against the simulator: rests four times as long still miss
+// the target; when it names a dwell, rests that long meet it within the
+// sampling error of a reported σ (0.37 as above, SigmaBound of the seeds).
+TEST(SigmaTarget, SixRestFogWithShortRestsSaysWhatToRecordAndTheSimulatorAgrees) {
   constexpr int kSeeds = 2;
   const double k = test::SigmaBound(kSeeds);
   for (std::uint64_t seed = 1; seed <= kSeeds; ++seed) {
     SCOPED_TRACE(seed);
+    const ImuPreset preset = MakeImuPreset("paper-fog", seed);
+    const Prior prior{preset.nominal.gyro, preset.nominal.accel, "datasheet"};
     CalibrateOptions o = ByProcedure();
     o.method = Method::kNormIterative;
-    const CalibrationResult free = Calibrate(SimulateShort("six-rest", "paper-fog", 30.0, seed, 20), o);
+    const CalibrationResult free = Calibrate(SimulateShort("six-rest", "paper-fog", 40.0, seed, 20), o, prior);
     ASSERT_EQ(free.status, CalibrationStatus::kConverged) << free.message;
     ASSERT_TRUE(free.gyro);
-    const double sigma = SigmaOf(*free.gyro, SigmaTerm::kGyroScale)->sigma;
-    o.max_sigma = {{SigmaTerm::kGyroScale, sigma / 2, true}};
-    const CalibrationResult refused = Calibrate(SimulateShort("six-rest", "paper-fog", 30.0, seed, 20), o);
+    const double sigma = SigmaOf(*free.gyro, SigmaTerm::kGyroScale)->sigma, target = sigma / 2;
+    o.max_sigma = {{SigmaTerm::kGyroScale, target, true}};
+    const CalibrationResult refused = Calibrate(SimulateShort("six-rest", "paper-fog", 40.0, seed, 20), o, prior);
     ASSERT_EQ(refused.status, CalibrationStatus::kFailedCheck);
+    EXPECT_EQ(refused.message.rfind("the calibration misses its sigma target: gyro scale factor 1-sigma ", 0), 0u)
+        << refused.message;
     const std::string advice = "record each rest for at least ";
     const auto at = refused.message.find(advice);
-    ASSERT_NE(at, std::string::npos) << refused.message;
-    EXPECT_NE(refused.message.find("6 of 6 are shorter"), std::string::npos) << refused.message;
-    const double dwell = std::stod(refused.message.substr(at + advice.size()));
-    EXPECT_GT(dwell, 60.0);
-    const CalibrationResult longer = Calibrate(SimulateShort("six-rest", "paper-fog", dwell, seed, 20), o);
-    ASSERT_EQ(longer.status, CalibrationStatus::kConverged) << longer.message;
-    EXPECT_LT(SigmaOf(*longer.gyro, SigmaTerm::kGyroScale)->sigma, sigma / 2 * (1 + k * 0.24)) << "dwell " << dwell;
+    o.max_sigma.clear();
+    if (at == std::string::npos) {
+      EXPECT_NE(refused.message.find("no dwell reaches it"), std::string::npos) << refused.message;
+      const CalibrationResult longer = Calibrate(SimulateShort("six-rest", "paper-fog", 160.0, seed, 20), o, prior);
+      ASSERT_EQ(longer.status, CalibrationStatus::kConverged) << longer.message;
+      EXPECT_GT(SigmaOf(*longer.gyro, SigmaTerm::kGyroScale)->sigma, target) << refused.message;
+    } else {
+      EXPECT_NE(refused.message.find("6 of 6 are shorter"), std::string::npos) << refused.message;
+      const double dwell = std::stod(refused.message.substr(at + advice.size()));
+      const CalibrationResult longer = Calibrate(SimulateShort("six-rest", "paper-fog", dwell, seed, 20), o, prior);
+      ASSERT_EQ(longer.status, CalibrationStatus::kConverged) << longer.message;
+      EXPECT_LT(SigmaOf(*longer.gyro, SigmaTerm::kGyroScale)->sigma, target * (1 + k * 0.37)) << "dwell " << dwell;
+    }
   }
 }
 

@@ -82,9 +82,7 @@ struct TriadCalibration {
   std::optional<double> applied_residual_rms_rad;
   /// Rotation integration: the time by which the gyro channel lags the
   /// accelerometer channel (s) and its 1-sigma, estimated at the fitted gyro
-  /// map (docs/rotation_integration.md#time-offset). When significant, the
-  /// calibration is fitted on the gyro channel advanced by it and `apply`
-  /// advances it too (time_offset.hpp); else reported, not applied.
+  /// map (docs/rotation_integration.md#time-offset). Reported, not applied.
   std::optional<double> time_offset_s, time_offset_sd_s;
   /// Optional model terms the data chose or left out, and why (one sentence each).
   std::vector<std::string> model_notes;
