@@ -457,12 +457,13 @@ void NameNoiseSource(Run& run) {
 // estimator used: the noise model's covariance, or each rest's SEM).
 void CheckSigmaTargets(Run& run, bool gyro_by_turns) {
   if (run.r.status != CalibrationStatus::kConverged) return;
-  std::optional<SigmaShortfall> miss = FirstShortfall(run.r.gyro ? &*run.r.gyro : nullptr,
-                                                      run.r.accel ? &*run.r.accel : nullptr,
-                                                      // --accept-weak-design: only the targets asked for
-                                                      run.o.accept_weak_design ? run.o.max_sigma
-                                                                               : SigmaTargets(run.o.max_sigma),
-                                                      gyro_by_turns);
+  // The targets asked for refuse the result; the defaults (not with
+  // --accept-weak-design) only warn: the other terms may still be worth having.
+  const TriadCalibration* gc = run.r.gyro ? &*run.r.gyro : nullptr;
+  const TriadCalibration* ac = run.r.accel ? &*run.r.accel : nullptr;
+  std::optional<SigmaShortfall> miss = FirstShortfall(gc, ac, run.o.max_sigma, gyro_by_turns);
+  const bool refuse = miss.has_value();
+  if (!miss && !run.o.accept_weak_design) miss = FirstShortfall(gc, ac, SigmaTargets(run.o.max_sigma), gyro_by_turns);
   if (!miss) return;
   const bool g = ToString(miss->target.term)[0] == 'g';
   const Sensor s = g ? Sensor::kGyro : Sensor::kAccel;
@@ -486,6 +487,12 @@ void CheckSigmaTargets(Run& run, bool gyro_by_turns) {
                      n * n / dwell, m.label});
   }
   ExplainShortfall(&*miss, rests);
+  if (!refuse) {
+    std::string w = miss->message;
+    std::replace(w.begin(), w.end(), '\n', ' ');
+    run.r.warnings.push_back(w);
+    return;
+  }
   run.r.status = CalibrationStatus::kFailedCheck;
   run.r.message = miss->message;
 }

@@ -164,11 +164,11 @@ struct CalibrateOptions {
   /// nominal values or --prior) and the latitude. Its result carries the
   /// state_trace; the triads' chi2 is that of the zero-velocity innovations.
   SystematicOptions systematic;
-  /// --max-sigma TERM=VALUE: the largest 1σ accepted per term (sigma_target.hpp);
-  /// terms not named have their default (the widest factory tolerance; not
-  /// with accept_weak_design, which solves what the design hardly sees). A miss
-  /// is status kFailedCheck, its message naming the rests too short for their
-  /// noise and the dwell each needs (or what else to record).
+  /// --max-sigma TERM=VALUE: the largest 1σ accepted per term (sigma_target.hpp).
+  /// A miss is status kFailedCheck, its message naming the rests too short for
+  /// their noise and the dwell each needs (or what else to record). Terms not
+  /// named have their default (the widest factory tolerance), whose miss is a
+  /// warning only (none with accept_weak_design).
   std::vector<SigmaTarget> max_sigma;
   /// Empty when valid, else e.g. "invalid option: trim = -1 (s); expected >= 0".
   std::string Validate() const;
