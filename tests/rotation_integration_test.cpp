@@ -388,3 +388,25 @@ TEST(RotationIntegration, GivesTheSameFitWithAnyNumberOfThreads) {
 
 }  // namespace
 }  // namespace strapcal
+
+namespace strapcal {
+namespace {
+// A FOG has no g-sensitivity, but the vertical Earth rate (Ω sin L along f/|f|)
+// is exactly a diagonal G to its rests' gyro means: chosen with the Earth rate
+// removed at the known latitude (docs/theory.md §9.6), G is not used on any
+// seed (issue 12). The consumer IMU's is still chosen (the test above).
+TEST(RotationIntegration, DoesNotChooseAGSensitivityOfAFogFromTheEarthRate) {
+  for (std::uint64_t seed : {1, 2, 3}) {
+    const Sim s = SimulateMultiPose("paper-fog", seed, 0);
+    ASSERT_TRUE(s.truth.imu.gyro.g_sensitivity.isZero());
+    const ImuPreset preset = MakeImuPreset("paper-fog", seed);
+    const Prior prior{preset.nominal.gyro, preset.nominal.accel, "datasheet"};  // a FOG's counts need its scale
+    const CalibrationResult r = Calibrate(s.rec, AtTheSimulatedSite(), prior);
+    ASSERT_TRUE(r.gyro && r.gyro->converged()) << r.message;
+    EXPECT_FALSE(r.gyro->g_sensitivity) << "seed " << seed << ": " << fmt::format("{}", fmt::join(r.gyro->model_notes, "; "));
+  }
+}
+}  // namespace
+}  // namespace strapcal
+
+
