@@ -14,3 +14,7 @@ foreach(src ${STRAPCAL_STUDY_SOURCES})
   target_link_libraries(${name} PRIVATE strapcal)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/bench)
 endforeach()
+# Studies that simulate the tests' sessions share their headers (tests/multi_pose_sim.hpp).
+target_include_directories(gsens_sigma_study PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_compile_definitions(gsens_sigma_study PRIVATE STRAPCAL_CLI="$<TARGET_FILE:strapcal_cli>")
+

@@ -1,6 +1,6 @@
 // The sigma of the multi-pose gyro g-sensitivity G (issue 12, docs/theory.md §9.6):
 // simulate a consumer IMU on random hand-set poses (a 40 s first rest, 6 s poses,
-// as tests/rotation_integration_test.cpp), calibrate each seed with `Calibrate`
+// tests/multi_pose_sim.hpp, the tests' session), calibrate each seed with `Calibrate`
 // (multi-pose, G chosen and refitted), and print per seed z = (estimate - truth)/sigma
 // of the 9 entries of G, truth in the calibrated accelerometer frame
 // Q (I + E)^-1 G Q^-1 ("z(Q)"; "z(no Q)": against (I + E)^-1 G), then rms and worst z.
@@ -16,32 +16,12 @@
 
 #include "strapcal/calibrate.hpp"
 #include "strapcal/calibration_result.hpp"
-#include "strapcal/imu_presets.hpp"
-#include "strapcal/rng.hpp"
-#include "strapcal/simulator.hpp"
 #include "strapcal/units.hpp"
+#include "multi_pose_sim.hpp"
 
 namespace strapcal {
 namespace {
 
-Eigen::Matrix3d RandRot(Rng& rng) {
-  // Named draws (z, y, x, w): argument order is unspecified, and this is the tests' order.
-  const double z = rng.Gaussian(), y = rng.Gaussian(), x = rng.Gaussian(), w = rng.Gaussian();
-  return Eigen::Quaterniond(w, x, y, z).normalized().toRotationMatrix();
-}
-Procedure Poses(int n, std::uint64_t seed) {
-  Rng rng(seed);
-  Procedure p{"random-poses", {}};
-  for (int k = 0; k <= n; ++k) {
-    ProcedureStep s;
-    s.kind = ProcedureStep::Kind::kStatic;
-    s.label = fmt::format("p{:02d}", k);
-    s.c_b_n = RandRot(rng);
-    s.duration_s = k == 0 ? 40 : 6;
-    p.steps.push_back(s);
-  }
-  return p;
-}
 Eigen::Matrix3d Map(const TriadModel& m) {
   return (Eigen::Matrix3d::Identity() + m.misalignment).inverse() * m.scale_factor.cwiseInverse().asDiagonal();
 }
@@ -55,25 +35,13 @@ int Study(int seed0, int nseeds, const std::string& latitude, int poses) {
   double worst = 0, sum2 = 0;
   int n = 0;
   for (int seed = seed0; seed < seed0 + nseeds; ++seed) {
-    ImuPreset imu = MakeImuPreset("consumer", seed);
     const bool no_latitude = latitude == "none";
     const double lat = no_latitude ? 45 : std::atof(latitude.c_str());
     const Site site = Site::At(lat, 100);
-    SimulationOptions o;
-    o.seed = seed;
-    o.rate_hz = 100;
-    o.slew_rate_deg_s = 60;
-    o.min_slew_s = 3;
-    o.placement_error_deg = 1.0;
-    Recording rec;
-    SimulationTruth truth;
-    Simulate(imu, Poses(poses, seed), site, o,
-             [&](double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
-               rec.t.push_back(t);
-               rec.gyro.push_back(g);
-               rec.accel.push_back(a);
-             },
-             &truth);
+    // The tests' session (tests/multi_pose_sim.hpp), seed for seed.
+    const test::PoseSim sim = test::SimulatePoses("consumer", poses, static_cast<std::uint64_t>(seed), site);
+    const Recording& rec = sim.rec;
+    const SimulationTruth& truth = sim.truth;
     CalibrateOptions co;
     if (no_latitude) co.gravity_mps2 = site.gravity_mps2;
     else { co.latitude_deg = lat; co.height_m = 100; }

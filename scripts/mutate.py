@@ -10,7 +10,7 @@ reported apart), survives when every test passes. Prints one line per mutant
 and a summary; exit 0 always unless the list itself is bad (exit 2) or the
 unmutated tree fails its own tests (exit 1).
 
-Usage: scripts/mutate.py [--only ID[,ID...]] [--jobs N] [--timeout S] [--list]
+Usage: scripts/mutate.py [--only ID[,ID...]] [--jobs N] [--timeout S] [--build-timeout S] [--list]
 """
 import argparse
 import json
@@ -120,8 +120,13 @@ def run(cmd, timeout, env=None, log=None):
     return rc, out, time.time() - t0
 
 
-def build(jobs, log):
-    return run(["cmake", "--build", BUILD, "-j", str(jobs), "--target", "strapcal_cli", "strapcal_tests"], 1800,
+BUILD_TIMEOUT = 3600  # per mutant build (s); --build-timeout
+FIRST_BUILD_FACTOR = 4  # a copy's first build compiles everything ccache does not have
+
+
+def build(jobs, log, first=False):
+    timeout = BUILD_TIMEOUT * (FIRST_BUILD_FACTOR if first else 1)
+    return run(["cmake", "--build", BUILD, "-j", str(jobs), "--target", "strapcal_cli", "strapcal_tests"], timeout,
                log=log)
 
 
@@ -136,11 +141,14 @@ def tests(filter_, timeout, log):
 
 
 def main():
+    global BUILD_TIMEOUT
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--mutants", default=os.path.join(ROOT, "tests", "mutants.json"))
     ap.add_argument("--only", default="", help="comma-separated mutant ids")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--timeout", type=int, default=600, help="per mutant test run (s)")
+    ap.add_argument("--build-timeout", type=int, default=BUILD_TIMEOUT,
+                    help="per mutant build (s); a copy's first build gets 4 times this")
     ap.add_argument("--list", action="store_true")
     ap.add_argument("--work", default="build-mutate", help="work folder under the tree (build-*): a second one runs in parallel")
     ap.add_argument("--skip-baseline", action="store_true", help="do not run the unmutated tests first")
@@ -148,6 +156,9 @@ def main():
     if not a.work.startswith("build"):
         fail("--work must be a folder name starting with build (it is kept out of the copy)")
     set_work(a.work)
+    if a.build_timeout <= 0:
+        fail("--build-timeout must be > 0 (s)")
+    BUILD_TIMEOUT = a.build_timeout
     mutants = load(a.mutants)
     if a.only:
         keep = set(a.only.split(","))
@@ -168,7 +179,7 @@ def main():
         if rc != 0:
             fail("configure failed:\n" + out[-3000:], 1)
     log = lambda name: os.path.join(WORK, "logs", name + ".log")
-    rc, out, dt = build(a.jobs, log("baseline-build"))
+    rc, out, dt = build(a.jobs, log("baseline-build"), first=True)
     if rc != 0:
         fail("the unmutated tree does not build:\n" + out[-3000:], 1)
     if not a.skip_baseline:

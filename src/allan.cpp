@@ -324,19 +324,27 @@ std::vector<int> AlphaFromCurve(const AllanCurve& c) {
   return alpha;
 }
 
-void FillConfidence(AllanCurve& c, std::size_t n_samples, double confidence) {
+// The chi-square interval of every point from its EDF, edf_at(i).
+template <class EdfAt>
+void FillIntervals(AllanCurve& c, double confidence, EdfAt edf_at) {
   const double p_lo = 0.5 * (1 - confidence), p_hi = 1 - p_lo;
   const std::size_t n = c.tau_s.size();
   c.edf.assign(n, kNaN);
   c.adev_low.assign(n, kNaN);
   c.adev_high.assign(n, kNaN);
   for (std::size_t i = 0; i < n; ++i) {
-    const std::size_t m = (n_samples + 1 - c.n_clusters[i]) / 2;
-    const double edf = AllanEdf(n_samples + 1, m, c.noise_alpha[i]);
+    const double edf = edf_at(i);
     c.edf[i] = edf;
     c.adev_low[i] = c.adev[i] * std::sqrt(edf / ChiSquareQuantile(p_hi, edf));
     c.adev_high[i] = c.adev[i] * std::sqrt(edf / ChiSquareQuantile(p_lo, edf));
   }
+}
+
+void FillConfidence(AllanCurve& c, std::size_t n_samples, double confidence) {
+  FillIntervals(c, confidence, [&](std::size_t i) {
+    const std::size_t m = (n_samples + 1 - c.n_clusters[i]) / 2;
+    return AllanEdf(n_samples + 1, m, c.noise_alpha[i]);
+  });
 }
 
 std::string TermUnit(const std::string& u, int power) {
@@ -479,10 +487,7 @@ double AllanEdf(std::size_t n_phase, std::size_t m_in, int alpha) {
 double ChiSquareQuantile(double p, double dof) {
   if (!(p > 0 && p < 1) || !(dof > 0)) return kNaN;
   const double a = 0.5 * dof;
-  // lgamma_r, not std::lgamma: that one writes the global signgam, a data race when several
-  // calibrations run at once (batch units; TSan).
-  int sign = 0;
-  const double log_gamma_a = ::lgamma_r(a, &sign);
+  const double log_gamma_a = LogGamma(a);  // never std::lgamma (statistics.hpp)
   // Wilson–Hilferty start, then safeguarded Newton on P(a, x/2) = p.
   const double z = NormalQuantile(p), h = 2.0 / (9.0 * dof);
   double x = dof * std::pow(std::max(1e-3, 1 - h + z * std::sqrt(h)), 3);
@@ -725,16 +730,7 @@ AllanTerms FitAllanTerms(const AllanCurve& curve) {
       point_cov(r, s) = point_cov(s, r) = AllanVarianceCovariance(pm[r], pm[s], pn[r], curve.sample_interval_s, model_coef);
     return point_cov(r, s);
   };
-  // var(Σ_r a_r y_r) for weights a over the points (sandwich).
-  auto linear_var = [&](const Eigen::VectorXd& a) {
-    double v = 0;
-    for (std::size_t r = 0; r < n; ++r)
-      if (a[r] != 0)
-        for (std::size_t s = 0; s < n; ++s)
-          if (a[s] != 0) v += a[r] * a[s] * pcov(r, s);
-    return v;
-  };
-  // Cov(Σ_r x_r y_r, Σ_r z_r y_r) (sandwich).
+  // Cov(Σ_r x_r y_r, Σ_r z_r y_r) (sandwich); var(Σ_r a_r y_r) is linear_cov(a, a).
   auto linear_cov = [&](const Eigen::VectorXd& x, const Eigen::VectorXd& z) {
     double v = 0;
     for (std::size_t r = 0; r < n; ++r)
@@ -743,6 +739,7 @@ AllanTerms FitAllanTerms(const AllanCurve& curve) {
           if (z[s] != 0) v += x[r] * z[s] * pcov(r, s);
     return v;
   };
+  auto linear_var = [&](const Eigen::VectorXd& a) { return linear_cov(a, a); };
   for (int j = 0; j < 5; ++j)
     if (coef[j] > 0)
       out.coefficient_sd[j] =
@@ -860,20 +857,12 @@ void FitTermsTwice(AllanCurve& cv, const std::function<void(AllanCurve&)>& fill)
 // Confidence of a pooled curve: at point i the EDF is the sum over the records
 // of lengths[i] (samples) that hold it.
 void FillPooledConfidence(AllanCurve& c, const std::vector<std::vector<std::size_t>>& lengths, double confidence) {
-  const double p_lo = 0.5 * (1 - confidence), p_hi = 1 - p_lo;
-  const std::size_t n = c.tau_s.size();
-  c.edf.assign(n, kNaN);
-  c.adev_low.assign(n, kNaN);
-  c.adev_high.assign(n, kNaN);
-  for (std::size_t i = 0; i < n; ++i) {
+  FillIntervals(c, confidence, [&](std::size_t i) {
     const std::size_t m = static_cast<std::size_t>(std::llround(c.tau_s[i] / c.sample_interval_s));
     double edf = 0;
     for (std::size_t len : lengths[i]) edf += AllanEdf(len + 1, m, c.noise_alpha[i]);
-    c.edf[i] = edf;
-    const double upper = ChiSquareQuantile(p_hi, edf), lower = ChiSquareQuantile(p_lo, edf);
-    c.adev_low[i] = c.adev[i] * std::sqrt(edf / upper);
-    c.adev_high[i] = c.adev[i] * std::sqrt(edf / lower);
-  }
+    return edf;
+  });
 }
 }  // namespace
 

@@ -6,14 +6,12 @@
 #include <vector>
 
 namespace strapcal {
-namespace {
-
-// log Γ(a) by lgamma_r: std::lgamma writes the global signgam, a data race
-// when several calibrations run at once (batch units, TSan).
 double LogGamma(double a) {
   int sign = 0;
   return ::lgamma_r(a, &sign);
 }
+
+namespace {
 
 // P by its series (x < a + 1) or Q by its continued fraction (otherwise);
 // `lower` says which one was computed.

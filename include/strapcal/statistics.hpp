@@ -8,6 +8,10 @@
 
 namespace strapcal {
 
+/// log Gamma(a) (1), a > 0, by lgamma_r: std::lgamma writes the global signgam,
+/// a data race when several calibrations run at once (batch units, TSan).
+double LogGamma(double a);
+
 /// Regularized lower incomplete gamma P(a, x) = gamma(a, x)/Gamma(a) (1), a > 0, x >= 0;
 /// NaN outside. Series for x < a + 1, Lentz continued fraction above.
 double RegularizedGammaP(double a, double x);
