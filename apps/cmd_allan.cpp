@@ -448,7 +448,7 @@ void AddAllan(CLI::App& app) {
   s->add_option("--rest", args->rest,
                  "only the K-th rest the static detector finds (1-based); the recording needs the accelerometer "
                  "columns")
-      ->check(CLI::Range(1, 1 << 30));
+      ->check(WholeNumber(1 << 30, 1));
   s->add_flag("--quiet", args->quiet, "no progress bar");
   s->add_flag("--force", args->force, "overwrite existing output files");
   s->callback([args, s] {

@@ -64,8 +64,10 @@ void AddApply(CLI::App& app) {
     const std::optional<ThermalModel> thermal = LoadThermalModel(a->calibration);
     RefuseGiven(*cmd, !thermal, {"--allow-extrapolation-c", "--temperature-column"},
                 a->calibration + " has no thermal terms");
-    if (a->allow_extrapolation_c && !(*a->allow_extrapolation_c >= 0))
-      throw UsageError(fmt::format("invalid option: allow extrapolation = {} (deg C); expected >= 0", *a->allow_extrapolation_c));
+    // At most the whole temperature domain (-100 to 200 deg C) beyond the calibrated range.
+    if (a->allow_extrapolation_c && !(*a->allow_extrapolation_c >= 0 && *a->allow_extrapolation_c <= 300))
+      throw UsageError(fmt::format("invalid option: allow extrapolation = {} (deg C); expected 0 to 300",
+                                   *a->allow_extrapolation_c));
     std::optional<ThermalCorrector> corrector;
     TemperatureSeries temps;
     if (thermal) {

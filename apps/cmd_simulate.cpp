@@ -78,6 +78,8 @@ void AddSimulate(CLI::App& app) {
                 "it sets the temperature profile; give --temperature-profile constant, soak or ramp");
     RefuseGiven(*cmd, a->temperature_profile != "ramp", {"--ramp-c-per-min"},
                 "it sets the ramp rate; --temperature-profile " + a->temperature_profile + " holds one temperature");
+    RefuseGiven(*cmd, a->temperature_profile != "none", {"--temperature"},
+                "--temperature-profile " + a->temperature_profile + " writes the temp_c column itself");
     if (a->temperature_profile == "soak" && !a->temperature_c)
       throw UsageError("--temperature-profile soak needs --temperature-c (deg C): the chamber temperature of this session");
     const auto t0 = std::chrono::steady_clock::now();

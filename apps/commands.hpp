@@ -21,12 +21,14 @@ void DeclareInputs(OutputSet& outs, const std::vector<std::string>& files, const
 
 /// Counts and seeds do not wrap: "-1" is refused, not read as 2^64 - 1; so is a
 /// value beyond `max`. For CLI11 `->check(WholeNumber())`.
-inline CLI::Validator WholeNumber(unsigned long long max = 1'000'000'000'000ULL) {
+/// `min` > 0: a count from `min` (a 1-based index), "0" refused the same way.
+inline CLI::Validator WholeNumber(unsigned long long max = 1'000'000'000'000ULL, unsigned long long min = 0) {
   return CLI::Validator(
-      [max](std::string& s) -> std::string {
+      [max, min](std::string& s) -> std::string {
         if (s.empty() || s.find_first_not_of("0123456789") != std::string::npos)
-          return "expected a whole number >= 0, found \"" + s.substr(0, 40) + "\"";
+          return "expected a whole number >= " + std::to_string(min) + ", found \"" + s.substr(0, 40) + "\"";
         if (s.size() > 19 || std::stoull(s) > max) return "expected a whole number up to " + std::to_string(max) + ", found " + s.substr(0, 40);
+        if (std::stoull(s) < min) return "expected a whole number >= " + std::to_string(min) + ", found " + s;
         return {};
       },
       "UINT");

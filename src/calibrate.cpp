@@ -928,12 +928,20 @@ CalibrationResult CalibrateSession(const std::string& session_path, const Calibr
     rec = ReadRecording(SessionRecordingFiles(session_path, session),
                         reader ? *reader : ForSamples(SessionReaderOptions(session), options));
   } catch (const Error& e) {
-    // strapcal's imu.csv of increments, read as rates: say how to read it.
+    // strapcal's imu.csv of increments read as rates, or of rates read as
+    // increments: say how to read it. The header the reader found is quoted
+    // after `found "` (reader.cpp's missing-column error).
     const std::string m = e.what();
-    if (options.method != Method::kSystematic || options.systematic.samples != SampleOutput::kRates ||
-        m.find("found \"t, dtheta_x") == std::string::npos)
-      throw;
-    throw Error(m + "; or, for these increments (dtheta_x..dv_z), give --samples increments", e.code());
+    const std::size_t found = m.find("expected a column \"");
+    const std::size_t header = found == std::string::npos ? found : m.find("found \"", found);
+    if (options.method != Method::kSystematic || header == std::string::npos) throw;
+    const std::string names = m.substr(header);
+    const bool rates = options.systematic.samples == SampleOutput::kRates;
+    if (rates && names.find("dtheta_x") != std::string::npos)
+      throw Error(m + "; or, for these increments (dtheta_x..dv_z), give --samples increments", e.code());
+    if (!rates && names.find("dtheta_x") == std::string::npos && names.find("gx") != std::string::npos)
+      throw Error(m + "; or, for these rates (gx..az), drop --samples increments", e.code());
+    throw;
   }
   CalibrationResult r = Calibrate(session, rec, options, prior);
   r.source = session_path;

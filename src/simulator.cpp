@@ -532,6 +532,12 @@ Session Simulate(const ImuPreset& imu, const Procedure& proc, const Site& site, 
     }
   }
   const double t_end = t;
+  // A ramp is checked where it ends as well as where it starts: the same range.
+  if (const double end_c = opt.temperature_c + ramp_c_per_s * t_end; !(end_c >= -60 && end_c <= 125))
+    throw UsageError(fmt::format("invalid option: the ramp from {:g} deg C at {:g} deg C per min reaches {:.1f} deg C at "
+                                 "the end of the {:.0f} s procedure; expected -60 to 125: give a slower "
+                                 "--ramp-c-per-min or a start --temperature-c further from the limit",
+                                 opt.temperature_c, opt.ramp_c_per_min, end_c, t_end));
 
   // Noise per channel: gyro x, y, z, accel x, y, z.
   const double dt = 1.0 / opt.rate_hz;

@@ -81,9 +81,10 @@ TemperatureSeries ReadTemperatureColumn(const std::string& file, const ReaderOpt
   std::size_t k = 0;
   while (tr.NextValues(&v, &line)) {
     if (!(v[0] >= -100 && v[0] <= 200))
-      throw Error(file, line, temp_field + 1,
-                  fmt::format("temperature {} deg C outside -100 to 200 deg C: not a temperature in deg C? (name the "
-                              "column with --temperature-column)", v[0]));
+      throw Error(file, line, 0,  // the field's number is known here, not its character column
+                  fmt::format("column {} {}: {} deg C is outside -100 to 200 deg C: not a temperature in deg C? "
+                              "(name the column with --temperature-column)", temp_field + 1,
+                              describe[static_cast<std::size_t>(temp_field)], v[0]));
     s.temp_c.push_back(v[0]);
     s.t_s.push_back(time_field >= 0 ? v[1] * sec : static_cast<double>(k) / ro.rate_hz);
     ++k;
@@ -165,8 +166,8 @@ std::string ThermalOptions::Validate() const {
     return fmt::format("invalid option: thermal min rate spread = {} (deg C/s); expected > 0", min_rate_spread_c_per_s);
   if (!(significance > 0 && significance < 1))
     return fmt::format("invalid option: thermal significance = {} (1); expected 0 < p < 1", significance);
-  if (!(extrapolation_margin_c >= 0) || !std::isfinite(extrapolation_margin_c))
-    return fmt::format("invalid option: thermal margin = {} (deg C); expected >= 0", extrapolation_margin_c);
+  if (!(extrapolation_margin_c >= 0 && extrapolation_margin_c <= 300))  // the whole -100 to 200 deg C domain
+    return fmt::format("invalid option: thermal margin = {} (deg C); expected 0 to 300", extrapolation_margin_c);
   if (!(rate_window_s > 0) || !std::isfinite(rate_window_s))
     return fmt::format("invalid option: thermal rate window = {} (s); expected > 0", rate_window_s);
   if (temperature_column.empty()) return "invalid option: temperature column = \"\"; expected a header name";
@@ -391,6 +392,20 @@ ThermalResult FitThermal(const std::vector<ThermalSession>& sessions, const Ther
     r.message = "no triad was calibrated in every session: nothing to fit";
     return r;
   }
+  // Every term at order 0 because the sessions hold one temperature: the file
+  // would apply one session's constants at every temperature of its margin.
+  std::vector<double> sorted = temps;
+  std::sort(sorted.begin(), sorted.end());
+  int levels = 1;  // as ThermalDesignProblem counts them
+  for (std::size_t i = 1; i < sorted.size(); ++i) levels += sorted[i] - sorted[i - 1] >= o.min_separation_c;
+  if (levels < 2) {
+    r.status = CalibrationStatus::kRefusedWeakDesign;
+    r.message = fmt::format("thermal design: the {} sessions, at {:.2f} to {:.2f} deg C, are one temperature (none "
+                            "{:g} deg C or more from the next): no term in temperature can be fitted; record a "
+                            "session at another temperature (one temperature is a plain calibrate without --thermal)",
+                            sessions.size(), m.min_c, m.max_c, o.min_separation_c);
+    return r;
+  }
   r.reference.method = "thermal(" + r.reference.method + ")";
   r.status = CalibrationStatus::kConverged;
   r.message.clear();
@@ -403,6 +418,14 @@ ThermalResult CalibrateThermal(const std::vector<std::string>& inputs, const Cal
   if (inputs.size() < 2)
     throw Error(fmt::format("thermal design: {} input(s); --thermal fits across sessions at 2 temperatures at least "
                             "(give each session directory or recording)", inputs.size()));
+  for (std::size_t i = 0; i < inputs.size(); ++i)
+    for (std::size_t j = 0; j < i; ++j) {
+      std::error_code e1, e2;
+      const auto a = std::filesystem::weakly_canonical(inputs[i], e1), b = std::filesystem::weakly_canonical(inputs[j], e2);
+      if (inputs[i] == inputs[j] || (!e1 && !e2 && a == b))
+        throw UsageError(fmt::format("thermal: {} is given twice (inputs {} and {}); each session counts once in the fit: "
+                                     "drop the repeat", inputs[i], j + 1, i + 1));
+    }
   std::vector<ThermalSession> sessions;
   for (const auto& in : inputs) {
     ThermalSession s;
