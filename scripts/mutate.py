@@ -10,7 +10,7 @@ reported apart), survives when every test passes. Prints one line per mutant
 and a summary; exit 0 always unless the list itself is bad (exit 2) or the
 unmutated tree fails its own tests (exit 1).
 
-Usage: scripts/mutate.py [--only ID[,ID...]] [--jobs N] [--timeout S] [--build-timeout S] [--list]
+Usage: scripts/mutate.py [--only ID[,ID...]] [--jobs N] [--timeout S] [--build-timeout S] [--in-place] [--list]
 """
 import argparse
 import json
@@ -141,7 +141,7 @@ def tests(filter_, timeout, log):
 
 
 def main():
-    global BUILD_TIMEOUT
+    global BUILD_TIMEOUT, TREE, BUILD
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--mutants", default=os.path.join(ROOT, "tests", "mutants.json"))
     ap.add_argument("--only", default="", help="comma-separated mutant ids")
@@ -152,10 +152,17 @@ def main():
     ap.add_argument("--list", action="store_true")
     ap.add_argument("--work", default="build-mutate", help="work folder under the tree (build-*): a second one runs in parallel")
     ap.add_argument("--skip-baseline", action="store_true", help="do not run the unmutated tests first")
+    ap.add_argument("--in-place", action="store_true",
+                    help="mutate the working tree itself and build in build/ (no copy: a copy's tests miss ccache, "
+                         "their STRAPCAL_CLI and STRAPCAL_SOURCE_DIR differ); each file is restored after its mutant")
     a = ap.parse_args()
     if not a.work.startswith("build"):
         fail("--work must be a folder name starting with build (it is kept out of the copy)")
     set_work(a.work)
+    if a.in_place:
+        TREE, BUILD = ROOT, os.path.join(ROOT, "build")
+        if not os.path.exists(os.path.join(BUILD, "CMakeCache.txt")):
+            fail("--in-place needs a configured build/ (cmake -S . -B build -DCMAKE_BUILD_TYPE=Release)")
     if a.build_timeout <= 0:
         fail("--build-timeout must be > 0 (s)")
     BUILD_TIMEOUT = a.build_timeout
@@ -171,7 +178,8 @@ def main():
         for m in mutants:
             print(f"{m['id']:28s} {m['file']:32s} {m['why']}")
         return 0
-    copy_tree()
+    if not a.in_place:
+        copy_tree()
     os.makedirs(os.path.join(WORK, "logs"), exist_ok=True)
     if not os.path.exists(os.path.join(BUILD, "CMakeCache.txt")):
         rc, out, _ = run(["cmake", "-S", TREE, "-B", BUILD, "-DCMAKE_BUILD_TYPE=Release",

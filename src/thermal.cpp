@@ -176,12 +176,21 @@ std::string ThermalOptions::Validate() const {
 
 // ---- design and fit
 
+namespace {
+// Distinct temperatures: sorted, a new level wherever the gap to the one before is min_separation_c or more.
+int TemperatureLevels(std::vector<double> sorted, double min_separation_c) {
+  std::sort(sorted.begin(), sorted.end());
+  int levels = sorted.empty() ? 0 : 1;
+  for (std::size_t i = 1; i < sorted.size(); ++i) levels += sorted[i] - sorted[i - 1] >= min_separation_c;
+  return levels;
+}
+}  // namespace
+
 std::string ThermalDesignProblem(const std::vector<double>& temps, const std::vector<double>& rates, int order,
                                  bool rate_term, const ThermalOptions& o, const std::string& term) {
   std::vector<double> sorted = temps;
   std::sort(sorted.begin(), sorted.end());
-  int levels = sorted.empty() ? 0 : 1;
-  for (std::size_t i = 1; i < sorted.size(); ++i) levels += sorted[i] - sorted[i - 1] >= o.min_separation_c;
+  const int levels = TemperatureLevels(temps, o.min_separation_c);
   std::string list;
   for (double t : sorted) list += fmt::format("{}{:.2f}", list.empty() ? "" : ", ", t);
   const int n_coef = order + 1 + (rate_term ? 1 : 0);
@@ -394,11 +403,7 @@ ThermalResult FitThermal(const std::vector<ThermalSession>& sessions, const Ther
   }
   // Every term at order 0 because the sessions hold one temperature: the file
   // would apply one session's constants at every temperature of its margin.
-  std::vector<double> sorted = temps;
-  std::sort(sorted.begin(), sorted.end());
-  int levels = 1;  // as ThermalDesignProblem counts them
-  for (std::size_t i = 1; i < sorted.size(); ++i) levels += sorted[i] - sorted[i - 1] >= o.min_separation_c;
-  if (levels < 2) {
+  if (TemperatureLevels(temps, o.min_separation_c) < 2) {
     r.status = CalibrationStatus::kRefusedWeakDesign;
     r.message = fmt::format("thermal design: the {} sessions, at {:.2f} to {:.2f} deg C, are one temperature (none "
                             "{:g} deg C or more from the next): no term in temperature can be fitted; record a "
