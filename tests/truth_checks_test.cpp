@@ -134,5 +134,61 @@ TEST(TruthChecks, RestNoiseWhiteNoiseSigmaMatchesTheScatterOfTheFit) {
   }
 }
 
+// The same fit on white noise plus a random walk K that dominates the Allan
+// curve beyond a few seconds (N 1 counts/sqrt(Hz), K 0.5 counts/sqrt(s), 6
+// rests of 200 s at 10 Hz, the walk continuing through the motions): K is
+// determined by the rests on every channel and trial, and the mean of
+// (fit - K) / sigma over the trials is 0 within SigmaBound(6) / sqrt(n).
+// Kills rn-random-walk-scale (K from K^2/2 instead of K^2/3: 22 % high),
+// which the preset test cannot see (its rests are too short to determine K).
+// DISABLED: the unmutated fit fails it, mean z -0.50 to -0.81 on every
+// channel at 30 trials (K read about 0.6 sigma low, or its sigma too small):
+// a known gap (docs/testing.md), not a bound to widen.
+TEST(TruthChecks, DISABLED_RestNoiseRandomWalkIsRecoveredWithinItsSigma) {
+  const int trials = test::McTrials(30);
+  const int rests = 6, per_rest = 2000, gap = 300;
+  const double rate = 10, N = 1.0, K = 0.5;
+  const double bound = test::SigmaBound(6);
+  std::vector<double> sum(6, 0.0);
+  int used = 0;
+  test::Normal normal(4711);
+  for (int trial = 0; trial < trials; ++trial) {
+    Recording rec;
+    std::vector<StaticInterval> iv;
+    const std::size_t n = static_cast<std::size_t>(rests * (per_rest + gap));
+    double walk[6] = {0, 0, 0, 0, 0, 0};
+    for (std::size_t k = 0; k < n; ++k) {
+      Eigen::Vector3d g, a;
+      for (int c = 0; c < 6; ++c) {
+        walk[c] += K / std::sqrt(rate) * normal();  // rate random walk: increments K sqrt(dt)
+        (c < 3 ? g : a)(c % 3) = walk[c] + N * std::sqrt(rate) * normal();
+      }
+      rec.t.push_back(static_cast<double>(k) / rate);
+      rec.gyro.push_back(g);
+      rec.accel.push_back(a);
+    }
+    for (int r = 0; r < rests; ++r) {
+      StaticInterval s;
+      s.i0 = static_cast<std::size_t>(r * (per_rest + gap));
+      s.i1 = s.i0 + per_rest;
+      s.mean.label = "r" + std::to_string(r);
+      iv.push_back(s);
+    }
+    const RestNoiseResult fit = FitRestNoise(rec, iv, ImuModel{});
+    for (int c = 0; c < 6; ++c) {
+      const TriadNoiseModel& m = c < 3 ? fit.gyro : fit.accel;
+      const std::size_t i = static_cast<std::size_t>(c % 3);
+      ASSERT_EQ(m.source[2][i], NoiseSource::kRests) << "trial " << trial << " channel " << c;
+      sum[static_cast<std::size_t>(c)] += (m.fitted[i].random_walk - K) / m.fitted_sd[i].random_walk;
+    }
+    ++used;
+  }
+  for (int c = 0; c < 6; ++c) {
+    const double mean_z = sum[static_cast<std::size_t>(c)] / used;
+    std::printf("channel %d: K %.3g, mean z %.3f over %d trials\n", c, K, mean_z, used);
+    EXPECT_NEAR(mean_z, 0.0, bound / std::sqrt(static_cast<double>(used))) << "channel " << c;
+  }
+}
+
 }  // namespace
 }  // namespace strapcal
