@@ -10,7 +10,7 @@ reported apart), survives when every test passes. Prints one line per mutant
 and a summary; exit 0 always unless the list itself is bad (exit 2) or the
 unmutated tree fails its own tests (exit 1).
 
-Usage: scripts/mutate.py [--only ID[,ID...]] [--jobs N] [--timeout S] [--list]
+Usage: scripts/mutate.py [--only ID[,ID...]] [--jobs N] [--timeout S] [--build-timeout S] [--in-place] [--list]
 """
 import argparse
 import json
@@ -120,8 +120,13 @@ def run(cmd, timeout, env=None, log=None):
     return rc, out, time.time() - t0
 
 
-def build(jobs, log):
-    return run(["cmake", "--build", BUILD, "-j", str(jobs), "--target", "strapcal_cli", "strapcal_tests"], 1800,
+BUILD_TIMEOUT = 3600  # per mutant build (s); --build-timeout
+FIRST_BUILD_FACTOR = 4  # a copy's first build compiles everything ccache does not have
+
+
+def build(jobs, log, first=False):
+    timeout = BUILD_TIMEOUT * (FIRST_BUILD_FACTOR if first else 1)
+    return run(["cmake", "--build", BUILD, "-j", str(jobs), "--target", "strapcal_cli", "strapcal_tests"], timeout,
                log=log)
 
 
@@ -136,18 +141,31 @@ def tests(filter_, timeout, log):
 
 
 def main():
+    global BUILD_TIMEOUT, TREE, BUILD
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--mutants", default=os.path.join(ROOT, "tests", "mutants.json"))
     ap.add_argument("--only", default="", help="comma-separated mutant ids")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--timeout", type=int, default=600, help="per mutant test run (s)")
+    ap.add_argument("--build-timeout", type=int, default=BUILD_TIMEOUT,
+                    help="per mutant build (s); a copy's first build gets 4 times this")
     ap.add_argument("--list", action="store_true")
     ap.add_argument("--work", default="build-mutate", help="work folder under the tree (build-*): a second one runs in parallel")
     ap.add_argument("--skip-baseline", action="store_true", help="do not run the unmutated tests first")
+    ap.add_argument("--in-place", action="store_true",
+                    help="mutate the working tree itself and build in build/ (no copy: a copy's tests miss ccache, "
+                         "their STRAPCAL_CLI and STRAPCAL_SOURCE_DIR differ); each file is restored after its mutant")
     a = ap.parse_args()
     if not a.work.startswith("build"):
         fail("--work must be a folder name starting with build (it is kept out of the copy)")
     set_work(a.work)
+    if a.in_place:
+        TREE, BUILD = ROOT, os.path.join(ROOT, "build")
+        if not os.path.exists(os.path.join(BUILD, "CMakeCache.txt")):
+            fail("--in-place needs a configured build/ (cmake -S . -B build -DCMAKE_BUILD_TYPE=Release)")
+    if a.build_timeout <= 0:
+        fail("--build-timeout must be > 0 (s)")
+    BUILD_TIMEOUT = a.build_timeout
     mutants = load(a.mutants)
     if a.only:
         keep = set(a.only.split(","))
@@ -160,7 +178,8 @@ def main():
         for m in mutants:
             print(f"{m['id']:28s} {m['file']:32s} {m['why']}")
         return 0
-    copy_tree()
+    if not a.in_place:
+        copy_tree()
     os.makedirs(os.path.join(WORK, "logs"), exist_ok=True)
     if not os.path.exists(os.path.join(BUILD, "CMakeCache.txt")):
         rc, out, _ = run(["cmake", "-S", TREE, "-B", BUILD, "-DCMAKE_BUILD_TYPE=Release",
@@ -168,7 +187,7 @@ def main():
         if rc != 0:
             fail("configure failed:\n" + out[-3000:], 1)
     log = lambda name: os.path.join(WORK, "logs", name + ".log")
-    rc, out, dt = build(a.jobs, log("baseline-build"))
+    rc, out, dt = build(a.jobs, log("baseline-build"), first=True)
     if rc != 0:
         fail("the unmutated tree does not build:\n" + out[-3000:], 1)
     if not a.skip_baseline:
