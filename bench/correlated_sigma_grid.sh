@@ -6,14 +6,21 @@
 # (second-order terms: m12q by norm-lm on paper24, known-attitude second-order
 # on cube24; best6 cannot see them and is left out for mems).
 #   bash bench/correlated_sigma_grid.sh [BUILD] [TRIALS] [IMUS...]   (default: build 200 nav-fog paper-fog mems)
+#   NOISE=correlated|prior|rests (--position-noise of the GLS run; default correlated) and
+#   RATE=HZ (output rate, default 10) in the environment; PROCS="best6 cube24 paper24" and
+#   DWELLS="30 120 300 600" narrow the grid.
 set -euo pipefail
 BUILD=${1:-build}
 TRIALS=${2:-200}
 shift $(( $# > 2 ? 2 : $# ))
 IMUS=${*:-nav-fog paper-fog mems}
+NOISE=${NOISE:-correlated}
+RATE=${RATE:-10}
+PROCS=${PROCS:-best6 cube24 paper24}
+DWELLS=${DWELLS:-30 120 300 600}
 STUDY=$BUILD/bench/correlated_sigma_study
 for imu in $IMUS; do
-  for proc in best6 cube24 paper24; do
+  for proc in $PROCS; do
     method=norm-lm
     if [ "$imu" = mems ]; then
       [ "$proc" = best6 ] && continue
@@ -21,6 +28,8 @@ for imu in $IMUS; do
     else
       sensor=both; model=m6; [ "$proc" = paper24 ] && model=m9
     fi
-    for dwell in 30 120 300 600; do "$STUDY" "$imu" "$proc" "$dwell" "$TRIALS" "$method" "$sensor" "$model"; done
+    for dwell in $DWELLS; do
+      "$STUDY" "$imu" "$proc" "$dwell" "$TRIALS" "$method" "$sensor" "$model" "$RATE" "$NOISE"
+    done
   done
 done

@@ -363,8 +363,21 @@ RestNoiseResult FitRestNoise(const Recording& rec, const std::vector<StaticInter
         if (o.use == PositionNoise::kPrior) src = NoiseSource::kPrior;
         m.source[j][i] = src;
         // Unresolved (no prior figure on this axis): the joint fit's value, biased
-        // up by its non-negativity, so σ errs on the large side (docs/theory.md §15.7).
+        // up by its non-negativity, so σ errs on the large side (docs/theory.md §15.7);
+        // except the random walk, whose variance grows with the session, not the
+        // rest: a value the rests cannot resolve, extrapolated from τ of half a
+        // rest to the whole session, would correlate every position. Its share of
+        // the Allan variance at the longest τ the rests hold goes to the bias
+        // instability instead (flat beyond it), docs/theory.md §15.8.
         Term(m.figures[i], j) = src == NoiseSource::kPrior ? p : value;
+        if (j == 2 && src == NoiseSource::kUnresolved && value > 0) {
+          const double tau_max = c.tau_s.empty() ? 0.0 : c.tau_s.back();
+          if (m.source[1][i] != NoiseSource::kPrior) {
+            const double b = m.figures[i].bias_instability;
+            m.figures[i].bias_instability = std::sqrt(b * b + value * value * tau_max / (3 * 0.664 * 0.664));
+          }
+          m.figures[i].random_walk = 0;
+        }
       }
     }
   }

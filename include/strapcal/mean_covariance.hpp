@@ -130,8 +130,11 @@ struct RestNoiseOptions {
   PositionNoise use = PositionNoise::kCorrelated;
   /// A term is determined by the rests when it is the largest part of their
   /// pooled Allan variance at some τ and its value is at least this many of
-  /// its 1σ (1).
-  double min_value_to_sd = 2.0;
+  /// its 1σ (1). 4, not 2: the rule selects on the fitted value, so at 2 the
+  /// terms it takes from the rests are the high draws of a term at the edge
+  /// of what they resolve, and 2-5 % of the axes get a random walk that is
+  /// not there (docs/theory.md §15.8).
+  double min_value_to_sd = 4.0;
   /// Rests whose sample interval differs from the median rest's by more than
   /// this fraction are left out of the fit (1).
   double rate_tolerance = 0.01;
