@@ -18,6 +18,7 @@
 #include "strapcal/simulator.hpp"
 #include "strapcal/static_detector.hpp"
 #include "strapcal/units.hpp"
+#include "multi_pose_sim.hpp"
 #include "test_util.hpp"
 
 namespace strapcal {
@@ -26,47 +27,12 @@ namespace {
 const std::string kXsensAcc = std::string(STRAPCAL_TEST_DATA_DIR) + "/imu_tk_xsens/xsens_acc.mat";
 const std::string kXsensGyro = std::string(STRAPCAL_TEST_DATA_DIR) + "/imu_tk_xsens/xsens_gyro.mat";
 
-Eigen::Matrix3d RandomRotation(Rng& rng) {
-  return test::RandomRotation(rng);
-}
+using test::PoseSim;
+using test::RandomPoses;
 
-// A hand-calibration-like procedure: 40 s initial rest, then `n` random poses of 6 s.
-Procedure RandomPoses(int n, std::uint64_t seed) {
-  Rng rng(seed);
-  Procedure p{"random-poses", {}};
-  for (int k = 0; k <= n; ++k) {
-    ProcedureStep s;
-    s.kind = ProcedureStep::Kind::kStatic;
-    s.label = fmt::format("p{:02d}", k);
-    s.c_b_n = RandomRotation(rng);
-    s.duration_s = k == 0 ? 40 : 6;
-    p.steps.push_back(s);
-  }
-  return p;
-}
-
-struct Sim {
-  Recording rec;
-  SimulationTruth truth;
-};
-
-Sim SimulateMems(int poses, std::uint64_t seed) {
-  Sim s;
-  SimulationOptions o;
-  o.seed = seed;
-  o.rate_hz = 100;
-  o.slew_rate_deg_s = 60;
-  o.min_slew_s = 3;
-  o.placement_error_deg = 1.0;
-  const Site site = Site::At(45, 100);
-  Simulate(MakeImuPreset("mems", seed), RandomPoses(poses, seed), site, o,
-           [&](double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
-             s.rec.t.push_back(t);
-             s.rec.gyro.push_back(g);
-             s.rec.accel.push_back(a);
-           },
-           &s.truth);
-  return s;
+// The mems preset on `poses` random poses (tests/multi_pose_sim.hpp) at 45 deg, 100 m.
+PoseSim SimulateMems(int poses, std::uint64_t seed) {
+  return test::SimulatePoses("mems", poses, seed, Site::At(45, 100));
 }
 
 Eigen::Matrix3d MapOf(const TriadModel& m) {
@@ -98,7 +64,7 @@ Fit Calibrate(const Recording& rec, double g) {
 }
 
 TEST(RotationIntegration, RecoversTheGyroMapOfASimulatedMemsImu) {
-  const Sim s = SimulateMems(30, 11);
+  const PoseSim s = SimulateMems(30, 11);
   const Fit f = Calibrate(s.rec, s.truth.site.gravity_mps2);
   ASSERT_EQ(f.det.intervals.size(), 31u);
   // The estimate lives in the frame of the calibrated accelerometers, which a
@@ -122,7 +88,7 @@ TEST(RotationIntegration, RecoversTheGyroMapOfASimulatedMemsImu) {
 
 TEST(RotationIntegration, AnalyticJacobianMatchesTheCostDrop) {
   // The fit from a 5 % wrong start must come back to the same optimum.
-  const Sim s = SimulateMems(20, 5);
+  const PoseSim s = SimulateMems(20, 5);
   const Fit f = Calibrate(s.rec, s.truth.site.gravity_mps2);
   TriadModel start;
   start.scale_factor = f.gyro.scale_factor * 1.05;
@@ -132,7 +98,7 @@ TEST(RotationIntegration, AnalyticJacobianMatchesTheCostDrop) {
 }
 
 TEST(RotationIntegration, RefusesTooFewTransitions) {
-  const Sim s = SimulateMems(12, 3);
+  const PoseSim s = SimulateMems(12, 3);
   Fit f = Calibrate(s.rec, s.truth.site.gravity_mps2);
   std::vector<StaticInterval> few(f.det.intervals.begin(), f.det.intervals.begin() + 5);
   try {
@@ -213,28 +179,11 @@ TEST(CalibrateRecording, CalibratesASimulatedMemsCsvWithLatitudeAndHeight) {
 namespace strapcal {
 namespace {
 
-// Random hand-set poses (imu_tk's procedure, a 40 s first rest), the gyro
+// 30 random hand-set poses (imu_tk's procedure, a 40 s first rest), the gyro
 // column delayed by `lag_samples` whole samples: the gyro at t shows the rate
 // of t - lag.
-Sim SimulateMultiPose(const std::string& imu, std::uint64_t seed, int lag_samples) {
-  Sim s;
-  SimulationOptions o;
-  o.seed = seed;
-  o.rate_hz = 100;
-  o.slew_rate_deg_s = 60;
-  o.min_slew_s = 3;
-  o.placement_error_deg = 1.0;
-  std::vector<Eigen::Vector3d> gyro;
-  Simulate(MakeImuPreset(imu, seed), RandomPoses(30, seed), Site::At(45, 100), o,
-           [&](double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
-             s.rec.t.push_back(t);
-             gyro.push_back(g);
-             s.rec.accel.push_back(a);
-           },
-           &s.truth);
-  for (std::size_t i = 0; i < gyro.size(); ++i)
-    s.rec.gyro.push_back(gyro[i >= static_cast<std::size_t>(lag_samples) ? i - lag_samples : 0]);
-  return s;
+PoseSim SimulateMultiPose(const std::string& imu, std::uint64_t seed, int lag_samples) {
+  return test::SimulatePoses(imu, 30, seed, Site::At(45, 100), lag_samples);
 }
 
 CalibrateOptions AtTheSimulatedSite() {
@@ -252,7 +201,7 @@ TEST(RotationIntegration, EstimatesTheGyroLagOfSimulatedPosesWithinItsSigma) {
   int n = 0;
   for (std::uint64_t seed : {1, 2, 3, 4, 5})
     for (int lag : {0, 2}) {
-      const Sim s = SimulateMultiPose("mems", seed, lag);
+      const PoseSim s = SimulateMultiPose("mems", seed, lag);
       const CalibrationResult r = Calibrate(s.rec, AtTheSimulatedSite());
       ASSERT_TRUE(r.gyro && r.gyro->converged()) << r.message;
       ASSERT_TRUE(r.gyro->time_offset_s && r.gyro->time_offset_sd_s);
@@ -281,7 +230,7 @@ Eigen::Matrix3d GSensitivityInTheCalibratedFrame(const CalibrationResult& r, con
 // accuracy is the next test's.
 TEST(RotationIntegration, ChoosesTheGyroGSensitivityOfSimulatedPosesOnEverySeed) {
   for (std::uint64_t seed : {1, 2, 3, 4, 5}) {
-    const Sim s = SimulateMultiPose("consumer", seed, 0);
+    const PoseSim s = SimulateMultiPose("consumer", seed, 0);
     const CalibrationResult r = Calibrate(s.rec, AtTheSimulatedSite());
     ASSERT_TRUE(r.gyro && r.gyro->converged()) << r.message;
     EXPECT_TRUE(r.gyro->g_sensitivity && r.gyro->g_sensitivity_sd)
@@ -297,7 +246,7 @@ TEST(RotationIntegration, ChoosesTheGyroGSensitivityOfSimulatedPosesOnEverySeed)
 TEST(RotationIntegration, RecoversTheGyroGSensitivityOfSimulatedPosesWithinItsSigma) {
   const double bound = test::SigmaBound(5 * 12);
   for (std::uint64_t seed : {1, 2, 3, 4, 5}) {
-    const Sim s = SimulateMultiPose("consumer", seed, 0);
+    const PoseSim s = SimulateMultiPose("consumer", seed, 0);
     const CalibrationResult r = Calibrate(s.rec, AtTheSimulatedSite());
     ASSERT_TRUE(r.gyro && r.gyro->converged() && r.accel) << r.message;
     ASSERT_TRUE(r.gyro->g_sensitivity && r.gyro->g_sensitivity_sd);
@@ -397,7 +346,7 @@ namespace {
 // seed (issue 12). The consumer IMU's is still chosen (the test above).
 TEST(RotationIntegration, DoesNotChooseAGSensitivityOfAFogFromTheEarthRate) {
   for (std::uint64_t seed : {1, 2, 3}) {
-    const Sim s = SimulateMultiPose("paper-fog", seed, 0);
+    const PoseSim s = SimulateMultiPose("paper-fog", seed, 0);
     ASSERT_TRUE(s.truth.imu.gyro.g_sensitivity.isZero());
     const ImuPreset preset = MakeImuPreset("paper-fog", seed);
     const Prior prior{preset.nominal.gyro, preset.nominal.accel, "datasheet"};  // a FOG's counts need its scale
