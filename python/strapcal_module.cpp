@@ -113,6 +113,18 @@ void SplitReader(const py::kwargs& kw, py::dict* reader, py::dict* rest) {
   }
 }
 
+// The reader keywords of a call (format, columns, rate, ...) laid over what
+// each input would be read with; none given: each input's own reader.
+ReaderOverride ReaderOverrideOf(const py::dict& reader) {
+  const std::string reader_json = JsonOf(reader);
+  if (reader_json == "{}") return {};
+  return [reader_json](const ReaderOptions& base) {
+    ReaderOptions x = base;
+    ApplyReaderSettings(reader_json, "", &x);
+    return x;
+  };
+}
+
 Prior PriorOf(const py::object& p) {
   if (p.is_none()) return {};
   if (py::isinstance<py::str>(p) || py::hasattr(p, "__fspath__")) return LoadPrior(py::str(p).cast<std::string>());
@@ -451,14 +463,7 @@ PYBIND11_MODULE(_strapcal, m) {
     SplitReader(kw, &reader, &rest);
     CalibrateOptions o;
     ApplyCalibrateSettings(JsonOf(rest), "", &o);
-    const std::string reader_json = JsonOf(reader);
-    ReaderOverride ro;
-    if (reader_json != "{}")
-      ro = [reader_json](const ReaderOptions& base) {
-        ReaderOptions x = base;
-        ApplyReaderSettings(reader_json, "", &x);
-        return x;
-      };
+    const ReaderOverride ro = ReaderOverrideOf(reader);
     const Prior p = PriorOf(prior);
     const auto in = PathsOf(input);
     const std::string sf = session.is_none() ? "" : PathOf(session);
@@ -477,14 +482,7 @@ PYBIND11_MODULE(_strapcal, m) {
     ApplyCalibrateSettings(JsonOf(rest), "", &o);
     ThermalOptions t;
     ApplyThermalSettings(JsonOf(thermal), "thermal", &t);
-    const std::string reader_json = JsonOf(reader);
-    ReaderOverride ro;
-    if (reader_json != "{}")
-      ro = [reader_json](const ReaderOptions& base) {
-        ReaderOptions x = base;
-        ApplyReaderSettings(reader_json, "", &x);
-        return x;
-      };
+    const ReaderOverride ro = ReaderOverrideOf(reader);
     const Prior p = PriorOf(prior);
     const auto in = PathsOf(input);
     ThermalResult r;
