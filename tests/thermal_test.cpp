@@ -104,6 +104,33 @@ TEST(Thermal, RecoversTheCoefficientsOfSimulatedSoakSessionsWithinTheirSigma) {
   }
 }
 
+// A session calibrated alone at `temp_c` (`held`) against the model's prediction
+// there: each bias and scale-factor z within `bound`. Returns the largest |z| of
+// `held` against `without`, a calibration without thermal terms, for the check
+// that leaving them out fails.
+double HeldOutZ(const ThermalModel& model, const CalibrationResult& held, const CalibrationResult& without,
+                double temp_c, double bound, std::uint64_t unit, const char* what) {
+  double worst_without = 0;
+  const double d = temp_c - model.reference_c;
+  for (const TriadThermal* th : {&*model.gyro, &*model.accel}) {
+    const TriadCalibration& h = th->sensor == Sensor::kGyro ? *held.gyro : *held.accel;
+    const TriadCalibration& w = th->sensor == Sensor::kGyro ? *without.gyro : *without.accel;
+    for (int i = 0; i < 3; ++i) {
+      const ThermalAxis& a = th->axes[static_cast<std::size_t>(i)];
+      const double zb = (h.bias(i) - a.bias.Value(d)) / std::hypot(h.bias_sd(i), a.bias.ValueSd(d));
+      const double zk = (h.scale_factor(i) - a.scale_factor.Value(d)) / std::hypot(h.scale_factor_sd(i), a.scale_factor.ValueSd(d));
+      EXPECT_LT(std::abs(zb), bound) << "unit " << unit << " " << ToString(th->sensor) << " axis " << i << " bias";
+      EXPECT_LT(std::abs(zk), bound) << "unit " << unit << " " << ToString(th->sensor) << " axis " << i << " scale factor";
+      const double wb = (h.bias(i) - w.bias(i)) / std::hypot(h.bias_sd(i), w.bias_sd(i));
+      const double wk = (h.scale_factor(i) - w.scale_factor(i)) / std::hypot(h.scale_factor_sd(i), w.scale_factor_sd(i));
+      worst_without = std::max({worst_without, std::abs(wb), std::abs(wk)});
+      std::printf("%s unit %llu %s %d: with terms z bias %+.2f sf %+.2f; without z bias %+.1f sf %+.1f\n", what,
+                  static_cast<unsigned long long>(unit), ToString(th->sensor), i, zb, zk, wb, wk);
+    }
+  }
+  return worst_without;
+}
+
 TEST(Thermal, PredictsAHeldOutSessionWithinItsSigmaAndAOneTemperatureCalibrationDoesNot) {
   // Each unit: the fit's prediction at 30 deg C against a session calibrated there; the
   // calibration at 20 deg C alone (no thermal terms) against the same session.
@@ -119,23 +146,7 @@ TEST(Thermal, PredictsAHeldOutSessionWithinItsSigmaAndAOneTemperatureCalibration
     ASSERT_EQ(held.status, CalibrationStatus::kConverged) << held.message;
     const CalibrationResult& at20 = s.fit.sessions[2].calibration;  // the 20 deg C soak
     ASSERT_NEAR(s.fit.sessions[2].temperature_c, 20.0, 0.01);
-    const double d = 30.0 - s.fit.model.reference_c;
-    for (const TriadThermal* th : {&*s.fit.model.gyro, &*s.fit.model.accel}) {
-      const TriadCalibration& h = th->sensor == Sensor::kGyro ? *held.gyro : *held.accel;
-      const TriadCalibration& c20 = th->sensor == Sensor::kGyro ? *at20.gyro : *at20.accel;
-      for (int i = 0; i < 3; ++i) {
-        const ThermalAxis& a = th->axes[static_cast<std::size_t>(i)];
-        const double zb = (h.bias(i) - a.bias.Value(d)) / std::hypot(h.bias_sd(i), a.bias.ValueSd(d));
-        const double zk = (h.scale_factor(i) - a.scale_factor.Value(d)) / std::hypot(h.scale_factor_sd(i), a.scale_factor.ValueSd(d));
-        EXPECT_LT(std::abs(zb), bound) << "unit " << unit << " " << ToString(th->sensor) << " axis " << i << " bias";
-        EXPECT_LT(std::abs(zk), bound) << "unit " << unit << " " << ToString(th->sensor) << " axis " << i << " scale factor";
-        const double wb = (h.bias(i) - c20.bias(i)) / std::hypot(h.bias_sd(i), c20.bias_sd(i));
-        const double wk = (h.scale_factor(i) - c20.scale_factor(i)) / std::hypot(h.scale_factor_sd(i), c20.scale_factor_sd(i));
-        worst_without = std::max({worst_without, std::abs(wb), std::abs(wk)});
-        std::printf("thermal held-out unit %llu %s %d: with terms z bias %+.2f sf %+.2f; without z bias %+.1f sf %+.1f\n",
-                    static_cast<unsigned long long>(unit), ToString(th->sensor), i, zb, zk, wb, wk);
-      }
-    }
+    worst_without = std::max(worst_without, HeldOutZ(s.fit.model, held, at20, 30.0, bound, unit, "thermal held-out"));
   }
   // Without the thermal terms the same check fails: 10 deg C away the one-temperature
   // calibration is many sigma off (quartz accelerometers: ~100 ppm per deg C).
@@ -454,23 +465,8 @@ TEST(Thermal, ACycleCalibrationPredictsAHeldOutSoakAndTheSameSessionWithoutTherm
     ASSERT_EQ(held.status, CalibrationStatus::kConverged) << held.message;
     const CalibrationResult whole = CalibrateSession(c.dir, NormLm());
     ASSERT_EQ(whole.status, CalibrationStatus::kConverged) << whole.message;
-    const double d = 40.0 - c.fit.model.reference_c;
-    for (const TriadThermal* th : {&*c.fit.model.gyro, &*c.fit.model.accel}) {
-      const TriadCalibration& h = th->sensor == Sensor::kGyro ? *held.gyro : *held.accel;
-      const TriadCalibration& w = th->sensor == Sensor::kGyro ? *whole.gyro : *whole.accel;
-      for (int i = 0; i < 3; ++i) {
-        const ThermalAxis& a = th->axes[static_cast<std::size_t>(i)];
-        const double zb = (h.bias(i) - a.bias.Value(d)) / std::hypot(h.bias_sd(i), a.bias.ValueSd(d));
-        const double zk = (h.scale_factor(i) - a.scale_factor.Value(d)) / std::hypot(h.scale_factor_sd(i), a.scale_factor.ValueSd(d));
-        EXPECT_LT(std::abs(zb), bound) << "unit " << unit << " " << ToString(th->sensor) << " axis " << i << " bias";
-        EXPECT_LT(std::abs(zk), bound) << "unit " << unit << " " << ToString(th->sensor) << " axis " << i << " scale factor";
-        const double wb = (h.bias(i) - w.bias(i)) / std::hypot(h.bias_sd(i), w.bias_sd(i));
-        const double wk = (h.scale_factor(i) - w.scale_factor(i)) / std::hypot(h.scale_factor_sd(i), w.scale_factor_sd(i));
-        worst_without = std::max({worst_without, std::abs(wb), std::abs(wk)});
-        std::printf("thermal cycle held-out unit %llu %s %d: with terms z bias %+.2f sf %+.2f; without z bias %+.1f sf %+.1f\n",
-                    static_cast<unsigned long long>(unit), ToString(th->sensor), i, zb, zk, wb, wk);
-      }
-    }
+    worst_without =
+        std::max(worst_without, HeldOutZ(c.fit.model, held, whole, 40.0, bound, unit, "thermal cycle held-out"));
   }
   EXPECT_GT(worst_without, bound);
 }
