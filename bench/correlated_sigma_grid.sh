@@ -5,6 +5,8 @@
 # tilted positions see the non-orthogonality) and the mems accelerometers
 # (second-order terms: m12q by norm-lm on paper24, known-attitude second-order
 # on cube24; best6 cannot see them and is left out for mems).
+# At the end, the table of RMS error over the bound of the TRUE noise model
+# (docs/theory.md §15.8): GLS (independent positions; GLS with the true covariance).
 #   bash bench/correlated_sigma_grid.sh [BUILD] [TRIALS] [IMUS...]   (default: build 200 nav-fog paper-fog mems)
 #   NOISE=correlated|prior|rests (--position-noise of the GLS run; default correlated) and
 #   RATE=HZ (output rate, default 10) in the environment; PROCS="best6 cube24 paper24" and
@@ -19,6 +21,8 @@ RATE=${RATE:-10}
 PROCS=${PROCS:-best6 cube24 paper24}
 DWELLS=${DWELLS:-30 120 300 600}
 STUDY=$BUILD/bench/correlated_sigma_study
+ROWS=$(mktemp)
+trap 'rm -f "$ROWS"' EXIT
 for imu in $IMUS; do
   for proc in $PROCS; do
     method=norm-lm
@@ -29,7 +33,12 @@ for imu in $IMUS; do
       sensor=both; model=m6; [ "$proc" = paper24 ] && model=m9
     fi
     for dwell in $DWELLS; do
-      "$STUDY" "$imu" "$proc" "$dwell" "$TRIALS" "$method" "$sensor" "$model" "$RATE" "$NOISE"
+      "$STUDY" "$imu" "$proc" "$dwell" "$TRIALS" "$method" "$sensor" "$model" "$RATE" "$NOISE" | tee -a "$ROWS"
     done
   done
 done
+echo
+echo "RMS error / bound of the TRUE noise model: GLS (independent; GLS with the true covariance)"
+echo "| IMU | design | method | dwell (s) | trials | gyro | accel |"
+echo "|---|---|---|---|---|---|---|"
+grep '^| ' "$ROWS"

@@ -3,7 +3,18 @@
 // tests do not use, calibrate each draw with the correlated noise model
 // (generalized least squares) and with independent positions (the estimator of
 // before), and print rms z = (estimate − session truth)/σ over the scale
-// factors and session biases, and the RMS error over the Cramér–Rao bound.
+// factors and session biases, and the RMS error over the Cramér–Rao bound:
+// of the model each run fitted (its bound_sd), and of the TRUE noise model.
+//
+// The true model's bound: each draw calibrated a third time with the
+// simulated unit's own noise figures as the prior and --position-noise prior,
+// so that the library's covariance (MeanCovarianceFromSpec, docs/theory.md
+// (50)-(53): white noise, bias instability, random walk, positions correlated
+// by their times) is that of the process the simulator drew; its bound_sd is
+// the Cramér–Rao bound of the true model (evaluated at that run's estimate,
+// a σ away from the truth: a relative change of order σ/parameter). Its own
+// RMS error over that bound (the "oracle", GLS with the true covariance)
+// checks the bound: it must be 1 within the Monte Carlo's spread.
 //
 //   build/bench/correlated_sigma_study IMU PROCEDURE DWELL_S TRIALS [METHOD] [SENSOR] [MODEL] [RATE_HZ] [NOISE]
 //   e.g. build/bench/correlated_sigma_study nav-fog best6 300 200 norm-lm both m6 10 rests
@@ -21,6 +32,8 @@
 #include <string>
 #include <vector>
 
+#include <fmt/format.h>
+
 #include "strapcal/calibrate.hpp"
 #include "strapcal/imu_presets.hpp"
 #include "strapcal/mean_covariance.hpp"
@@ -35,6 +48,10 @@ struct Acc {
   double z2 = 0, e2 = 0, b2 = 0, ei2 = 0;  // Σ z², Σ e², Σ bound², Σ e² of the independent estimator
   long n = 0, zi_n = 0;
   double zi2 = 0;
+  // Over the bound of the true noise model: Σ e² of GLS, of the independent
+  // estimator and of GLS with the true covariance (the oracle); values.
+  double et2 = 0, eit2 = 0, eot2 = 0;
+  long nt = 0;
 };
 
 // The bound of the parameter named one of `names` (norm: K_x, B_x; known attitude: M_xx, bias_x).
@@ -60,6 +77,19 @@ void AddTriad(const TriadCalibration& c, const TriadCalibration& ci, const Triad
     a->ei2 += std::pow(eki / bk, 2) + std::pow(ebi / bb, 2);
     a->b2 += 2;
     a->n += 2;
+  }
+}
+
+// The RMS errors of GLS (c), the independent estimator (ci) and the oracle (co)
+// over the bound of the true noise model (co's bound_sd).
+void AddTrueBound(const TriadCalibration& c, const TriadCalibration& ci, const TriadCalibration& co,
+                  const TriadModel& truth, const Eigen::Vector3d& sb, Acc* a) {
+  for (int i = 0; i < 3; ++i) {
+    const double bk = Bound(co, {std::string("K_") + "xyz"[i], std::string("M_") + "xyz"[i] + "xyz"[i]}, NAN);
+    const double bb = Bound(co, {std::string("B_") + "xyz"[i], std::string("bias_") + "xyz"[i]}, NAN);
+    for (const auto& [x, sum] : {std::pair{&c, &a->et2}, std::pair{&ci, &a->eit2}, std::pair{&co, &a->eot2}})
+      *sum += std::pow((x->scale_factor(i) - truth.scale_factor(i)) / bk, 2) + std::pow((x->bias(i) - sb(i)) / bb, 2);
+    a->nt += 2;
   }
 }
 
@@ -97,6 +127,8 @@ int main(int argc, char** argv) {
   co.position_noise = ParsePositionNoise(noise);
   CalibrateOptions ci = co;
   ci.position_noise = PositionNoise::kIndependent;
+  CalibrateOptions ct = co;  // the oracle: the true figures, the bound of the true model
+  ct.position_noise = PositionNoise::kPrior;
   Acc g, a;
   int failed = 0;
   for (int t = 0; t < trials; ++t) {
@@ -123,9 +155,11 @@ int main(int argc, char** argv) {
                                      &truth);
     const CalibrationResult r = Calibrate(session, rec, co);
     const CalibrationResult ri = Calibrate(session, rec, ci);
-    if (r.status != CalibrationStatus::kConverged || ri.status != CalibrationStatus::kConverged) {
+    const CalibrationResult rt = Calibrate(session, rec, ct, Prior{imu.truth.gyro, imu.truth.accel, "truth"});
+    if (r.status != CalibrationStatus::kConverged || ri.status != CalibrationStatus::kConverged ||
+        rt.status != CalibrationStatus::kConverged) {
       if (failed++ == 0)
-        std::fprintf(stderr, "trial %d: %s | %s\n", t, r.message.c_str(), ri.message.c_str());
+        std::fprintf(stderr, "trial %d: %s | %s | %s\n", t, r.message.c_str(), ri.message.c_str(), rt.message.c_str());
       continue;
     }
     if (t == 0)
@@ -135,19 +169,37 @@ int main(int argc, char** argv) {
     // A norm method sees the triangular equivalent of the truth; known attitude the truth itself.
     const bool norm = IsNormMethod(co.method);
     const ImuModel& tt = truth.imu;
-    if (r.gyro && ri.gyro)
-      AddTriad(*r.gyro, *ri.gyro, norm ? TriangularEquivalent(tt.gyro) : tt.gyro, truth.gyro_session_bias, &g);
-    if (r.accel && ri.accel)
-      AddTriad(*r.accel, *ri.accel, norm ? TriangularEquivalent(tt.accel) : tt.accel, truth.accel_session_bias, &a);
+    const TriadModel tg = norm ? TriangularEquivalent(tt.gyro) : tt.gyro;
+    const TriadModel ta = norm ? TriangularEquivalent(tt.accel) : tt.accel;
+    if (r.gyro && ri.gyro) AddTriad(*r.gyro, *ri.gyro, tg, truth.gyro_session_bias, &g);
+    if (r.accel && ri.accel) AddTriad(*r.accel, *ri.accel, ta, truth.accel_session_bias, &a);
+    if (r.gyro && ri.gyro && rt.gyro && rt.gyro->bound_sd.size())
+      AddTrueBound(*r.gyro, *ri.gyro, *rt.gyro, tg, truth.gyro_session_bias, &g);
+    if (r.accel && ri.accel && rt.accel && rt.accel->bound_sd.size())
+      AddTrueBound(*r.accel, *ri.accel, *rt.accel, ta, truth.accel_session_bias, &a);
   }
   auto line = [&](const char* name, const Acc& x) {
     if (x.n == 0) return;
     std::printf("%-5s rms z %.3f (independent %.3f)  rms error / bound %.3f (independent %.3f)  [%ld values]\n", name,
                 std::sqrt(x.z2 / x.n), std::sqrt(x.zi2 / x.n), std::sqrt(x.e2 / x.b2), std::sqrt(x.ei2 / x.b2), x.n);
+    if (x.nt)
+      std::printf("%-5s rms error / TRUE-model bound %.3f (independent %.3f; GLS with the true covariance %.3f)  "
+                  "[%ld values]\n", name, std::sqrt(x.et2 / x.nt), std::sqrt(x.eit2 / x.nt), std::sqrt(x.eot2 / x.nt),
+                  x.nt);
+  };
+  // One row of docs/theory.md §15.8's table of the true model's bound.
+  auto ratio = [](const Acc& x, double Acc::*sum) {
+    return x.nt ? fmt::format("{:.3f}", std::sqrt(x.*sum / x.nt)) : std::string("–");
   };
   std::printf("%s%s %s dwell %g s, %d trials (%d failed), %s, position noise %s, site 52.2 deg\n", imu_name.c_str(),
               white_only ? ":white" : "", proc.c_str(), dwell, trials, failed, method.c_str(), noise.c_str());
   line("gyro", g);
   line("accel", a);
+  auto cell = [&](const Acc& x) {
+    return x.nt ? fmt::format("{} ({}; {})", ratio(x, &Acc::et2), ratio(x, &Acc::eit2), ratio(x, &Acc::eot2))
+                : std::string("–");
+  };
+  std::printf("| %s%s | %s | %s | %g | %d | %s | %s |\n", imu_name.c_str(), white_only ? ":white" : "", proc.c_str(),
+              method.c_str(), dwell, trials - failed, cell(g).c_str(), cell(a).c_str());
   return 0;
 }

@@ -4,8 +4,9 @@
 Reads a list of small mutants (tests/mutants.json: file, the exact text to find,
 its replacement, the gtest filter that should kill it), copies the source tree
 to build-mutate/tree, and for each mutant: applies it to the copy, rebuilds the
-needed targets with ccache, runs the tests named by its filter, restores the
-file. A mutant is killed when a test fails (or the build fails: "stillborn",
+needed targets with ccache, runs the tests named by its filter (with the
+mutant's optional "env", e.g. {"STRAPCAL_MC_TRIALS": "300"} for a Monte Carlo
+test that needs more trials than make test's), restores the file. A mutant is killed when a test fails (or the build fails: "stillborn",
 reported apart), survives when every test passes. Prints one line per mutant
 and a summary; exit 0 always unless the list itself is bad (exit 2) or the
 unmutated tree fails its own tests (exit 1).
@@ -48,6 +49,9 @@ def load(path):
                 fail(f"{path}: mutant {i}: missing \"{k}\"")
         if m["id"] in ids:
             fail(f"{path}: duplicate id {m['id']}")
+        env = m.get("env", {})
+        if not isinstance(env, dict) or not all(isinstance(k, str) and isinstance(v, str) for k, v in env.items()):
+            fail(f"{path}: mutant {m['id']}: \"env\" must be an object of strings (variable: value)")
         ids.add(m["id"])
         src = os.path.join(ROOT, m["file"])
         if not os.path.exists(src):
@@ -130,8 +134,9 @@ def build(jobs, log, first=False):
                log=log)
 
 
-def tests(filter_, timeout, log):
+def tests(filter_, timeout, log, extra_env=None):
     env = dict(os.environ)
+    env.update(extra_env or {})
     tmp = os.path.join(BUILD, "test_tmp")
     shutil.rmtree(tmp, ignore_errors=True)  # never a session left by another mutant
     os.makedirs(tmp)
@@ -191,10 +196,17 @@ def main():
     if rc != 0:
         fail("the unmutated tree does not build:\n" + out[-3000:], 1)
     if not a.skip_baseline:
-        filt = ":".join(sorted({m["tests"] for m in mutants}))
-        rc, out, dt = tests(filt, 3 * a.timeout, log("baseline-tests"))
-        if rc != 0:
-            fail(f"the unmutated tree fails the mutants' tests (see {log('baseline-tests')}):\n" + out[-3000:], 1)
+        # One run per distinct "env": each mutant's tests as they will run on it.
+        groups = {}
+        for m in mutants:
+            groups.setdefault(tuple(sorted(m.get("env", {}).items())), set()).add(m["tests"])
+        dt = 0.0
+        for g, (env, filters) in enumerate(sorted(groups.items())):
+            name = "baseline-tests" + (f"-{g}" if g else "")
+            rc, out, t = tests(":".join(sorted(filters)), 3 * a.timeout, log(name), dict(env))
+            dt += t
+            if rc != 0:
+                fail(f"the unmutated tree fails the mutants' tests (see {log(name)}):\n" + out[-3000:], 1)
         print(f"baseline: the tests of every mutant pass unmutated ({dt:.0f} s)", flush=True)
     results = []
     for m in mutants:
@@ -210,7 +222,7 @@ def main():
             if rc != 0:
                 verdict, tt = "stillborn", 0.0
             else:
-                rc, out, tt = tests(m["tests"], a.timeout, log(m["id"] + "-tests"))
+                rc, out, tt = tests(m["tests"], a.timeout, log(m["id"] + "-tests"), m.get("env"))
                 verdict = "killed" if rc != 0 else "SURVIVED"
                 if verdict == "killed":
                     failed = [l.split("]", 1)[1].strip().split(" ")[0] for l in out.splitlines()

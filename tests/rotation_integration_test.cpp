@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <Eigen/Dense>
+#include <algorithm>
 #include <cmath>
 #include <fmt/format.h>
 #include <fstream>
@@ -271,6 +272,49 @@ TEST(RotationIntegration, RecoversTheGyroGSensitivityOfSimulatedPosesWithinItsSi
         if (m != k) EXPECT_EQ(r.gyro->covariance(k, m), 0.0) << "seed " << seed << " B_" << "xyz"[i] << " with " << m;
     }
   }
+}
+
+// G's reported σ by Monte Carlo (issue 21): over many seeds of the consumer
+// preset on the 6 s poses, with its datasheet as the prior, mean z² =
+// ((estimate − truth)/σ)² over the 9 entries of G is 1 when σ is honest. Its
+// standard error comes from the scatter of the per-seed sums of z² (the entries
+// of one seed may be correlated), floored at √(2·9) per seed, the value for
+// independent entries, so that a correlation can only widen the bound; nσ for
+// the two checks (mean z² and the count of seeds with G chosen). `make test`:
+// 20 seeds (a few seconds); `make test-long`: STRAPCAL_MC_TRIALS, at most 500
+// (a seed is a whole calibration, about 0.1 s). Without the horizontal Earth
+// rate's variance in the rests' weights (½Ω²cos²L, about a fifth of a 6 s mean's
+// variance with the prior's bias instability in it) σ is about 10 % small.
+// Without a prior the rests' standard errors leave out the bias instability,
+// and σ is about 6 % small (docs/testing.md, known gaps).
+TEST(RotationIntegration, GSensitivitySigmaMatchesTheScatterOverManySeeds) {
+  const int trials = std::min(test::McTrials(20), 500);
+  const double bound = test::SigmaBound(2);
+  std::vector<double> sums;  // Σ z² over the 9 entries, per seed with G chosen
+  for (int t = 0; t < trials; ++t) {
+    const std::uint64_t seed = 1000 + static_cast<std::uint64_t>(t);
+    const PoseSim s = SimulateMultiPose("consumer", seed, 0);
+    const ImuPreset preset = MakeImuPreset("consumer", seed);
+    const Prior prior{preset.nominal.gyro, preset.nominal.accel, "datasheet"};
+    const CalibrationResult r = Calibrate(s.rec, AtTheSimulatedSite(), prior);
+    ASSERT_TRUE(r.gyro && r.gyro->converged() && r.accel) << "seed " << seed << ": " << r.message;
+    if (!r.gyro->g_sensitivity || !r.gyro->g_sensitivity_sd) continue;
+    const Eigen::Matrix3d truth = GSensitivityInTheCalibratedFrame(r, s.truth);
+    const Eigen::Matrix3d z = (*r.gyro->g_sensitivity - truth).cwiseQuotient(*r.gyro->g_sensitivity_sd);
+    sums.push_back(z.squaredNorm());
+  }
+  const double n = static_cast<double>(sums.size());
+  // G is chosen on every seed of the test above; here it may be missed on a few.
+  EXPECT_GE(n, 0.9 * trials) << "G chosen on " << sums.size() << " of " << trials << " seeds";
+  ASSERT_GE(sums.size(), 10u);
+  double mean = 0, var = 0;
+  for (double x : sums) mean += x / n;
+  for (double x : sums) var += (x - mean) * (x - mean) / (n - 1);
+  const double se = std::sqrt(std::max(var, 2.0 * 9.0) / n) / 9.0;  // of mean z²
+  std::printf("G over %d seeds: rms z %.3f (mean z^2 %.3f +- %.3f; per-seed sd of sum z^2 %.2f, %.2f if independent)\n",
+              static_cast<int>(n), std::sqrt(mean / 9.0), mean / 9.0, se, std::sqrt(var), std::sqrt(18.0));
+  EXPECT_LE(std::abs(mean / 9.0 - 1.0), bound * se)
+      << "rms z " << std::sqrt(mean / 9.0) << " over " << n << " seeds: G's reported sigma is not its scatter";
 }
 
 }  // namespace
