@@ -37,7 +37,7 @@ MC_TRIALS ?= 2000
 TRUTH_SEEDS ?= 20
 test-long: build
 	cd $(BUILD) && STRAPCAL_MC_TRIALS=$(MC_TRIALS) STRAPCAL_TRUTH_SEEDS=$(TRUTH_SEEDS) TMPDIR=$(abspath $(BUILD))/test_tmp \
-	  tests/strapcal_tests --gtest_filter='SigmaMonteCarlo.*:TruthLoop.*:MeanCovariance.*:CorrelatedSigma.*:RotationIntegration.GSensitivitySigmaMatchesTheScatterOverManySeeds'
+	  tests/strapcal_tests --gtest_filter='SigmaMonteCarlo.*:TruthLoop.*:MeanCovariance.*:CorrelatedSigma.*:RotationIntegration.GSensitivitySigmaMatchesTheScatterOverManySeeds:RotationIntegration.GSensitivityChi2AndSigmaMatchTheirTheoryOnHandMadeRests'
 
 # Mutation testing (outside CI): the mutants of tests/mutants.json applied one by one to a copy
 # of the tree in build-mutate/, rebuilt with ccache, each against its tests (docs/testing.md).

@@ -18,6 +18,7 @@
 #include "strapcal/rng.hpp"
 #include "strapcal/simulator.hpp"
 #include "strapcal/static_detector.hpp"
+#include "strapcal/statistics.hpp"
 #include "strapcal/units.hpp"
 #include "multi_pose_sim.hpp"
 #include "test_util.hpp"
@@ -282,11 +283,12 @@ TEST(RotationIntegration, RecoversTheGyroGSensitivityOfSimulatedPosesWithinItsSi
 // independent entries, so that a correlation can only widen the bound; nσ for
 // the two checks (mean z² and the count of seeds with G chosen). `make test`:
 // 20 seeds (a few seconds); `make test-long`: STRAPCAL_MC_TRIALS, at most 500
-// (a seed is a whole calibration, about 0.1 s). Without the horizontal Earth
-// rate's variance in the rests' weights (½Ω²cos²L, about a fifth of a 6 s mean's
-// variance with the prior's bias instability in it) σ is about 10 % small.
-// Without a prior the rests' standard errors leave out the bias instability,
-// and σ is about 6 % small (docs/testing.md, known gaps).
+// (a seed is a whole calibration, about 0.1 s). Measured over 300 seeds: rms z
+// 0.986. Without the horizontal Earth rate's variance in the rests' weights
+// (`gs-earth-variance-dropped`) it is 1.018: the fit's scatter inflation
+// max(1, χ²/dof) makes up most of the weights' shortfall, so that mutant is
+// killed by the χ² of the next test. Without a prior the rests' standard errors
+// leave out the bias instability, and rms z is 1.065 (docs/testing.md, known gaps).
 TEST(RotationIntegration, GSensitivitySigmaMatchesTheScatterOverManySeeds) {
   const int trials = std::min(test::McTrials(20), 500);
   const double bound = test::SigmaBound(2);
@@ -315,6 +317,77 @@ TEST(RotationIntegration, GSensitivitySigmaMatchesTheScatterOverManySeeds) {
               static_cast<int>(n), std::sqrt(mean / 9.0), mean / 9.0, se, std::sqrt(var), std::sqrt(18.0));
   EXPECT_LE(std::abs(mean / 9.0 - 1.0), bound * se)
       << "rms z " << std::sqrt(mean / 9.0) << " over " << n << " seeds: G's reported sigma is not its scatter";
+}
+
+// The fit of G on hand-made rests whose noise is known exactly (issue 21): 30
+// rests at uniformly random attitudes (test::RandomRotation), f = g·up in the
+// body, each gyro mean b0 + G f + the Earth rate Ω (sin L up + cos L north) in
+// the body + white noise of a given standard error (the rest's gyro_sem), an
+// exact accelerometer calibration and gyro map (identity), latitude known. The
+// Earth rate is built from the attitude by hand, not by the code under test.
+// Then the weights are the variances of the means, so
+//   - χ² of the fit with G over its dof is 1 on average: mean over the draws
+//     within nσ of 1, σ = √(2/dof)/√draws (the heading part of the Earth rate
+//     is bounded, lighter-tailed than Gaussian: a conservative σ);
+//   - z = (G − truth)/σ: σ is the fit's, inflated by max(1, χ²ᵢ/(n − 4)) per
+//     gyro axis, so E[z²] = E[1/max(1, X/ν)], X ~ χ²_ν, ν = n − 4: exactly
+//     P(X ≤ ν) + ν/(ν − 2) P(χ²_(ν−2) > ν); mean z² within nσ of it, σ from the
+//     scatter of the per-draw sums over the 9 entries, floored at √(2·9).
+// The standard error is set so that the heading part of the Earth rate is
+// about half the variance of a mean (6 s poses of a consumer gyro: a fifth):
+// without it in the weights (`gs-earth-variance-dropped`) χ²/dof is about 2.
+TEST(RotationIntegration, GSensitivityChi2AndSigmaMatchTheirTheoryOnHandMadeRests) {
+  const int draws = test::McTrials(400), n = 30;
+  const double bound = test::SigmaBound(2);
+  const double W = 7.2921150e-5, lat = 45.0, g = 9.81, sinl = std::sin(lat * M_PI / 180), cosl = std::cos(lat * M_PI / 180);
+  const double sem = 0.5 * W * cosl;  // (rad/s): the heading part's variance averages W² cos²L / 3 per axis
+  Eigen::Matrix3d G;                  // (rad/s)/(m/s^2): 0.1 (deg/s)/g per entry, of either sign
+  G << 1, -1, 0.5, -0.5, 1, 1, 0.7, -1, -1;
+  G *= 0.1 * M_PI / 180 / 9.80665;
+  const Eigen::Vector3d b0(2e-3, -1e-3, 5e-4);
+  TriadCalibration accel;  // exact: f = the accelerometer means
+  accel.sensor = Sensor::kAccel;
+  accel.scale_factor = Eigen::Vector3d::Ones();
+  GSensitivityEarth earth;  // gyro map exact (identity: counts are rad/s)
+  earth.earth_rate_radps = W;
+  earth.gravity_mps2 = g;
+  earth.latitude_deg = lat;
+  const int nu = n - 4;
+  const double expected_z2 = (1 - Chi2PValue(nu, nu)) + nu / (nu - 2.0) * Chi2PValue(nu, nu - 2);
+  Rng rng(2101);
+  double chi2_sum = 0;
+  int dof = 0;
+  std::vector<double> sums;
+  for (int d = 0; d < draws; ++d) {
+    std::vector<StaticInterval> rests(n);
+    for (int k = 0; k < n; ++k) {
+      const Eigen::Matrix3d c_b_n = test::RandomRotation(rng);  // body to ENU
+      const Eigen::Vector3d up = c_b_n.transpose() * Eigen::Vector3d(0, 0, 1);
+      const Eigen::Vector3d north = c_b_n.transpose() * Eigen::Vector3d(0, 1, 0);
+      const Eigen::Vector3d f = g * up;
+      PositionMean& m = rests[k].mean;
+      m.start_s = 10.0 * k;
+      m.end_s = m.start_s + 6;
+      m.accel = f;
+      m.gyro = b0 + G * f + W * (sinl * up + cosl * north) + sem * test::GaussianVector(rng);
+      m.gyro_sem = Eigen::Vector3d::Constant(sem);
+    }
+    const GSensitivityFit fit = GyroGSensitivityFromRests(rests, accel, &earth);
+    ASSERT_TRUE(fit.g_si && fit.g_si_sd);
+    chi2_sum += fit.chi2_with;
+    dof = fit.dof_with;
+    sums.push_back((*fit.g_si - G).cwiseQuotient(*fit.g_si_sd).squaredNorm());
+  }
+  ASSERT_EQ(dof, 3 * nu);
+  const double chi2_mean = chi2_sum / draws / dof, chi2_se = std::sqrt(2.0 / dof / draws);
+  double mean = 0, var = 0;
+  for (double x : sums) mean += x / draws;
+  for (double x : sums) var += (x - mean) * (x - mean) / (draws - 1);
+  const double z2 = mean / 9, z2_se = std::sqrt(std::max(var, 18.0) / draws) / 9;
+  std::printf("G on hand-made rests, %d draws: chi2/dof %.3f +- %.3f (1); mean z^2 %.3f +- %.3f (expected %.3f), "
+              "rms z %.3f\n", draws, chi2_mean, chi2_se, z2, z2_se, expected_z2, std::sqrt(z2));
+  EXPECT_LE(std::abs(chi2_mean - 1), bound * chi2_se) << "the rests' weights are not the variances of their means";
+  EXPECT_LE(std::abs(z2 - expected_z2), bound * z2_se) << "G's reported sigma is not its scatter";
 }
 
 }  // namespace
