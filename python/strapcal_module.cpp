@@ -21,6 +21,8 @@
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/compare.hpp"
 #include "strapcal/error.hpp"
+#include "strapcal/mean_covariance.hpp"
+#include "strapcal/position_mean.hpp"
 #include "strapcal/reader.hpp"
 #include "strapcal/recording.hpp"
 #include "strapcal/session.hpp"
@@ -276,6 +278,44 @@ py::dict CurveDict(const AllanCurve& c) {
     terms[name] = py::dict(py::arg("value") = t->value, py::arg("sd") = t->sd, py::arg("tau_min_s") = t->tau_min_s,
                            py::arg("tau_max_s") = t->tau_max_s, py::arg("unit") = t->unit);
   d["terms"] = terms;
+  return d;
+}
+
+// One triad's noise model of the rests (FitRestNoise, docs/theory.md §15.7) as a
+// dict, figures in the unit of the samples (counts): per term the figures used,
+// the rests' fit and its 1σ (NaN where it gave none), the source of each axis's
+// term and whether the rests determined it.
+py::dict RestNoiseDict(const TriadNoiseModel& m) {
+  using Field = double ChannelNoiseFigures::*;
+  const std::pair<const char*, Field> terms[] = {{"white_noise_density", &ChannelNoiseFigures::white_noise_density},
+                                                 {"bias_instability", &ChannelNoiseFigures::bias_instability},
+                                                 {"random_walk", &ChannelNoiseFigures::random_walk}};
+  auto axes = [](const std::array<ChannelNoiseFigures, 3>& f, Field x) {
+    return Vec(Eigen::Vector3d(f[0].*x, f[1].*x, f[2].*x));
+  };
+  py::dict d, fitted, fitted_sd, source, determined;
+  for (std::size_t j = 0; j < 3; ++j) {
+    const auto& [name, x] = terms[j];
+    d[name] = axes(m.figures, x);
+    fitted[name] = axes(m.fitted, x);
+    fitted_sd[name] = axes(m.fitted_sd, x);
+    py::list s, det;
+    for (std::size_t i = 0; i < 3; ++i) {
+      s.append(ToString(m.source[j][i]));
+      det.append(m.source[j][i] == NoiseSource::kRests);
+    }
+    source[name] = s;
+    determined[name] = det;
+  }
+  d["fitted"] = fitted;
+  d["fitted_sd"] = fitted_sd;
+  d["source"] = source;
+  d["determined"] = determined;
+  d["rests"] = m.rests;
+  d["shortest_rest_s"] = m.shortest_rest_s;
+  d["longest_rest_s"] = m.longest_rest_s;
+  d["noise_source"] = m.Source();
+  d["description"] = m.Describe();
   return d;
 }
 
@@ -613,6 +653,52 @@ PYBIND11_MODULE(_strapcal, m) {
     for (const auto& u : s.units) results.append(u.result_json);
     return py::make_tuple(s.ToJson(), s.ToCsv(), results);
   });
+
+  m.def("fit_rest_noise", [](std::shared_ptr<Recording> rec, std::shared_ptr<Session> session, py::object prior,
+                             py::dict settings, const std::string& use, double min_value_to_sd, double rate_tolerance) {
+    CalibrateOptions o;
+    ApplyCalibrateSettings(JsonOf(settings), "", &o);
+    RestNoiseOptions no;
+    no.use = ParsePositionNoise(use);
+    no.min_value_to_sd = min_value_to_sd;
+    no.rate_tolerance = rate_tolerance;
+    if (const std::string e = no.Validate(); !e.empty()) throw UsageError(e);
+    // The prior as calibrate takes it: the given one, else the session's nominal values, per triad.
+    const Prior p = PriorOf(prior);
+    ImuModel spec;
+    const std::optional<ImuModel> nominal = session ? session->nominal : std::nullopt;
+    if (p.gyro) spec.gyro = *p.gyro;
+    else if (nominal) spec.gyro = nominal->gyro;
+    if (p.accel) spec.accel = *p.accel;
+    else if (nominal) spec.accel = nominal->accel;
+    RestNoiseResult fit;
+    std::vector<StaticInterval> rests;
+    {
+      py::gil_scoped_release nogil;
+      if (session) {  // the session's windows, as calibrate averages them
+        Session s = *session;
+        ResolveWindows(&s, *rec);
+        CheckSessionWindows(s, *rec);
+        rests = AverageSessionWindows(*rec, s, o.trim_s, 20, &spec);
+      } else {
+        if (o.gravity_mps2) o.detector.reference = *o.gravity_mps2;
+        rests = DetectStatic(*rec, o.detector).intervals;
+      }
+      fit = FitRestNoise(*rec, rests, spec, no);
+    }
+    py::list windows;
+    for (const auto& iv : rests) windows.append(py::make_tuple(iv.mean.start_s, iv.mean.end_s));
+    py::dict out;
+    out["gyro"] = RestNoiseDict(fit.gyro);
+    out["accel"] = RestNoiseDict(fit.accel);
+    out["sample_rate_hz"] = fit.sample_rate_hz;
+    out["skipped"] = fit.skipped;
+    out["rests"] = windows;
+    out["report"] = fit.BriefReport();
+    out["full_report"] = fit.FullReport();
+    return out;
+  }, py::arg("recording"), py::arg("session"), py::arg("prior"), py::arg("settings"), py::arg("use") = "correlated",
+     py::arg("min_value_to_sd") = 4.0, py::arg("rate_tolerance") = 0.01);
 
   m.def("reader_setting_names", &ReaderSettingNames);
   m.def("calibrate_setting_names", &CalibrateSettingNames);

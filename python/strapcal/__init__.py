@@ -30,7 +30,7 @@ from ._strapcal import Error, Recording, Session, UsageError
 __all__ = [
     "Error", "UsageError", "CalibrationError", "Recording", "Session", "Simulation", "Result", "Detection",
     "Comparison", "BatchSummary", "simulate", "read", "detect", "calibrate", "allan", "compare", "calibrate_many",
-    "calibrate_thermal",
+    "calibrate_thermal", "fit_rest_noise",
 ]
 __version__ = "0.1.0"
 
@@ -346,6 +346,36 @@ def calibrate_thermal(inputs: Union[PathLike, Sequence[PathLike]], prior: Union[
             raise Error(f"thermal calibration {status}: {message}")
         return None
     return Result.from_json(text, "thermal.json")
+
+
+def fit_rest_noise(data: Any, session: Union[None, Session, PathLike] = None, prior: Union[None, PathLike, dict] = None,
+                   *, use: str = "correlated", min_value_to_sd: float = 4.0, rate_tolerance: float = 0.01,
+                   **settings: Any) -> dict:
+    """The noise model of the rests (docs/theory.md §15.7): what ``calibrate`` fits to a recording's
+    own rests for the covariance of its position means (``--position-noise``).
+
+    Per channel, the rests' Allan variances pooled and white noise N, bias instability B and random
+    walk K fitted; a term is taken from the rests where they determine it (the largest part of the
+    pooled curve at some tau and at least ``min_value_to_sd`` of its 1-sigma), else from the prior.
+    data: as for calibrate() (a Simulation brings its session); session: its windows (trimmed by
+    ``trim_s``, s), or None to detect the rests (the detector's settings by name, gravity_mps2).
+    prior: factory values with noise figures (a file or dict like truth.json: white_noise_density
+    rad/s/sqrt(Hz) | m/s^2/sqrt(Hz), bias_instability rad/s | m/s^2, random_walk rad/s/sqrt(s) |
+    m/s^2/sqrt(s)); None: the session's nominal values. use: "correlated" (rests, else the prior),
+    "rests" (never the prior) or "prior" (the prior's figures; the fit is still reported).
+    Returns a dict: gyro and accel, each with white_noise_density, bias_instability, random_walk
+    (3,) the figures used (in the unit of the samples: counts, i.e. counts/sqrt(Hz), counts,
+    counts/sqrt(s)); fitted and fitted_sd (the rests' fit and its 1-sigma, per term, NaN where it gave
+    none); source (per term, "rests", "prior" or "unresolved" per axis); determined (per term, True
+    per axis where the rests determined it); rests, shortest_rest_s, longest_rest_s, noise_source,
+    description; and rests [(start s, end s)], sample_rate_hz (Hz), skipped, report, full_report.
+    """
+    if isinstance(data, Simulation) and session is None:
+        session = data.session
+    if _is_path(session):
+        session = Session.load(session)
+    return _strapcal.fit_rest_noise(_as_recording(data), session, prior, settings, use, float(min_value_to_sd),
+                                    float(rate_tolerance))
 
 
 def allan(samples: Any, rate_hz: float, taus: str = "octave", unit: str = "rad/s",
