@@ -17,4 +17,6 @@ endforeach()
 # Studies that simulate the tests' sessions share their headers (tests/multi_pose_sim.hpp).
 target_include_directories(gsens_sigma_study PRIVATE ${PROJECT_SOURCE_DIR}/tests)
 target_compile_definitions(gsens_sigma_study PRIVATE STRAPCAL_CLI="$<TARGET_FILE:strapcal_cli>")
-
+# bench/correlated_sigma_study and rest_noise_study simulate through tests/simulated_session.hpp.
+target_include_directories(correlated_sigma_study PRIVATE ${PROJECT_SOURCE_DIR}/tests)
+target_include_directories(rest_noise_study PRIVATE ${PROJECT_SOURCE_DIR}/tests)

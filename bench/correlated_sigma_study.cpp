@@ -39,6 +39,7 @@
 #include "strapcal/mean_covariance.hpp"
 #include "strapcal/procedure.hpp"
 #include "strapcal/simulator.hpp"
+#include "simulated_session.hpp"
 
 using namespace strapcal;
 
@@ -134,25 +135,15 @@ int main(int argc, char** argv) {
   for (int t = 0; t < trials; ++t) {
     const std::uint64_t seed = 1000 + static_cast<std::uint64_t>(t);
     ImuPreset imu = MakeImuPreset(imu_name, seed);
-    if (white_only)
-      for (ImuModel* m : {&imu.truth, &imu.nominal})
-        for (TriadModel* t : {&m->gyro, &m->accel}) {
-          t->bias_instability.setZero();
-          t->random_walk.setZero();
-        }
+    if (white_only) test::KeepNoiseTerms(&imu, "wq");
     SimulationOptions so;
     so.seed = seed;
     so.rate_hz = rate;
     so.dwell_s = dwell;
-    Recording rec;
-    SimulationTruth truth;
-    const Session session = Simulate(imu, ProcedurePreset(proc, site.latitude_deg), site, so,
-                                     [&](double tt, const Eigen::Vector3d& gy, const Eigen::Vector3d& ac, double) {
-                                       rec.t.push_back(tt);
-                                       rec.gyro.push_back(gy);
-                                       rec.accel.push_back(ac);
-                                     },
-                                     &truth);
+    const test::SimulatedSession sim = test::SimulateSession(imu, ProcedurePreset(proc, site.latitude_deg), site, so);
+    const Session& session = sim.session;
+    const Recording& rec = sim.rec;
+    const SimulationTruth& truth = sim.truth;
     const CalibrationResult r = Calibrate(session, rec, co);
     const CalibrationResult ri = Calibrate(session, rec, ci);
     const CalibrationResult rt = Calibrate(session, rec, ct, Prior{imu.truth.gyro, imu.truth.accel, "truth"});

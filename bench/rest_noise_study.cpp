@@ -26,6 +26,7 @@
 #include "strapcal/procedure.hpp"
 #include "strapcal/recording.hpp"
 #include "strapcal/simulator.hpp"
+#include "simulated_session.hpp"
 
 using namespace strapcal;
 
@@ -55,27 +56,15 @@ int main(int argc, char** argv) {
   for (int t = 0; t < trials; ++t) {
     const std::uint64_t seed = 3000 + static_cast<std::uint64_t>(t);
     ImuPreset imu = MakeImuPreset(imu_name, seed);
-    for (ImuModel* m : {&imu.truth, &imu.nominal})
-      for (TriadModel* tm : {&m->gyro, &m->accel}) {
-        if (terms.find('w') == std::string::npos) tm->white_noise_density.setZero();
-        if (terms.find('b') == std::string::npos) tm->bias_instability.setZero();
-        if (terms.find('k') == std::string::npos) tm->random_walk.setZero();
-        if (terms.find('q') == std::string::npos) tm->quantization_counts.setZero();
-      }
+    test::KeepNoiseTerms(&imu, terms);
     SimulationOptions so;
     so.seed = seed;
     so.rate_hz = rate_hz;
     so.dwell_s = dwell;
-    Recording rec;
-    SimulationTruth truth;
-    const Session session = Simulate(imu, proc, site, so,
-                                     [&](double tt, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
-                                       rec.t.push_back(tt);
-                                       rec.gyro.push_back(g);
-                                       rec.accel.push_back(a);
-                                     },
-                                     &truth);
-    const std::vector<StaticInterval> rests = AverageSessionWindows(rec, session, 2.0);
+    const test::SimulatedSession sim = test::SimulateSession(imu, proc, site, so);
+    const Recording& rec = sim.rec;
+    const SimulationTruth& truth = sim.truth;
+    const std::vector<StaticInterval> rests = AverageSessionWindows(rec, sim.session, 2.0);
     std::vector<PositionMean> means;
     for (const StaticInterval& r : rests) means.push_back(r.mean);
     const MeanCovariance mc = MeanCovarianceFromSpec(means, truth.imu);
@@ -93,16 +82,7 @@ int main(int argc, char** argv) {
       const Sensor s = si == 0 ? Sensor::kGyro : Sensor::kAccel;
       const TriadModel& tm = si == 0 ? truth.imu.gyro : truth.imu.accel;
       const Eigen::Vector3d sb = si == 0 ? truth.gyro_session_bias : truth.accel_session_bias;
-      Eigen::MatrixXd err(3, P);
-      for (int p = 0; p < P; ++p) {
-        std::size_t step = 0;
-        while (step < truth.labels.size() && truth.labels[step] != means[p].label) ++step;
-        const Eigen::Matrix3d cbn = truth.c_b_n_true[step];
-        const Eigen::Vector3d w_b = cbn.transpose() * site.EarthRateEnu(), f_b = cbn.transpose() * site.SpecificForceEnu();
-        const Eigen::Vector3d exact =
-            (si == 0 ? tm.Output(w_b, f_b) : tm.Output(f_b, Eigen::Vector3d::Zero())) - tm.bias + sb;
-        err.col(p) = (si == 0 ? means[p].gyro : means[p].accel) - exact;
-      }
+      const Eigen::MatrixXd err = test::PositionMeanErrors(means, truth, site, s);
       if (mc.Has(s))
         for (int i = 0; i < 3; ++i) {
           const Eigen::MatrixXd C = mc.Of(s)[i].topLeftCorner(P - 1, P - 1);
