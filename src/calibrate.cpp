@@ -204,19 +204,28 @@ NormOptions NormOptionsFor(Run& run, Sensor s, const std::vector<PositionMean>& 
     NormOptions nl = no;
     nl.model = lower;
     const TriadCalibration rich = NormLM(s, means, R, prior, WithCovariance(no, run, s));
+    if (rich.error_floor) {  // both at the richer fit's error per rest (docs/theory.md §15.8)
+      nl.error_floor.mode = ErrorFloorMode::kGiven;
+      nl.error_floor.given = rich.error_floor->value;
+    }
     const TriadCalibration low = NormLM(s, means, R, prior, WithCovariance(nl, run, s));
     if (!rich.converged() || !low.converged() || rich.dof <= 0) break;
     const int k = ParameterCount(no.model) - ParameterCount(lower);
-    const double scale = std::max(1.0, rich.chi2 / rich.dof);
-    const double drop = (low.chi2 - rich.chi2) / scale;
+    const bool floor = rich.error_floor && low.error_floor;
+    const double scale = floor ? 1.0 : std::max(1.0, rich.chi2 / rich.dof);
+    const double drop = floor ? low.error_floor->chi2 - rich.error_floor->chi2 : (low.chi2 - rich.chi2) / scale;
     if (drop > 2.0 * k) break;
     run.left_out.push_back(fmt::format(
         "{} {} of model {}: identified, but not supported by the data (chi2 {:.1f} with them, {:.1f} without{}: a "
         "drop of {:.1f} for {} terms, not above 2 per term), so model {} was fitted; record more rests if the terms "
         "are real",
         s == Sensor::kGyro ? "gyro" : "accelerometer", no.model == NormModel::kM12q ? "quadratic terms" : "misalignment",
-        ToString(no.model), rich.chi2, low.chi2,
-        scale > 1.0 ? fmt::format(", in units of the fit's scatter chi2/dof = {:.2f}", scale) : std::string(), drop, k,
+        ToString(no.model), floor ? rich.error_floor->chi2 : rich.chi2, floor ? low.error_floor->chi2 : low.chi2,
+        floor    ? fmt::format(", each rest with the error floor {:.3g} {} of model {}", rich.error_floor->value,
+                               InputUnit(s), ToString(no.model))
+        : scale > 1.0 ? fmt::format(", in units of the fit's scatter chi2/dof = {:.2f}", scale)
+                      : std::string(),
+        drop, k,
         ToString(lower)));
     no.model = lower;
   }

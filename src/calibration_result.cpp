@@ -106,6 +106,13 @@ json TriadToJson(const TriadCalibration& t) {
   j["warnings"] = t.warnings;
   if (!t.noise_source.empty()) j["noise_source"] = t.noise_source;
   if (!t.noise_model.empty()) j["noise_model"] = t.noise_model;
+  if (t.error_floor) {
+    const ErrorFloor& e = *t.error_floor;
+    j["rest_error_floor"] = {{"value", Num(e.value)}, {"sd", Num(e.sd)}, {"unit", InputUnit(t.sensor)},
+                             {"given", e.given}, {"chi2_without", Num(e.chi2_without)},
+                             {"p_without", Num(e.p_without)}, {"chi2", Num(e.chi2)}, {"dof", e.dof},
+                             {"iterations", e.iterations}};
+  }
   return j;
 }
 
@@ -261,6 +268,21 @@ struct Reader {
     t.model_notes = Strings(j, p, "model_notes");
     if (j.contains("noise_source")) t.noise_source = String(j, p, "noise_source");
     if (j.contains("noise_model")) t.noise_model = String(j, p, "noise_model");
+    if (j.contains("rest_error_floor")) {
+      const json& e = j["rest_error_floor"];
+      const std::string q = p + "rest_error_floor.";
+      ErrorFloor ef;
+      ef.value = Number(e, q, "value");
+      ef.sd = Number(e, q, "sd");
+      if (!(ef.value >= 0)) Fail(q + "value", fmt::format("{:.6g} ({}); expected >= 0", ef.value, InputUnit(t.sensor)));
+      ef.given = Bool(e, q, "given");
+      ef.chi2_without = Number(e, q, "chi2_without");
+      ef.p_without = Number(e, q, "p_without");
+      ef.chi2 = Number(e, q, "chi2");
+      ef.dof = Int(e, q, "dof");
+      ef.iterations = Int(e, q, "iterations");
+      t.error_floor = ef;
+    }
     if (j.contains("time_offset_s")) t.time_offset_s = Number(j, p, "time_offset_s");
     if (j.contains("time_offset_sd_s")) {
       t.time_offset_sd_s = Number(j, p, "time_offset_sd_s");
@@ -416,6 +438,11 @@ std::string TriadReport(const std::string& method, const TriadCalibration& t) {
     }
   }
   for (const std::string& n : t.model_notes) s += "model: " + n + "\n";
+  if (t.error_floor)
+    s += fmt::format("error per rest beyond its SEM: {:.4g} ± {:.2g} {} ({}; chi2 {:.4g} without it, {:.4g} with it, {} dof)\n",
+                     t.error_floor->value, t.error_floor->sd, InputUnit(t.sensor),
+                     t.error_floor->given ? "given" : "fitted", t.error_floor->chi2_without, t.error_floor->chi2,
+                     t.error_floor->dof);
   if (!t.noise_source.empty())
     s += "noise of the position means: " + t.noise_source + (t.noise_model.empty() ? "" : ": " + t.noise_model) + "\n";
   for (const std::string& w : t.warnings) s += "warning: " + w + "\n";

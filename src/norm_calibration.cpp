@@ -11,6 +11,7 @@
 #include "strapcal/levenberg_marquardt.hpp"
 #include "strapcal/mean_covariance.hpp"
 #include "strapcal/procedure.hpp"
+#include "strapcal/rest_error_floor.hpp"
 #include "strapcal/units.hpp"
 
 namespace strapcal {
@@ -58,7 +59,7 @@ std::string NormOptions::Validate() const {
     return fmt::format("invalid option: max_gyro_noise_ratio = {} (1); expected > 0", max_gyro_noise_ratio);
   if (std::abs(latitude_deg) > 90)
     return fmt::format("invalid option: latitude_deg = {} (deg); expected -90 to 90, or NaN (unknown)", latitude_deg);
-  return "";
+  return error_floor.Validate();
 }
 
 
@@ -822,6 +823,60 @@ DesignAnalysis AnalyzeTiltAidedDesign(const std::vector<PositionMean>& positions
 }
 
 namespace {
+// An error per rest beyond its SEM (rest_error_floor.hpp, docs/theory.md §15.8):
+// with independent accelerometer positions, fitted when the SEM weights' chi2
+// rejects the model (or given), each rest's variance sigma_p² + f², f iterated
+// with the fit until chi2/dof = 1. The result keeps the SEM weights' chi2 (at
+// the final estimate) as its model check; its sigma are those with the floor.
+TriadCalibration WithErrorFloor(Problem& pb, const NormOptions& o, TriadCalibration out) {
+  const ErrorFloorOptions& fo = o.error_floor;
+  if (fo.mode == ErrorFloorMode::kOff || pb.tilt || pb.correlated() || !pb.have_noise || pb.sensor != Sensor::kAccel ||
+      !out.converged() || out.dof < 3)
+    return out;
+  const bool given = fo.mode == ErrorFloorMode::kGiven;
+  if (!given && !(out.chi2_p_value < fo.reject_p)) return out;
+  const int dof = out.dof;
+  const VectorXd base = Eigen::Map<const VectorXd>(pb.sigma.data(), static_cast<Eigen::Index>(pb.sigma.size()));
+  auto residuals = [](const TriadCalibration& c) {
+    VectorXd r(static_cast<Eigen::Index>(c.residuals.size()));
+    for (std::size_t k = 0; k < c.residuals.size(); ++k) r(static_cast<Eigen::Index>(k)) = c.residuals[k].norm_after;
+    return r;
+  };
+  ErrorFloor ef;
+  ef.chi2_without = out.chi2;
+  ef.p_without = out.chi2_p_value;
+  ef.dof = dof;
+  ef.given = given;
+  const TriadCalibration sem_fit = out;
+  double f = given ? fo.given : SolveErrorFloor(residuals(out), base, dof);
+  for (int it = 0; it < fo.max_iterations; ++it) {
+    for (std::size_t k = 0; k < pb.sigma.size(); ++k) pb.sigma[k] = std::hypot(base(static_cast<Eigen::Index>(k)), f);
+    out = SolveLM(pb, o);
+    ef.iterations = it + 1;
+    if (given || !out.converged()) break;
+    const double next = SolveErrorFloor(residuals(out), base, dof);
+    if (std::abs(next - f) <= 1e-6 * f) break;
+    f = next;
+  }
+  if (!out.converged()) return sem_fit;  // the floor's fit failed: keep the SEM weights' result as it was
+  const VectorXd r = residuals(out);
+  ef.value = f;
+  ef.sd = given ? 0.0 : ErrorFloorSd(r, base, f, dof);
+  ef.chi2 = out.chi2;
+  // The model check stays that of the SEM weights, at this estimate.
+  std::erase_if(out.warnings, [](const std::string& w) { return w.rfind("model ", 0) == 0; });
+  ChiSquare(r.cwiseQuotient(base).squaredNorm(), dof, true, &out);
+  const double unit = pb.sensor == Sensor::kAccel ? units::kMicroG : 1.0;
+  out.warnings.push_back(fmt::format(
+      "each rest weighted with an error floor of {:.4g} ± {:.2g} {} ({:.3g} ± {:.2g} ug) added to the standard error "
+      "of its mean, {} (docs/theory.md §15.8): the sigma include it",
+      f, ef.sd, InputUnit(pb.sensor), f / unit, ef.sd / unit,
+      given ? "as given" : fmt::format("since chi2 = {:.4g} for {} dof rejects the standard errors alone (p = {:.2g} < "
+                                       "{:.2g}); chi2/dof = 1 with it", ef.chi2_without, dof, ef.p_without, fo.reject_p)));
+  out.error_floor = ef;
+  return out;
+}
+
 // Design check, then LM: the shared body of NormLM and TiltAidedGyro.
 TriadCalibration AnalyzeAndSolve(Problem& pb, const NormOptions& options) {
   CheckCount(pb);
@@ -839,6 +894,13 @@ TriadCalibration AnalyzeAndSolve(Problem& pb, const NormOptions& options) {
     SetSigmas(&pb);
     out = SolveLM(pb, options);
     out.warnings.push_back(why);
+  }
+  if (!pb.correlated()) {
+    const bool fell_back = options.mean_covariance[0].size() > 0 || options.mean_covariance[1].size() > 0 ||
+                           options.mean_covariance[2].size() > 0;
+    const std::string why = fell_back && !out.warnings.empty() ? out.warnings.back() : std::string();
+    out = WithErrorFloor(pb, options, std::move(out));
+    if (out.error_floor && !why.empty()) out.warnings.push_back(why);
   }
   out.dilution = pre.dilution;
   out.condition_number = pre.condition_number;

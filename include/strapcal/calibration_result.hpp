@@ -12,6 +12,7 @@
 #include <vector>
 
 #include "strapcal/earth.hpp"
+#include "strapcal/rest_error_floor.hpp"
 #include "strapcal/sensor_model.hpp"
 
 namespace strapcal {
@@ -112,6 +113,11 @@ struct TriadCalibration {
   /// had neither; "independent" for independent positions; "" when unknown.
   std::string noise_source;
   std::string noise_model;  ///< that model's figures and per-term source, in words
+  /// Norm fits of accelerometers: the error per rest beyond its SEM that the
+  /// weights carry (rest_error_floor.hpp), when the data chose one (chi2 of the
+  /// SEM weights rejected the model) or it was given. chi2 above stays that of
+  /// the SEM weights, at the final estimate; the sigma are those with the floor.
+  std::optional<ErrorFloor> error_floor;
 
   bool converged() const { return status == CalibrationStatus::kConverged; }
 };
