@@ -18,6 +18,7 @@
 //      (default build/test_data/imu_tk_xsens, G = 9.81744 m/s^2)
 #include <Eigen/Dense>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdio>
 #include <fmt/format.h>
@@ -26,6 +27,7 @@
 #include <vector>
 
 #include "strapcal/error.hpp"
+#include "strapcal/mean_covariance.hpp"
 #include "strapcal/norm_calibration.hpp"
 #include "strapcal/reader.hpp"
 #include "strapcal/rest_error_floor.hpp"
@@ -39,6 +41,7 @@ namespace {
 struct Rest {
   PositionMean mean;
   int group = 0;  // the check interval it lies in
+  StaticInterval interval;
 };
 
 // The check's intervals (imu_tk's rule: docs/rotation_integration.md, "like-for-like").
@@ -61,7 +64,7 @@ std::vector<Rest> FitRests(const Recording& rec, const std::vector<StaticInterva
   for (const StaticInterval& iv : DetectStatic(rec, o).intervals) {
     const std::size_t mid = (iv.i0 + iv.i1) / 2;
     for (std::size_t k = 0; k < check.size(); ++k)
-      if (check[k].i0 <= mid && mid < check[k].i1) out.push_back({iv.mean, static_cast<int>(k)});
+      if (check[k].i0 <= mid && mid < check[k].i1) out.push_back({iv.mean, static_cast<int>(k), iv});
   }
   return out;
 }
@@ -74,10 +77,12 @@ double Median(std::vector<double> x) {
 // Norm fit of `means`, reweighted by `weight(e/s)` (IRLS, s = 1.4826 MAD of
 // the norm residuals e) when given.
 TriadCalibration Fit(std::vector<PositionMean> means, double g, NormModel model,
-                     const std::function<double(double)>& weight, ErrorFloorMode floor = ErrorFloorMode::kOff) {
+                     const std::function<double(double)>& weight, ErrorFloorMode floor = ErrorFloorMode::kOff,
+                     const std::array<Eigen::MatrixXd, 3>& covariance = {}) {
   NormOptions no;
   no.model = model;
   no.error_floor.mode = floor;
+  no.mean_covariance = covariance;
   no.accept_weak_design = true;  // half the rests of one recording: weak for some terms, solved all the same
   const std::vector<PositionMean> base = means;
   TriadCalibration c = NormLM(Sensor::kAccel, means, g, EllipsoidPrior(Sensor::kAccel, means, g), no);
@@ -115,6 +120,7 @@ struct Variant {
   std::function<double(double)> weight;  // IRLS weight of a residual over its scale; empty: none
   bool equal = false;                    // every rest the same SEM
   ErrorFloorMode floor = ErrorFloorMode::kOff;
+  bool correlated = false;  // the noise model fitted to the rests the fit sees (calibrate's default)
 };
 
 // F test of the residuals e (equal weights) on the columns of X against none:
@@ -255,6 +261,27 @@ void Diagnose(const Recording& rec, const std::vector<StaticInterval>& check, do
                 "%.2f (1 sigma of either about %.2f)\n", corr(e.head(P - 1), e.tail(P - 1)), corr(ae, ang),
                 1 / std::sqrt(static_cast<double>(P)));
   }
+  // Per sensing axis: rests with gravity along one axis (within 25 deg) see that
+  // axis's noise in their norm. Their scatter about the axis group's mean,
+  // against the flicker floor of that axis from the noise model fitted to the
+  // rests (FitRestNoise: kFlickerFactor 0.664 B / |K|, what calibrate's
+  // default correlated noise model carries) and the SEM.
+  {
+    const RestNoiseResult noise = FitRestNoise(rec, rests, ImuModel{});
+    for (int i = 0; i < 3; ++i) {
+      std::vector<int> m;
+      for (int p = 0; p < P; ++p)
+        if (std::abs(D(p, i)) > std::cos(25 * 3.14159265358979 / 180)) m.push_back(p);
+      if (m.size() < 3) continue;
+      double mean = 0, ss = 0, sem2 = 0;
+      for (int p : m) mean += e(p) / static_cast<double>(m.size());
+      for (int p : m) ss += (e(p) - mean) * (e(p) - mean), sem2 += s(p) * s(p) / static_cast<double>(m.size());
+      const double B = noise.accel.figures[static_cast<std::size_t>(i)].bias_instability;
+      std::printf("gravity along %c: %2zu rests, sd of e %.6f m/s^2; rms SEM %.6f; flicker floor of the rests' noise "
+                  "model (B = %.3f counts) %.6f m/s^2\n", "xyz"[i], m.size(), std::sqrt(ss / (m.size() - 1)),
+                  std::sqrt(sem2), B, kFlickerFactor * kBiasInstabilityAdev * B / std::abs(c.scale_factor(i)));
+    }
+  }
   // The check's intervals against the calibration's rests.
   std::printf("check intervals vs the calibration's rests: rms e %.6f (rests) vs %.6f (check intervals); rms of the "
               "difference %.6f m/s^2\n", rms(e), rms(echeck), rms(echeck - e));
@@ -302,6 +329,7 @@ int main(int argc, char** argv) {
   auto cauchy = [](double z) { return 1.0 / (1.0 + (z / 2.385) * (z / 2.385)); };
   Diagnose(rec, check, g);
   const std::vector<Variant> variants = {
+      {"m9 correlated (default)", NormModel::kM9, 0.25, nullptr, false, ErrorFloorMode::kAuto, true},
       {"m9 SEM weights", NormModel::kM9, 0.25, nullptr},
       {"m9 error floor", NormModel::kM9, 0.25, nullptr, false, ErrorFloorMode::kAuto},
       {"m12q error floor", NormModel::kM12q, 0.25, nullptr, false, ErrorFloorMode::kAuto},
@@ -336,9 +364,12 @@ int main(int argc, char** argv) {
     }
     auto fit_on = [&](const std::vector<int>& groups) {
       std::vector<PositionMean> m;
+      std::vector<StaticInterval> iv;
       for (const auto& r : rests)
-        if (std::find(groups.begin(), groups.end(), r.group) != groups.end()) m.push_back(r.mean);
-      return Fit(m, g, v.model, v.weight, v.floor);
+        if (std::find(groups.begin(), groups.end(), r.group) != groups.end()) m.push_back(r.mean), iv.push_back(r.interval);
+      std::array<Eigen::MatrixXd, 3> cov;
+      if (v.correlated) cov = MeanCovarianceFromNoise(m, FitRestNoise(rec, iv, ImuModel{})).accel;
+      return Fit(m, g, v.model, v.weight, v.floor, cov);
     };
     std::vector<int> all(n);
     for (int k = 0; k < n; ++k) all[k] = k;
