@@ -204,7 +204,7 @@ NormOptions NormOptionsFor(Run& run, Sensor s, const std::vector<PositionMean>& 
     NormOptions nl = no;
     nl.model = lower;
     const TriadCalibration rich = NormLM(s, means, R, prior, WithCovariance(no, run, s));
-    if (rich.error_floor) {  // both at the richer fit's error per rest (docs/theory.md §15.8)
+    if (rich.error_floor) {  // both at the richer fit's error per rest (docs/theory.md §15.9)
       nl.error_floor.mode = ErrorFloorMode::kGiven;
       nl.error_floor.given = rich.error_floor->value;
     }

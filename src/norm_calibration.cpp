@@ -823,7 +823,7 @@ DesignAnalysis AnalyzeTiltAidedDesign(const std::vector<PositionMean>& positions
 }
 
 namespace {
-// An error per rest beyond its SEM (rest_error_floor.hpp, docs/theory.md §15.8):
+// An error per rest beyond its SEM (rest_error_floor.hpp, docs/theory.md §15.9):
 // with independent accelerometer positions, fitted when the SEM weights' chi2
 // rejects the model (or given), each rest's variance sigma_p² + f², f iterated
 // with the fit until chi2/dof = 1. The result keeps the SEM weights' chi2 (at
@@ -869,7 +869,7 @@ TriadCalibration WithErrorFloor(Problem& pb, const NormOptions& o, TriadCalibrat
   const double unit = pb.sensor == Sensor::kAccel ? units::kMicroG : 1.0;
   out.warnings.push_back(fmt::format(
       "each rest weighted with an error floor of {:.4g} ± {:.2g} {} ({:.3g} ± {:.2g} ug) added to the standard error "
-      "of its mean, {} (docs/theory.md §15.8): the sigma include it",
+      "of its mean, {} (docs/theory.md §15.9): the sigma include it",
       f, ef.sd, InputUnit(pb.sensor), f / unit, ef.sd / unit,
       given ? "as given" : fmt::format("since chi2 = {:.4g} for {} dof rejects the standard errors alone (p = {:.2g} < "
                                        "{:.2g}); chi2/dof = 1 with it", ef.chi2_without, dof, ef.p_without, fo.reject_p)));

@@ -1,4 +1,4 @@
-// An error per rest beyond its SEM, solved from chi2 (docs/theory.md §15.8).
+// An error per rest beyond its SEM, solved from chi2 (docs/theory.md §15.9).
 #include "strapcal/rest_error_floor.hpp"
 
 #include <cmath>

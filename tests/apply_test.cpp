@@ -223,7 +223,9 @@ AppliedCheck CheckApplied(const Recording& raw, const CalibrationResult& file, d
 
 // Issue 17's applied check on the imu_tk Xsens pair: the file, applied, keeps
 // the accuracy the fit reports for it (applied_residual_rms_rad), and it is
-// no worse than before these terms (0.485 deg over 37 motions, 0.00101 m/s^2).
+// no worse than before these terms (0.485 deg over 37 motions, 0.00101 m/s^2;
+// measured 0.140 deg, 0.001001 m/s^2: the accelerometer figure is the rests'
+// bias instability, not a missing term, docs/rotation_integration.md).
 // The terms are chosen on the first half of the rests; the second half's
 // motions are reported apart.
 TEST(ApplyCalibration, XsensFileKeepsItsAccuracyOnImuTksOwnCheck) {
@@ -250,6 +252,23 @@ TEST(ApplyCalibration, XsensFileKeepsItsAccuracyOnImuTksOwnCheck) {
   EXPECT_LE(c.accel_rms, 0.00103);
   // The figure the result reports for its file is the one the independent check finds (other rests, same scale).
   EXPECT_NEAR(*back.gyro->applied_residual_rms_rad / units::kDeg, c.Rms(0, m), 0.1);
+
+  // Independent positions: chi2 of the accelerometer rests' SEMs rejects them (the rests' bias instability,
+  // docs/rotation_integration.md), so the fit carries an error per rest (rest_error_floor.hpp); its file keeps
+  // the accuracy of the default's (before the floor this setting gave 0.001014 m/s^2).
+  CalibrateOptions oi = o;
+  oi.position_noise = PositionNoise::kIndependent;
+  const CalibrationResult ri = Calibrate(raw, oi);
+  ASSERT_EQ(ri.status, CalibrationStatus::kConverged) << ri.message;
+  ASSERT_TRUE(ri.accel->error_floor);
+  const AppliedCheck ci = CheckApplied(raw, CalibrationFromJson(ToJson(ri), "independent.json"), g);
+  std::printf("xsens applied, independent positions: accel error floor %.6f +- %.6f m/s^2 (chi2 %.1f -> %.1f for %d "
+              "dof); gyro rms %.4f deg, accel rms %.6f m/s^2\n",
+              ri.accel->error_floor->value, ri.accel->error_floor->sd, ri.accel->error_floor->chi2_without,
+              ri.accel->error_floor->chi2, ri.accel->error_floor->dof, ci.Rms(0, m), ci.accel_rms);
+  EXPECT_EQ(ri.accel->model, "m9");
+  EXPECT_LE(ci.accel_rms, 0.00103);
+  EXPECT_LE(ci.Rms(0, m), 0.485);
 
   // Out of sample: calibrated on the first half of the recording only (imu_tk's first 19 rests and the motions
   // between them; the terms chosen there), applied to all of it, checked on the second half's rests and motions.

@@ -1,5 +1,5 @@
 // Tests of the error per rest beyond its SEM (rest_error_floor.hpp,
-// docs/theory.md §15.8) against truth: accelerometer rests simulated with a
+// docs/theory.md §15.9) against truth: accelerometer rests simulated with a
 // per-rest error of known size, fitted by NormLM, the floor and the sigma of
 // every term compared with the truth over several seeds.
 #include "strapcal/rest_error_floor.hpp"

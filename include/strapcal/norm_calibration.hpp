@@ -83,7 +83,7 @@ struct NormOptions {
   std::array<Eigen::MatrixXd, 3> mean_covariance;
   /// NormLM, accelerometers, independent positions: an error per rest beyond
   /// its SEM, fitted when chi2 rejects the SEM weights (rest_error_floor.hpp,
-  /// docs/theory.md §15.8). The result's error_floor says what was used.
+  /// docs/theory.md §15.9). The result's error_floor says what was used.
   ErrorFloorOptions error_floor;
 
   /// Empty when valid, else e.g. "invalid option: tolerance = -1 (1); expected > 0".

@@ -1,6 +1,6 @@
 #pragma once
 /// @file rest_error_floor.hpp
-/// An error per rest beyond the standard error of its mean (docs/theory.md §15.8,
+/// An error per rest beyond the standard error of its mean (docs/theory.md §15.9,
 /// docs/rest_error_floor.md).
 ///
 /// A norm fit weights each rest by the standard error of its mean. When chi2
