@@ -300,11 +300,24 @@ void FillIntervals(AllanCurve& c, double confidence, EdfAt edf_at) {
   c.edf.assign(n, kNaN);
   c.adev_low.assign(n, kNaN);
   c.adev_high.assign(n, kNaN);
+  // The quantiles of the last EDFs asked for: the second pass of FitTermsTwice
+  // and the axes of one triad ask for most of them again (a pure function).
+  struct Quantiles {
+    double p_lo, p_hi, edf, lo, hi;
+  };
+  thread_local std::vector<Quantiles> seen;
   for (std::size_t i = 0; i < n; ++i) {
     const double edf = edf_at(i);
     c.edf[i] = edf;
-    c.adev_low[i] = c.adev[i] * std::sqrt(edf / ChiSquareQuantile(p_hi, edf));
-    c.adev_high[i] = c.adev[i] * std::sqrt(edf / ChiSquareQuantile(p_lo, edf));
+    auto it = std::find_if(seen.begin(), seen.end(),
+                           [&](const Quantiles& q) { return q.edf == edf && q.p_lo == p_lo && q.p_hi == p_hi; });
+    if (it == seen.end()) {
+      if (seen.size() >= 256) seen.erase(seen.begin());
+      seen.push_back({p_lo, p_hi, edf, ChiSquareQuantile(p_lo, edf), ChiSquareQuantile(p_hi, edf)});
+      it = seen.end() - 1;
+    }
+    c.adev_low[i] = c.adev[i] * std::sqrt(edf / it->hi);
+    c.adev_high[i] = c.adev[i] * std::sqrt(edf / it->lo);
   }
 }
 
@@ -503,7 +516,8 @@ struct PhaseCovariance {
   }
 };
 
-double DoubleSecondDifference(const PhaseCovariance& g, double h, double mi, double mj) {
+template <class G>
+double DoubleSecondDifference(const G& g, double h, double mi, double mj) {
   constexpr double alpha[3] = {1, -2, 1};
   double r = 0;
   for (int a = 0; a < 3; ++a)
@@ -533,19 +547,40 @@ double Quadrature(std::vector<double> cuts, double lo, double hi, int split, con
   return sum;
 }
 
-}  // namespace
-
-double AllanVarianceCovariance(std::size_t m_i, std::size_t m_j, std::size_t n_samples, double tau0_s,
-                               const std::array<double, 5>& c) {
-  const double mi = static_cast<double>(m_i), mj = static_cast<double>(m_j);
-  const double Mi = static_cast<double>(n_samples) + 1 - 2 * mi, Mj = static_cast<double>(n_samples) + 1 - 2 * mj;
-  if (!(Mi >= 1 && Mj >= 1) || !(tau0_s > 0) || m_i == 0 || m_j == 0) return kNaN;
+PhaseCovariance PhaseCovarianceOf(double tau0_s, const std::array<double, 5>& c) {
   auto pos = [](double v) { return std::isfinite(v) && v > 0 ? v : 0.0; };
   PhaseCovariance g;
   g.q = pos(c[0]) / 3;
   g.n = pos(c[1]) * tau0_s / 2;
   g.b = pos(c[2]) * tau0_s * tau0_s / (4 * std::log(2.0));
   g.k = pos(c[3]) * tau0_s * tau0_s * tau0_s / 4;
+  return g;
+}
+
+// g at the integer lags 0, 1, 2, ... (g is even), computed once and shared by
+// every pair of τ of a fit: the direct sum's arguments are integers, so a
+// looked-up value is the one g would return, and the sums keep their bits.
+class IntegerLagTable {
+ public:
+  explicit IntegerLagTable(const PhaseCovariance& g) : g_(g) {}
+  void Cover(double max_abs_lag) {
+    while (static_cast<double>(v_.size()) <= max_abs_lag) v_.push_back(g_(static_cast<double>(v_.size())));
+  }
+  double operator()(double x) const { return v_[static_cast<std::size_t>(std::fabs(x))]; }
+
+ private:
+  PhaseCovariance g_;
+  std::vector<double> v_;
+};
+
+// AllanVarianceCovariance with g from `table` when given (its PhaseCovariance
+// must be PhaseCovarianceOf(tau0_s, c)).
+double VarianceCovariance(std::size_t m_i, std::size_t m_j, std::size_t n_samples, double tau0_s,
+                          const std::array<double, 5>& c, IntegerLagTable* table) {
+  const double mi = static_cast<double>(m_i), mj = static_cast<double>(m_j);
+  const double Mi = static_cast<double>(n_samples) + 1 - 2 * mi, Mj = static_cast<double>(n_samples) + 1 - 2 * mj;
+  if (!(Mi >= 1 && Mj >= 1) || !(tau0_s > 0) || m_i == 0 || m_j == 0) return kNaN;
+  const PhaseCovariance g = PhaseCovarianceOf(tau0_s, c);
   auto pairs = [&](double h) { return std::max(0.0, std::min(Mi, Mj - h) - std::max(0.0, -h)); };
   const double hmin = -(Mi - 1), hmax = Mj - 1, centre = mi - mj;
   // R vanishes outside |h − centre| < m_i + m_j except for flicker, whose
@@ -554,8 +589,14 @@ double AllanVarianceCovariance(std::size_t m_i, std::size_t m_j, std::size_t n_s
   const double lo = std::max(hmin, std::floor(centre - width)), hi = std::min(hmax, std::ceil(centre + width));
   double sum = 0;
   if (hi - lo <= 4096) {
+    // The nine arguments h + b m_j − a m_i are integers of magnitude at most
+    // max(|lo| + 2m_i, |hi| + 2m_j), shared between lags: g once per argument
+    // (IntegerLagTable) instead of nine times per lag.
+    IntegerLagTable own(g);
+    IntegerLagTable& t = table != nullptr ? *table : own;
+    t.Cover(std::max(std::fabs(lo) + 2 * mi, std::fabs(hi) + 2 * mj));
     for (double h = lo; h <= hi; h += 1) {
-      const double r = DoubleSecondDifference(g, h, mi, mj);
+      const double r = DoubleSecondDifference(t, h, mi, mj);
       sum += pairs(h) * r * r;
     }
   } else {
@@ -585,6 +626,13 @@ double AllanVarianceCovariance(std::size_t m_i, std::size_t m_j, std::size_t n_s
   }
   const double ti = mi * tau0_s, tj = mj * tau0_s;
   return 2 * sum / (4 * ti * ti * tj * tj * Mi * Mj);
+}
+
+}  // namespace
+
+double AllanVarianceCovariance(std::size_t m_i, std::size_t m_j, std::size_t n_samples, double tau0_s,
+                               const std::array<double, 5>& c) {
+  return VarianceCovariance(m_i, m_j, n_samples, tau0_s, c, nullptr);
 }
 
 namespace {
@@ -693,9 +741,11 @@ AllanTerms FitAllanTerms(const AllanCurve& curve) {
   bool correlated = true;
   for (std::size_t r = 0; r < n && correlated; ++r) correlated = CurvePoint(curve, idx[r], &pm[r], &pn[r]);
   Eigen::MatrixXd point_cov = Eigen::MatrixXd::Constant(n, n, kNaN);
+  IntegerLagTable lag_table(PhaseCovarianceOf(curve.sample_interval_s, model_coef));
   auto pcov = [&](std::size_t r, std::size_t s) {
     if (std::isnan(point_cov(r, s)))
-      point_cov(r, s) = point_cov(s, r) = AllanVarianceCovariance(pm[r], pm[s], pn[r], curve.sample_interval_s, model_coef);
+      point_cov(r, s) = point_cov(s, r) =
+          VarianceCovariance(pm[r], pm[s], pn[r], curve.sample_interval_s, model_coef, &lag_table);
     return point_cov(r, s);
   };
   // Cov(Σ_r x_r y_r, Σ_r z_r y_r) (sandwich); var(Σ_r a_r y_r) is linear_cov(a, a).
@@ -835,7 +885,10 @@ void FillPooledConfidence(AllanCurve& c, const std::vector<std::vector<std::size
 }  // namespace
 
 // ---------------------------------------------------------------- main entry
-AllanResult Allan(std::vector<AllanInput> channels, const AllanOptions& o) {
+namespace {
+// σ(τ) of every channel (tau_s, adev, n_clusters, sample_interval_s), without
+// confidence intervals or terms.
+AllanResult AllanDeviations(std::vector<AllanInput>& channels, const AllanOptions& o) {
   if (const std::string e = o.Validate(); !e.empty()) throw Error(e);
   if (channels.empty()) throw Error("no channels to analyse");
   const std::size_t n = channels[0].samples.size();
@@ -906,7 +959,13 @@ AllanResult Allan(std::vector<AllanInput> channels, const AllanOptions& o) {
         cv.n_clusters[first + i] = terms;
       }
   }
+  return res;
+}
+}  // namespace
 
+AllanResult Allan(std::vector<AllanInput> channels, const AllanOptions& o) {
+  AllanResult res = AllanDeviations(channels, o);
+  const std::size_t n = res.samples;
   for (AllanCurve& cv : res.channels) {
     cv.noise_alpha = AlphaFromCurve(cv);
     FillConfidence(cv, n, o.confidence);
@@ -1001,7 +1060,12 @@ AllanCurve PooledAllan(const std::vector<std::span<const double>>& records, cons
     for (std::size_t m : ms)
       if (m <= (r.size() - 1) / 2) each.tau_list_s.push_back(m * tau0);
     if (each.tau_list_s.empty()) continue;
-    const AllanCurve c = Allan(r, each, name, unit);
+    // Only σ(τ) of each record is pooled: no intervals or terms of its own.
+    std::vector<AllanInput> in(1);
+    in[0].name = name;
+    in[0].unit = unit;
+    in[0].samples.assign(r.begin(), r.end());
+    const AllanCurve c = std::move(AllanDeviations(in, each).channels[0]);
     for (std::size_t i = 0, k = 0; i < c.tau_s.size(); ++i) {
       const auto m = static_cast<std::size_t>(std::llround(c.tau_s[i] / tau0));
       while (ms[k] != m) ++k;
