@@ -198,25 +198,42 @@ Loaded ReadChannels(const AllanArgs& a, Progress& progress) {
 
   double t_first = 0, t_prev = 0, min_dt = INFINITY, max_dt = -INFINITY;
   std::size_t n = 0;
-  Sample s;
-  while (reader.Next(&s)) {
-    if (n == 0) t_first = s.t;
-    else {
-      const double dt = s.t - t_prev;
-      min_dt = std::min(min_dt, dt);
-      max_dt = std::max(max_dt, dt);
+  // Blocks of samples (kept in the cache), then only the channels asked for.
+  std::vector<double> bt;
+  std::vector<Eigen::Vector3d> bg, ba;
+  constexpr std::size_t kBlock = 1 << 14;
+  bt.reserve(kBlock);
+  bg.reserve(kBlock);
+  ba.reserve(kBlock);
+  while (true) {
+    bt.clear();
+    bg.clear();
+    ba.clear();
+    const std::size_t got = reader.Read(&bt, &bg, &ba, kBlock);
+    if (got == 0) break;
+    for (std::size_t j = 0; j < got; ++j) {
+      if (n + j == 0) t_first = bt[0];
+      else {
+        const double dt = bt[j] - t_prev;
+        min_dt = std::min(min_dt, dt);
+        max_dt = std::max(max_dt, dt);
+      }
+      t_prev = bt[j];
     }
-    t_prev = s.t;
     for (std::size_t i = 0; i < wanted.size(); ++i) {
       const std::size_t c = wanted[i];
-      out.channels[i].samples.push_back(c <= 3 ? s.gyro(static_cast<int>(c - 1)) : s.accel(static_cast<int>(c - 4)));
+      const std::vector<Eigen::Vector3d>& from = c <= 3 ? bg : ba;
+      const int axis = static_cast<int>(c <= 3 ? c - 1 : c - 4);
+      std::vector<double>& to = out.channels[i].samples;
+      for (std::size_t j = 0; j < got; ++j) to.push_back(from[j](axis));
     }
     for (int k = 0; k < 3; ++k)
-      if (out.has_accel && out.accel_index[k] < 0) out.extra[k].push_back(s.accel(k));
-    if (a.resample) t_store.push_back(s.t);
-    ++n;
-    if ((n & 0xFFFF) == 0 && file_size > 0)
+      if (out.has_accel && out.accel_index[k] < 0)
+        for (std::size_t j = 0; j < got; ++j) out.extra[k].push_back(ba[j](k));
+    if (a.resample) t_store.insert(t_store.end(), bt.begin(), bt.end());
+    if (file_size > 0 && (n >> 16) != ((n + got) >> 16))
       progress.Show("reading", static_cast<double>(reader.bytes_read()) / static_cast<double>(file_size));
+    n += got;
   }
   progress.Done();
   if (reader.report().skipped) fmt::print(stderr, "warning: {}\n", reader.report().Summary());

@@ -676,6 +676,33 @@ bool TableReader::NextValues(const double** values, long* line_no) {
   }
 }
 
+bool TableReader::ParsedRows(const double** values, std::size_t* count, std::size_t* stride) const {
+  if (next_pending_ < pending_.size() || piece_ >= pieces_.size()) return false;
+  const Piece& pc = pieces_[piece_];
+  if (row_ >= pc.lines.size()) return false;
+  std::size_t parsed = 0;
+  for (const int sl : slot_) parsed += sl >= 0;
+  *stride = parsed;
+  *count = pc.lines.size() - row_;
+  *values = pc.values.data() + row_ * parsed;
+  return true;
+}
+
+void TableReader::TakeRows(std::size_t k) {
+  if (k == 0) return;
+  row_ += k;
+  line_ = base_ + pieces_[piece_].lines[row_ - 1];
+}
+
+int TableReader::ParsedIndex(std::size_t slot) const {
+  int index = 0;
+  for (const int sl : slot_) {
+    if (sl == static_cast<int>(slot)) return index;
+    index += sl >= 0;
+  }
+  return -1;
+}
+
 // ------------------------------------------------------------ RecordingReader
 
 RecordingReader::RecordingReader(const std::vector<std::string>& files, const ReaderOptions& options)
@@ -1026,6 +1053,96 @@ bool RecordingReader::Next(Sample* s) {
   return ok;
 }
 
+// Rows already parsed, taken while each passes every check the careful path
+// (Next) makes: time after the previous sample's, plausible values, no gap
+// (docs/reader.md, "Plausibility"). The first row that fails one is left to
+// Next, which gives its message or skips it exactly as for any other row.
+// Only once the typical interval is known (15 intervals) and for columns
+// whose unmapped channels read NaN, as in NextTable.
+std::size_t RecordingReader::ReadParsed(std::vector<double>* tc, std::vector<Eigen::Vector3d>* gyro,
+                                        std::vector<Eigen::Vector3d>* accel, std::size_t max) {
+  Plausibility& pl = *plausible_;
+  if (!(pl.n >= 15 && pl.have_prev && have_last_)) return 0;
+  const bool tk = format_ == RecordingFormat::kImuTk;
+  const double *va = nullptr, *vb = nullptr;
+  std::size_t na = 0, nb = 0, sa = 0, sb = 0;
+  if (!a_->ParsedRows(&va, &na, &sa)) return 0;
+  if (tk && !b_->ParsedRows(&vb, &nb, &sb)) return 0;
+  const std::size_t k = std::min(max, tk ? std::min(na, nb) : na);
+  // Where each channel is in a row: [0] t, [1..3] gyro, [4..6] accel; -1 = NaN.
+  int at[7];
+  for (std::size_t c = 0; c < 7; ++c) {
+    if (tk) at[c] = c == 0 ? 0 : static_cast<int>(c <= 3 ? c : c - 3);
+    else at[c] = a_->ParsedIndex(c);
+  }
+  if (!tk && col_[0] < 0) at[0] = -1;
+  const double gap = kMaxGapIntervals * pl.typical;
+  double last = last_t_;
+  bool nonzero = pl.nonzero;
+  std::size_t i = 0;
+  for (; i < k; ++i) {
+    const double* xa = va + i * sa;
+    double v[7];
+    double t;
+    if (tk) {
+      const double* xb = vb + i * sb;
+      const double ta = xa[0] * time_factor_, tb = xb[0] * time_factor_;
+      const double tol = 1e-9 * std::max(std::abs(ta), std::abs(tb)) + 1e-12;
+      if (std::abs(ta - tb) > tol) break;
+      t = ta;
+      for (int c = 1; c <= 3; ++c) v[c] = xb[c];
+      for (int c = 4; c <= 6; ++c) v[c] = xa[c - 3];
+    } else {
+      t = at[0] >= 0 ? xa[at[0]] * time_factor_ : static_cast<double>(rows_ + i) / o_.rate_hz;
+      for (int c = 1; c < 7; ++c) v[c] = at[c] >= 0 ? xa[at[c]] : kNaN;
+    }
+    if (!(t > last) || !(std::abs(t) <= kMaxPlausibleTimeS)) break;
+    const Eigen::Vector3d g = Eigen::Vector3d(v[1], v[2], v[3]) * gyro_factor_;
+    const Eigen::Vector3d f = Eigen::Vector3d(v[4], v[5], v[6]) * accel_factor_;
+    bool ok = true;
+    for (int c = 0; c < 3; ++c) ok = ok && !(std::abs(g(c)) > kMaxPlausibleValue) && !(std::abs(f(c)) > kMaxPlausibleValue);
+    if (!ok || t - last > gap) break;
+    for (int c = 0; c < 3; ++c) {
+      nonzero = nonzero || (g(c) != 0 && !std::isnan(g(c)));
+      nonzero = nonzero || (f(c) != 0 && !std::isnan(f(c)));
+    }
+    tc->push_back(t);
+    gyro->push_back(g);
+    accel->push_back(f);
+    last = t;
+  }
+  a_->TakeRows(i);
+  if (tk) b_->TakeRows(i);
+  if (i > 0) {
+    if (!tk) rows_ += i;
+    last_t_ = pl.prev_t = last;
+    pl.nonzero = nonzero;
+    report_.samples += i;
+  }
+  return i;
+}
+
+std::size_t RecordingReader::Read(std::vector<double>* t, std::vector<Eigen::Vector3d>* gyro,
+                                  std::vector<Eigen::Vector3d>* accel, std::size_t max) {
+  std::size_t done = 0;
+  Sample s;
+  while (done < max) {
+    if (plausible_) {
+      if (const std::size_t k = ReadParsed(t, gyro, accel, max - done); k > 0) {
+        done += k;
+        continue;
+      }
+    }
+    if (!Next(&s)) break;
+    t->push_back(s.t);
+    gyro->push_back(s.gyro);
+    accel->push_back(s.accel);
+    ++done;
+  }
+  report_.lines = static_cast<std::size_t>(a_->lines() + (b_ ? b_->lines() : 0));
+  return done;
+}
+
 namespace {
 
 Recording Collect(RecordingReader& r, std::size_t bytes, ReadReport* report) {
@@ -1041,11 +1158,7 @@ Recording Collect(RecordingReader& r, std::size_t bytes, ReadReport* report) {
     gyro.reserve(guess);
     accel.reserve(guess);
   }
-  Sample s;
-  while (r.Next(&s)) {
-    t.push_back(s.t);
-    gyro.push_back(s.gyro);
-    accel.push_back(s.accel);
+  while (r.Read(&t, &gyro, &accel, std::numeric_limits<std::size_t>::max()) > 0) {
   }
   rec.t = std::move(t);
   rec.gyro = std::move(gyro);

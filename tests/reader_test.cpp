@@ -350,5 +350,104 @@ TEST(Reader, GivesTheSameRowsAndErrorsWithAnyNumberOfThreads) {
   }
 }
 
+// What a read gives: the samples (compared bit for bit), the report, or the error.
+struct ReadOutcome {
+  std::vector<double> values;  // t, gyro, accel of each sample
+  ReadReport report;
+  std::string error;
+};
+
+ReadOutcome OneByOne(const std::vector<std::string>& files, const ReaderOptions& o) {
+  ReadOutcome out;
+  try {
+    RecordingReader r(files, o);
+    Sample s;
+    while (r.Next(&s)) out.values.insert(out.values.end(), {s.t, s.gyro.x(), s.gyro.y(), s.gyro.z(), s.accel.x(), s.accel.y(), s.accel.z()});
+    out.report = r.report();
+  } catch (const Error& e) {
+    out.error = e.what();
+  }
+  return out;
+}
+
+ReadOutcome InBlocks(const std::vector<std::string>& files, const ReaderOptions& o) {
+  ReadOutcome out;
+  try {
+    const Recording rec = ReadRecording(files, o, &out.report);
+    for (std::size_t i = 0; i < rec.t.size(); ++i)
+      out.values.insert(out.values.end(), {rec.t[i], rec.gyro[i].x(), rec.gyro[i].y(), rec.gyro[i].z(),
+                                           rec.accel[i].x(), rec.accel[i].y(), rec.accel[i].z()});
+  } catch (const Error& e) {
+    out.error = e.what();
+  }
+  return out;
+}
+
+void ExpectSameOutcome(const ReadOutcome& a, const ReadOutcome& b, const std::string& what) {
+  EXPECT_EQ(a.error, b.error) << what;
+  if (!a.error.empty()) return;  // ReadRecording keeps no sample then
+  ASSERT_EQ(a.values.size(), b.values.size()) << what;
+  for (std::size_t i = 0; i < a.values.size(); ++i)
+    ASSERT_EQ(std::bit_cast<std::uint64_t>(a.values[i]), std::bit_cast<std::uint64_t>(b.values[i])) << what << " value " << i;
+  EXPECT_EQ(a.report.lines, b.report.lines) << what;
+  EXPECT_EQ(a.report.samples, b.report.samples) << what;
+  EXPECT_EQ(a.report.skipped, b.report.skipped) << what;
+  EXPECT_EQ(a.report.first_skipped, b.report.first_skipped) << what;
+}
+
+// ReadRecording takes the rows already parsed many at a time, and leaves
+// every row that fails a check to Next: a fault deep in a file (past the first
+// rows, in a later piece) gives the same samples, skips and messages as Next.
+TEST(Reader, ReadsInBlocksWhatNextReadsOneByOne) {
+  const std::string d = test::TempDir("reader_blocks");
+  const long n = 20000, at = 12345;
+  const std::vector<std::pair<std::string, std::string>> faults = {
+      {"none", ""}, {"text", "{t},1,2,abc,4,5,6"}, {"repeat", "{p},1,2,3,4,5,6"}, {"back", "{b},1,2,3,4,5,6"},
+      {"huge", "{t},1,2,3,4,1e20,6"}, {"gap", "{j},1,2,3,4,5,6"}, {"fields", "{t},1,2,3"},
+      {"comment", "# note\n"}, {"zero", "{t},0,0,0,0,0,0"}};
+  for (const auto& [name, line] : faults) {
+    std::string text = "t,gx,gy,gz,ax,ay,az\n";
+    for (long i = 0; i < n; ++i) {
+      const double t = 0.01 * static_cast<double>(i);
+      if (i == at && !line.empty()) {
+        std::string l = line;
+        for (const auto& [key, v] : std::vector<std::pair<std::string, double>>{
+                 {"{t}", t}, {"{p}", t - 0.01}, {"{b}", t - 0.5}, {"{j}", t + 1e4}})
+          if (const auto k = l.find(key); k != std::string::npos) l.replace(k, key.size(), fmt::format("{:.2f}", v));
+        text += l + "\n";
+        if (name != "comment") continue;
+      }
+      text += fmt::format("{:.2f},{},{},{},{},{},{}\n", t, 100 + i % 7, -3 - i % 5, 7, 1000 + i % 3, 0.5, -2);
+    }
+    const std::string f = Write(d, name + ".csv", text);
+    for (const bool skip : {false, true})
+      for (const unsigned threads : {1u, 3u})
+        for (const std::size_t chunk : {std::size_t{1} << 20, std::size_t{4096}}) {
+          ReaderOptions o;
+          o.skip_bad_lines = skip;
+          o.threads = threads;
+          o.chunk_bytes = chunk;
+          ExpectSameOutcome(OneByOne({f}, o), InBlocks({f}, o),
+                            fmt::format("{} skip={} threads={} chunk={}", name, skip, threads, chunk));
+          o.required[1] = false;  // gx unmapped: NaN
+          o.columns = {"t", "", "gy", "gz", "ax", "ay", "az"};
+          ExpectSameOutcome(OneByOne({f}, o), InBlocks({f}, o), fmt::format("{} without gx, skip={}", name, skip));
+        }
+  }
+  // The imu_tk pair: a timestamp of one file with no match in the other, deep in the files.
+  for (const bool skip : {false, true}) {
+    std::string acc, gyro;
+    for (long i = 0; i < n; ++i) {
+      const double t = 0.01 * static_cast<double>(i);
+      acc += fmt::format("   {:.7e}   {:.7e}   {:.7e}   {:.7e}\n", t, 1.0 + i % 3, 2.0, 9.8);
+      gyro += fmt::format("   {:.7e}   {:.7e}   {:.7e}   {:.7e}\n", i == at ? t + 0.003 : t, 0.01, -0.02 * (i % 5), 0.03);
+    }
+    const std::string a = Write(d, "acc.mat", acc), g = Write(d, "gyro.mat", gyro);
+    ReaderOptions o;
+    o.skip_bad_lines = skip;
+    ExpectSameOutcome(OneByOne({a, g}, o), InBlocks({a, g}, o), fmt::format("imu_tk skip={}", skip));
+  }
+}
+
 }  // namespace
 }  // namespace strapcal

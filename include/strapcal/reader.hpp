@@ -162,6 +162,16 @@ class TableReader {
   /// The same without a copy: `*values` points at the row's `slots` values,
   /// valid until the next call; `*line` is its 1-based line number.
   bool NextValues(const double** values, long* line);
+  /// The rows already parsed after the current one, for a caller that takes
+  /// many at once (RecordingReader::Read): `*count` rows of `*stride` values,
+  /// row r at values + r·stride holding the selected fields in field order.
+  /// False when none is ready (NextValues then parses more or reports the
+  /// next bad line). Valid until the next call of any other member.
+  bool ParsedRows(const double** values, std::size_t* count, std::size_t* stride) const;
+  /// Takes the first `k` rows of ParsedRows as NextValues would have.
+  void TakeRows(std::size_t k);
+  /// The index of slot `slot` in a row of ParsedRows, or -1 when no field goes to it.
+  int ParsedIndex(std::size_t slot) const;
   /// Parse threads (0 = one per core, at most 8); results do not depend on it.
   void SetThreads(unsigned n);
   /// Lines consumed so far.
@@ -251,6 +261,11 @@ class RecordingReader {
   RecordingReader& operator=(const RecordingReader&) = delete;
   /// Next sample; false at the end. Throws Error for a bad line (unless skipping).
   bool Next(Sample* s);
+  /// Appends up to `max` samples to the columns (the same samples, checks,
+  /// messages and skips as Next, without its cost per sample); returns how
+  /// many were appended, 0 at the end.
+  std::size_t Read(std::vector<double>* t, std::vector<Eigen::Vector3d>* gyro, std::vector<Eigen::Vector3d>* accel,
+                   std::size_t max);
   const ReadReport& report() const { return report_; }
   RecordingFormat format() const { return format_; }
   /// "file" or "acc_file + gyro_file", for messages.
@@ -272,6 +287,8 @@ class RecordingReader {
   bool NextImuTk(Sample* s);
   bool ReadTriad(TableReader& r, double* t, Eigen::Vector3d* v);
   bool CheckTime(double t, const TableReader& r, long line);
+  std::size_t ReadParsed(std::vector<double>* t, std::vector<Eigen::Vector3d>* gyro,
+                         std::vector<Eigen::Vector3d>* accel, std::size_t max);
   std::string SortAdvice(const TableReader& r, int time_field) const;
   void Skip(const std::string& message);
   std::vector<std::string> files_;
