@@ -225,7 +225,10 @@ Loaded ReadChannels(const AllanArgs& a, Progress& progress) {
       const std::vector<Eigen::Vector3d>& from = c <= 3 ? bg : ba;
       const int axis = static_cast<int>(c <= 3 ? c - 1 : c - 4);
       std::vector<double>& to = out.channels[i].samples;
-      for (std::size_t j = 0; j < got; ++j) to.push_back(from[j](axis));
+      const std::size_t n0 = to.size();
+      to.resize(n0 + got);
+      double* const p = to.data() + n0;
+      for (std::size_t j = 0; j < got; ++j) p[j] = from[j](axis);
     }
     for (int k = 0; k < 3; ++k)
       if (out.has_accel && out.accel_index[k] < 0)

@@ -1079,6 +1079,13 @@ std::size_t RecordingReader::ReadParsed(std::vector<double>* tc, std::vector<Eig
   const double gap = kMaxGapIntervals * pl.typical;
   double last = last_t_;
   bool nonzero = pl.nonzero;
+  const std::size_t n0 = tc->size();
+  tc->resize(n0 + k);
+  gyro->resize(n0 + k);
+  accel->resize(n0 + k);
+  double* const t_out = tc->data() + n0;
+  Eigen::Vector3d* const g_out = gyro->data() + n0;
+  Eigen::Vector3d* const f_out = accel->data() + n0;
   std::size_t i = 0;
   for (; i < k; ++i) {
     const double* xa = va + i * sa;
@@ -1106,11 +1113,14 @@ std::size_t RecordingReader::ReadParsed(std::vector<double>* tc, std::vector<Eig
       nonzero = nonzero || (g(c) != 0 && !std::isnan(g(c)));
       nonzero = nonzero || (f(c) != 0 && !std::isnan(f(c)));
     }
-    tc->push_back(t);
-    gyro->push_back(g);
-    accel->push_back(f);
+    t_out[i] = t;
+    g_out[i] = g;
+    f_out[i] = f;
     last = t;
   }
+  tc->resize(n0 + i);
+  gyro->resize(n0 + i);
+  accel->resize(n0 + i);
   a_->TakeRows(i);
   if (tk) b_->TakeRows(i);
   if (i > 0) {
