@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -198,41 +199,28 @@ Loaded ReadChannels(const AllanArgs& a, Progress& progress) {
 
   double t_first = 0, t_prev = 0, min_dt = INFINITY, max_dt = -INFINITY;
   std::size_t n = 0;
-  // Blocks of samples (kept in the cache), then only the channels asked for.
+  // Straight into the channels asked for; the times in blocks (kept in the cache) for the checks.
   std::vector<double> bt;
-  std::vector<Eigen::Vector3d> bg, ba;
   constexpr std::size_t kBlock = 1 << 14;
   bt.reserve(kBlock);
-  bg.reserve(kBlock);
-  ba.reserve(kBlock);
+  std::array<std::vector<double>*, 7> columns{};
+  columns[0] = &bt;
+  for (std::size_t i = 0; i < wanted.size(); ++i) columns[wanted[i]] = &out.channels[i].samples;
+  for (int k = 0; k < 3; ++k)
+    if (out.has_accel && out.accel_index[k] < 0) columns[4 + k] = &out.extra[k];
   while (true) {
     bt.clear();
-    bg.clear();
-    ba.clear();
-    const std::size_t got = reader.Read(&bt, &bg, &ba, kBlock);
+    const std::size_t got = reader.Read(columns, kBlock);
     if (got == 0) break;
-    for (std::size_t j = 0; j < got; ++j) {
-      if (n + j == 0) t_first = bt[0];
-      else {
-        const double dt = bt[j] - t_prev;
-        min_dt = std::min(min_dt, dt);
-        max_dt = std::max(max_dt, dt);
-      }
-      t_prev = bt[j];
+    if (n == 0) t_first = t_prev = bt[0];
+    double lo = min_dt, hi = max_dt, prev = t_prev;  // in registers, not through the stack
+    for (std::size_t j = n == 0 ? 1 : 0; j < got; ++j) {
+      const double dt = bt[j] - prev;
+      lo = std::min(lo, dt);
+      hi = std::max(hi, dt);
+      prev = bt[j];
     }
-    for (std::size_t i = 0; i < wanted.size(); ++i) {
-      const std::size_t c = wanted[i];
-      const std::vector<Eigen::Vector3d>& from = c <= 3 ? bg : ba;
-      const int axis = static_cast<int>(c <= 3 ? c - 1 : c - 4);
-      std::vector<double>& to = out.channels[i].samples;
-      const std::size_t n0 = to.size();
-      to.resize(n0 + got);
-      double* const p = to.data() + n0;
-      for (std::size_t j = 0; j < got; ++j) p[j] = from[j](axis);
-    }
-    for (int k = 0; k < 3; ++k)
-      if (out.has_accel && out.accel_index[k] < 0)
-        for (std::size_t j = 0; j < got; ++j) out.extra[k].push_back(ba[j](k));
+    min_dt = lo, max_dt = hi, t_prev = prev;
     if (a.resample) t_store.insert(t_store.end(), bt.begin(), bt.end());
     if (file_size > 0 && (n >> 16) != ((n + got) >> 16))
       progress.Show("reading", static_cast<double>(reader.bytes_read()) / static_cast<double>(file_size));

@@ -1059,8 +1059,72 @@ bool RecordingReader::Next(Sample* s) {
 // Next, which gives its message or skips it exactly as for any other row.
 // Only once the typical interval is known (15 intervals) and for columns
 // whose unmapped channels read NaN, as in NextTable.
-std::size_t RecordingReader::ReadParsed(std::vector<double>* tc, std::vector<Eigen::Vector3d>* gyro,
-                                        std::vector<Eigen::Vector3d>* accel, std::size_t max) {
+namespace {
+
+// Where Read puts samples: Grow(k) makes room for k more, Put(i, ...) writes
+// the i-th of them, Keep(i) keeps the first i; Append adds one.
+struct VectorSink {
+  std::vector<double>* t;
+  std::vector<Eigen::Vector3d>*gyro, *accel;
+  std::size_t n0 = 0;
+  void Grow(std::size_t k) {
+    n0 = t->size();
+    t->resize(n0 + k);
+    gyro->resize(n0 + k);
+    accel->resize(n0 + k);
+  }
+  void Put(std::size_t i, double ti, const Eigen::Vector3d& g, const Eigen::Vector3d& f) {
+    (*t)[n0 + i] = ti;
+    (*gyro)[n0 + i] = g;
+    (*accel)[n0 + i] = f;
+  }
+  void Keep(std::size_t i) {
+    t->resize(n0 + i);
+    gyro->resize(n0 + i);
+    accel->resize(n0 + i);
+  }
+  void Append(const Sample& s) {
+    t->push_back(s.t);
+    gyro->push_back(s.gyro);
+    accel->push_back(s.accel);
+  }
+};
+
+struct ColumnSink {
+  std::array<std::vector<double>*, 7> col;
+  std::array<double*, 7> at{};
+  void Grow(std::size_t k) {
+    for (std::size_t c = 0; c < 7; ++c)
+      if (col[c] != nullptr) {
+        const std::size_t n0 = col[c]->size();
+        col[c]->resize(n0 + k);
+        at[c] = col[c]->data() + n0;
+      }
+  }
+  void Put(std::size_t i, double ti, const Eigen::Vector3d& g, const Eigen::Vector3d& f) {
+    if (at[0] != nullptr) at[0][i] = ti;
+    for (int c = 0; c < 3; ++c) {
+      if (at[1 + c] != nullptr) at[1 + c][i] = g(c);
+      if (at[4 + c] != nullptr) at[4 + c][i] = f(c);
+    }
+  }
+  void Keep(std::size_t i) {
+    for (std::size_t c = 0; c < 7; ++c)
+      if (col[c] != nullptr) col[c]->resize(static_cast<std::size_t>(at[c] - col[c]->data()) + i);
+  }
+  void Append(const Sample& s) {
+    if (col[0] != nullptr) col[0]->push_back(s.t);
+    for (int c = 0; c < 3; ++c) {
+      if (col[1 + c] != nullptr) col[1 + c]->push_back(s.gyro(c));
+      if (col[4 + c] != nullptr) col[4 + c]->push_back(s.accel(c));
+    }
+  }
+};
+
+}  // namespace
+
+template <class Sink>
+std::size_t RecordingReader::ReadParsed(Sink& sink, std::size_t max) {
   Plausibility& pl = *plausible_;
   if (!(pl.n >= 15 && pl.have_prev && have_last_)) return 0;
   const bool tk = format_ == RecordingFormat::kImuTk;
@@ -1079,13 +1143,7 @@ std::size_t RecordingReader::ReadParsed(std::vector<double>* tc, std::vector<Eig
   const double gap = kMaxGapIntervals * pl.typical;
   double last = last_t_;
   bool nonzero = pl.nonzero;
-  const std::size_t n0 = tc->size();
-  tc->resize(n0 + k);
-  gyro->resize(n0 + k);
-  accel->resize(n0 + k);
-  double* const t_out = tc->data() + n0;
-  Eigen::Vector3d* const g_out = gyro->data() + n0;
-  Eigen::Vector3d* const f_out = accel->data() + n0;
+  sink.Grow(k);
   std::size_t i = 0;
   for (; i < k; ++i) {
     const double* xa = va + i * sa;
@@ -1113,14 +1171,10 @@ std::size_t RecordingReader::ReadParsed(std::vector<double>* tc, std::vector<Eig
       nonzero = nonzero || (g(c) != 0 && !std::isnan(g(c)));
       nonzero = nonzero || (f(c) != 0 && !std::isnan(f(c)));
     }
-    t_out[i] = t;
-    g_out[i] = g;
-    f_out[i] = f;
+    sink.Put(i, t, g, f);
     last = t;
   }
-  tc->resize(n0 + i);
-  gyro->resize(n0 + i);
-  accel->resize(n0 + i);
+  sink.Keep(i);
   a_->TakeRows(i);
   if (tk) b_->TakeRows(i);
   if (i > 0) {
@@ -1132,25 +1186,34 @@ std::size_t RecordingReader::ReadParsed(std::vector<double>* tc, std::vector<Eig
   return i;
 }
 
-std::size_t RecordingReader::Read(std::vector<double>* t, std::vector<Eigen::Vector3d>* gyro,
-                                  std::vector<Eigen::Vector3d>* accel, std::size_t max) {
+template <class Sink>
+std::size_t RecordingReader::ReadInto(Sink& sink, std::size_t max) {
   std::size_t done = 0;
   Sample s;
   while (done < max) {
     if (plausible_) {
-      if (const std::size_t k = ReadParsed(t, gyro, accel, max - done); k > 0) {
+      if (const std::size_t k = ReadParsed(sink, max - done); k > 0) {
         done += k;
         continue;
       }
     }
     if (!Next(&s)) break;
-    t->push_back(s.t);
-    gyro->push_back(s.gyro);
-    accel->push_back(s.accel);
+    sink.Append(s);
     ++done;
   }
   report_.lines = static_cast<std::size_t>(a_->lines() + (b_ ? b_->lines() : 0));
   return done;
+}
+
+std::size_t RecordingReader::Read(std::vector<double>* t, std::vector<Eigen::Vector3d>* gyro,
+                                  std::vector<Eigen::Vector3d>* accel, std::size_t max) {
+  VectorSink sink{t, gyro, accel};
+  return ReadInto(sink, max);
+}
+
+std::size_t RecordingReader::Read(const std::array<std::vector<double>*, 7>& columns, std::size_t max) {
+  ColumnSink sink{columns};
+  return ReadInto(sink, max);
 }
 
 namespace {

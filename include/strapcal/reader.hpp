@@ -266,6 +266,9 @@ class RecordingReader {
   /// many were appended, 0 at the end.
   std::size_t Read(std::vector<double>* t, std::vector<Eigen::Vector3d>* gyro, std::vector<Eigen::Vector3d>* accel,
                    std::size_t max);
+  /// The same into one column per channel (index into kChannelNames: t, gx, ...
+  /// az); a channel whose column is nullptr is not kept.
+  std::size_t Read(const std::array<std::vector<double>*, 7>& columns, std::size_t max);
   const ReadReport& report() const { return report_; }
   RecordingFormat format() const { return format_; }
   /// "file" or "acc_file + gyro_file", for messages.
@@ -287,8 +290,10 @@ class RecordingReader {
   bool NextImuTk(Sample* s);
   bool ReadTriad(TableReader& r, double* t, Eigen::Vector3d* v);
   bool CheckTime(double t, const TableReader& r, long line);
-  std::size_t ReadParsed(std::vector<double>* t, std::vector<Eigen::Vector3d>* gyro,
-                         std::vector<Eigen::Vector3d>* accel, std::size_t max);
+  template <class Sink>
+  std::size_t ReadParsed(Sink& sink, std::size_t max);
+  template <class Sink>
+  std::size_t ReadInto(Sink& sink, std::size_t max);
   std::string SortAdvice(const TableReader& r, int time_field) const;
   void Skip(const std::string& message);
   std::vector<std::string> files_;
