@@ -383,9 +383,29 @@ ReadOutcome InBlocks(const std::vector<std::string>& files, const ReaderOptions&
   return out;
 }
 
-void ExpectSameOutcome(const ReadOutcome& a, const ReadOutcome& b, const std::string& what) {
+// RecordingReader::Read into one column per channel, 1000 samples at a time.
+ReadOutcome InColumns(const std::vector<std::string>& files, const ReaderOptions& o) {
+  ReadOutcome out;
+  std::array<std::vector<double>, 7> col;
+  try {
+    RecordingReader r(files, o);
+    std::array<std::vector<double>*, 7> to;
+    for (std::size_t c = 0; c < 7; ++c) to[c] = &col[c];
+    while (r.Read(to, 1000) > 0) {
+    }
+    out.report = r.report();
+  } catch (const Error& e) {
+    out.error = e.what();
+  }
+  for (std::size_t i = 0; i < col[0].size(); ++i)
+    for (std::size_t c = 0; c < 7; ++c) out.values.push_back(col[c][i]);
+  return out;
+}
+
+void ExpectSameOutcome(const ReadOutcome& a, const ReadOutcome& b, const std::string& what,
+                       bool values_with_error = false) {
   EXPECT_EQ(a.error, b.error) << what;
-  if (!a.error.empty()) return;  // ReadRecording keeps no sample then
+  if (!a.error.empty() && !values_with_error) return;  // ReadRecording keeps no sample then
   ASSERT_EQ(a.values.size(), b.values.size()) << what;
   for (std::size_t i = 0; i < a.values.size(); ++i)
     ASSERT_EQ(std::bit_cast<std::uint64_t>(a.values[i]), std::bit_cast<std::uint64_t>(b.values[i])) << what << " value " << i;
@@ -427,8 +447,9 @@ TEST(Reader, ReadsInBlocksWhatNextReadsOneByOne) {
           o.skip_bad_lines = skip;
           o.threads = threads;
           o.chunk_bytes = chunk;
-          ExpectSameOutcome(OneByOne({f}, o), InBlocks({f}, o),
-                            fmt::format("{} skip={} threads={} chunk={}", name, skip, threads, chunk));
+          const ReadOutcome ref = OneByOne({f}, o);
+          ExpectSameOutcome(ref, InBlocks({f}, o), fmt::format("{} skip={} threads={} chunk={}", name, skip, threads, chunk));
+          ExpectSameOutcome(ref, InColumns({f}, o), fmt::format("{} in columns, skip={}", name, skip), true);
           o.required[1] = false;  // gx unmapped: NaN
           o.columns = {"t", "", "gy", "gz", "ax", "ay", "az"};
           ExpectSameOutcome(OneByOne({f}, o), InBlocks({f}, o), fmt::format("{} without gx, skip={}", name, skip));
@@ -446,6 +467,7 @@ TEST(Reader, ReadsInBlocksWhatNextReadsOneByOne) {
     ReaderOptions o;
     o.skip_bad_lines = skip;
     ExpectSameOutcome(OneByOne({a, g}, o), InBlocks({a, g}, o), fmt::format("imu_tk skip={}", skip));
+    ExpectSameOutcome(OneByOne({a, g}, o), InColumns({a, g}, o), fmt::format("imu_tk in columns, skip={}", skip), true);
   }
 }
 
