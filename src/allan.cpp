@@ -595,10 +595,23 @@ double VarianceCovariance(std::size_t m_i, std::size_t m_j, std::size_t n_sample
     IntegerLagTable own(g);
     IntegerLagTable& t = table != nullptr ? *table : own;
     t.Cover(std::max(std::fabs(lo) + 2 * mi, std::fabs(hi) + 2 * mj));
-    for (double h = lo; h <= hi; h += 1) {
-      const double r = DoubleSecondDifference(t, h, mi, mj);
-      sum += pairs(h) * r * r;
-    }
+    // g at the arguments lo − 2m_i … hi + 2m_j in order, then R(h) of every lag
+    // at once, each built term by term in DoubleSecondDifference's order (the
+    // same bits; the loops over lags vectorize).
+    const std::size_t count = static_cast<std::size_t>(hi - lo) + 1;
+    const double x0 = lo - 2 * mi;
+    std::vector<double> gx(count + static_cast<std::size_t>(2 * mi + 2 * mj));
+    for (std::size_t i = 0; i < gx.size(); ++i) gx[i] = t(x0 + static_cast<double>(i));
+    std::vector<double> r(count, 0.0);
+    constexpr double alpha[3] = {1, -2, 1};
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) {
+        const double w = alpha[a] * alpha[b];
+        const double* src = gx.data() + static_cast<std::size_t>(b * mj - a * mi + 2 * mi);
+        for (std::size_t i = 0; i < count; ++i) r[i] += w * src[i];
+      }
+    double h = lo;
+    for (std::size_t i = 0; i < count; ++i, h += 1) sum += pairs(h) * r[i] * r[i];
   } else {
     std::vector<double> cuts = {0, Mj - Mi};
     for (int a = 0; a < 3; ++a)
