@@ -46,6 +46,10 @@ find_package(Threads REQUIRED)
 
 file(GLOB STRAPCAL_SOURCES CONFIGURE_DEPENDS ${PROJECT_SOURCE_DIR}/src/*.cpp)
 add_library(strapcal ${STRAPCAL_SOURCES})
+# The reader's parse loops are short branches: keep them off 32-byte boundaries (Intel's JCC
+# erratum microcode otherwise costs them up to ~10 %, depending on where the linker puts them).
+set_source_files_properties(${PROJECT_SOURCE_DIR}/src/reader.cpp PROPERTIES COMPILE_OPTIONS
+                            "$<$<CXX_COMPILER_ID:GNU>:-Wa,-mbranches-within-32B-boundaries>")
 add_library(strapcal::strapcal ALIAS strapcal)
 target_include_directories(strapcal PUBLIC
   $<BUILD_INTERFACE:${PROJECT_SOURCE_DIR}/include>
