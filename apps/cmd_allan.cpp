@@ -234,9 +234,19 @@ Loaded ReadChannels(const AllanArgs& a, Progress& progress) {
   for (std::size_t i = 0; i < wanted.size(); ++i) {
     const bool gyro = wanted[i] <= 3;
     if ((gyro ? ro.gyro_unit : ro.accel_unit) == ValueUnit::kCounts) continue;
-    double mean = 0;
-    for (double x : out.channels[i].samples) mean += x / static_cast<double>(n);
     const double range = SensorRange(gyro ? Sensor::kGyro : Sensor::kAccel);
+    // The mean summed in order is at most max|x| (1 + 2^-53)^(n+1) in magnitude: a channel whose
+    // largest value is well inside the range passes without that sum (one chain of additions).
+    const std::vector<double>& y = out.channels[i].samples;
+    double big[4] = {0, 0, 0, 0};
+    std::size_t k = 0;
+    for (; k + 4 <= y.size(); k += 4)
+      for (int l = 0; l < 4; ++l) big[l] = std::max(big[l], std::abs(y[k + l]));
+    for (; k < y.size(); ++k) big[0] = std::max(big[0], std::abs(y[k]));
+    if (std::max(std::max(big[0], big[1]), std::max(big[2], big[3])) * (1 + 1e-6) <= range && n < 1'000'000'000)
+      continue;
+    double mean = 0;
+    for (double x : y) mean += x / static_cast<double>(n);
     if (!(std::abs(mean) <= range))
       throw Error(fmt::format("{}: column {}: its mean, {:.6g}, is beyond any {}'s range ({:g} {}); the recording is in "
                               "counts or another unit: give it with {} (counts, {})",
