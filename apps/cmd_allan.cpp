@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -198,25 +199,32 @@ Loaded ReadChannels(const AllanArgs& a, Progress& progress) {
 
   double t_first = 0, t_prev = 0, min_dt = INFINITY, max_dt = -INFINITY;
   std::size_t n = 0;
-  Sample s;
-  while (reader.Next(&s)) {
-    if (n == 0) t_first = s.t;
-    else {
-      const double dt = s.t - t_prev;
-      min_dt = std::min(min_dt, dt);
-      max_dt = std::max(max_dt, dt);
+  // Straight into the channels asked for; the times in blocks (kept in the cache) for the checks.
+  std::vector<double> bt;
+  constexpr std::size_t kBlock = 1 << 14;
+  bt.reserve(kBlock);
+  std::array<std::vector<double>*, 7> columns{};
+  columns[0] = &bt;
+  for (std::size_t i = 0; i < wanted.size(); ++i) columns[wanted[i]] = &out.channels[i].samples;
+  for (int k = 0; k < 3; ++k)
+    if (out.has_accel && out.accel_index[k] < 0) columns[4 + k] = &out.extra[k];
+  while (true) {
+    bt.clear();
+    const std::size_t got = reader.Read(columns, kBlock);
+    if (got == 0) break;
+    if (n == 0) t_first = t_prev = bt[0];
+    double lo = min_dt, hi = max_dt, prev = t_prev;  // in registers, not through the stack
+    for (std::size_t j = n == 0 ? 1 : 0; j < got; ++j) {
+      const double dt = bt[j] - prev;
+      lo = std::min(lo, dt);
+      hi = std::max(hi, dt);
+      prev = bt[j];
     }
-    t_prev = s.t;
-    for (std::size_t i = 0; i < wanted.size(); ++i) {
-      const std::size_t c = wanted[i];
-      out.channels[i].samples.push_back(c <= 3 ? s.gyro(static_cast<int>(c - 1)) : s.accel(static_cast<int>(c - 4)));
-    }
-    for (int k = 0; k < 3; ++k)
-      if (out.has_accel && out.accel_index[k] < 0) out.extra[k].push_back(s.accel(k));
-    if (a.resample) t_store.push_back(s.t);
-    ++n;
-    if ((n & 0xFFFF) == 0 && file_size > 0)
+    min_dt = lo, max_dt = hi, t_prev = prev;
+    if (a.resample) t_store.insert(t_store.end(), bt.begin(), bt.end());
+    if (file_size > 0 && (n >> 16) != ((n + got) >> 16))
       progress.Show("reading", static_cast<double>(reader.bytes_read()) / static_cast<double>(file_size));
+    n += got;
   }
   progress.Done();
   if (reader.report().skipped) fmt::print(stderr, "warning: {}\n", reader.report().Summary());
@@ -226,9 +234,19 @@ Loaded ReadChannels(const AllanArgs& a, Progress& progress) {
   for (std::size_t i = 0; i < wanted.size(); ++i) {
     const bool gyro = wanted[i] <= 3;
     if ((gyro ? ro.gyro_unit : ro.accel_unit) == ValueUnit::kCounts) continue;
-    double mean = 0;
-    for (double x : out.channels[i].samples) mean += x / static_cast<double>(n);
     const double range = SensorRange(gyro ? Sensor::kGyro : Sensor::kAccel);
+    // The mean summed in order is at most max|x| (1 + 2^-53)^(n+1) in magnitude: a channel whose
+    // largest value is well inside the range passes without that sum (one chain of additions).
+    const std::vector<double>& y = out.channels[i].samples;
+    double big[4] = {0, 0, 0, 0};
+    std::size_t k = 0;
+    for (; k + 4 <= y.size(); k += 4)
+      for (int l = 0; l < 4; ++l) big[l] = std::max(big[l], std::abs(y[k + l]));
+    for (; k < y.size(); ++k) big[0] = std::max(big[0], std::abs(y[k]));
+    if (std::max(std::max(big[0], big[1]), std::max(big[2], big[3])) * (1 + 1e-6) <= range && n < 1'000'000'000)
+      continue;
+    double mean = 0;
+    for (double x : y) mean += x / static_cast<double>(n);
     if (!(std::abs(mean) <= range))
       throw Error(fmt::format("{}: column {}: its mean, {:.6g}, is beyond any {}'s range ({:g} {}); the recording is in "
                               "counts or another unit: give it with {} (counts, {})",
