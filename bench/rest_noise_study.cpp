@@ -51,6 +51,7 @@ int main(int argc, char** argv) {
     long n_fit[4] = {};
     double fit_ratio[3] = {}, fit_z[3] = {}, fit_z2[3] = {};
     long fit_n[3] = {}, determined[3] = {};
+    double used_ratio[3] = {};  // the figures the rests-only covariance uses, over the truth
   } acc[2];
   for (int t = 0; t < trials; ++t) {
     const std::uint64_t seed = 3000 + static_cast<std::uint64_t>(t);
@@ -137,6 +138,9 @@ int main(int argc, char** argv) {
         const double tv[3] = {tr.white_noise_density, tr.bias_instability, tr.random_walk};
         for (int j = 0; j < 3; ++j) {
           if (tv[j] > 0) acc[si].fit_ratio[j] += f[j] / tv[j];
+          const double u[3] = {m.figures[i].white_noise_density, m.figures[i].bias_instability,
+                               m.figures[i].random_walk};
+          if (tv[j] > 0) acc[si].used_ratio[j] += u[j] / tv[j];
           if (std::isfinite(sd[j]) && sd[j] > 0) {
             const double z = (f[j] - tv[j]) / sd[j];
             acc[si].fit_z[j] += z;
@@ -165,6 +169,9 @@ int main(int argc, char** argv) {
         std::printf("      (b) %-16s mean fit/truth %.4f  mean z %+.3f  rms z %.3f  determined %ld/%ld\n", words[j],
                     a.fit_ratio[j] / a.fit_n[j], a.fit_z[j] / a.fit_n[j], std::sqrt(a.fit_z2[j] / a.fit_n[j]),
                     a.determined[j], a.fit_n[j]);
+    for (int j = 0; j < 3; ++j)
+      if (a.fit_n[j])
+        std::printf("      (c) %-16s mean used (rests only)/truth %.4f\n", words[j], a.used_ratio[j] / a.fit_n[j]);
   }
   return 0;
 }

@@ -601,7 +601,7 @@ bool CurvePoint(const AllanCurve& c, std::size_t i, std::size_t* m, std::size_t*
 }  // namespace
 
 // ---------------------------------------------------------------- term fit
-AllanTerms FitAllanTerms(const AllanCurve& curve) {
+AllanTerms FitAllanTerms(const AllanCurve& curve, unsigned terms) {
   AllanTerms out;
   AllanTerm* term[5] = {&out.quantization, &out.white_noise_density, &out.bias_instability, &out.random_walk,
                         &out.rate_ramp};
@@ -633,6 +633,7 @@ AllanTerms FitAllanTerms(const AllanCurve& curve) {
     Eigen::MatrixXd best_cov = Eigen::MatrixXd::Zero(5, 5);
     int best_k = 0;
     for (int mask = 1; mask < 32; ++mask) {  // exact NNLS over the 31 subsets
+      if (static_cast<unsigned>(mask) & ~terms) continue;
       std::vector<int> cols;
       for (int j = 0; j < 5; ++j)
         if (mask & (1 << j)) cols.push_back(j);

@@ -239,6 +239,30 @@ double& Term(ChannelNoiseFigures& f, int j) {
   return j == 0 ? f.white_noise_density : j == 1 ? f.bias_instability : f.random_walk;
 }
 double Term(const ChannelNoiseFigures& f, int j) { return Term(const_cast<ChannelNoiseFigures&>(f), j); }
+// The terms of the joint Allan fit (FitAllanTerms' bits: 1 Q, 2 N, 4 B, 8 K,
+// 16 R) for a second fit of the rests' curve (docs/theory.md §15.8). The fit
+// is non-negative: a term the process lacks comes out as max(0, X), positive
+// on average, and takes that share from the terms beside it in τ (a spurious
+// B or R made a determined K read 0.6σ low). Kept: Q and N always; K and R
+// where the rests determine them (the `min_value_to_sd` rule of FitRestNoise);
+// B where it is the largest part of σ²(τ) at some τ, and whenever no random
+// walk is determined (then it is the flat slow term the covariance extends
+// beyond the rests).
+unsigned TermsTheCurveShows(const AllanTerms& t, double min_value_to_sd) {
+  const AllanTerm* term[5] = {&t.quantization, &t.white_noise_density, &t.bias_instability, &t.random_walk,
+                              &t.rate_ramp};
+  auto shown = [&](int j) { return std::isfinite(term[j]->tau_min_s) && t.coefficients[j] > 0; };
+  // value/σ of a term is 2c/σ_c, c its coefficient of σ²(τ) (the σ of √c is σ_c/(2√c)).
+  auto determined = [&](int j) {
+    return shown(j) && std::isfinite(t.coefficient_sd[j]) &&
+           2 * t.coefficients[j] >= min_value_to_sd * t.coefficient_sd[j];
+  };
+  unsigned keep = 1u | 2u;
+  if (determined(3)) keep |= 8u;
+  if (determined(4)) keep |= 16u;
+  if (shown(2) || !(keep & 8u)) keep |= 4u;
+  return keep;
+}
 }  // namespace
 
 std::string TriadNoiseModel::Source() const {
@@ -339,7 +363,9 @@ RestNoiseResult FitRestNoise(const Recording& rec, const std::vector<StaticInter
         samples.push_back(std::move(y));
       }
       std::vector<std::span<const double>> spans(samples.begin(), samples.end());
-      const AllanCurve c = PooledAllan(spans, ao, fmt::format("{} {}", ToString(s), "xyz"[i]), "counts");
+      AllanCurve c = PooledAllan(spans, ao, fmt::format("{} {}", ToString(s), "xyz"[i]), "counts");
+      if (const unsigned keep = TermsTheCurveShows(c.terms, o.min_value_to_sd); keep != 31u)
+        c.terms = FitAllanTerms(c, keep);
       const AllanTerm* t[3] = {&c.terms.white_noise_density, &c.terms.bias_instability, &c.terms.random_walk};
       const ChannelNoiseFigures from_prior = NoiseInCounts(spec, i);
       for (int j = 0; j < 3; ++j) {

@@ -141,10 +141,11 @@ TEST(TruthChecks, RestNoiseWhiteNoiseSigmaMatchesTheScatterOfTheFit) {
 // (fit - K) / sigma over the trials is 0 within SigmaBound(6) / sqrt(n).
 // Kills rn-random-walk-scale (K from K^2/2 instead of K^2/3: 22 % high),
 // which the preset test cannot see (its rests are too short to determine K).
-// DISABLED: the unmutated fit fails it, mean z -0.50 to -0.81 on every
-// channel at 30 trials (K read about 0.6 sigma low, or its sigma too small):
-// a known gap (docs/testing.md), not a bound to widen.
-TEST(TruthChecks, DISABLED_RestNoiseRandomWalkIsRecoveredWithinItsSigma) {
+// It failed (mean z -0.5 to -0.8: K read 0.6 sigma low) while the fit kept
+// the flat B and the ramp R, which this process lacks: fitted non-negatively
+// they took a positive share from K. FitRestNoise now refits with the terms
+// the curve shows only (docs/theory.md §15.8).
+TEST(TruthChecks, RestNoiseRandomWalkIsRecoveredWithinItsSigma) {
   const int trials = test::McTrials(30);
   const int rests = 6, per_rest = 2000, gap = 300;
   const double rate = 10, N = 1.0, K = 0.5;

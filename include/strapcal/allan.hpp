@@ -146,7 +146,9 @@ AllanCurve PooledAllan(const std::vector<std::span<const double>>& records, cons
 std::vector<std::size_t> AllanAveragingFactors(std::size_t n, const AllanOptions& options);
 
 /// Fits the IEEE 952 terms to a curve whose tau_s/adev/edf are filled.
-AllanTerms FitAllanTerms(const AllanCurve& curve);
+/// `terms` selects the terms the fit may use (bit j for term j: 1 Q, 2 N,
+/// 4 B, 8 K, 16 R; 31 all); the others are 0.
+AllanTerms FitAllanTerms(const AllanCurve& curve, unsigned terms = 31);
 
 /// Covariance of the overlapping Allan variance estimates σ̂²(m_i τ₀) and
 /// σ̂²(m_j τ₀) of one record of `n_samples` samples (u⁴) for Gaussian noise
