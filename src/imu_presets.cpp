@@ -58,6 +58,8 @@ ImuPreset Draw(const std::string& name, const Grade& g, std::uint64_t seed) {
   SetNoise(p.nominal.gyro, g.gyro_arw, g.gyro_bi, g.gyro_rrw);
   SetNoise(p.nominal.accel, g.accel_vrw, g.accel_bi, g.accel_rw);
   p.truth = p.nominal;
+  // The datasheet's K2 spread is the prior's, not the unit's (its K2 is drawn below).
+  p.nominal.accel.second_order_sd.setConstant(g.k2_sd);
   Rng rng(seed ^ 0x5eed1u);
   for (TriadModel* t : {&p.truth.gyro, &p.truth.accel}) {
     const bool gyro = t == &p.truth.gyro;

@@ -5,6 +5,7 @@
 #include <Eigen/Dense>
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <limits>
 
 #include "strapcal/error.hpp"
@@ -99,6 +100,9 @@ struct Problem {
   std::array<MatrixXd, 3> mean_cov;
   MatrixXd residual_cov;
   bool correlated() const { return residual_cov.size() > 0; }
+  // Spread of the accelerometers' K2 a prior gives (1/(m/s^2)) when the model
+  // leaves K2 out: its effect is added to σ (ConsiderSecondOrder).
+  Vector3d k2_sd = Vector3d::Zero();
 
   int residuals_per_position() const { return tilt ? 2 : 1; }
   int m() const { return static_cast<int>(y.size()) * residuals_per_position(); }
@@ -304,6 +308,8 @@ Problem MakeProblem(const std::string& method, Sensor sensor, const std::vector<
     pb.a0 = Vector3d(-T(0, 1), T(0, 2), -T(1, 2));
     if (model == NormModel::kM12q) pb.q0 = prior.second_order;
   }
+  if (sensor == Sensor::kAccel && model != NormModel::kM12q && prior.second_order_sd.allFinite())
+    pb.k2_sd = prior.second_order_sd.cwiseAbs();
   return pb;
 }
 
@@ -686,6 +692,34 @@ void Finish(const Problem& pb, const VectorXd& th, const MatrixXd& cov_th, Triad
 
 double Rms(const VectorXd& r) { return r.size() ? std::sqrt(r.squaredNorm() / r.size()) : 0; }
 
+// Covariance (normalized θ) of the error an unmodelled K2 of spread pb.k2_sd
+// makes in the estimate (docs/theory.md §15.9): a K2_i adds K_i K2_i f_i² to
+// each mean, the fit moves by S = −H⁻¹ Jwᵀ Dw per unit K2, D the change of the
+// residuals, so the error's covariance is S diag(k2_sd²) Sᵀ ("consider"
+// covariance: K2 is not estimated, its prior spread is carried). `whiten` maps
+// residuals as the fit weighs them.
+MatrixXd ConsiderSecondOrder(const Problem& pb, const VectorXd& th, const MatrixXd& Jw, const MatrixXd& Hinv,
+                             const std::function<VectorXd(const VectorXd&)>& whiten) {
+  MatrixXd out = MatrixXd::Zero(pb.n, pb.n);
+  if (!(pb.k2_sd.maxCoeff() > 0)) return out;
+  const Abs p = Absolute(pb, th);
+  VectorXd r0;
+  Residuals(pb, th, &r0, nullptr);
+  for (int i = 0; i < 3; ++i) {
+    if (!(pb.k2_sd(i) > 0)) continue;
+    Problem q = pb;
+    for (Vector3d& y : q.y) {
+      const double f = p.s(i) * (y(i) - p.b(i));  // specific force on axis i (m/s^2)
+      y(i) += pb.k2_sd(i) * f * f / p.s(i);       // K_i K2_i f_i² (counts), K_i = 1/s_i
+    }
+    VectorXd r1;
+    Residuals(q, th, &r1, nullptr);
+    const VectorXd S = -Hinv * (Jw.transpose() * whiten(r1 - r0));  // per K2_i of one spread
+    out += S * S.transpose();
+  }
+  return out;
+}
+
 // Levenberg-Marquardt with Marquardt scaling, docs/theory.md §4.3.
 // The one driver (levenberg_marquardt.hpp), on the normalized parameters.
 TriadCalibration SolveLM(Problem& pb, const NormOptions& o) {
@@ -764,7 +798,11 @@ TriadCalibration SolveLM(Problem& pb, const NormOptions& o) {
     s2 = 0;
     out.warnings.push_back("no standard errors and no redundancy: the covariance is not available (zeros)");
   }
-  Finish(pb, th, s2 * Hinv, &out);
+  const MatrixXd consider = ConsiderSecondOrder(pb, th, Jw, Hinv, [&](const VectorXd& r) -> VectorXd {
+    if (pb.correlated()) return llt.matrixL().solve(r);
+    return w.cwiseProduct(r);
+  });
+  Finish(pb, th, s2 * Hinv + consider, &out);
   if (pb.correlated()) {
     // GLS reaches the bound of the means' noise model: the bound is the covariance at s² = 1.
     TriadCalibration at_bound;

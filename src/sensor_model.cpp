@@ -73,6 +73,7 @@ std::string TriadToJson(const TriadModel& m, int indent) {
   j["bias"] = J(m.bias);
   j["misalignment"] = J(m.misalignment);
   j["second_order"] = J(m.second_order);
+  if (!m.second_order_sd.isZero(0)) j["second_order_sd"] = J(m.second_order_sd);
   j["g_sensitivity"] = J(m.g_sensitivity);
   j["white_noise_density"] = J(m.white_noise_density);
   j["bias_instability"] = J(m.bias_instability);
@@ -101,6 +102,11 @@ ImuModel ImuModelFromJsonText(const std::string& text, const std::string& file, 
     tm.bias = Vector3(t["bias"], where + ".bias");
     if (t.contains("misalignment")) tm.misalignment = Mat(t["misalignment"], where + ".misalignment");
     if (t.contains("second_order")) tm.second_order = Vector3(t["second_order"], where + ".second_order");
+    if (t.contains("second_order_sd")) {
+      tm.second_order_sd = Vector3(t["second_order_sd"], where + ".second_order_sd");
+      if (!(tm.second_order_sd.array() >= 0).all())
+        throw Error(fmt::format("{}.second_order_sd: expected three spreads >= 0 (1/(m/s^2))", where));
+    }
     if (t.contains("g_sensitivity")) tm.g_sensitivity = Mat(t["g_sensitivity"], where + ".g_sensitivity");
     if (t.contains("white_noise_density"))
       tm.white_noise_density = Vector3(t["white_noise_density"], where + ".white_noise_density");

@@ -217,6 +217,19 @@ TEST(CorrelatedSigma, NormLMSigmaIsHonestForNavFogGyrosAndAccelerometersOnBest6W
   }
 }
 
+TEST(CorrelatedSigma, MemsAccelerometerSigmaOnBest6CarriesTheSecondOrderTermSixRestsCannotSee) {
+  // Six rests cannot see the accelerometers' K2 (m6 leaves it out): each unit's
+  // K2 (drawn with the preset's spread) moves the estimate by far more than the
+  // noise. The session's nominal gives that spread (second_order_sd), and σ
+  // carries it (docs/theory.md §15.9): rms z 1 over units, not about 4.
+  const int trials = McTrials(25);
+  int n = 0;
+  const double z = RmsZ("mems", "best6", 30, trials, Sensor::kAccel, "m6", PositionNoise::kCorrelated, &n);
+  const double sd = std::sqrt(2.0 / (n / 3.0)) / 2.0;  // as above: a third of the values independent
+  std::printf("mems best6 30 s accel m6: rms z %.3f over %d values\n", z, n);
+  EXPECT_NEAR(z, 1.0, SigmaBound(1) * sd);
+}
+
 // The noise model fitted to the rests of one simulated session (FitRestNoise,
 // docs/theory.md §15.7), with the rests' own Allan fit only (no prior).
 struct RestFit {

@@ -34,6 +34,10 @@ struct TriadModel {
   Eigen::Vector3d bias = Eigen::Vector3d::Zero();          ///< B (counts)
   Eigen::Matrix3d misalignment = Eigen::Matrix3d::Zero();  ///< E (rad), zero diagonal
   Eigen::Vector3d second_order = Eigen::Vector3d::Zero();  ///< K2 (1/(m/s^2)), accelerometers
+  /// Spread of K2 a datasheet gives (1/(m/s^2)), accelerometers, a prior's
+  /// figure: the σ of a model that leaves K2 out includes the error an
+  /// unseen K2 of this size makes (docs/theory.md §15.9). 0 = not given.
+  Eigen::Vector3d second_order_sd = Eigen::Vector3d::Zero();
   Eigen::Matrix3d g_sensitivity = Eigen::Matrix3d::Zero(); ///< G ((rad/s)/(m/s^2)), gyros
   Eigen::Vector3d white_noise_density = Eigen::Vector3d::Zero();  ///< ARW/VRW (unit/sqrt(Hz))
   Eigen::Vector3d bias_instability = Eigen::Vector3d::Zero();     ///< flicker floor B, ADEV min = kBiasInstabilityAdev B (unit)
@@ -68,7 +72,8 @@ struct ImuModel {
 /// JSON text of an IMU's parameters, truth.json's `gyro`/`accel` objects
 /// (scale_factor counts per rad/s | counts per m/s^2; bias counts; misalignment
 /// 3x3 rad; white_noise_density unit/sqrt(Hz); bias_instability unit;
-/// random_walk unit/sqrt(s); second_order 1/(m/s^2); g_sensitivity (rad/s)/(m/s^2);
+/// random_walk unit/sqrt(s); second_order 1/(m/s^2); second_order_sd 1/(m/s^2), written
+/// only when not 0; g_sensitivity (rad/s)/(m/s^2);
 /// quantization_counts counts).
 std::string TriadToJson(const TriadModel& m, int indent = 2);
 /// Reads an ImuModel from a JSON file holding `gyro` and/or `accel` objects
