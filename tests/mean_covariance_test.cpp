@@ -163,8 +163,9 @@ TEST(MeanCovariance, CheckRefusesAMatrixOfTheWrongSize) {
 
 // rms z of norm-lm with the correlated model over simulated sessions, each
 // against the session truth: the short version of bench/correlated_sigma_study.
+// `aligned`: the units' misalignment set to 0 (to isolate another unmodelled term).
 double RmsZ(const std::string& imu_name, const std::string& proc, double dwell, int trials, Sensor sensor,
-            const std::string& model, PositionNoise noise, int* values) {
+            const std::string& model, PositionNoise noise, int* values, bool aligned = false) {
   const Site site = Site::At(52.2, 80.0);
   CalibrateOptions co;
   co.sensor = sensor == Sensor::kGyro ? SensorChoice::kGyro : SensorChoice::kAccel;
@@ -174,7 +175,11 @@ double RmsZ(const std::string& imu_name, const std::string& proc, double dwell, 
   *values = 0;
   for (int t = 0; t < trials; ++t) {
     const std::uint64_t seed = 77 + t;
-    const ImuPreset imu = MakeImuPreset(imu_name, seed);
+    ImuPreset imu = MakeImuPreset(imu_name, seed);
+    if (aligned) {
+      imu.truth.gyro.misalignment.setZero();
+      imu.truth.accel.misalignment.setZero();
+    }
     SimulationOptions so;
     so.seed = seed;
     so.rate_hz = 5;
@@ -221,12 +226,16 @@ TEST(CorrelatedSigma, MemsAccelerometerSigmaOnBest6CarriesTheSecondOrderTermSixR
   // Six rests cannot see the accelerometers' K2 (m6 leaves it out): each unit's
   // K2 (drawn with the preset's spread) moves the estimate by far more than the
   // noise. The session's nominal gives that spread (second_order_sd), and σ
-  // carries it (docs/theory.md §15.9): rms z 1 over units, not about 4.
+  // carries it (docs/theory.md §15.9): rms z 1 over units, not about 4. The
+  // units are aligned: m6 also leaves out the misalignment, whose error on six
+  // rests is second order (½ g Σ E² on each axis's norm) and not yet in σ
+  // (with it rms z is 1.038 over 2000 trials: a known gap, docs/testing.md).
   const int trials = McTrials(25);
   int n = 0;
-  const double z = RmsZ("mems", "best6", 30, trials, Sensor::kAccel, "m6", PositionNoise::kCorrelated, &n);
+  const double z =
+      RmsZ("mems", "best6", 30, trials, Sensor::kAccel, "m6", PositionNoise::kCorrelated, &n, /*aligned=*/true);
   const double sd = std::sqrt(2.0 / (n / 3.0)) / 2.0;  // as above: a third of the values independent
-  std::printf("mems best6 30 s accel m6: rms z %.3f over %d values\n", z, n);
+  std::printf("mems best6 30 s accel m6, aligned units: rms z %.3f over %d values\n", z, n);
   EXPECT_NEAR(z, 1.0, SigmaBound(1) * sd);
 }
 
