@@ -601,7 +601,7 @@ bool CurvePoint(const AllanCurve& c, std::size_t i, std::size_t* m, std::size_t*
 }  // namespace
 
 // ---------------------------------------------------------------- term fit
-AllanTerms FitAllanTerms(const AllanCurve& curve, unsigned terms) {
+AllanTerms FitAllanTerms(const AllanCurve& curve, unsigned terms, const std::function<double(double)>& b_shape) {
   AllanTerms out;
   AllanTerm* term[5] = {&out.quantization, &out.white_noise_density, &out.bias_instability, &out.random_walk,
                         &out.rate_ramp};
@@ -618,6 +618,7 @@ AllanTerms FitAllanTerms(const AllanCurve& curve, unsigned terms) {
     y[r] = curve.adev[i] * curve.adev[i];
     edf[r] = curve.edf[i];
     for (int j = 0; j < 5; ++j) f(r, j) = std::pow(curve.tau_s[i], kPowers[j]);
+    if (b_shape) f(r, 2) = b_shape(curve.tau_s[i]);
   }
   // Weighted non-negative least squares of σ²: var(σ̂²) = 2σ⁴/edf, with σ⁴
   // taken from the model (iteratively reweighted; start from the data).

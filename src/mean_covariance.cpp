@@ -248,6 +248,17 @@ double Term(const ChannelNoiseFigures& f, int j) { return Term(const_cast<Channe
 // B where it is the largest part of σ²(τ) at some τ, and whenever no random
 // walk is determined (then it is the flat slow term the covariance extends
 // beyond the rests).
+// σ²(τ) of strapcal's bias-instability process (the covariance's, §15.1) per
+// unit of the fit's coefficient (0.664 B)²: about 1 from 3 s to 300 s, less
+// below, where its Gauss–Markov components roll off. The second fit uses it
+// so that a B dominant below 3 s (MEMS accelerometers) does not take a share
+// of the white noise for a flat floor the process does not have.
+double BiasInstabilityAllanShape(double tau) {
+  const ChannelNoiseFigures unit{0.0, 1.0, 0.0};
+  const AveragingWindow a{0, tau}, b{tau, 2 * tau};
+  return (WindowMeanCovariance(unit, a, a, 0) - WindowMeanCovariance(unit, a, b, 0)) / (0.664 * 0.664);
+}
+
 unsigned TermsTheCurveShows(const AllanTerms& t, double min_value_to_sd) {
   const AllanTerm* term[5] = {&t.quantization, &t.white_noise_density, &t.bias_instability, &t.random_walk,
                               &t.rate_ramp};
@@ -364,8 +375,7 @@ RestNoiseResult FitRestNoise(const Recording& rec, const std::vector<StaticInter
       }
       std::vector<std::span<const double>> spans(samples.begin(), samples.end());
       AllanCurve c = PooledAllan(spans, ao, fmt::format("{} {}", ToString(s), "xyz"[i]), "counts");
-      if (const unsigned keep = TermsTheCurveShows(c.terms, o.min_value_to_sd); keep != 31u)
-        c.terms = FitAllanTerms(c, keep);
+      c.terms = FitAllanTerms(c, TermsTheCurveShows(c.terms, o.min_value_to_sd), BiasInstabilityAllanShape);
       const AllanTerm* t[3] = {&c.terms.white_noise_density, &c.terms.bias_instability, &c.terms.random_walk};
       const ChannelNoiseFigures from_prior = NoiseInCounts(spec, i);
       for (int j = 0; j < 3; ++j) {

@@ -326,10 +326,11 @@ TEST(RestNoise, FittedNoiseTermsAreWithinTheirSigmaOfThePresetsTruth) {
   EXPECT_GT(bias_instability_seen, 0) << "the test needs rests that see the bias instability";
 }
 
-// Known gap: MEMS accelerometers on 300 s rests, whose bias instability
-// dominates from 0.2 s on, where strapcal's process (six Gauss–Markov terms,
-// flat from 3 s) is not flat: the fitted white noise is about 15 % low, 5-10 σ.
-TEST(RestNoise, DISABLED_WhiteNoiseOfMemsAccelerometersOnLongRestsIsWithinItsSigma) {
+// MEMS accelerometers on 300 s rests, whose bias instability dominates from
+// 0.2 s on, where strapcal's process (six Gauss–Markov terms, flat from 3 s)
+// is not flat: with a flat B term the fitted white noise was about 15 % low,
+// 5-10 σ; the second fit gives B the process's own σ²(τ) (docs/theory.md §15.8).
+TEST(RestNoise, WhiteNoiseOfMemsAccelerometersOnLongRestsIsWithinItsSigma) {
   const RestFit r = FitSession("mems", "cube24", 300, 4200, Site::At(-41.3, 30.0));
   for (int i = 0; i < 3; ++i)
     EXPECT_LT(std::abs(r.fit.accel.fitted[i].white_noise_density -

@@ -147,8 +147,11 @@ std::vector<std::size_t> AllanAveragingFactors(std::size_t n, const AllanOptions
 
 /// Fits the IEEE 952 terms to a curve whose tau_s/adev/edf are filled.
 /// `terms` selects the terms the fit may use (bit j for term j: 1 Q, 2 N,
-/// 4 B, 8 K, 16 R; 31 all); the others are 0.
-AllanTerms FitAllanTerms(const AllanCurve& curve, unsigned terms = 31);
+/// 4 B, 8 K, 16 R; 31 all); the others are 0. `b_shape`, when given, is the
+/// σ²(τ) of the bias-instability process per unit of its coefficient
+/// (default 1 at every τ: the flat IEEE 952 floor).
+AllanTerms FitAllanTerms(const AllanCurve& curve, unsigned terms = 31,
+                         const std::function<double(double)>& b_shape = {});
 
 /// Covariance of the overlapping Allan variance estimates σ̂²(m_i τ₀) and
 /// σ̂²(m_j τ₀) of one record of `n_samples` samples (u⁴) for Gaussian noise
