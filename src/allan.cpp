@@ -662,7 +662,7 @@ bool CurvePoint(const AllanCurve& c, std::size_t i, std::size_t* m, std::size_t*
 }  // namespace
 
 // ---------------------------------------------------------------- term fit
-AllanTerms FitAllanTerms(const AllanCurve& curve) {
+AllanTerms FitAllanTerms(const AllanCurve& curve, unsigned terms, const std::function<double(double)>& b_shape) {
   AllanTerms out;
   AllanTerm* term[5] = {&out.quantization, &out.white_noise_density, &out.bias_instability, &out.random_walk,
                         &out.rate_ramp};
@@ -679,6 +679,7 @@ AllanTerms FitAllanTerms(const AllanCurve& curve) {
     y[r] = curve.adev[i] * curve.adev[i];
     edf[r] = curve.edf[i];
     for (int j = 0; j < 5; ++j) f(r, j) = std::pow(curve.tau_s[i], kPowers[j]);
+    if (b_shape) f(r, 2) = b_shape(curve.tau_s[i]);
   }
   // Weighted non-negative least squares of σ²: var(σ̂²) = 2σ⁴/edf, with σ⁴
   // taken from the model (iteratively reweighted; start from the data).
@@ -694,6 +695,7 @@ AllanTerms FitAllanTerms(const AllanCurve& curve) {
     Eigen::MatrixXd best_cov = Eigen::MatrixXd::Zero(5, 5);
     int best_k = 0;
     for (int mask = 1; mask < 32; ++mask) {  // exact NNLS over the 31 subsets
+      if (static_cast<unsigned>(mask) & ~terms) continue;
       std::vector<int> cols;
       for (int j = 0; j < 5; ++j)
         if (mask & (1 << j)) cols.push_back(j);
