@@ -4,7 +4,8 @@
 # nav-fog and paper-fog (both triads, norm-lm; m6, and m9 on paper24 whose
 # tilted positions see the non-orthogonality) and the mems accelerometers
 # (second-order terms: m12q by norm-lm on paper24, known-attitude second-order
-# on cube24; best6 cannot see them and is left out for mems).
+# on cube24; best6 cannot see them: m6 there, with the preset's K2 spread carried
+# in sigma, docs/theory.md §15.9).
 # At the end, the table of RMS error over the bound of the TRUE noise model
 # (docs/theory.md §15.8): GLS (independent positions; GLS with the true covariance).
 #   bash bench/correlated_sigma_grid.sh [BUILD] [TRIALS] [IMUS...]   (default: build 200 nav-fog paper-fog mems)
@@ -27,8 +28,9 @@ for imu in $IMUS; do
   for proc in $PROCS; do
     method=norm-lm
     if [ "$imu" = mems ]; then
-      [ "$proc" = best6 ] && continue
-      sensor=accel; model=m12q; [ "$proc" = cube24 ] && { method=known-attitude; model=second-order; }
+      sensor=accel; model=m12q
+      [ "$proc" = cube24 ] && { method=known-attitude; model=second-order; }
+      [ "$proc" = best6 ] && model=m6
     else
       sensor=both; model=m6; [ "$proc" = paper24 ] && model=m9
     fi
