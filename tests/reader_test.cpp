@@ -231,6 +231,29 @@ TEST(Reader, ARecordingWithoutTimeGetsTheSampleIndexOverTheRate) {
                           "and no time column is read; give --time-unit samples if column 1 counts samples, or drop --rate");
 }
 
+// The time of a recording without a time column is sample index / rate on
+// every sample, also past the first rows, where the reader takes the parsed
+// rows in blocks (RecordingReader::Read): 1000 rows at 200 Hz, each t
+// compared with k / 200 exactly (the same division, so the same double).
+TEST(Reader, EverySampleOfALongRecordingWithoutTimeIsItsIndexOverTheRate) {
+  const std::string d = test::TempDir("reader_rate_long");
+  std::string text = "gx,gy,gz,ax,ay,az\n";
+  for (int k = 0; k < 1000; ++k) text += fmt::format("{},0.2,0.3,0.4,0.5,{}\n", k * 1e-3, 9.8 - k * 1e-4);
+  const std::string f = Write(d, "r.csv", text);
+  ReaderOptions o;
+  o.rate_hz = 200;
+  const Recording r = ReadRecording({f}, o);
+  ASSERT_EQ(r.size(), 1000u);
+  int wrong = 0;
+  for (std::size_t k = 0; k < r.size(); ++k) {
+    const double t = static_cast<double>(k) / 200.0;
+    if (r.t[k] != t || r.gyro[k].x() != static_cast<double>(k) * 1e-3 || r.accel[k].z() != 9.8 - static_cast<double>(k) * 1e-4) {
+      if (wrong++ < 3) ADD_FAILURE() << "sample " << k << ": t " << r.t[k] << " s (expected " << t << "), gx " << r.gyro[k].x();
+    }
+  }
+  EXPECT_EQ(wrong, 0) << "of 1000 samples";
+}
+
 TEST(Reader, ASampleCounterBecomesSecondsThroughTheRate) {
   const std::string d = test::TempDir("reader_counter");
   const std::string f = Write(d, "r.csv", "counter;gx;gy;gz;ax;ay;az\n1000;1;2;3;4;5;6\n1001;1;2;3;4;5;6\n1003;1;2;3;4;5;6\n");
