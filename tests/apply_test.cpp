@@ -16,30 +16,19 @@
 #include "strapcal/reader.hpp"
 #include "strapcal/simulator.hpp"
 #include "strapcal/units.hpp"
+#include "simulated_session.hpp"
 #include "test_util.hpp"
 
 namespace strapcal {
 namespace {
 
-struct Sim {
-  Recording rec;
-  SimulationTruth truth;
-  Session session;
-};
+using Sim = test::SimulatedSession;
 
 Sim SimulateFerraris(const std::string& imu, std::uint64_t seed) {
-  Sim s;
   SimulationOptions o;
   o.seed = seed;
   o.rate_hz = 100;
-  s.session = Simulate(MakeImuPreset(imu, seed), ProcedurePreset("ferraris", 45), Site::At(45, 100), o,
-                       [&](double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
-                         s.rec.t.push_back(t);
-                         s.rec.gyro.push_back(g);
-                         s.rec.accel.push_back(a);
-                       },
-                       &s.truth);
-  return s;
+  return test::SimulateSession(MakeImuPreset(imu, seed), ProcedurePreset("ferraris", 45), Site::At(45, 100), o);
 }
 
 CalibrationResult CalibrateFerraris(const Sim& s, const std::string& imu, std::uint64_t seed) {

@@ -19,31 +19,20 @@
 #include "strapcal/orientation.hpp"
 #include "strapcal/known_attitude.hpp"
 #include "strapcal/units.hpp"
+#include "simulated_session.hpp"
 #include "test_util.hpp"
 
 namespace strapcal {
 namespace {
 
-struct Sim {
-  Recording rec;
-  SimulationTruth truth;
-  Session session;
-};
+using Sim = test::SimulatedSession;
 
 Sim SimulateProcedure(const std::string& procedure, const std::string& imu, std::uint64_t seed, double rate_hz = 100) {
-  Sim s;
   SimulationOptions o;
   o.seed = seed;
   o.rate_hz = rate_hz;
   const Site site = Site::At(45, 100);
-  s.session = Simulate(MakeImuPreset(imu, seed), ProcedurePreset(procedure, 45), site, o,
-                       [&](double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a, double) {
-                         s.rec.t.push_back(t);
-                         s.rec.gyro.push_back(g);
-                         s.rec.accel.push_back(a);
-                       },
-                       &s.truth);
-  return s;
+  return test::SimulateSession(MakeImuPreset(imu, seed), ProcedurePreset(procedure, 45), site, o);
 }
 
 CalibrateOptions ByProcedure(RecordedProcedure p = RecordedProcedure::kAuto) {
