@@ -923,23 +923,18 @@ TriadCalibration AnalyzeAndSolve(Problem& pb, const NormOptions& options) {
   TriadCalibration pre;
   if (!ApplyDesign(pb, Analyze(pb, options), options, &pre)) return pre;
   TriadCalibration out = SolveLM(pb, options);
+  std::string fell_back;
   if (pb.correlated() && out.model_rejected) {
     // Residuals beyond the noise model (unmodelled terms) are not correlated like the noise:
     // solve as independent positions, as before, and say so (docs/theory.md §15.3).
-    const std::string why = fmt::format("the correlated noise model of the means is rejected (chi2 = {:.4g} with {} "
-                                        "dof): solved as independent positions instead", out.chi2, out.dof);
+    fell_back = fmt::format("the correlated noise model of the means is rejected (chi2 = {:.4g} with {} "
+                            "dof): solved as independent positions instead", out.chi2, out.dof);
     pb.residual_cov.resize(0, 0);
     SetSigmas(&pb);
     out = SolveLM(pb, options);
-    out.warnings.push_back(why);
   }
-  if (!pb.correlated()) {
-    const bool fell_back = options.mean_covariance[0].size() > 0 || options.mean_covariance[1].size() > 0 ||
-                           options.mean_covariance[2].size() > 0;
-    const std::string why = fell_back && !out.warnings.empty() ? out.warnings.back() : std::string();
-    out = WithErrorFloor(pb, options, std::move(out));
-    if (out.error_floor && !why.empty()) out.warnings.push_back(why);
-  }
+  if (!pb.correlated()) out = WithErrorFloor(pb, options, std::move(out));
+  if (!fell_back.empty()) out.warnings.push_back(fell_back);
   out.dilution = pre.dilution;
   out.condition_number = pre.condition_number;
   out.warnings.insert(out.warnings.begin(), pre.warnings.begin(), pre.warnings.end());
