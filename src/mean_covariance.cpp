@@ -239,15 +239,6 @@ double& Term(ChannelNoiseFigures& f, int j) {
   return j == 0 ? f.white_noise_density : j == 1 ? f.bias_instability : f.random_walk;
 }
 double Term(const ChannelNoiseFigures& f, int j) { return Term(const_cast<ChannelNoiseFigures&>(f), j); }
-// The terms of the joint Allan fit (FitAllanTerms' bits: 1 Q, 2 N, 4 B, 8 K,
-// 16 R) for a second fit of the rests' curve (docs/theory.md §15.8). The fit
-// is non-negative: a term the process lacks comes out as max(0, X), positive
-// on average, and takes that share from the terms beside it in τ (a spurious
-// B or R made a determined K read 0.6σ low). Kept: Q and N always; K and R
-// where the rests determine them (the `min_value_to_sd` rule of FitRestNoise);
-// B where it is the largest part of σ²(τ) at some τ, and whenever no random
-// walk is determined (then it is the flat slow term the covariance extends
-// beyond the rests).
 // σ²(τ) of strapcal's bias-instability process (the covariance's, §15.1) per
 // unit of the fit's coefficient (0.664 B)²: about 1 from 3 s to 300 s, less
 // below, where its Gauss–Markov components roll off. The second fit uses it
@@ -259,19 +250,32 @@ double BiasInstabilityAllanShape(double tau) {
   return (WindowMeanCovariance(unit, a, a, 0) - WindowMeanCovariance(unit, a, b, 0)) / (0.664 * 0.664);
 }
 
-unsigned TermsTheCurveShows(const AllanTerms& t, double min_value_to_sd) {
+// Whether the rests determine term j of an Allan fit (FitAllanTerms' order: 0 Q,
+// 1 N, 2 B, 3 K, 4 R): it is the largest part of σ²(τ) at some τ and its value
+// is at least `min_value_to_sd` of its 1-sigma. The value/σ of a term is
+// 2c/σ_c, c its coefficient of σ²(τ) (the σ of √c is σ_c/(2√c)).
+bool Determined(const AllanTerms& t, int j, double min_value_to_sd) {
   const AllanTerm* term[5] = {&t.quantization, &t.white_noise_density, &t.bias_instability, &t.random_walk,
                               &t.rate_ramp};
-  auto shown = [&](int j) { return std::isfinite(term[j]->tau_min_s) && t.coefficients[j] > 0; };
-  // value/σ of a term is 2c/σ_c, c its coefficient of σ²(τ) (the σ of √c is σ_c/(2√c)).
-  auto determined = [&](int j) {
-    return shown(j) && std::isfinite(t.coefficient_sd[j]) &&
-           2 * t.coefficients[j] >= min_value_to_sd * t.coefficient_sd[j];
-  };
+  return std::isfinite(term[j]->tau_min_s) && t.coefficients[j] > 0 && std::isfinite(t.coefficient_sd[j]) &&
+         2 * t.coefficients[j] >= min_value_to_sd * t.coefficient_sd[j];
+}
+
+// The terms of the joint Allan fit (FitAllanTerms' bits: 1 Q, 2 N, 4 B, 8 K,
+// 16 R) for a second fit of the rests' curve (docs/theory.md §15.8). The fit
+// is non-negative: a term the process lacks comes out as max(0, X), positive
+// on average, and takes that share from the terms beside it in τ (a spurious
+// B or R made a determined K read 0.6σ low). Kept: Q and N always; K and R
+// where the rests determine them (the `min_value_to_sd` rule of FitRestNoise);
+// B where it is the largest part of σ²(τ) at some τ, and whenever no random
+// walk is determined (then it is the flat slow term the covariance extends
+// beyond the rests).
+unsigned TermsTheCurveShows(const AllanTerms& t, double min_value_to_sd) {
+  const bool b_shown = std::isfinite(t.bias_instability.tau_min_s) && t.coefficients[2] > 0;
   unsigned keep = 1u | 2u;
-  if (determined(3)) keep |= 8u;
-  if (determined(4)) keep |= 16u;
-  if (shown(2) || !(keep & 8u)) keep |= 4u;
+  if (Determined(t, 3, min_value_to_sd)) keep |= 8u;
+  if (Determined(t, 4, min_value_to_sd)) keep |= 16u;
+  if (b_shown || !(keep & 8u)) keep |= 4u;
   return keep;
 }
 }  // namespace
@@ -376,7 +380,6 @@ RestNoiseResult FitRestNoise(const Recording& rec, const std::vector<StaticInter
       std::vector<std::span<const double>> spans(samples.begin(), samples.end());
       AllanCurve c = PooledAllan(spans, ao, fmt::format("{} {}", ToString(s), "xyz"[i]), "counts");
       c.terms = FitAllanTerms(c, TermsTheCurveShows(c.terms, o.min_value_to_sd), BiasInstabilityAllanShape);
-      const AllanTerm* t[3] = {&c.terms.white_noise_density, &c.terms.bias_instability, &c.terms.random_walk};
       const ChannelNoiseFigures from_prior = NoiseInCounts(spec, i);
       for (int j = 0; j < 3; ++j) {
         // The joint fit's coefficient of N², (0.664 B)², K²/3 (docs/allan.md): a
@@ -388,8 +391,7 @@ RestNoiseResult FitRestNoise(const Recording& rec, const std::vector<StaticInter
         const double sd = cj > 0 ? sd_cj / (2 * std::sqrt(cj * scale)) : kNaN;
         Term(m.fitted[i], j) = value;
         Term(m.fitted_sd[i], j) = sd;
-        const bool determined =
-            std::isfinite(t[j]->tau_min_s) && value > 0 && std::isfinite(sd) && value >= o.min_value_to_sd * sd;
+        const bool determined = Determined(c.terms, j + 1, o.min_value_to_sd);
         // A prior with noise figures on this axis gives each term, 0 included
         // (a datasheet without random walk says there is none).
         const double p = Term(from_prior, j);
