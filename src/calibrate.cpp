@@ -1017,9 +1017,10 @@ CalibrationResult CalibrateSession(const std::string& session_path, const Calibr
   if (const std::string e = options.Validate(); !e.empty()) throw UsageError(e);
   const Session session = LoadSession(session_path);
   Recording rec;
+  ReadReport rep;
   try {
     rec = ReadRecording(SessionRecordingFiles(session_path, session),
-                        reader ? *reader : ForSamples(SessionReaderOptions(session), options));
+                        reader ? *reader : ForSamples(SessionReaderOptions(session), options), &rep);
   } catch (const Error& e) {
     // strapcal's imu.csv of increments read as rates, or of rates read as
     // increments: say how to read it. The header the reader found is quoted
@@ -1038,6 +1039,7 @@ CalibrationResult CalibrateSession(const std::string& session_path, const Calibr
   }
   CalibrationResult r = Calibrate(session, rec, options, prior);
   r.source = session_path;
+  if (rep.skipped) r.warnings.push_back(rep.Summary());  // --skip-bad-lines: never silently
   return r;
 }
 

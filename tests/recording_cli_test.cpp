@@ -190,6 +190,26 @@ TEST(BadInput, NanIsSkippedWithTheFlagAndTheResultStaysCorrect) {
   }
 }
 
+// A session directory read with --skip-bad-lines says what it skipped, as a
+// recording file does: the skipped lines are never dropped silently.
+TEST(BadInput, ASessionDirectoryWithABadLineSkippedSaysSo) {
+  const std::string sim = test::FreshSession("bad_session_line", "--procedure six-rest --imu nav-fog --seed 3");
+  ASSERT_TRUE(std::filesystem::is_directory(sim)) << sim;
+  const std::string d = test::TempDir("bad_session_line_copy");
+  std::filesystem::copy(sim, d + "/s", std::filesystem::copy_options::recursive);
+  std::vector<std::string> l = Lines(d + "/s/imu.csv");
+  ASSERT_GT(l.size(), 50001u);
+  l[50000] = "not,a,number,line,at,all,here";
+  Save(d + "/s/imu.csv", l);
+  const test::CliResult bad = test::RunCli("calibrate " + d + "/s --method norm-lm --out " + d + "/r0.json");
+  EXPECT_EQ(bad.exit_code, 1) << bad.err;
+  EXPECT_NE(bad.err.find("imu.csv:50001:1:"), std::string::npos) << bad.err;
+  const test::CliResult r =
+      test::RunCli("calibrate " + d + "/s --method norm-lm --skip-bad-lines --out " + d + "/r.json");
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_NE(r.err.find("1 bad lines skipped (first: "), std::string::npos) << r.err;
+}
+
 TEST(BadInput, OnlyTwoStaticIntervalsIsAClearError) {
   const std::string d = test::TempDir("bad_two");
   std::vector<std::string> a = Lines(kXsensAcc), g = Lines(kXsensGyro);
