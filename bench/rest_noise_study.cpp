@@ -13,6 +13,7 @@
 //   TERMS: which of the truth's terms to keep, e.g. "wb" (white + bias
 //   instability; the default "wbkq" keeps all three and the quantization).
 //   MIN_VALUE_TO_SD: RestNoiseOptions::min_value_to_sd of the fits (default: its default).
+//   PRIOR_RELATIVE_SD (after RATE_HZ): RestNoiseOptions::prior_relative_sd of the correlated fit.
 #include <Eigen/Cholesky>
 #include <cmath>
 #include <cstdio>
@@ -41,6 +42,7 @@ int main(int argc, char** argv) {
   const std::string terms = argc > 5 ? argv[5] : "wbkq";
   const double min_value_to_sd = argc > 6 ? std::atof(argv[6]) : RestNoiseOptions{}.min_value_to_sd;
   const double rate_hz = argc > 7 ? std::atof(argv[7]) : 10.0;
+  const double prior_relative_sd = argc > 8 ? std::atof(argv[8]) : RestNoiseOptions{}.prior_relative_sd;
   const Site site = Site::At(52.2, 80.0);
   const Procedure proc = ProcedurePreset(proc_name, site.latitude_deg);
   struct Acc {
@@ -74,6 +76,7 @@ int main(int argc, char** argv) {
     o.min_value_to_sd = min_value_to_sd;
     RestNoiseOptions oc;
     oc.min_value_to_sd = min_value_to_sd;
+    oc.prior_relative_sd = prior_relative_sd;
     const bool have_white = terms.find('w') != std::string::npos;
     const RestNoiseResult fit = have_white ? FitRestNoise(rec, rests, ImuModel{}, o) : RestNoiseResult{};
     const RestNoiseResult fit_c = have_white ? FitRestNoise(rec, rests, imu.nominal, oc) : RestNoiseResult{};
@@ -98,7 +101,8 @@ int main(int argc, char** argv) {
             acc[si].chi2_fit[k] += c2;
             ++acc[si].n_fit[k];
             const TriadNoiseModel& fm = (k == 0 ? fit_c : fit).Of(s);
-            if (fm.source[1][i] == NoiseSource::kRests || fm.source[2][i] == NoiseSource::kRests) {
+            if (fm.source[1][i] == NoiseSource::kRests || fm.source[2][i] == NoiseSource::kRests ||
+                fm.source[1][i] == NoiseSource::kRestsAndPrior || fm.source[2][i] == NoiseSource::kRestsAndPrior) {
               acc[si].chi2_fit[k + 2] += c2;
               ++acc[si].n_fit[k + 2];
             }
@@ -132,8 +136,9 @@ int main(int argc, char** argv) {
       }
     }
   }
-  std::printf("%s %s dwell %g s, %d trials, terms %s, min_value_to_sd %g, site 52.2 deg, %g Hz\n", imu_name.c_str(),
-              proc_name.c_str(), dwell, trials, terms.c_str(), min_value_to_sd, rate_hz);
+  std::printf("%s %s dwell %g s, %d trials, terms %s, min_value_to_sd %g, prior_relative_sd %g, site 52.2 deg, %g Hz\n",
+              imu_name.c_str(), proc_name.c_str(), dwell, trials, terms.c_str(), min_value_to_sd, prior_relative_sd,
+              rate_hz);
   const char* words[3] = {"white", "bias instability", "random walk"};
   for (int si = 0; si < 2; ++si) {
     const Acc& a = acc[si];
@@ -141,7 +146,7 @@ int main(int argc, char** argv) {
     std::printf("%-5s (a) model with the true figures: mean e'C^-1 e/(P-1) %.4f (sd <= %.4f), mean var ratio %.4f\n",
                 si == 0 ? "gyro" : "accel", a.n ? a.chi2 / a.n : NAN, sd, a.nv ? a.var_ratio / a.nv : NAN);
     std::printf("      fitted model: mean e'C^-1 e/(P-1) correlated %.4f, rests %.4f; on the %ld axes whose bias "
-                "instability or random walk the rests determined: %.4f, %.4f\n",
+                "instability or random walk the rests determined (or, correlated, combined with the prior): %.4f, %.4f\n",
                 a.chi2_fit[0] / std::max(1L, a.n_fit[0]), a.chi2_fit[1] / std::max(1L, a.n_fit[1]), a.n_fit[3],
                 a.chi2_fit[2] / std::max(1L, a.n_fit[2]), a.chi2_fit[3] / std::max(1L, a.n_fit[3]));
     for (int j = 0; j < 3; ++j)

@@ -220,6 +220,7 @@ const char* ToString(NoiseSource s) {
   switch (s) {
     case NoiseSource::kPrior: return "prior";
     case NoiseSource::kUnresolved: return "unresolved";
+    case NoiseSource::kRestsAndPrior: return "rests+prior";
     case NoiseSource::kRests: break;
   }
   return "rests";
@@ -230,6 +231,8 @@ std::string RestNoiseOptions::Validate() const {
     return fmt::format("invalid option: min_value_to_sd = {} (1); expected > 0", min_value_to_sd);
   if (!(rate_tolerance > 0 && rate_tolerance < 1))
     return fmt::format("invalid option: rate_tolerance = {} (1); expected in (0, 1)", rate_tolerance);
+  if (!(prior_relative_sd > 0) || !std::isfinite(prior_relative_sd))
+    return fmt::format("invalid option: prior_relative_sd = {} (1); expected > 0", prior_relative_sd);
   return "";
 }
 
@@ -284,8 +287,8 @@ std::string TriadNoiseModel::Source() const {
   bool rests = false, prior = false, unresolved = false;
   for (const auto& term : source)
     for (NoiseSource s : term) {
-      rests = rests || s == NoiseSource::kRests;
-      prior = prior || s == NoiseSource::kPrior;
+      rests = rests || s == NoiseSource::kRests || s == NoiseSource::kRestsAndPrior;
+      prior = prior || s == NoiseSource::kPrior || s == NoiseSource::kRestsAndPrior;
       unresolved = unresolved || s == NoiseSource::kUnresolved;
     }
   std::string out = rests && prior ? "rests and prior" : prior ? "prior" : "rests";
@@ -408,6 +411,19 @@ RestNoiseResult FitRestNoise(const Recording& rec, const std::vector<StaticInter
         // the Allan variance at the longest τ the rests hold goes to the bias
         // instability instead (flat beyond it), docs/theory.md §15.8.
         Term(m.figures[i], j) = src == NoiseSource::kPrior ? p : value;
+        // A slow term the prior gives (> 0) and the rests fitted: the two
+        // coefficients combined by the inverse of their variances, whatever the
+        // draw, instead of the rests' value when it passes the rule above, which
+        // took the high draws of a term at the edge of what the rests resolve
+        // (docs/theory.md §15.8, eq. (63)). A prior of 0 has no scale for its
+        // spread: there the rule above stands.
+        const double cp = scale * p * p;
+        if (o.use == PositionNoise::kCorrelated && j >= 1 && prior_has && cp > 0 && cj > 0 && sd_cj > 0 &&
+            std::isfinite(sd_cj)) {
+          const double wr = 1 / (sd_cj * sd_cj), wp = 1 / std::pow(o.prior_relative_sd * cp, 2);
+          Term(m.figures[i], j) = std::sqrt((wr * cj + wp * cp) / (wr + wp) / scale);
+          m.source[j][i] = NoiseSource::kRestsAndPrior;
+        }
         if (j == 2 && src == NoiseSource::kUnresolved && value > 0) {
           const double tau_max = c.tau_s.empty() ? 0.0 : c.tau_s.back();
           if (m.source[1][i] != NoiseSource::kPrior) {

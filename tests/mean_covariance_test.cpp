@@ -17,6 +17,7 @@
 #include "strapcal/recording.hpp"
 #include "strapcal/simulator.hpp"
 #include "strapcal/units.hpp"
+#include "simulated_session.hpp"
 #include "test_util.hpp"
 
 namespace strapcal {
@@ -360,8 +361,20 @@ TEST(RestNoise, EachTermComesFromThePriorOnlyWhereTheRestsDoNotDetermineIt) {
   const RestNoiseResult with = FitRestNoise(rec, rests, imu.nominal);
   for (int i = 0; i < 3; ++i) {
     EXPECT_EQ(with.gyro.source[0][i], NoiseSource::kRests);
-    EXPECT_EQ(with.gyro.source[1][i], NoiseSource::kPrior);
-    EXPECT_EQ(with.gyro.figures[i].bias_instability, NoiseInCounts(imu.nominal.gyro, i).bias_instability);
+    // The slow terms the prior gives are the rests' fit and the prior's figure
+    // combined (eq. (63)): rests that hardly see B leave it near the prior's.
+    const double prior_b = NoiseInCounts(imu.nominal.gyro, i).bias_instability;
+    const double fit_b = with.gyro.fitted[i].bias_instability, used_b = with.gyro.figures[i].bias_instability;
+    if (with.gyro.source[1][i] == NoiseSource::kRestsAndPrior) {
+      EXPECT_GE(used_b, std::min(prior_b, fit_b)) << i;
+      EXPECT_LE(used_b, std::max(prior_b, fit_b)) << i;
+      EXPECT_NEAR(used_b, prior_b, 0.2 * prior_b) << i << ": fit " << fit_b;
+    } else {
+      EXPECT_EQ(with.gyro.source[1][i], NoiseSource::kPrior) << i;
+      EXPECT_EQ(used_b, prior_b) << i;
+    }
+    // The prior's random walk is 0: no spread to combine with, the rule of (59).
+    EXPECT_NE(with.gyro.source[2][i], NoiseSource::kRestsAndPrior);
   }
   EXPECT_EQ(with.gyro.Source().rfind("rests and prior", 0), 0u) << with.gyro.Source();
   RestNoiseOptions o;
@@ -371,6 +384,48 @@ TEST(RestNoise, EachTermComesFromThePriorOnlyWhereTheRestsDoNotDetermineIt) {
   EXPECT_EQ(FitRestNoise(rec, rests, imu.nominal, o).gyro.Source(), "prior");
   o.min_value_to_sd = -1;
   EXPECT_THROW(FitRestNoise(rec, rests, imu.nominal, o), UsageError);
+  o = RestNoiseOptions{};
+  o.prior_relative_sd = 0;
+  EXPECT_THROW(FitRestNoise(rec, rests, imu.nominal, o), UsageError);
+}
+
+// The accelerometers' bias instability of nav-fog on cube24's 30 s rests is at
+// the edge of what the rests resolve: the rule of (59) took it from the rests
+// on about 13 % of the axes, those whose draw was high, so the B it used was
+// biased up there and σ about 5 % too large (docs/theory.md §15.8). Combined
+// with the prior's figure (eq. (63)) on every axis, whatever the draw, the
+// variance coefficient c = (0.664 B)² used must be unbiased: the mean of
+// c_used/c_true − 1 over the axes of many sessions within its standard error.
+// The prior is the preset's nominal, whose figures are the units' truth.
+TEST(RestNoise, BiasInstabilityAtTheEdgeOfWhatTheRestsResolveIsNotBiasedUpByTheirDraw) {
+  const Site site = Site::At(-41.3, 30.0);
+  const int seeds = McTrials(60) > 400 ? 400 : McTrials(60);
+  std::vector<double> ratio;
+  int combined = 0;
+  for (int k = 0; k < seeds; ++k) {
+    const std::uint64_t seed = 5100 + static_cast<std::uint64_t>(k);
+    const ImuPreset imu = MakeImuPreset("nav-fog", seed);
+    SimulationOptions so;
+    so.seed = seed;
+    so.rate_hz = 5;
+    so.dwell_s = 30;
+    const test::SimulatedSession sim = test::SimulateSession(imu, ProcedurePreset("cube24", site.latitude_deg), site, so);
+    const RestNoiseResult fit = FitRestNoise(sim.rec, AverageSessionWindows(sim.rec, sim.session, 2.0), imu.nominal);
+    for (int i = 0; i < 3; ++i) {
+      const double truth = NoiseInCounts(sim.truth.imu.accel, i).bias_instability;
+      const double used = fit.accel.figures[i].bias_instability;
+      ratio.push_back(used * used / (truth * truth));
+      combined += fit.accel.source[1][i] == NoiseSource::kRestsAndPrior;
+    }
+  }
+  double mean = 0, var = 0;
+  for (double r : ratio) mean += r / ratio.size();
+  for (double r : ratio) var += (r - mean) * (r - mean) / (ratio.size() - 1);
+  const double se = std::sqrt(var / ratio.size());
+  std::printf("nav-fog cube24 30 s accel B: mean c_used/c_true %.4f +- %.4f over %zu axes, %d combined\n", mean, se,
+              ratio.size(), combined);
+  EXPECT_GT(combined, 0) << "the rests must see some of B for the test to mean anything";
+  EXPECT_NEAR(mean, 1.0, SigmaBound(1) * se);
 }
 
 TEST(CorrelatedSigma, SigmaFromTheRestsAloneIsHonestForNavFogAndMemsWithoutAPrior) {

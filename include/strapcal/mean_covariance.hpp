@@ -119,14 +119,19 @@ enum class NoiseSource {
   kRests,       ///< the Allan fit of the rests determines it
   kPrior,       ///< the rests do not determine it: the prior's figure
   kUnresolved,  ///< neither: the rests' joint-fit value (often 0), a lower estimate
+  /// a slow term (B, K) with a prior figure > 0 and a fitted value: the two
+  /// combined by the inverse of their variances (docs/theory.md §15.8, eq. (63))
+  kRestsAndPrior,
 };
-const char* ToString(NoiseSource s);  ///< "rests", "prior", "unresolved"
+const char* ToString(NoiseSource s);  ///< "rests", "prior", "unresolved", "rests+prior"
 
 /// Options of FitRestNoise.
 struct RestNoiseOptions {
-  /// kCorrelated: the rule of docs/theory.md §15.7 (rests where they determine
-  /// a term, else the prior); kRests: never the prior; kPrior: the prior's
-  /// figures only (the fit is still made and reported).
+  /// kCorrelated: the rule of docs/theory.md §15.7-15.8 (a slow term the prior
+  /// gives is the rests' fit and the prior's figure combined, eq. (63); the
+  /// others from the rests where they determine them, else the prior);
+  /// kRests: never the prior; kPrior: the prior's figures only (the fit is
+  /// still made and reported).
   PositionNoise use = PositionNoise::kCorrelated;
   /// A term is determined by the rests when it is the largest part of their
   /// pooled Allan variance at some τ and its value is at least this many of
@@ -135,6 +140,12 @@ struct RestNoiseOptions {
   /// of what they resolve, and 2-5 % of the axes get a random walk that is
   /// not there (docs/theory.md §15.8).
   double min_value_to_sd = 4.0;
+  /// The spread of a prior's bias instability and random walk: the 1σ of its
+  /// coefficient c = (0.664 B)² or K²/3 relative to c (1). 0.5: B known to
+  /// about 25 %; a datasheet B off by 2x (c by 4x) is then 6σ off, and rests
+  /// that resolve c to 10 % give 96 % of the weight to their own value
+  /// (docs/theory.md §15.8, eq. (63)).
+  double prior_relative_sd = 0.5;
   /// Rests whose sample interval differs from the median rest's by more than
   /// this fraction are left out of the fit (1).
   double rate_tolerance = 0.01;
