@@ -394,8 +394,11 @@ TEST(RestNoise, EachTermComesFromThePriorOnlyWhereTheRestsDoNotDetermineIt) {
 // on about 13 % of the axes, those whose draw was high, so the B it used was
 // biased up there and σ about 5 % too large (docs/theory.md §15.8). Combined
 // with the prior's figure (eq. (63)) on every axis, whatever the draw, the
-// variance coefficient c = (0.664 B)² used must be unbiased: the mean of
-// c_used/c_true − 1 over the axes of many sessions within its standard error.
+// variance coefficient c = (0.664 B)² used must not be biased up: the mean of
+// c_used/c_true − 1 over the axes of many sessions at most its bound of
+// standard errors (the rule of before: +0.071 ± 0.016 at 60 seeds). It may
+// be a little low: the rests' σ_c is the fit's at its own value, larger for a
+// high draw, which then weighs less (−0.020 ± 0.004 over 400 seeds, §15.8).
 // The prior is the preset's nominal, whose figures are the units' truth.
 TEST(RestNoise, BiasInstabilityAtTheEdgeOfWhatTheRestsResolveIsNotBiasedUpByTheirDraw) {
   const Site site = Site::At(-41.3, 30.0);
@@ -425,7 +428,7 @@ TEST(RestNoise, BiasInstabilityAtTheEdgeOfWhatTheRestsResolveIsNotBiasedUpByThei
   std::printf("nav-fog cube24 30 s accel B: mean c_used/c_true %.4f +- %.4f over %zu axes, %d combined\n", mean, se,
               ratio.size(), combined);
   EXPECT_GT(combined, 0) << "the rests must see some of B for the test to mean anything";
-  EXPECT_NEAR(mean, 1.0, SigmaBound(1) * se);
+  EXPECT_LT(mean - 1.0, SigmaBound(1) * se);
 }
 
 TEST(CorrelatedSigma, SigmaFromTheRestsAloneIsHonestForNavFogAndMemsWithoutAPrior) {
