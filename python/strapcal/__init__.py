@@ -356,7 +356,8 @@ def fit_rest_noise(data: Any, session: Union[None, Session, PathLike] = None, pr
 
     Per channel, the rests' Allan variances pooled and white noise N, bias instability B and random
     walk K fitted; a term is taken from the rests where they determine it (the largest part of the
-    pooled curve at some tau and at least ``min_value_to_sd`` of its 1-sigma), else from the prior.
+    pooled curve at some tau and at least ``min_value_to_sd`` of its 1-sigma), else from the prior;
+    B and K where the prior gives them above 0 are the rests' fit and the prior's figure combined.
     data: as for calibrate() (a Simulation brings its session); session: its windows (trimmed by
     ``trim_s``, s), or None to detect the rests (the detector's settings by name, gravity_mps2).
     prior: factory values with noise figures (a file or dict like truth.json: white_noise_density
@@ -366,7 +367,8 @@ def fit_rest_noise(data: Any, session: Union[None, Session, PathLike] = None, pr
     Returns a dict: gyro and accel, each with white_noise_density, bias_instability, random_walk
     (3,) the figures used (in the unit of the samples: counts, i.e. counts/sqrt(Hz), counts,
     counts/sqrt(s)); fitted and fitted_sd (the rests' fit and its 1-sigma, per term, NaN where it gave
-    none); source (per term, "rests", "prior" or "unresolved" per axis); determined (per term, True
+    none); source (per term, "rests", "prior", "unresolved" or "rests+prior" per axis: a slow term the
+    prior gives, combined with the rests' fit by inverse variance, docs/theory.md (63)); determined (per term, True
     per axis where the rests determined it); rests, shortest_rest_s, longest_rest_s, noise_source,
     description; and rests [(start s, end s)], sample_rate_hz (Hz), skipped, report, full_report.
     """
