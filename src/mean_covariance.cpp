@@ -415,13 +415,21 @@ RestNoiseResult FitRestNoise(const Recording& rec, const std::vector<StaticInter
         // coefficients combined by the inverse of their variances, whatever the
         // draw, instead of the rests' value when it passes the rule above, which
         // took the high draws of a term at the edge of what the rests resolve
-        // (docs/theory.md §15.8, eq. (63)). A prior of 0 has no scale for its
-        // spread: there the rule above stands.
+        // (docs/theory.md §15.8, eq. (63)). Both are readings of the unit's c:
+        // the rests' within their fit's σ, the datasheet's within
+        // prior_relative_sd of the unit's own c (the combined value, by a fixed
+        // point), so a datasheet off by 2x either way weighs the same. A prior
+        // of 0 has no scale for its spread: there the rule above stands.
         const double cp = scale * p * p;
         if (o.use == PositionNoise::kCorrelated && j >= 1 && prior_has && cp > 0 && cj > 0 && sd_cj > 0 &&
             std::isfinite(sd_cj)) {
-          const double wr = 1 / (sd_cj * sd_cj), wp = 1 / std::pow(o.prior_relative_sd * cp, 2);
-          Term(m.figures[i], j) = std::sqrt((wr * cj + wp * cp) / (wr + wp) / scale);
+          const double wr = 1 / (sd_cj * sd_cj);
+          double comb = cp;
+          for (int it = 0; it < 50; ++it) {
+            const double wp = 1 / std::pow(o.prior_relative_sd * comb, 2);
+            comb = (wr * cj + wp * cp) / (wr + wp);
+          }
+          Term(m.figures[i], j) = std::sqrt(comb / scale);
           m.source[j][i] = NoiseSource::kRestsAndPrior;
         }
         if (j == 2 && src == NoiseSource::kUnresolved && value > 0) {

@@ -394,13 +394,12 @@ TEST(RestNoise, EachTermComesFromThePriorOnlyWhereTheRestsDoNotDetermineIt) {
 // on about 13 % of the axes, those whose draw was high, so the B it used was
 // biased up there and σ about 5 % too large (docs/theory.md §15.8). Combined
 // with the prior's figure (eq. (63)) on every axis, whatever the draw, the
-// variance coefficient c = (0.664 B)² used must not be biased up: the mean of
-// c_used/c_true − 1 over the axes of many sessions at most its bound of
-// standard errors (the rule of before: +0.071 ± 0.016 at 60 seeds). It may
-// be a little low: the rests' σ_c is the fit's at its own value, larger for a
-// high draw, which then weighs less (−0.020 ± 0.004 over 400 seeds, §15.8).
-// The prior is the preset's nominal, whose figures are the units' truth.
-TEST(RestNoise, BiasInstabilityAtTheEdgeOfWhatTheRestsResolveIsNotBiasedUpByTheirDraw) {
+// variance coefficient c = (0.664 B)² used must not be biased: the mean of
+// c_used/c_true − 1 over the axes of many sessions within its bound of
+// standard errors (the rule of before: +0.071 ± 0.016 at 60 seeds; (63):
+// +0.005 ± 0.004 over 400 seeds, §15.8). The prior is the preset's nominal,
+// whose figures are the units' truth.
+TEST(RestNoise, BiasInstabilityAtTheEdgeOfWhatTheRestsResolveIsNotBiasedByTheirDraw) {
   const Site site = Site::At(-41.3, 30.0);
   const int seeds = McTrials(60) > 400 ? 400 : McTrials(60);
   std::vector<double> ratio;
@@ -428,7 +427,37 @@ TEST(RestNoise, BiasInstabilityAtTheEdgeOfWhatTheRestsResolveIsNotBiasedUpByThei
   std::printf("nav-fog cube24 30 s accel B: mean c_used/c_true %.4f +- %.4f over %zu axes, %d combined\n", mean, se,
               ratio.size(), combined);
   EXPECT_GT(combined, 0) << "the rests must see some of B for the test to mean anything";
-  EXPECT_LT(mean - 1.0, SigmaBound(1) * se);
+  EXPECT_NEAR(mean, 1.0, SigmaBound(1) * se);
+}
+
+// Rests that resolve a slow term overrule a datasheet whose figure is off by a
+// factor 2 either way (eq. (63): their weight grows as they resolve it). The
+// MEMS accelerometers' bias instability dominates their rests from 0.2 s on.
+TEST(RestNoise, RestsThatResolveTheBiasInstabilityOverruleADatasheetOffByTwo) {
+  const Site site = Site::At(-41.3, 30.0);
+  const ImuPreset imu = MakeImuPreset("mems", 5300);
+  SimulationOptions so;
+  so.seed = 5300;
+  so.rate_hz = 10;
+  so.dwell_s = 30;
+  const test::SimulatedSession sim = test::SimulateSession(imu, ProcedurePreset("cube24", site.latitude_deg), site, so);
+  const std::vector<StaticInterval> rests = AverageSessionWindows(sim.rec, sim.session, 2.0);
+  const double bound = SigmaBound(6);
+  for (double off : {0.5, 2.0}) {
+    ImuModel datasheet = imu.nominal;
+    datasheet.accel.bias_instability *= off;
+    const RestNoiseResult fit = FitRestNoise(sim.rec, rests, datasheet);
+    for (int i = 0; i < 3; ++i) {
+      const double truth = NoiseInCounts(sim.truth.imu.accel, i).bias_instability;
+      const double prior = NoiseInCounts(datasheet.accel, i).bias_instability;
+      const double used = fit.accel.figures[i].bias_instability, sd = fit.accel.fitted_sd[i].bias_instability;
+      std::printf("mems accel %c, datasheet B x %.1f: B used/truth %.4f, the rests' sd/truth %.4f\n", "xyz"[i], off,
+                  used / truth, sd / truth);
+      EXPECT_EQ(fit.accel.source[1][i], NoiseSource::kRestsAndPrior) << i;
+      EXPECT_LT(std::abs(used - truth), bound * sd) << "x" << off << " axis " << i;
+      EXPECT_LT(std::abs(used - truth), std::abs(used - prior)) << "x" << off << " axis " << i;
+    }
+  }
 }
 
 TEST(CorrelatedSigma, SigmaFromTheRestsAloneIsHonestForNavFogAndMemsWithoutAPrior) {

@@ -140,10 +140,10 @@ struct RestNoiseOptions {
   /// of what they resolve, and 2-5 % of the axes get a random walk that is
   /// not there (docs/theory.md §15.8).
   double min_value_to_sd = 4.0;
-  /// The spread of a prior's bias instability and random walk: the 1σ of its
-  /// coefficient c = (0.664 B)² or K²/3 relative to c (1). 0.5: B known to
-  /// about 25 %; a datasheet B off by 2x (c by 4x) is then 6σ off, and rests
-  /// that resolve c to 10 % give 96 % of the weight to their own value
+  /// The spread of a prior's bias instability and random walk about the
+  /// unit's: the 1σ of its coefficient c = (0.664 B)² or K²/3 relative to
+  /// the unit's c (1). 0.5: B within about 25 %; rests that resolve c to 10 %
+  /// take 96 % of the weight, so they overrule a datasheet B off by 2x
   /// (docs/theory.md §15.8, eq. (63)).
   double prior_relative_sd = 0.5;
   /// Rests whose sample interval differs from the median rest's by more than
