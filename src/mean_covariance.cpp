@@ -423,13 +423,20 @@ RestNoiseResult FitRestNoise(const Recording& rec, const std::vector<StaticInter
         const double cp = scale * p * p;
         if (o.use == PositionNoise::kCorrelated && j >= 1 && prior_has && cp > 0 && cj > 0 && sd_cj > 0 &&
             std::isfinite(sd_cj)) {
+          // The fixed point c = f(c) lies between c_r and c_p (f is a weighted
+          // mean of them): found by bisection, since iterating f oscillates
+          // where the rests resolve a value far below the datasheet's.
           const double wr = 1 / (sd_cj * sd_cj);
-          double comb = cp;
-          for (int it = 0; it < 50; ++it) {
-            const double wp = 1 / std::pow(o.prior_relative_sd * comb, 2);
-            comb = (wr * cj + wp * cp) / (wr + wp);
+          auto f = [&](double x) {
+            const double wp = 1 / std::pow(o.prior_relative_sd * x, 2);
+            return (wr * cj + wp * cp) / (wr + wp);
+          };
+          double lo = std::min(cj, cp), hi = std::max(cj, cp);
+          for (int it = 0; it < 100 && hi - lo > 1e-12 * hi; ++it) {
+            const double mid = 0.5 * (lo + hi);
+            (mid - f(mid) < 0 ? lo : hi) = mid;
           }
-          Term(m.figures[i], j) = std::sqrt(comb / scale);
+          Term(m.figures[i], j) = std::sqrt(0.5 * (lo + hi) / scale);
           m.source[j][i] = NoiseSource::kRestsAndPrior;
         }
         if (j == 2 && src == NoiseSource::kUnresolved && value > 0) {
