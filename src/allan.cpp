@@ -662,7 +662,13 @@ bool CurvePoint(const AllanCurve& c, std::size_t i, std::size_t* m, std::size_t*
 }  // namespace
 
 // ---------------------------------------------------------------- term fit
-AllanTerms FitAllanTerms(const AllanCurve& curve, unsigned terms, const std::function<double(double)>& b_shape) {
+namespace {
+// FitAllanTerms; without `with_sd` only the coefficients and values are meant
+// (the points taken as independent for the σ, which are then not worth
+// reading): the first pass of FitTermsTwice needs no more, and the
+// covariance of the points is most of a fit's time.
+AllanTerms FitTerms(const AllanCurve& curve, unsigned terms, const std::function<double(double)>& b_shape,
+                    bool with_sd) {
   AllanTerms out;
   AllanTerm* term[5] = {&out.quantization, &out.white_noise_density, &out.bias_instability, &out.random_walk,
                         &out.rate_ramp};
@@ -753,7 +759,7 @@ AllanTerms FitAllanTerms(const AllanCurve& curve, unsigned terms, const std::fun
   std::array<double, 5> model_coef;
   for (int j = 0; j < 5; ++j) model_coef[j] = coef[j];
   std::vector<std::size_t> pm(n), pn(n);
-  bool correlated = true;
+  bool correlated = with_sd;
   for (std::size_t r = 0; r < n && correlated; ++r) correlated = CurvePoint(curve, idx[r], &pm[r], &pn[r]);
   Eigen::MatrixXd point_cov = Eigen::MatrixXd::Constant(n, n, kNaN);
   IntegerLagTable lag_table(PhaseCovarianceOf(curve.sample_interval_s, model_coef));
@@ -861,12 +867,19 @@ AllanTerms FitAllanTerms(const AllanCurve& curve, unsigned terms, const std::fun
   }
   return out;
 }
+}  // namespace
+
+AllanTerms FitAllanTerms(const AllanCurve& curve, unsigned terms, const std::function<double(double)>& b_shape) {
+  return FitTerms(curve, terms, b_shape, true);
+}
 
 namespace {
 // The terms of a curve whose confidence `fill` sets from its noise_alpha; then
 // a second pass with the noise type at each τ from the slope of the fitted model.
+// The first pass's coefficients only choose the noise types: its σ are not
+// computed unless it is the only pass.
 void FitTermsTwice(AllanCurve& cv, const std::function<void(AllanCurve&)>& fill) {
-  cv.terms = FitAllanTerms(cv);
+  cv.terms = FitTerms(cv, 31, {}, false);
   bool any = false;
   for (std::size_t i = 0; i < cv.tau_s.size(); ++i) {
     double num = 0, den = 0;
@@ -881,10 +894,8 @@ void FitTermsTwice(AllanCurve& cv, const std::function<void(AllanCurve&)>& fill)
       any = true;
     }
   }
-  if (any) {
-    fill(cv);
-    cv.terms = FitAllanTerms(cv);
-  }
+  if (any) fill(cv);
+  cv.terms = FitAllanTerms(cv);
 }
 
 // Confidence of a pooled curve: at point i the EDF is the sum over the records
