@@ -8,6 +8,8 @@
 #include <cctype>
 #include <cmath>
 #include <fmt/format.h>
+#include <memory>
+#include <mutex>
 
 #include "parallel.hpp"
 #include "strapcal/error.hpp"
@@ -525,26 +527,101 @@ double DoubleSecondDifference(const G& g, double h, double mi, double mj) {
   return r;
 }
 
-// Σ_h N(h) f(h) for a smooth f over [lo, hi] by 4-point Gauss-Legendre on
-// the pieces between `cuts`, each piece split in `split` parts.
-template <class F>
-double Quadrature(std::vector<double> cuts, double lo, double hi, int split, const F& f) {
+// The nodes and weights of 4-point Gauss-Legendre on the pieces of [lo, hi]
+// between `cuts`, each piece split in `split` parts, in summing order; the
+// weight of a node is the one Quadrature multiplies f by.
+void QuadratureNodes(std::vector<double> cuts, double lo, double hi, int split, std::vector<double>* weight,
+                     std::vector<double>* node) {
   static constexpr double x[4] = {-0.8611363115940526, -0.3399810435848563, 0.3399810435848563, 0.8611363115940526};
   static constexpr double w[4] = {0.3478548451374538, 0.6521451548625461, 0.6521451548625461, 0.3478548451374538};
   cuts.push_back(lo);
   cuts.push_back(hi);
   std::sort(cuts.begin(), cuts.end());
-  double sum = 0;
   for (std::size_t c = 0; c + 1 < cuts.size(); ++c) {
     const double a = std::max(lo, cuts[c]), b = std::min(hi, cuts[c + 1]);
     if (!(b > a)) continue;
     const double step = (b - a) / split;
     for (int s = 0; s < split; ++s) {
       const double mid = a + (s + 0.5) * step, half = 0.5 * step;
-      for (int q = 0; q < 4; ++q) sum += w[q] * half * f(mid + x[q] * half);
+      for (int q = 0; q < 4; ++q) {
+        weight->push_back(w[q] * half);
+        node->push_back(mid + x[q] * half);
+      }
     }
   }
+}
+
+// Σ_h N(h) f(h) for a smooth f over [lo, hi] by 4-point Gauss-Legendre on
+// the pieces between `cuts`, each piece split in `split` parts.
+template <class F>
+double Quadrature(std::vector<double> cuts, double lo, double hi, int split, const F& f) {
+  std::vector<double> weight, node;
+  QuadratureNodes(std::move(cuts), lo, hi, split, &weight, &node);
+  double sum = 0;
+  for (std::size_t i = 0; i < node.size(); ++i) sum += weight[i] * f(node[i]);
   return sum;
+}
+
+// The quadrature of VarianceCovariance's central lags for one geometry (m_i,
+// m_j, N, flicker or not): its nodes h, weights, N(h), and ln|x| at the nine
+// arguments x = h + b m_j − a m_i of each node. They do not depend on the
+// noise coefficients, so the fits of a pooled curve's channels (the same τ
+// and N, other coefficients) take the logarithms, most of the time, from here;
+// g is then evaluated as PhaseCovariance does, term by term, and the sum is
+// the same bits.
+struct CentralQuadrature {
+  std::size_t m_i = 0, m_j = 0, n_samples = 0;
+  bool flicker = false;
+  std::vector<double> weight, node, pairs;
+  std::vector<double> log_abs;  // 9 per node: [ab * nodes + node], ab = 3a + b
+};
+
+std::shared_ptr<const CentralQuadrature> CentralQuadratureOf(std::size_t m_i, std::size_t m_j, std::size_t n_samples,
+                                                             bool flicker, double lo, double hi) {
+  // Shared by the threads (the channels of FitRestNoise run side by side):
+  // up to 96 geometries (about 60 kB each) kept; a pooled curve of 12 τ has 78
+  // pairs. A geometry two threads miss at once is built by both, kept once.
+  static std::mutex mu;
+  static std::vector<std::shared_ptr<const CentralQuadrature>> seen;
+  auto same = [&](const CentralQuadrature& q) {
+    return q.m_i == m_i && q.m_j == m_j && q.n_samples == n_samples && q.flicker == flicker;
+  };
+  {
+    std::lock_guard<std::mutex> lock(mu);
+    for (const auto& q : seen)
+      if (same(*q)) return q;
+  }
+  CentralQuadrature q;
+  q.m_i = m_i;
+  q.m_j = m_j;
+  q.n_samples = n_samples;
+  q.flicker = flicker;
+  const double mi = static_cast<double>(m_i), mj = static_cast<double>(m_j);
+  const double Mi = static_cast<double>(n_samples) + 1 - 2 * mi, Mj = static_cast<double>(n_samples) + 1 - 2 * mj;
+  std::vector<double> cuts = {0, Mj - Mi};
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) cuts.push_back(a * mi - b * mj);
+  QuadratureNodes(cuts, lo - 0.5, hi + 0.5, 16, &q.weight, &q.node);
+  const std::size_t n = q.node.size();
+  q.pairs.resize(n);
+  for (std::size_t i = 0; i < n; ++i) {
+    const double h = q.node[i];
+    q.pairs[i] = std::max(0.0, std::min(Mi, Mj - h) - std::max(0.0, -h));
+  }
+  q.log_abs.resize(9 * n);
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b)
+      for (std::size_t i = 0; i < n; ++i) {
+        const double x = std::fabs(q.node[i] + b * mj - a * mi);
+        q.log_abs[static_cast<std::size_t>(3 * a + b) * n + i] = x > 0 ? std::log(x) : 0.0;
+      }
+  auto made = std::make_shared<const CentralQuadrature>(std::move(q));
+  std::lock_guard<std::mutex> lock(mu);
+  for (const auto& k : seen)
+    if (same(*k)) return k;
+  if (seen.size() >= 96) seen.erase(seen.begin(), seen.begin() + 48);
+  seen.push_back(made);
+  return made;
 }
 
 PhaseCovariance PhaseCovarianceOf(double tau0_s, const std::array<double, 5>& c) {
@@ -613,13 +690,31 @@ double VarianceCovariance(std::size_t m_i, std::size_t m_j, std::size_t n_sample
     double h = lo;
     for (std::size_t i = 0; i < count; ++i, h += 1) sum += pairs(h) * r[i] * r[i];
   } else {
-    std::vector<double> cuts = {0, Mj - Mi};
+    // Quadrature(cuts, lo − 0.5, hi + 0.5, 16, pairs(h) R(h)²) with R by
+    // DoubleSecondDifference, built as in the integer-lag branch: R of every
+    // node at once, term by term in the same order (the loops vectorize).
+    const std::shared_ptr<const CentralQuadrature> held = CentralQuadratureOf(m_i, m_j, n_samples, g.b > 0, lo, hi);
+    const CentralQuadrature& cq = *held;
+    const std::size_t count = cq.node.size();
+    std::vector<double> r(count, 0.0);
+    constexpr double alpha[3] = {1, -2, 1};
     for (int a = 0; a < 3; ++a)
-      for (int b = 0; b < 3; ++b) cuts.push_back(a * mi - b * mj);
-    sum = Quadrature(cuts, lo - 0.5, hi + 0.5, 16, [&](double h) {
-      const double r = DoubleSecondDifference(g, h, mi, mj);
-      return pairs(h) * r * r;
-    });
+      for (int b = 0; b < 3; ++b) {
+        const double w = alpha[a] * alpha[b], shift_b = b * mj, shift_a = a * mi;
+        const double* node = cq.node.data();
+        const double* la = cq.log_abs.data() + static_cast<std::size_t>(3 * a + b) * count;
+        for (std::size_t i = 0; i < count; ++i) {
+          const double x = std::fabs(node[i] + shift_b - shift_a);
+          // PhaseCovariance's g, branch free: la is 0 at x = 0, where the
+          // flicker part is then 0 and q is added instead; an added 0 changes
+          // nothing but the sign of a zero, which R² does not see.
+          double gx = -g.n * x + g.k * x * x * x;
+          gx += g.b * x * x * la[i];
+          gx += x > 0 ? 0.0 : g.q;
+          r[i] += w * gx;
+        }
+      }
+    for (std::size_t i = 0; i < count; ++i) sum += cq.weight[i] * (cq.pairs[i] * r[i] * r[i]);
   }
   if (g.b > 0) {
     const double amp = 2 * g.b * mi * mi * mj * mj;

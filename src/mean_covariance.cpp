@@ -7,6 +7,7 @@
 #include <limits>
 #include <span>
 
+#include "parallel.hpp"
 #include "strapcal/allan.hpp"
 #include "strapcal/error.hpp"
 #include "strapcal/recording.hpp"
@@ -360,6 +361,24 @@ RestNoiseResult FitRestNoise(const Recording& rec, const std::vector<StaticInter
   AllanOptions ao;
   ao.sample_rate_hz = out.sample_rate_hz;
   ao.num_threads = 1;
+  // The six channels' curves and term fits are independent: computed side by
+  // side (ParallelFor, the same bits as one by one; the first channel's error
+  // in gyro x, y, z, accel x, y, z order is the one thrown).
+  std::array<AllanCurve, 6> curves;
+  ParallelFor(6, ThreadCount(0, 6), [&](std::size_t ch) {
+    const Sensor s = ch < 3 ? Sensor::kGyro : Sensor::kAccel;
+    const int i = static_cast<int>(ch % 3);
+    std::vector<std::vector<double>> samples;
+    for (const StaticInterval* r : used) {
+      std::vector<double> y(r->i1 - r->i0);
+      for (std::size_t k = r->i0; k < r->i1; ++k) y[k - r->i0] = (s == Sensor::kGyro ? rec.gyro[k] : rec.accel[k])(i);
+      samples.push_back(std::move(y));
+    }
+    std::vector<std::span<const double>> spans(samples.begin(), samples.end());
+    AllanCurve c = PooledAllan(spans, ao, fmt::format("{} {}", ToString(s), "xyz"[i]), "counts");
+    c.terms = FitAllanTerms(c, TermsTheCurveShows(c.terms, o.min_value_to_sd), BiasInstabilityAllanShape);
+    curves[ch] = std::move(c);
+  });
   for (Sensor s : {Sensor::kGyro, Sensor::kAccel}) {
     TriadNoiseModel& m = s == Sensor::kGyro ? out.gyro : out.accel;
     const TriadModel& spec = s == Sensor::kGyro ? prior.gyro : prior.accel;
@@ -371,15 +390,7 @@ RestNoiseResult FitRestNoise(const Recording& rec, const std::vector<StaticInter
       m.longest_rest_s = std::max(m.longest_rest_s, len);
     }
     for (int i = 0; i < 3; ++i) {
-      std::vector<std::vector<double>> samples;
-      for (const StaticInterval* r : used) {
-        std::vector<double> y(r->i1 - r->i0);
-        for (std::size_t k = r->i0; k < r->i1; ++k) y[k - r->i0] = (s == Sensor::kGyro ? rec.gyro[k] : rec.accel[k])(i);
-        samples.push_back(std::move(y));
-      }
-      std::vector<std::span<const double>> spans(samples.begin(), samples.end());
-      AllanCurve c = PooledAllan(spans, ao, fmt::format("{} {}", ToString(s), "xyz"[i]), "counts");
-      c.terms = FitAllanTerms(c, TermsTheCurveShows(c.terms, o.min_value_to_sd), BiasInstabilityAllanShape);
+      const AllanCurve& c = curves[(s == Sensor::kGyro ? 0 : 3) + i];
       const ChannelNoiseFigures from_prior = NoiseInCounts(spec, i);
       for (int j = 0; j < 3; ++j) {
         // The joint fit's coefficient of N², (0.664 B)², K²/3 (docs/allan.md): a
