@@ -126,8 +126,10 @@ Matrix3d Integrate(const Recording& rec, std::size_t from, std::size_t to, const
 // Each transition is integrated on its own and writes only its own rows, so
 // the transitions run in parallel (pb.threads) with results bit-identical to
 // one thread.
+// At most `max_threads` threads (pb.threads when 0).
 void Evaluate(const Problem& pb, const Matrix3d& M, const Vector3d& b, const std::vector<std::size_t>& which,
-              VectorXd* r, MatrixXd* J, std::vector<Eigen::RowVectorXd>* heading_rows = nullptr) {
+              VectorXd* r, MatrixXd* J, std::vector<Eigen::RowVectorXd>* heading_rows = nullptr,
+              unsigned max_threads = 0) {
   std::vector<Eigen::Index> hrows(which.size(), -1);  // each whole turn's heading row
   Eigen::Index hrow = 3 * static_cast<Eigen::Index>(which.size());
   std::size_t steps = 0;
@@ -167,16 +169,18 @@ void Evaluate(const Problem& pb, const Matrix3d& M, const Vector3d& b, const std
     }
   };
   // Threads only for work that pays for starting them (about 1 ms of steps each).
-  const unsigned threads = static_cast<unsigned>(std::min<std::size_t>(pb.threads, 1 + steps / 4096));
+  const unsigned threads =
+      static_cast<unsigned>(std::min<std::size_t>(max_threads > 0 ? max_threads : pb.threads, 1 + steps / 4096));
   ParallelFor(which.size(), threads, one);
   if (heading_rows)
     for (std::size_t w = 0; w < which.size(); ++w)
       if (hrows[w] >= 0) heading_rows->push_back(std::move(rows[w]));
 }
 
-double Cost(const Problem& pb, const Matrix3d& M, const Vector3d& b, const std::vector<std::size_t>& which) {
+double Cost(const Problem& pb, const Matrix3d& M, const Vector3d& b, const std::vector<std::size_t>& which,
+            unsigned max_threads = 0) {
   VectorXd r;
-  Evaluate(pb, M, b, which, &r, nullptr);
+  Evaluate(pb, M, b, which, &r, nullptr, nullptr, max_threads);
   return r.squaredNorm();
 }
 
@@ -543,20 +547,32 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
     std::vector<std::size_t> sub;
     const std::size_t stride = std::max<std::size_t>(1, pb.tr.size() / 10);
     for (std::size_t k = 0; k < pb.tr.size(); k += stride) sub.push_back(k);
+    // The candidates' costs are independent: computed side by side (one
+    // ParallelFor of whole evaluations, serial inside), then compared in order.
+    const unsigned search_threads = ThreadCount(0, 8, 8);
+    std::vector<double> rates;
+    for (double rate = 0.1; rate <= 100.0 * 1.0001; rate *= 1.2) rates.push_back(rate);
+    std::vector<double> costs(rates.size());
+    ParallelFor(rates.size(), search_threads, [&](std::size_t i) {
+      const double kk = peak / rates[i];  // counts per rad/s
+      costs[i] = Cost(pb, Matrix3d::Identity() / kk, b_rest, sub, 1);
+    });
     double best = std::numeric_limits<double>::infinity(), kbest = 1;
-    for (double rate = 0.1; rate <= 100.0 * 1.0001; rate *= 1.2) {
-      const double kk = peak / rate;  // counts per rad/s
-      const double c = Cost(pb, Matrix3d::Identity() / kk, b_rest, sub);
-      if (c < best) best = c, kbest = kk;
+    for (std::size_t i = 0; i < rates.size(); ++i) {
+      const double kk = peak / rates[i];
+      if (costs[i] < best) best = costs[i], kbest = kk;
     }
-    Matrix3d Mbest = Matrix3d::Identity() / kbest;
-    double cbest = std::numeric_limits<double>::infinity();
+    std::array<Matrix3d, 8> signs;
+    std::array<double, 8> sign_cost;
     for (int s = 0; s < 8; ++s) {
       const Vector3d sg((s & 1) ? -1 : 1, (s & 2) ? -1 : 1, (s & 4) ? -1 : 1);
-      const Matrix3d Ms = Matrix3d(sg.asDiagonal()) / kbest;
-      const double c = Cost(pb, Ms, b_rest, sub);
-      if (c < cbest) cbest = c, Mbest = Ms;
+      signs[s] = Matrix3d(sg.asDiagonal()) / kbest;
     }
+    ParallelFor(8, search_threads, [&](std::size_t s) { sign_cost[s] = Cost(pb, signs[s], b_rest, sub, 1); });
+    Matrix3d Mbest = Matrix3d::Identity() / kbest;
+    double cbest = std::numeric_limits<double>::infinity();
+    for (int s = 0; s < 8; ++s)
+      if (sign_cost[s] < cbest) cbest = sign_cost[s], Mbest = signs[s];
     M0 = Mbest;
   }
 
@@ -567,11 +583,17 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
     for (int j = 0; j < 3; ++j) p0(3 * i + j) = M0(i, j);
   if (fit_bias) p0.segment<3>(9) = b0;
   LeastSquaresProblem lsq;
+  // The residuals at the start are those of the driver's first evaluation (at
+  // p0; r does not depend on whether J is taken): kept, not integrated again.
+  VectorXd r_start;
+  bool first_evaluation = true;
   lsq.evaluate = [&](const VectorXd& x, VectorXd* r, MatrixXd* J) {
     Matrix3d Mx;
     Vector3d bx;
     Unpack(x, b_rest, fit_bias, &Mx, &bx);
     Evaluate(pb, Mx, bx, all, r, J);
+    if (first_evaluation) r_start = *r;
+    first_evaluation = false;
   };
   // Normalized step: dM_ij / max|M_ii|, dB_i · max|M_ii| (rad/s).
   lsq.step_size = [&](const VectorXd& x, const VectorXd& step) {
@@ -590,8 +612,6 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
   lo.cost_tolerance = o.cost_tolerance;
   lo.min_damping = 1e-12;
   lo.step_name = "largest normalized step";
-  VectorXd r_start;
-  lsq.evaluate(p0, &r_start, nullptr);
   const LevenbergMarquardtSummary sum = SolveLevenbergMarquardt(lsq, p0, lo);
   const VectorXd& p = sum.x;
   const VectorXd& r = sum.r;
@@ -731,12 +751,13 @@ TriadCalibration RotationIntegrationGyro(const Recording& rec, const std::vector
     const double h = dts[dts.size() / 2];
     VectorXd rp, rm;
     Problem pp = pb, pm = pb;
-    for (std::size_t k = 0; k < pb.tr.size(); ++k) {
-      pp.tr[k].gyro = ShiftGyro(rec, pb.tr[k].from, pb.tr[k].to, h);
-      pm.tr[k].gyro = ShiftGyro(rec, pb.tr[k].from, pb.tr[k].to, -h);
-    }
-    Evaluate(pp, M, b, all, &rp, nullptr);
-    Evaluate(pm, M, b, all, &rm, nullptr);
+    // The two shifts side by side, each serial inside (the same bits).
+    ParallelFor(2, ThreadCount(0, 2), [&](std::size_t side) {
+      Problem& ps = side == 0 ? pp : pm;
+      for (std::size_t k = 0; k < pb.tr.size(); ++k)
+        ps.tr[k].gyro = ShiftGyro(rec, pb.tr[k].from, pb.tr[k].to, side == 0 ? h : -h);
+      Evaluate(ps, M, b, all, side == 0 ? &rp : &rm, nullptr, nullptr, 1);
+    });
     const VectorXd jt = (rp - rm) / (2 * h);
     MatrixXd Ja(J.rows(), pb.n + 1);
     Ja << J, jt;
