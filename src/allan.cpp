@@ -652,8 +652,10 @@ class IntegerLagTable {
 
 // AllanVarianceCovariance with g from `table` when given (its PhaseCovariance
 // must be PhaseCovarianceOf(tau0_s, c)).
+// `direct`: the central quadrature with ln at every node (no cache), the
+// reference of the cached path's bits.
 double VarianceCovariance(std::size_t m_i, std::size_t m_j, std::size_t n_samples, double tau0_s,
-                          const std::array<double, 5>& c, IntegerLagTable* table) {
+                          const std::array<double, 5>& c, IntegerLagTable* table, bool direct = false) {
   const double mi = static_cast<double>(m_i), mj = static_cast<double>(m_j);
   const double Mi = static_cast<double>(n_samples) + 1 - 2 * mi, Mj = static_cast<double>(n_samples) + 1 - 2 * mj;
   if (!(Mi >= 1 && Mj >= 1) || !(tau0_s > 0) || m_i == 0 || m_j == 0) return kNaN;
@@ -689,6 +691,14 @@ double VarianceCovariance(std::size_t m_i, std::size_t m_j, std::size_t n_sample
       }
     double h = lo;
     for (std::size_t i = 0; i < count; ++i, h += 1) sum += pairs(h) * r[i] * r[i];
+  } else if (direct) {
+    std::vector<double> cuts = {0, Mj - Mi};
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) cuts.push_back(a * mi - b * mj);
+    sum = Quadrature(cuts, lo - 0.5, hi + 0.5, 16, [&](double h) {
+      const double r = DoubleSecondDifference(g, h, mi, mj);
+      return pairs(h) * r * r;
+    });
   } else {
     // Quadrature(cuts, lo − 0.5, hi + 0.5, 16, pairs(h) R(h)²) with R by
     // DoubleSecondDifference, built as in the integer-lag branch: R of every
@@ -742,6 +752,13 @@ double AllanVarianceCovariance(std::size_t m_i, std::size_t m_j, std::size_t n_s
                                const std::array<double, 5>& c) {
   return VarianceCovariance(m_i, m_j, n_samples, tau0_s, c, nullptr);
 }
+
+namespace detail {
+double AllanVarianceCovarianceDirect(std::size_t m_i, std::size_t m_j, std::size_t n_samples, double tau0_s,
+                                     const std::array<double, 5>& c) {
+  return VarianceCovariance(m_i, m_j, n_samples, tau0_s, c, nullptr, true);
+}
+}  // namespace detail
 
 namespace {
 // The sample count and the averaging factor of point i of a curve filled by

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -379,6 +380,73 @@ TEST(AllanCovariance, FlickerCovarianceEqualsTheExactSumOverEveryLagOfTheRecord)
     const double exact = static_cast<double>(2 * sum / (4 * ti * ti * tj * tj * Mi * Mj));
     const double v = strapcal::AllanVarianceCovariance(mi, mj, n, dt, c);
     EXPECT_NEAR(v / exact, 1.0, 1e-8) << "m_i " << mi << " m_j " << mj;
+  }
+}
+
+// Pairs whose lags reach beyond 4096 (m_i + m_j > 51 with flicker, > 2048
+// without) are summed by quadrature, the logarithms at its nodes cached per
+// geometry (m_i, m_j, N, flicker) and shared by the fits that follow: the
+// value must be the direct quadrature's to the bit, whatever came before.
+// Geometries used by no other test, so the cache is cold on first use.
+TEST(AllanCovariance, CachedQuadratureGivesTheDirectQuadraturesBitsWhateverCameBefore) {
+  const double dt = 0.01;
+  const std::vector<std::array<double, 5>> coefs = {
+      {2e-9, 1e-6, 1e-7, 4e-8, 0}, {0, 3e-6, 0, 0, 0}, {0, 0, 5e-7, 0, 0}, {1e-8, 2e-6, 3e-7, 0, 0}, {0, 1e-6, 0, 1e-7, 0}};
+  struct Geometry {
+    std::size_t mi, mj, n;
+  };
+  const std::vector<Geometry> geometries = {{7, 96, 40017}, {96, 7, 40017}, {7, 96, 30011}, {48, 48, 40017},
+                                            {1030, 2050, 40017}, {1030, 2050, 30011}, {256, 1030, 30011}};
+  // Every coefficient set on every geometry, twice over, in an order that
+  // fills the cache with one set and reads it with the others.
+  for (int pass = 0; pass < 2; ++pass)
+    for (const auto& c : coefs)
+      for (const Geometry& g : geometries) {
+        const double fast = strapcal::AllanVarianceCovariance(g.mi, g.mj, g.n, dt, c);
+        const double direct = strapcal::detail::AllanVarianceCovarianceDirect(g.mi, g.mj, g.n, dt, c);
+        EXPECT_EQ(std::memcmp(&fast, &direct, sizeof fast), 0)
+            << "m_i " << g.mi << " m_j " << g.mj << " N " << g.n << " c[2] " << c[2] << ": " << fast << " vs " << direct;
+      }
+}
+
+// The quadrature branch against the exact sum over every lag (as the test
+// above for integer lags), for two records sharing their τ and for the same
+// pair with and without flicker one after the other: a cached geometry must
+// never serve another record length or noise type. Flicker's quadrature of
+// the sum over lags is good to about (1/m)² (docs/allan.md: the continuous-
+// time form), 2/min(m)² is the bound; a wrong N or range is off by 1e-2 or more.
+TEST(AllanCovariance, QuadratureBranchEqualsTheExactSumForEachRecordLengthAndNoiseType) {
+  const double dt = 0.01;
+  auto exact = [&](std::size_t mi_, std::size_t mj_, std::size_t n, const std::array<double, 5>& c) {
+    const double mi = static_cast<double>(mi_), mj = static_cast<double>(mj_);
+    const long double un = c[1] * dt / 2, ub = c[2] * dt * dt / (4 * std::log(2.0L));
+    auto g = [&](double h) {
+      const long double a = std::abs(h);
+      return -un * a + (a > 0 ? ub * a * a * std::log(a) : 0.0L);
+    };
+    const double Mi = n + 1.0 - 2 * mi, Mj = n + 1.0 - 2 * mj, alpha[3] = {1, -2, 1};
+    long double sum = 0;
+    for (double h = -(Mi - 1); h <= Mj - 1; h += 1) {
+      long double r = 0;
+      for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 3; ++b) r += alpha[a] * alpha[b] * g(h + b * mj - a * mi);
+      const double pairs = std::min(Mi, Mj - h) - std::max(0.0, -h);
+      if (pairs > 0) sum += pairs * r * r;
+    }
+    const double ti = mi * dt, tj = mj * dt;
+    return static_cast<double>(2 * sum / (4 * ti * ti * tj * tj * Mi * Mj));
+  };
+  const std::array<double, 5> white = {0, 1e-6, 0, 0, 0}, flicker = {0, 1e-6, 2e-7, 0, 0};
+  struct Case {
+    std::size_t mi, mj, n;
+    std::array<double, 5> c;
+  };
+  for (const Case& k : {Case{24, 200, 20023, flicker}, Case{24, 200, 9013, flicker}, Case{1100, 1900, 20023, white},
+                        Case{1100, 1900, 20023, flicker}}) {
+    const double v = strapcal::AllanVarianceCovariance(k.mi, k.mj, k.n, dt, k.c);
+    const double m = static_cast<double>(std::min(k.mi, k.mj));
+    EXPECT_NEAR(v / exact(k.mi, k.mj, k.n, k.c), 1.0, 2 / (m * m)) << "m_i " << k.mi << " m_j " << k.mj << " N " << k.n
+                                                              << " flicker " << (k.c[2] > 0);
   }
 }
 

@@ -99,6 +99,30 @@ TEST(RotationIntegration, AnalyticJacobianMatchesTheCostDrop) {
   for (int i = 0; i < 3; ++i) EXPECT_NEAR(g2.scale_factor(i), f.gyro.scale_factor(i), 1e-6 * std::abs(f.gyro.scale_factor(i)));
 }
 
+// The residuals "before" are those of the starting map (the prior here, 5 %
+// off in scale), integrated independently with IntegrateRotation between the
+// rests with the rest-interpolated bias: not those of a later iterate.
+TEST(RotationIntegration, ResidualsBeforeTheFitAreThoseOfTheStartingMap) {
+  const PoseSim s = SimulateMems(12, 7);
+  const Fit f = Calibrate(s.rec, s.truth.site.gravity_mps2);
+  TriadModel start;
+  start.scale_factor = f.gyro.scale_factor * 1.05;
+  start.bias = f.gyro.bias;
+  const TriadCalibration g2 = RotationIntegrationGyro(s.rec, f.det.intervals, f.accel, {}, &start);
+  const Eigen::Matrix3d M0 = MapOf(start);
+  const auto& iv = f.det.intervals;
+  ASSERT_EQ(g2.residuals.size(), iv.size() - 1);
+  for (std::size_t k = 0; k + 1 < iv.size(); ++k) {
+    const Eigen::Matrix3d R =
+        IntegrateRotation(s.rec, iv[k].i1 - 1, iv[k + 1].i0, M0, iv[k].mean.gyro, iv[k + 1].mean.gyro);
+    const Eigen::Vector3d v0 = CalibratedInput(f.accel, iv[k].mean.accel).normalized();
+    const Eigen::Vector3d v1 = CalibratedInput(f.accel, iv[k + 1].mean.accel).normalized();
+    const double before = (R.transpose() * v0 - v1).norm();
+    EXPECT_NEAR(g2.residuals[k].norm_before, before, 1e-9 * before) << g2.residuals[k].label;
+    EXPECT_GT(g2.residuals[k].norm_before, g2.residuals[k].norm_after) << g2.residuals[k].label;
+  }
+}
+
 TEST(RotationIntegration, RefusesTooFewTransitions) {
   const PoseSim s = SimulateMems(12, 3);
   Fit f = Calibrate(s.rec, s.truth.site.gravity_mps2);

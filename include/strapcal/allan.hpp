@@ -163,6 +163,14 @@ AllanTerms FitAllanTerms(const AllanCurve& curve, unsigned terms = 31,
 double AllanVarianceCovariance(std::size_t m_i, std::size_t m_j, std::size_t n_samples, double tau0_s,
                                const std::array<double, 5>& c);
 
+namespace detail {
+/// AllanVarianceCovariance with the logarithms of its quadrature taken at
+/// every node instead of from the cache its fits share (slower; the same
+/// bits). For tests: the reference of the cached path.
+double AllanVarianceCovarianceDirect(std::size_t m_i, std::size_t m_j, std::size_t n_samples, double tau0_s,
+                                     const std::array<double, 5>& c);
+}  // namespace detail
+
 /// Equivalent degrees of freedom of the overlapping Allan variance for power-law
 /// noise α (2, 1, 0, −1, −2), `n_phase` = N + 1 phase points and factor m
 /// (NIST SP 1065 Table 5). At least 1.
