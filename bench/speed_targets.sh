@@ -15,7 +15,8 @@
 # CPU time (user + sys) are the best of REPS runs; the load average is printed
 # beside each figure. A target is judged on the best wall time (the reader: on
 # MB/s of one thread). ALLAN_CSV=FILE reuses a 10 M sample `t,gz` file instead
-# of writing one (about 15 s with awk).
+# of writing one (about 15 s with awk). ONLY=reader,allan,adev,simulate,xsens
+# runs only the figures named (default all).
 set -euo pipefail
 BUILD=$(cd "${1:?usage: speed_targets.sh BUILD [BASELINE_BIN] [REPS]}" && pwd)
 BASE=${2:-}
@@ -73,7 +74,10 @@ same() {
   done
 }
 mkdir -p "$out/new" "$out/old"
+ONLY=${ONLY:-}
+want() { [ -z "$ONLY" ] || [[ ",$ONLY," == *",$1,"* ]]; }
 
+if want reader; then
 # 1. The reader (bench/reader_benchmark): into memory (ReadCsvThreads) and streaming (StreamCsv),
 #    /1 = one thread (the per-core figure), /0 = one per core; numpy.loadtxt in the same run.
 echo "reader, 1 M lines x 7 columns (46 MB CSV); target: into memory >= 400 MB/s per core (ReadCsvThreads/1000000/1)"
@@ -94,7 +98,9 @@ if [ -n "$BASE" ] && [ -x "$(dirname "$BASE")/bench/reader_benchmark" ]; then
 fi
 awk '$1 == "new" && $2 == "BM_ReadCsvThreads/1000000/1/process_time" {v = $NF + 0
   printf "  into memory, one thread: %s MB/s [target >= 400: %s]\n", v, (v >= 400 ? "met" : "NOT met")}' "$out/bench.txt"
+fi
 
+if want allan; then
 # 2. allan, whole process, 10 M samples `t,gz` (the file the integrator's baseline used).
 csv=${ALLAN_CSV:-}
 if [ -z "$csv" ]; then
@@ -104,21 +110,29 @@ fi
 figure "allan, whole process, 10 M samples ($(du -m "$csv" | cut -f1) MB CSV), octave tau" 0.40 \
   allan "$csv" --out allan.json --force --quiet
 same allan.json stdout
+fi
 
+if want adev; then
 # 3. ADEV computing alone (bench/allan_benchmark, 1 channel of 10 M samples, octave tau, all threads).
 echo "ADEV computing, 10 M samples, octave tau; target <= 0.10 s (BM_AllanOctave/10000000/1, real time)"
 "$BUILD/bench/allan_benchmark" --benchmark_filter='BM_AllanOctave/10000000/1/|BM_NaiveLoop' --benchmark_repetitions=3 \
   2> /dev/null | grep -E '^BM_.*(_min|_max)' | sed 's/^/  /'
 echo "  (load $(load))"
+fi
 
+if want simulate; then
 # 4. simulate cube24 nav-fog as in issue 17 (300 s dwells at 200 Hz: 1.49 M samples, 61 MB).
 figure "simulate --procedure cube24 --imu nav-fog --dwell 300 --rate 200 --seed 1" 0.8 \
   simulate --procedure cube24 --imu nav-fog --dwell 300 --rate 200 --seed 1 --quiet --force --out sim
 same sim/imu.csv sim/truth.json sim/session.json
+fi
 
+if want xsens; then
 # 5. The Xsens pair, calibrate end to end (the peak memory is the table's memory row).
 X="$BUILD/test_data/imu_tk_xsens"
 figure "calibrate the Xsens pair (imu_tk, 2 x 51175 samples), end to end" 0.03 \
   calibrate "$X/xsens_acc.mat" "$X/xsens_gyro.mat" --gravity 9.81744 --out result.json --force
 same result.json
+fi
+
 echo "memory: the peak above is the whole recording in memory (56 B a sample); issue 17's streaming target is not addressed here"
