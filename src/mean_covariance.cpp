@@ -363,9 +363,14 @@ RestNoiseResult FitRestNoise(const Recording& rec, const std::vector<StaticInter
   ao.num_threads = 1;
   // The six channels' curves and term fits are independent: computed side by
   // side (ParallelFor, the same bits as one by one; the first channel's error
-  // in gyro x, y, z, accel x, y, z order is the one thrown).
+  // in gyro x, y, z, accel x, y, z order is the one thrown). Each channel
+  // copies its rests' samples (8 B each): side by side only while those
+  // copies are small (1 M samples), so a long recording's calibration never
+  // holds more than one copy of an axis at a time (python test_zero_copy).
+  std::size_t rest_samples = 0;
+  for (const StaticInterval* r : used) rest_samples += r->i1 - r->i0;
   std::array<AllanCurve, 6> curves;
-  ParallelFor(6, ThreadCount(0, 6), [&](std::size_t ch) {
+  ParallelFor(6, rest_samples <= (std::size_t{1} << 20) ? ThreadCount(0, 6) : 1u, [&](std::size_t ch) {
     const Sensor s = ch < 3 ? Sensor::kGyro : Sensor::kAccel;
     const int i = static_cast<int>(ch % 3);
     std::vector<std::vector<double>> samples;
