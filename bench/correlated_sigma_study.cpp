@@ -14,7 +14,11 @@
 // the Cramér–Rao bound of the true model (evaluated at that run's estimate,
 // a σ away from the truth: a relative change of order σ/parameter). Its own
 // RMS error over that bound (the "oracle", GLS with the true covariance)
-// checks the bound: it must be 1 within the Monte Carlo's spread.
+// checks the bound: it must be 1 within the Monte Carlo's spread. Where the
+// model leaves out terms (K2 and the misalignment on best6 with m6), that
+// oracle's prior also gives the spreads the unit's terms were drawn with, so
+// its bound holds them as random effects (docs/theory.md §15.9 (66)); the
+// ratio to the bound of the noise alone is printed beside it.
 //
 //   build/bench/correlated_sigma_study IMU PROCEDURE DWELL_S TRIALS [METHOD] [SENSOR] [MODEL] [RATE_HZ] [NOISE]
 //   e.g. build/bench/correlated_sigma_study nav-fog best6 300 200 norm-lm both m6 10 rests
@@ -53,6 +57,9 @@ struct Acc {
   // estimator and of GLS with the true covariance (the oracle); values.
   double et2 = 0, eit2 = 0, eot2 = 0;
   long nt = 0;
+  // Σ e² of GLS over the bound of the noise alone (the true figures, no spreads of the unseen terms).
+  double etn2 = 0;
+  long ntn = 0;
 };
 
 // The bound of the parameter named one of `names` (norm: K_x, B_x; known attitude: M_xx, bias_x).
@@ -91,6 +98,17 @@ void AddTrueBound(const TriadCalibration& c, const TriadCalibration& ci, const T
     for (const auto& [x, sum] : {std::pair{&c, &a->et2}, std::pair{&ci, &a->eit2}, std::pair{&co, &a->eot2}})
       *sum += std::pow((x->scale_factor(i) - truth.scale_factor(i)) / bk, 2) + std::pow((x->bias(i) - sb(i)) / bb, 2);
     a->nt += 2;
+  }
+}
+
+// GLS's error (c) over the bound of the true noise alone (cn's bound_sd: no unseen terms in it).
+void AddNoiseOnlyBound(const TriadCalibration& c, const TriadCalibration& cn, const TriadModel& truth,
+                       const Eigen::Vector3d& sb, Acc* a) {
+  for (int i = 0; i < 3; ++i) {
+    const double bk = Bound(cn, {std::string("K_") + "xyz"[i], std::string("M_") + "xyz"[i] + "xyz"[i]}, NAN);
+    const double bb = Bound(cn, {std::string("B_") + "xyz"[i], std::string("bias_") + "xyz"[i]}, NAN);
+    a->etn2 += std::pow((c.scale_factor(i) - truth.scale_factor(i)) / bk, 2) + std::pow((c.bias(i) - sb(i)) / bb, 2);
+    a->ntn += 2;
   }
 }
 
@@ -146,9 +164,20 @@ int main(int argc, char** argv) {
     const SimulationTruth& truth = sim.truth;
     const CalibrationResult r = Calibrate(session, rec, co);
     const CalibrationResult ri = Calibrate(session, rec, ci);
-    const CalibrationResult rt = Calibrate(session, rec, ct, Prior{imu.truth.gyro, imu.truth.accel, "truth"});
+    // The oracle's prior: the unit's noise figures, and the spreads its K2 and misalignment were drawn
+    // with (the preset's nominal): where the model leaves them out, its bound carries them as random
+    // effects of their true spread (docs/theory.md §15.9 (66)); where it fits them, they change nothing.
+    Prior oracle{imu.truth.gyro, imu.truth.accel, "truth"};
+    for (Sensor s : {Sensor::kGyro, Sensor::kAccel}) {
+      TriadModel& o = s == Sensor::kGyro ? *oracle.gyro : *oracle.accel;
+      o.second_order_sd = imu.nominal.triad(s).second_order_sd;
+      o.misalignment_sd = imu.nominal.triad(s).misalignment_sd;
+    }
+    const CalibrationResult rt = Calibrate(session, rec, ct, oracle);
+    // The bound of the noise alone (as before stop 28): the true figures without the spreads.
+    const CalibrationResult rn = Calibrate(session, rec, ct, Prior{imu.truth.gyro, imu.truth.accel, "truth"});
     if (r.status != CalibrationStatus::kConverged || ri.status != CalibrationStatus::kConverged ||
-        rt.status != CalibrationStatus::kConverged) {
+        rt.status != CalibrationStatus::kConverged || rn.status != CalibrationStatus::kConverged) {
       if (failed++ == 0)
         std::fprintf(stderr, "trial %d: %s | %s | %s\n", t, r.message.c_str(), ri.message.c_str(), rt.message.c_str());
       continue;
@@ -157,17 +186,24 @@ int main(int argc, char** argv) {
       for (const auto* c : {&r.gyro, &r.accel})
         if (*c) std::printf("trial 0 %s noise: %s: %s\n", ToString((*c)->sensor), (*c)->noise_source.c_str(),
                             (*c)->noise_model.c_str());
-    // A norm method sees the triangular equivalent of the truth; known attitude the truth itself.
+    // A norm method that fits a misalignment sees the triangular equivalent of the truth; m6 (no
+    // misalignment: its E is carried in σ, docs/theory.md §15.9) and known attitude the truth itself.
     const bool norm = IsNormMethod(co.method);
     const ImuModel& tt = truth.imu;
-    const TriadModel tg = norm ? TriangularEquivalent(tt.gyro) : tt.gyro;
-    const TriadModel ta = norm ? TriangularEquivalent(tt.accel) : tt.accel;
+    auto reference = [&](const std::optional<TriadCalibration>& c, const TriadModel& t) {
+      return norm && !(c && c->model == "m6") ? TriangularEquivalent(t) : t;
+    };
+    const TriadModel tg = reference(r.gyro, tt.gyro);
+    const TriadModel ta = reference(r.accel, tt.accel);
     if (r.gyro && ri.gyro) AddTriad(*r.gyro, *ri.gyro, tg, truth.gyro_session_bias, &g);
     if (r.accel && ri.accel) AddTriad(*r.accel, *ri.accel, ta, truth.accel_session_bias, &a);
     if (r.gyro && ri.gyro && rt.gyro && rt.gyro->bound_sd.size())
       AddTrueBound(*r.gyro, *ri.gyro, *rt.gyro, tg, truth.gyro_session_bias, &g);
     if (r.accel && ri.accel && rt.accel && rt.accel->bound_sd.size())
       AddTrueBound(*r.accel, *ri.accel, *rt.accel, ta, truth.accel_session_bias, &a);
+    if (r.gyro && rn.gyro && rn.gyro->bound_sd.size()) AddNoiseOnlyBound(*r.gyro, *rn.gyro, tg, truth.gyro_session_bias, &g);
+    if (r.accel && rn.accel && rn.accel->bound_sd.size())
+      AddNoiseOnlyBound(*r.accel, *rn.accel, ta, truth.accel_session_bias, &a);
   }
   auto line = [&](const char* name, const Acc& x) {
     if (x.n == 0) return;
@@ -177,6 +213,9 @@ int main(int argc, char** argv) {
       std::printf("%-5s rms error / TRUE-model bound %.3f (independent %.3f; GLS with the true covariance %.3f)  "
                   "[%ld values]\n", name, std::sqrt(x.et2 / x.nt), std::sqrt(x.eit2 / x.nt), std::sqrt(x.eot2 / x.nt),
                   x.nt);
+    if (x.ntn)
+      std::printf("%-5s rms error / bound of the true noise alone %.3f (no unseen terms in the bound)\n", name,
+                  std::sqrt(x.etn2 / x.ntn));
   };
   // One row of docs/theory.md §15.8's table of the true model's bound.
   auto ratio = [](const Acc& x, double Acc::*sum) {
@@ -187,8 +226,12 @@ int main(int argc, char** argv) {
   line("gyro", g);
   line("accel", a);
   auto cell = [&](const Acc& x) {
-    return x.nt ? fmt::format("{} ({}; {})", ratio(x, &Acc::et2), ratio(x, &Acc::eit2), ratio(x, &Acc::eot2))
-                : std::string("–");
+    if (!x.nt) return std::string("–");
+    std::string s = fmt::format("{} ({}; {})", ratio(x, &Acc::et2), ratio(x, &Acc::eit2), ratio(x, &Acc::eot2));
+    // Where the model leaves out terms the bound carries, the ratio to the noise alone beside it.
+    if (x.ntn && std::abs(std::sqrt(x.etn2 / x.ntn) - std::sqrt(x.et2 / x.nt)) > 5e-4)
+      s += fmt::format(" [noise alone {:.3f}]", std::sqrt(x.etn2 / x.ntn));
+    return s;
   };
   std::printf("| %s%s | %s | %s | %g | %d | %s | %s |\n", imu_name.c_str(), white_only ? ":white" : "", proc.c_str(),
               method.c_str(), dwell, trials - failed, cell(g).c_str(), cell(a).c_str());

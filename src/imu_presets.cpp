@@ -60,6 +60,11 @@ ImuPreset Draw(const std::string& name, const Grade& g, std::uint64_t seed) {
   p.truth = p.nominal;
   // The datasheet's K2 spread is the prior's, not the unit's (its K2 is drawn below).
   p.nominal.accel.second_order_sd.setConstant(g.k2_sd);
+  // Likewise the misalignment spread each angle is drawn with (docs/theory.md §15.9).
+  for (TriadModel* t : {&p.nominal.gyro, &p.nominal.accel}) {
+    t->misalignment_sd.setConstant(g.mis_sd);
+    t->misalignment_sd.diagonal().setZero();
+  }
   Rng rng(seed ^ 0x5eed1u);
   for (TriadModel* t : {&p.truth.gyro, &p.truth.accel}) {
     const bool gyro = t == &p.truth.gyro;

@@ -104,6 +104,9 @@ struct Problem {
   // Spread of the accelerometers' K2 a prior gives (1/(m/s^2)) when the model
   // leaves K2 out: its effect is added to σ (ConsiderSecondOrder).
   Vector3d k2_sd = Vector3d::Zero();
+  // Spread of each misalignment angle a prior gives (rad) when the model leaves
+  // the misalignment out (m6): carried likewise, with its mean (§15.9 (64)-(65)).
+  Eigen::Matrix3d mis_sd = Eigen::Matrix3d::Zero();
 
   int residuals_per_position() const { return tilt ? 2 : 1; }
   int m() const { return static_cast<int>(y.size()) * residuals_per_position(); }
@@ -311,6 +314,10 @@ Problem MakeProblem(const std::string& method, Sensor sensor, const std::vector<
   }
   if (sensor == Sensor::kAccel && model != NormModel::kM12q && prior.second_order_sd.allFinite())
     pb.k2_sd = prior.second_order_sd.cwiseAbs();
+  if (pb.n < 9 && prior.misalignment_sd.allFinite()) {
+    pb.mis_sd = prior.misalignment_sd.cwiseAbs();
+    pb.mis_sd.diagonal().setZero();
+  }
   return pb;
 }
 
@@ -632,7 +639,10 @@ void NoiseWarning(const Problem& pb, const NormOptions& o, TriadCalibration* out
 }
 
 // Fills the estimate, its covariance and residuals from normalized theta.
-void Finish(const Problem& pb, const VectorXd& th, const MatrixXd& cov_th, TriadCalibration* out) {
+// `estimate`: the normalized θ reported (default th, the fit's, where the residuals are).
+void Finish(const Problem& pb, const VectorXd& fit, const MatrixXd& cov_th, TriadCalibration* out,
+            const VectorXd& estimate = VectorXd()) {
+  const VectorXd& th = estimate.size() ? estimate : fit;
   const Abs p = Absolute(pb, th);
   out->sensor = pb.sensor;
   out->model = ToString(pb.model);
@@ -677,7 +687,7 @@ void Finish(const Problem& pb, const VectorXd& th, const MatrixXd& cov_th, Triad
 
   VectorXd r0, r1;
   Residuals(pb, VectorXd::Zero(pb.n), &r0, nullptr);
-  Residuals(pb, th, &r1, nullptr);
+  Residuals(pb, fit, &r1, nullptr);
   out->residuals.clear();
   const int rpp = pb.residuals_per_position();
   for (std::size_t k = 0; k < pb.y.size(); ++k) {
@@ -693,30 +703,84 @@ void Finish(const Problem& pb, const VectorXd& th, const MatrixXd& cov_th, Triad
 
 double Rms(const VectorXd& r) { return r.size() ? std::sqrt(r.squaredNorm() / r.size()) : 0; }
 
-// Covariance (normalized θ) of the error an unmodelled K2 of spread pb.k2_sd
-// makes in the estimate (docs/theory.md §15.9): a K2_i adds K_i K2_i f_i² to
-// each mean, the fit moves by S = −H⁻¹ Jwᵀ Dw per unit K2, D the change of the
-// residuals, so the error's covariance is S diag(k2_sd²) Sᵀ ("consider"
-// covariance: K2 is not estimated, its prior spread is carried). `whiten` maps
-// residuals as the fit weighs them.
-MatrixXd ConsiderSecondOrder(const Problem& pb, const VectorXd& th, const MatrixXd& Jw, const MatrixXd& Hinv,
-                             const std::function<VectorXd(const VectorXd&)>& whiten) {
-  MatrixXd out = MatrixXd::Zero(pb.n, pb.n);
-  if (!(pb.k2_sd.maxCoeff() > 0)) return out;
+// The terms the model leaves out, carried in σ (docs/theory.md §15.9): each
+// unseen term a (K2_i of spread k2_sd, misalignment angle E_rc of spread
+// mis_sd) changes the means by δy_a per unit of its spread; the fit moves by
+// S(δ) = −H⁻¹ Jwᵀ W (r(y + δ) − r(y)) (`whiten` is W, the fit's weighting).
+// With s± = S(±δ_a): the first-order part d_a = (s₊ − s₋)/2, the mean
+// m_a = (s₊ + s₋)/2 (a term whose first order vanishes, as E on axis-aligned
+// rests, moves the fit by its square: a mean), and for two terms
+// h_ab = (s₊₊ − s₊₋ − s₋₊ + s₋₋)/4. The error has mean Σ m_a and covariance
+// Σ (d_a d_aᵀ + 2 m_a m_aᵀ) + Σ_{a<b} h_ab h_abᵀ: exact for an error quadratic
+// in independent Gaussian terms ((60), (64)-(65)). d_a is taken at the data,
+// which hold the unit's own misalignment: where the first order at E = 0
+// vanishes, d_a is that misalignment's second order seen as a first order,
+// so d_a is kept only where it exceeds 3 times what the second order makes it
+// (|d_a|² > 9 (4 m_a² + Σ_b h_ab²)).
+struct Unmodelled {
+  MatrixXd cov;   // normalized θ
+  VectorXd mean;  // normalized θ: subtracted from the estimate
+};
+
+Unmodelled ConsiderUnmodelled(const Problem& pb, const VectorXd& th, const MatrixXd& Jw, const MatrixXd& Hinv,
+                              const std::function<VectorXd(const VectorXd&)>& whiten) {
+  Unmodelled out{MatrixXd::Zero(pb.n, pb.n), VectorXd::Zero(pb.n)};
   const Abs p = Absolute(pb, th);
-  VectorXd r0;
-  Residuals(pb, th, &r0, nullptr);
+  const std::size_t P = pb.y.size();
+  std::vector<std::vector<Vector3d>> dy;  // δy_a (counts) per position, one spread of term a
   for (int i = 0; i < 3; ++i) {
     if (!(pb.k2_sd(i) > 0)) continue;
+    std::vector<Vector3d> d(P, Vector3d::Zero());
+    for (std::size_t k = 0; k < P; ++k) {
+      const double f = p.s(i) * (pb.y[k](i) - p.b(i));  // specific force on axis i (m/s^2)
+      d[k](i) = pb.k2_sd(i) * f * f / p.s(i);          // K_i K2_i f_i² (counts), K_i = 1/s_i
+    }
+    dy.push_back(d);
+  }
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) {
+      if (r == c || !(pb.mis_sd(r, c) > 0)) continue;
+      std::vector<Vector3d> d(P, Vector3d::Zero());
+      for (std::size_t k = 0; k < P; ++k) {
+        const Vector3d u = MapPoint(pb, p, pb.y[k], nullptr);  // the input the fit sees (unit)
+        d[k](r) = pb.mis_sd(r, c) * u(c) / p.s(r);             // K_r E_rc u_c (counts)
+      }
+      dy.push_back(d);
+    }
+  const int T = static_cast<int>(dy.size());
+  if (T == 0) return out;
+  VectorXd r0;
+  Residuals(pb, th, &r0, nullptr);
+  auto shift = [&](int a, double ca, int b, double cb) -> VectorXd {
     Problem q = pb;
-    for (Vector3d& y : q.y) {
-      const double f = p.s(i) * (y(i) - p.b(i));  // specific force on axis i (m/s^2)
-      y(i) += pb.k2_sd(i) * f * f / p.s(i);       // K_i K2_i f_i² (counts), K_i = 1/s_i
+    for (std::size_t k = 0; k < P; ++k) {
+      q.y[k] += ca * dy[a][k];
+      if (b >= 0) q.y[k] += cb * dy[b][k];
     }
     VectorXd r1;
     Residuals(q, th, &r1, nullptr);
-    const VectorXd S = -Hinv * (Jw.transpose() * whiten(r1 - r0));  // per K2_i of one spread
-    out += S * S.transpose();
+    return -Hinv * (Jw.transpose() * whiten(r1 - r0));
+  };
+  std::vector<VectorXd> d(T), m(T);
+  for (int a = 0; a < T; ++a) {
+    const VectorXd sp = shift(a, 1, -1, 0), sm = shift(a, -1, -1, 0);
+    d[a] = (sp - sm) / 2;
+    m[a] = (sp + sm) / 2;
+  }
+  std::vector<double> second(T, 0.0);  // Σ_b σ_a² σ_b² |H_ab|²: what the second order puts into d_a
+  for (int a = 0; a < T; ++a) {
+    second[a] += 4 * m[a].squaredNorm();
+    for (int b = a + 1; b < T; ++b) {
+      const VectorXd h = (shift(a, 1, b, 1) - shift(a, 1, b, -1) - shift(a, -1, b, 1) + shift(a, -1, b, -1)) / 4;
+      out.cov += h * h.transpose();
+      second[a] += h.squaredNorm();
+      second[b] += h.squaredNorm();
+    }
+  }
+  for (int a = 0; a < T; ++a) {
+    if (d[a].squaredNorm() > 9 * second[a]) out.cov += d[a] * d[a].transpose();
+    out.cov += 2 * m[a] * m[a].transpose();
+    out.mean += m[a];
   }
   return out;
 }
@@ -799,15 +863,17 @@ TriadCalibration SolveLM(Problem& pb, const NormOptions& o) {
     s2 = 0;
     out.warnings.push_back("no standard errors and no redundancy: the covariance is not available (zeros)");
   }
-  const MatrixXd consider = ConsiderSecondOrder(pb, th, Jw, Hinv, [&](const VectorXd& r) -> VectorXd {
+  const Unmodelled consider = ConsiderUnmodelled(pb, th, Jw, Hinv, [&](const VectorXd& r) -> VectorXd {
     if (pb.correlated()) return llt.matrixL().solve(r);
     return w.cwiseProduct(r);
   });
-  Finish(pb, th, s2 * Hinv + consider, &out);
+  // The estimate loses the mean error of the unseen terms; residuals stay the fit's.
+  Finish(pb, th, s2 * Hinv + consider.cov, &out, th - consider.mean);
   if (pb.correlated()) {
-    // GLS reaches the bound of the means' noise model: the bound is the covariance at s² = 1.
+    // GLS reaches the bound of the means' noise model: the bound is the covariance at s² = 1,
+    // with the unseen terms as random effects of their spread (docs/theory.md §15.9 (66)).
     TriadCalibration at_bound;
-    Finish(pb, th, Hinv, &at_bound);
+    Finish(pb, th, Hinv + consider.cov, &at_bound, th - consider.mean);
     out.bound_sd = at_bound.covariance.diagonal().cwiseMax(0).cwiseSqrt();
   }
   ChiSquare(cost, dof, pb.have_noise, &out);

@@ -29,6 +29,33 @@ nlohmann::json J(const Eigen::Matrix3d& m) {
   return r;
 }
 
+// A prior's misalignment spread (rad): one number for all six angles, or a 3x3
+// array with a zero diagonal; spreads >= 0 (docs/theory.md §15.9).
+Eigen::Matrix3d MisalignmentSpread(const nlohmann::json& j, const std::string& where) {
+  const std::string at = where + ".misalignment_sd";
+  Eigen::Matrix3d m;
+  if (j.is_number()) {
+    m.setConstant(j.get<double>());
+    m.diagonal().setZero();
+  } else {
+    if (!j.is_array() || j.size() != 3)
+      throw Error(at + ": expected one spread (rad) for all six angles, or a 3x3 array (rad) with a zero diagonal");
+    m = Mat(j, at);
+  }
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) {
+      const double v = m(r, c);
+      if (!std::isfinite(v) || v < 0)
+        throw Error(fmt::format("{}[{}][{}] = {}: expected a spread >= 0 (rad)", at, r, c, v));
+      if (r == c && v != 0)
+        throw Error(fmt::format("{}[{}][{}] = {}: expected 0 (the diagonal is no angle; rad)", at, r, c, v));
+      if (v > 0.1)
+        throw Error(fmt::format("{}[{}][{}] = {} rad: expected at most 0.1 rad (5.7 deg; a spread in rad, not deg)",
+                                at, r, c, v));
+    }
+  return m;
+}
+
 }  // namespace
 
 
@@ -74,6 +101,7 @@ std::string TriadToJson(const TriadModel& m, int indent) {
   j["misalignment"] = J(m.misalignment);
   j["second_order"] = J(m.second_order);
   if (!m.second_order_sd.isZero(0)) j["second_order_sd"] = J(m.second_order_sd);
+  if (!m.misalignment_sd.isZero(0)) j["misalignment_sd"] = J(m.misalignment_sd);
   j["g_sensitivity"] = J(m.g_sensitivity);
   j["white_noise_density"] = J(m.white_noise_density);
   j["bias_instability"] = J(m.bias_instability);
@@ -107,6 +135,7 @@ ImuModel ImuModelFromJsonText(const std::string& text, const std::string& file, 
       if (!(tm.second_order_sd.array() >= 0).all())
         throw Error(fmt::format("{}.second_order_sd: expected three spreads >= 0 (1/(m/s^2))", where));
     }
+    if (t.contains("misalignment_sd")) tm.misalignment_sd = MisalignmentSpread(t["misalignment_sd"], where);
     if (t.contains("g_sensitivity")) tm.g_sensitivity = Mat(t["g_sensitivity"], where + ".g_sensitivity");
     if (t.contains("white_noise_density"))
       tm.white_noise_density = Vector3(t["white_noise_density"], where + ".white_noise_density");

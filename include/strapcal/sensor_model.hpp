@@ -38,6 +38,11 @@ struct TriadModel {
   /// figure: the σ of a model that leaves K2 out includes the error an
   /// unseen K2 of this size makes (docs/theory.md §15.9). 0 = not given.
   Eigen::Vector3d second_order_sd = Eigen::Vector3d::Zero();
+  /// Spread of each misalignment angle E_ij a datasheet gives (rad, zero
+  /// diagonal), a prior's figure: the σ of a model that leaves the misalignment
+  /// out (m6) includes the error an unseen E of this size makes, and the
+  /// estimate loses its mean (docs/theory.md §15.9, (64)-(65)). 0 = not given.
+  Eigen::Matrix3d misalignment_sd = Eigen::Matrix3d::Zero();
   Eigen::Matrix3d g_sensitivity = Eigen::Matrix3d::Zero(); ///< G ((rad/s)/(m/s^2)), gyros
   Eigen::Vector3d white_noise_density = Eigen::Vector3d::Zero();  ///< ARW/VRW (unit/sqrt(Hz))
   Eigen::Vector3d bias_instability = Eigen::Vector3d::Zero();     ///< flicker floor B, ADEV min = kBiasInstabilityAdev B (unit)
@@ -73,7 +78,8 @@ struct ImuModel {
 /// (scale_factor counts per rad/s | counts per m/s^2; bias counts; misalignment
 /// 3x3 rad; white_noise_density unit/sqrt(Hz); bias_instability unit;
 /// random_walk unit/sqrt(s); second_order 1/(m/s^2); second_order_sd 1/(m/s^2), written
-/// only when not 0; g_sensitivity (rad/s)/(m/s^2);
+/// only when not 0; misalignment_sd (rad; 3x3 with a zero diagonal, or one number for all
+/// six angles when read), written only when not 0; g_sensitivity (rad/s)/(m/s^2);
 /// quantization_counts counts).
 std::string TriadToJson(const TriadModel& m, int indent = 2);
 /// Reads an ImuModel from a JSON file holding `gyro` and/or `accel` objects
