@@ -163,15 +163,18 @@ TEST(MeanCovariance, CheckRefusesAMatrixOfTheWrongSize) {
 
 // rms z of norm-lm with the correlated model over simulated sessions, each
 // against the session truth: the short version of bench/correlated_sigma_study.
-// `aligned`: the units' misalignment set to 0 (to isolate another unmodelled term).
+// `aligned`: the units' misalignment set to 0, and its spread in the prior (to
+// isolate another unmodelled term). `over_bound`: the rms of the errors over the
+// bound the result reports (bound_sd), when given.
 double RmsZ(const std::string& imu_name, const std::string& proc, double dwell, int trials, Sensor sensor,
-            const std::string& model, PositionNoise noise, int* values, bool aligned = false) {
+            const std::string& model, PositionNoise noise, int* values, bool aligned = false,
+            double* over_bound = nullptr) {
   const Site site = Site::At(52.2, 80.0);
   CalibrateOptions co;
   co.sensor = sensor == Sensor::kGyro ? SensorChoice::kGyro : SensorChoice::kAccel;
   co.model = model;
   co.position_noise = noise;
-  double z2 = 0;
+  double z2 = 0, e2 = 0;
   *values = 0;
   for (int t = 0; t < trials; ++t) {
     const std::uint64_t seed = 77 + t;
@@ -179,6 +182,8 @@ double RmsZ(const std::string& imu_name, const std::string& proc, double dwell, 
     if (aligned) {
       imu.truth.gyro.misalignment.setZero();
       imu.truth.accel.misalignment.setZero();
+      imu.nominal.gyro.misalignment_sd.setZero();
+      imu.nominal.accel.misalignment_sd.setZero();
     }
     SimulationOptions so;
     so.seed = seed;
@@ -197,16 +202,22 @@ double RmsZ(const std::string& imu_name, const std::string& proc, double dwell, 
     EXPECT_EQ(r.status, CalibrationStatus::kConverged) << r.message;
     const auto& c = sensor == Sensor::kGyro ? r.gyro : r.accel;
     if (!c) continue;
-    const TriadModel tm = TriangularEquivalent(sensor == Sensor::kGyro ? truth.imu.gyro : truth.imu.accel);
+    // m6 fits no misalignment (it carries it in σ): its K is the truth's own; m9's the triangular one.
+    const TriadModel& tt = sensor == Sensor::kGyro ? truth.imu.gyro : truth.imu.accel;
+    const TriadModel tm = c->model == "m6" ? tt : TriangularEquivalent(tt);
     const Eigen::Vector3d sb = sensor == Sensor::kGyro ? truth.gyro_session_bias : truth.accel_session_bias;
     if (noise == PositionNoise::kCorrelated || noise == PositionNoise::kPrior)
       EXPECT_EQ(c->bound_sd.size(), c->covariance.rows());
     for (int i = 0; i < 3; ++i) {
       z2 += std::pow((c->scale_factor(i) - tm.scale_factor(i)) / c->scale_factor_sd(i), 2) +
             std::pow((c->bias(i) - sb(i)) / c->bias_sd(i), 2);
+      if (over_bound && c->bound_sd.size() >= 6)
+        e2 += std::pow((c->scale_factor(i) - tm.scale_factor(i)) / c->bound_sd(i), 2) +
+              std::pow((c->bias(i) - sb(i)) / c->bound_sd(3 + i), 2);
       *values += 2;
     }
   }
+  if (over_bound) *over_bound = std::sqrt(e2 / std::max(*values, 1));
   return std::sqrt(z2 / std::max(*values, 1));
 }
 
@@ -227,9 +238,8 @@ TEST(CorrelatedSigma, MemsAccelerometerSigmaOnBest6CarriesTheSecondOrderTermSixR
   // K2 (drawn with the preset's spread) moves the estimate by far more than the
   // noise. The session's nominal gives that spread (second_order_sd), and σ
   // carries it (docs/theory.md §15.9): rms z 1 over units, not about 4. The
-  // units are aligned: m6 also leaves out the misalignment, whose error on six
-  // rests is second order (½ g Σ E² on each axis's norm) and not yet in σ
-  // (with it rms z is 1.038 over 2000 trials: a known gap, docs/testing.md).
+  // units are aligned, and the prior says so (no misalignment spread): K2 alone.
+  // With the units' misalignment: the test below.
   const int trials = McTrials(25);
   int n = 0;
   const double z =
@@ -237,6 +247,27 @@ TEST(CorrelatedSigma, MemsAccelerometerSigmaOnBest6CarriesTheSecondOrderTermSixR
   const double sd = std::sqrt(2.0 / (n / 3.0)) / 2.0;  // as above: a third of the values independent
   std::printf("mems best6 30 s accel m6, aligned units: rms z %.3f over %d values\n", z, n);
   EXPECT_NEAR(z, 1.0, SigmaBound(1) * sd);
+}
+
+TEST(CorrelatedSigma, MemsAccelerometerSigmaOnBest6CarriesTheMisalignmentAndTheSecondOrderTermSixRestsCannotSee) {
+  // The units as the preset draws them: K2 (spread 1e-4 1/(m/s²)) and a
+  // misalignment of 0.3 deg an angle, both left out by m6. On six rests E moves
+  // each scale factor by ½ Σ_j E_ji² (a mean σ² of 27 ppm, docs/theory.md §15.9
+  // (64)-(65)): the estimate loses that mean and σ carries the rest, from the
+  // spreads the session's nominal gives (the preset's, those the units are drawn
+  // with). So rms z is 1, and the RMS error over the bound the result reports
+  // (the noise's bound with the unseen terms as random effects, (66)) is 1:
+  // nothing reaches below it. Before: rms z 1.038 over 2000 trials.
+  const int trials = McTrials(40);
+  int n = 0;
+  double over_bound = 0;
+  const double z = RmsZ("mems", "best6", 30, trials, Sensor::kAccel, "m6", PositionNoise::kCorrelated, &n,
+                        /*aligned=*/false, &over_bound);
+  const double sd = std::sqrt(2.0 / (n / 3.0)) / 2.0;  // as above: a third of the values independent
+  std::printf("mems best6 30 s accel m6, misaligned units: rms z %.3f, rms error / bound %.3f over %d values\n", z,
+              over_bound, n);
+  EXPECT_NEAR(z, 1.0, SigmaBound(2) * sd);
+  EXPECT_NEAR(over_bound, 1.0, SigmaBound(2) * sd);
 }
 
 // The noise model fitted to the rests of one simulated session (FitRestNoise,

@@ -14,6 +14,8 @@
 #include "strapcal/atomic_file.hpp"
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/error.hpp"
+#include "strapcal/imu_presets.hpp"
+#include "strapcal/sensor_model.hpp"
 #include "strapcal/orientation.hpp"
 #include "strapcal/units.hpp"
 #include "test_util.hpp"
@@ -878,4 +880,40 @@ TEST(CalibrationResult, ReportsShowConvergenceUnitsAndModelCheck) {
   EXPECT_PRED2(Contains, full, "chi2 = ");
   EXPECT_PRED2(Contains, full, "dilutions (normalized)");
   std::cout << brief << full;
+}
+
+TEST(NormCalibration, APriorsMisalignmentSpreadIsReadInRadiansAndBadSpreadsAreRefusedNamingTheField) {
+  const std::string head = R"({"accel": {"scale_factor": [1, 1, 1], "bias": [0, 0, 0], "misalignment_sd": )";
+  // One number: every off-diagonal angle; the diagonal stays 0. Written back only when not 0.
+  const ImuModel m = ImuModelFromJsonText(head + "0.005}}", "p.json");
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 3; ++c) EXPECT_EQ(m.accel.misalignment_sd(r, c), r == c ? 0.0 : 0.005);
+  EXPECT_NE(TriadToJson(m.accel).find("misalignment_sd"), std::string::npos);
+  EXPECT_EQ(TriadToJson(m.gyro).find("misalignment_sd"), std::string::npos);
+  const ImuModel full = ImuModelFromJsonText(head + "[[0, 0.001, 0.002], [0.003, 0, 0.004], [0.005, 0.006, 0]]}}", "p.json");
+  EXPECT_EQ(full.accel.misalignment_sd(2, 1), 0.006);
+  for (const auto& [bad, says] : std::vector<std::pair<std::string, std::string>>{
+           {"-0.001", "expected a spread >= 0 (rad)"},
+           {"[[0.001, 0, 0], [0, 0, 0], [0, 0, 0]]", "expected 0 (the diagonal"},
+           {"0.3", "at most 0.1 rad"},
+           {"[1, 2]", "or a 3x3 array (rad)"},
+           {"\"0.3 deg\"", "or a 3x3 array (rad)"}}) {
+    try {
+      ImuModelFromJsonText(head + bad + "}}", "p.json");
+      ADD_FAILURE() << bad << " was accepted";
+    } catch (const Error& e) {
+      EXPECT_PRED2(Contains, std::string(e.what()), "p.json: accel.misalignment_sd") << e.what();
+      EXPECT_PRED2(Contains, std::string(e.what()), says) << e.what();
+    }
+  }
+}
+
+TEST(NormCalibration, EachPresetsNominalGivesTheMisalignmentSpreadItsUnitsAreDrawnWith) {
+  // The presets' nominal gives the spread each unit's misalignment angles are drawn with
+  // (docs/theory.md §15.9): the truth itself has none (it has the drawn angles).
+  const ImuPreset mems = MakeImuPreset("mems", 3), nav = MakeImuPreset("nav-fog", 3);
+  EXPECT_NEAR(mems.nominal.accel.misalignment_sd(0, 1), 0.3 * units::kDeg, 1e-15);
+  EXPECT_NEAR(nav.nominal.gyro.misalignment_sd(2, 0), 20 * units::kArcsec, 1e-15);
+  EXPECT_EQ(mems.nominal.accel.misalignment_sd(1, 1), 0.0);
+  EXPECT_TRUE(mems.truth.accel.misalignment_sd.isZero(0));
 }

@@ -104,7 +104,9 @@ struct TriadCalibration {
   double condition_number = 0;          ///< of the normalized Fisher matrix
   /// 1-sigma Cramér–Rao bound of each parameter (parameter_names order, their
   /// units) under the noise model of the means, positions correlated in time
-  /// (docs/theory.md §15.3); empty when the estimator had no noise model.
+  /// (docs/theory.md §15.3), with the terms the model leaves out (a prior's
+  /// second_order_sd, misalignment_sd) as random effects of their spread
+  /// (§15.9 (66)); empty when the estimator had no noise model.
   Eigen::VectorXd bound_sd;
   std::vector<std::string> warnings;
   /// Where the noise model of the position means came from (docs/theory.md
