@@ -715,8 +715,8 @@ double Rms(const VectorXd& r) { return r.size() ? std::sqrt(r.squaredNorm() / r.
 // in independent Gaussian terms ((60), (64)-(65)). d_a is taken at the data,
 // which hold the unit's own misalignment: where the first order at E = 0
 // vanishes, d_a is that misalignment's second order seen as a first order,
-// so d_a is kept only where it exceeds 3 times what the second order makes it
-// (|d_a|² > 9 (4 m_a² + Σ_b h_ab²)).
+// so d_a is kept only where it exceeds 5 times what the second order makes it
+// (|d_a|² > 25 (4 m_a² + Σ_b h_ab²)): beyond the tail of the unit's own angles.
 struct Unmodelled {
   MatrixXd cov;   // normalized θ
   VectorXd mean;  // normalized θ: subtracted from the estimate
@@ -778,7 +778,7 @@ Unmodelled ConsiderUnmodelled(const Problem& pb, const VectorXd& th, const Matri
     }
   }
   for (int a = 0; a < T; ++a) {
-    if (d[a].squaredNorm() > 9 * second[a]) out.cov += d[a] * d[a].transpose();
+    if (d[a].squaredNorm() > 25 * second[a]) out.cov += d[a] * d[a].transpose();
     out.cov += 2 * m[a] * m[a].transpose();
     out.mean += m[a];
   }

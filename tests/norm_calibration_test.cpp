@@ -917,3 +917,43 @@ TEST(NormCalibration, EachPresetsNominalGivesTheMisalignmentSpreadItsUnitsAreDra
   EXPECT_EQ(mems.nominal.accel.misalignment_sd(1, 1), 0.0);
   EXPECT_TRUE(mems.truth.accel.misalignment_sd.isZero(0));
 }
+
+TEST(NormLM, MisalignmentM6LeavesOutOnAxisAlignedRestsLosesItsMeanAndIsCarriedInSigma) {
+  // Six axis-aligned rests, noise 1e-7 m/s² (so σ is the misalignment's alone), units whose six
+  // angles are drawn with 0.3 deg, m6 (docs/theory.md §15.9 (64)-(65)): each K_i moves by
+  // ½ Σ_j E_ji², mean σ_E² and spread σ_E². After the mean is removed, z = (K̂ − K)/σ is
+  // Exp(1) − 1 on each axis: mean 0, rms 1 (E z⁴ = 9). The biases see no misalignment.
+  const double sd_e = 0.3 * units::kDeg;
+  const int units_n = 2000;
+  Gauss rnd(2028);
+  NormOptions o;
+  o.model = NormModel::kM6;
+  double z_sum = 0, z2 = 0;
+  int m = 0;
+  for (int u = 0; u < units_n; ++u) {
+    Triad accel{MemsAccel(), 1e-7}, gyro{PaperFog(), 1e-9};
+    for (int r = 0; r < 3; ++r)
+      for (int c = 0; c < 3; ++c)
+        if (r != c) accel.truth.misalignment(r, c) = sd_e * rnd();
+    const auto means = Synthesize(Best6(), gyro, accel, rnd, /*perturb=*/0.0);
+    TriadModel prior = PriorOf(accel.truth, G());
+    prior.misalignment_sd.setConstant(sd_e);
+    prior.misalignment_sd.diagonal().setZero();
+    const TriadCalibration c = NormLM(Sensor::kAccel, means, G(), prior, o);
+    ASSERT_TRUE(c.converged()) << c.message;
+    for (int i = 0; i < 3; ++i) {
+      const double z = (c.scale_factor(i) - accel.truth.scale_factor(i)) / c.scale_factor_sd(i);
+      z_sum += z;
+      z2 += z * z;
+      ++m;
+      // The bias's σ is the noise's (~1e-7 m/s² in counts): the misalignment does not reach it.
+      EXPECT_LT(std::abs(c.bias(i) - accel.truth.bias(i)), 1e-4 * std::abs(accel.truth.scale_factor(i))) << i;
+    }
+  }
+  const double mean_z = z_sum / m, rms_z = std::sqrt(z2 / m);
+  std::printf("m6 on six aligned rests, misaligned units: mean z %.3f, rms z %.3f over %d scale factors\n", mean_z,
+              rms_z, m);
+  EXPECT_NEAR(mean_z, 0.0, test::SigmaBound(2) / std::sqrt(m));
+  // sd of the mean of z² is √(8/m); of its root, half that.
+  EXPECT_NEAR(rms_z, 1.0, test::SigmaBound(2) * std::sqrt(8.0 / m) / 2);
+}
