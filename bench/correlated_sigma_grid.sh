@@ -4,10 +4,11 @@
 # nav-fog and paper-fog (both triads, norm-lm; m6, and m9 on paper24 whose
 # tilted positions see the non-orthogonality) and the mems accelerometers
 # (second-order terms: m12q by norm-lm on paper24, known-attitude second-order
-# on cube24; best6 cannot see them: m6 there, with the preset's K2 spread carried
-# in sigma, docs/theory.md §15.9).
+# on cube24; best6 cannot see them: m6 there, with the preset's K2 and misalignment
+# spreads carried in sigma and in the bound, docs/theory.md §15.9 (64)-(66)).
 # At the end, the table of RMS error over the bound of the TRUE noise model
-# (docs/theory.md §15.8): GLS (independent positions; GLS with the true covariance).
+# (docs/theory.md §15.8): GLS (independent positions; GLS with the true covariance),
+# and [noise alone X] where the model leaves out terms that bound holds (§15.9 (66)).
 #   bash bench/correlated_sigma_grid.sh [BUILD] [TRIALS] [IMUS...]   (default: build 200 nav-fog paper-fog mems)
 #   NOISE=correlated|prior|rests (--position-noise of the GLS run; default correlated) and
 #   RATE=HZ (output rate, default 10) in the environment; PROCS="best6 cube24 paper24" and
