@@ -1,5 +1,7 @@
 // strapcal detect: static intervals of a recording, as JSON, and a session template from them.
 #include <filesystem>
+#include <memory>
+#include <optional>
 #include <fmt/format.h>
 
 #include "commands.hpp"
@@ -62,9 +64,21 @@ void AddDetect(CLI::App& app) {
     outs.Output(a->out, "--out");
     outs.Output(a->session, "--write-session");
     const Prior prior = a->prior.empty() ? Prior{} : LoadPrior(a->prior);
+    // Regular files are read in passes and never held (docs/detect.md#memory);
+    // a pipe cannot be read twice, so it is read into memory.
+    bool regular = true;
+    for (const auto& f : a->files) regular = regular && std::filesystem::is_regular_file(f);
+    std::optional<Recording> held;
+    std::unique_ptr<SampleSource> src;
     ReadReport rep;
-    const Recording rec = ReadRecording(a->files, ro, &rep);
-    const StaticDetection d = DetectStatic(rec, a->det);
+    if (regular) {
+      src = std::make_unique<FileSource>(a->files, ro);
+    } else {
+      held = ReadRecording(a->files, ro, &rep);
+      src = std::make_unique<RecordingSource>(*held);
+    }
+    const StaticDetection d = DetectStatic(*src, a->det);
+    if (regular) rep = static_cast<FileSource&>(*src).report();
     Session tmpl;
     if (!a->session.empty()) {
       SessionTemplateOptions so;
@@ -73,10 +87,10 @@ void AddDetect(CLI::App& app) {
       so.gyro_prior = prior.gyro;
       so.accel_prior = prior.accel;
       so.recording = RelativeTo(a->session, a->files);
-      tmpl = SessionTemplate(rec, d, so);
+      tmpl = SessionTemplate(*src, d, so);
       if (ro.time_unit == TimeUnit::kSamples || !ro.HasTimeColumn()) tmpl.sample_rate_hz = ro.rate_hz;
     }
-    if (!a->out.empty()) WriteFileAtomic(a->out, ToJson(d, rec.source, ro.gyro_unit, ro.accel_unit));
+    if (!a->out.empty()) WriteFileAtomic(a->out, ToJson(d, src->source(), ro.gyro_unit, ro.accel_unit));
     if (!a->session.empty()) SaveSession(tmpl, a->session);
     outs.Commit();
     if (rep.skipped) fmt::print(stderr, "warning: {}\n", rep.Summary());

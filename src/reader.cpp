@@ -1218,6 +1218,14 @@ std::size_t RecordingReader::Read(const std::array<std::vector<double>*, 7>& col
 
 namespace {
 
+Error NoSamples(const RecordingReader& r) {
+  const ReadReport& rr = r.report();
+  return Error(fmt::format("{}: no valid samples{}", r.source(),
+                           rr.skipped ? fmt::format(": all {} data lines were bad (first: {})", rr.skipped,
+                                                    rr.first_skipped.front())
+                                      : ""));
+}
+
 Recording Collect(RecordingReader& r, std::size_t bytes, ReadReport* report) {
   Recording rec;
   rec.source = r.source();
@@ -1237,13 +1245,7 @@ Recording Collect(RecordingReader& r, std::size_t bytes, ReadReport* report) {
   rec.gyro = std::move(gyro);
   rec.accel = std::move(accel);
   if (report) *report = r.report();
-  if (rec.t.empty()) {
-    const ReadReport& rr = r.report();
-    throw Error(fmt::format("{}: no valid samples{}", r.source(),
-                            rr.skipped ? fmt::format(": all {} data lines were bad (first: {})", rr.skipped,
-                                                     rr.first_skipped.front())
-                                       : ""));
-  }
+  if (rec.t.empty()) throw NoSamples(r);
   return rec;
 }
 
@@ -1259,6 +1261,45 @@ Recording ReadRecording(const std::vector<std::string>& files, const ReaderOptio
 Recording ReadRecording(const std::vector<InMemoryFile>& files, const ReaderOptions& options, ReadReport* report) {
   RecordingReader r(files, options);
   return Collect(r, files.empty() ? 0 : files[0].text.size(), report);
+}
+
+bool RecordingSource::Next(SampleBlock* b) {
+  if (done_ || rec_.size() == 0) return false;
+  done_ = true;
+  *b = {rec_.t.data(), rec_.gyro.data(), rec_.accel.data(), rec_.size()};
+  return true;
+}
+
+FileSource::FileSource(std::vector<std::string> files, ReaderOptions options, std::size_t block_samples)
+    : files_(std::move(files)), options_(std::move(options)), block_(std::max<std::size_t>(block_samples, 1)) {
+  reader_ = std::make_unique<RecordingReader>(files_, options_);
+  source_ = reader_->source();
+}
+
+FileSource::~FileSource() = default;
+
+void FileSource::Rewind() {
+  if (first_pass_) report_ = reader_->report();  // a pass given up early: what it saw
+  first_pass_ = false;
+  reader_ = std::make_unique<RecordingReader>(files_, options_);
+  samples_ = 0;
+}
+
+bool FileSource::Next(SampleBlock* b) {
+  t_.clear();
+  gyro_.clear();
+  accel_.clear();
+  const std::size_t got = reader_->Read(&t_, &gyro_, &accel_, block_);
+  samples_ += got;
+  if (got == 0) {
+    if (first_pass_) {
+      report_ = reader_->report();
+      if (samples_ == 0) throw NoSamples(*reader_);
+    }
+    return false;
+  }
+  *b = {t_.data(), gyro_.data(), accel_.data(), got};
+  return true;
 }
 
 }  // namespace strapcal

@@ -4,6 +4,10 @@
 #include <algorithm>
 #include <cmath>
 #include <fmt/format.h>
+#include <array>
+#include <bit>
+#include <cstdint>
+#include <deque>
 #include <limits>
 
 #include <nlohmann/json.hpp>
@@ -11,6 +15,8 @@
 #include "strapcal/error.hpp"
 #include "strapcal/norm_calibration.hpp"
 #include "strapcal/procedure.hpp"
+#include "strapcal/reader.hpp"
+#include "strapcal/statistics.hpp"
 #include "strapcal/rotation_integration.hpp"
 #include "strapcal/units.hpp"
 
@@ -38,68 +44,62 @@ std::string StaticDetection::BriefReport() const {
                      accel_fit.dof > 0 ? accel_fit.chi2 / accel_fit.dof : 0.0, init_variance);
 }
 
-std::vector<double> MovingVarianceNorm(std::span<const Eigen::Vector3d> x, int window_samples) {
-  const std::size_t n = x.size();
-  const std::size_t h = static_cast<std::size_t>(window_samples / 2);
-  std::vector<double> s(n, std::numeric_limits<double>::infinity());
-  if (n < static_cast<std::size_t>(window_samples)) return s;
-  const Eigen::Vector3d o = x[0];  // origin against cancellation on large offsets (counts)
-  Eigen::Vector3d s1 = Eigen::Vector3d::Zero(), s2 = Eigen::Vector3d::Zero();
-  const double w = static_cast<double>(window_samples);
-  for (std::size_t k = 0; k < static_cast<std::size_t>(window_samples); ++k) {
-    const Eigen::Vector3d d = x[k] - o;
-    s1 += d;
-    s2 += d.cwiseAbs2();
-  }
-  for (std::size_t i = h;; ++i) {
-    const Eigen::Vector3d var = ((s2 - s1.cwiseAbs2() / w) / (w - 1)).cwiseMax(0.0);
-    s[i] = var.norm();
-    if (i + h + 1 >= n) break;
-    const Eigen::Vector3d in = x[i + h + 1] - o, out = x[i - h] - o;
-    s1 += in - out;
-    s2 += in.cwiseAbs2() - out.cwiseAbs2();
-    if ((i & 4095) == 0) {  // re-sum now and then: no drift of the running sums
-      s1.setZero();
-      s2.setZero();
-      for (std::size_t k = i + 1 - h; k <= i + h + 1; ++k) {
-        const Eigen::Vector3d d = x[k] - o;
-        s1 += d;
-        s2 += d.cwiseAbs2();
+namespace {
+
+// The moving variance norm, one sample at a time: Push(x) of sample m gives
+// s(m - h) once a whole window is in. The running sums and their re-sum every
+// 4096 centres are those of the whole-array loop this replaced, so the same bits.
+class MovingVariance {
+ public:
+  explicit MovingVariance(int window)
+      : w_(static_cast<std::size_t>(window)), h_(w_ / 2), ring_(w_ + 1) {}
+  std::size_t half() const { return h_; }
+  bool Push(const Eigen::Vector3d& x, double* s) {
+    const std::size_t m = m_++, R = ring_.size(), w = w_, h = h_;
+    if (m == 0) o_ = x;  // origin against cancellation on large offsets (counts)
+    ring_[m % R] = x;
+    if (m < w) {
+      const Eigen::Vector3d d = x - o_;
+      s1_ += d;
+      s2_ += d.cwiseAbs2();
+      if (m + 1 < w) return false;
+    } else {
+      const std::size_t i = m - h - 1;  // the previous centre
+      const Eigen::Vector3d in = x - o_, out = ring_[(m - w) % R] - o_;
+      s1_ += in - out;
+      s2_ += in.cwiseAbs2() - out.cwiseAbs2();
+      if ((i & 4095) == 0) {  // re-sum now and then: no drift of the running sums
+        s1_.setZero();
+        s2_.setZero();
+        for (std::size_t k = i + 1 - h; k <= i + h + 1; ++k) {
+          const Eigen::Vector3d d = ring_[k % R] - o_;
+          s1_ += d;
+          s2_ += d.cwiseAbs2();
+        }
       }
     }
+    const double wd = static_cast<double>(w);
+    const Eigen::Vector3d var = ((s2_ - s1_.cwiseAbs2() / wd) / (wd - 1)).cwiseMax(0.0);
+    *s = var.norm();
+    return true;
   }
-  return s;
-}
 
-std::vector<StaticInterval> IntervalsBelow(const Recording& rec, const std::vector<double>& s, double threshold,
-                                           const StaticDetectorOptions& o) {
-  std::vector<StaticInterval> out;
-  const std::size_t n = s.size();
-  std::size_t i = 0;
-  while (i < n) {
-    if (!(s[i] < threshold)) {
-      ++i;
-      continue;
-    }
-    std::size_t j = i;
-    while (j < n && s[j] < threshold) ++j;
-    // Run of static window centres [i, j); trim.
-    const std::size_t a = rec.LowerIndex(rec.t[i] + o.trim_s);
-    std::size_t b = j;
-    while (b > a && rec.t[b - 1] > rec.t[j - 1] - o.trim_s) --b;
-    if (b > a + 1 && rec.t[b - 1] - rec.t[a] >= o.min_duration_s) {
-      StaticInterval iv;
-      iv.i0 = a;
-      iv.i1 = b;
-      out.push_back(iv);
-    }
-    i = j;
-  }
-  for (std::size_t k = 0; k < out.size(); ++k) {
-    out[k].mean = AverageWindow(rec, out[k].i0, out[k].i1);
-    out[k].mean.label = fmt::format("s{:02d}", k + 1);
-  }
-  return out;
+ private:
+  std::size_t w_, h_, m_ = 0;
+  std::vector<Eigen::Vector3d> ring_;  // the last w + 1 samples
+  Eigen::Vector3d o_ = Eigen::Vector3d::Zero(), s1_ = Eigen::Vector3d::Zero(), s2_ = Eigen::Vector3d::Zero();
+};
+
+}  // namespace
+
+std::vector<double> MovingVarianceNorm(std::span<const Eigen::Vector3d> x, int window_samples) {
+  std::vector<double> s(x.size(), std::numeric_limits<double>::infinity());
+  if (x.size() < static_cast<std::size_t>(window_samples)) return s;
+  MovingVariance mv(window_samples);
+  double v = 0;
+  for (std::size_t m = 0; m < x.size(); ++m)
+    if (mv.Push(x[m], &v)) s[m - mv.half()] = v;
+  return s;
 }
 
 TriadModel EllipsoidPrior(Sensor sensor, const std::vector<PositionMean>& positions, double reference) {
@@ -160,26 +160,144 @@ std::string ShortReason(const std::string& message) {
   return m;
 }
 
+// A pass over every sample of the source (Rewind first).
+template <typename F>
+void ForEachSample(SampleSource& src, F&& f) {
+  src.Rewind();
+  SampleBlock b;
+  std::size_t m = 0;
+  while (src.Next(&b))
+    for (std::size_t k = 0; k < b.n; ++k, ++m) f(m, b.t[k], b.gyro[k], b.accel[k]);
+}
+
+// The value of rank rank_of(count) (0-based, ascending) among the `count`
+// finite moving-variance values of the source, without holding them: each
+// pass narrows the value's bit pattern by 16 bits (non-negative doubles sort
+// as their bits) until the values left under that prefix fit in memory, then
+// selects among those. The same value as nth_element on all of them; NaN when
+// there are none.
+double SelectMovingVariance(SampleSource& src, int window, std::size_t (*rank_of)(std::size_t)) {
+  constexpr std::size_t kCollect = std::size_t{1} << 20;  // values held at most (8 MB)
+  std::uint64_t prefix = 0;
+  int known = 0;  // bits of the prefix
+  std::size_t rank = 0, under = 0;
+  bool first = true;
+  auto matches = [&](std::uint64_t bits) { return known == 0 || (bits >> (64 - known)) == prefix; };
+  auto each = [&](auto&& f) {
+    MovingVariance mv(window);
+    double v = 0;
+    ForEachSample(src, [&](std::size_t, double, const Eigen::Vector3d&, const Eigen::Vector3d& a) {
+      if (mv.Push(a, &v) && std::isfinite(v)) f(std::bit_cast<std::uint64_t>(v));
+    });
+  };
+  while (first || (under > kCollect && known < 64)) {
+    std::vector<std::size_t> hist(std::size_t{1} << 16, 0);
+    std::size_t count = 0;
+    each([&](std::uint64_t bits) {
+      if (!matches(bits)) return;
+      ++count;
+      ++hist[(bits >> (48 - known)) & 0xffff];
+    });
+    if (first) {
+      if (count == 0) return std::numeric_limits<double>::quiet_NaN();
+      rank = rank_of(count);
+      first = false;
+    }
+    std::size_t bucket = 0;
+    while (rank >= hist[bucket]) rank -= hist[bucket++];
+    prefix = (prefix << 16) | bucket;
+    known += 16;
+    under = hist[bucket];
+  }
+  std::vector<double> left;
+  left.reserve(under);
+  each([&](std::uint64_t bits) {
+    if (matches(bits)) left.push_back(std::bit_cast<double>(bits));
+  });
+  std::nth_element(left.begin(), left.begin() + static_cast<long>(rank), left.end());
+  return left[rank];
+}
+
+// A candidate interval of one multiplier: its window [a, b) and the two-pass
+// statistics of its six channels (gyro x y z, accel x y z), as AverageWindow.
+struct Window {
+  std::size_t a = 0, b = 0;
+  double t_a = 0, t_last = 0;  // t[a], t[b - 1] (s)
+  std::array<BatchMeansTwoPass, 6> m;
+  void Add1(const Eigen::Vector3d& g, const Eigen::Vector3d& x) {
+    for (int i = 0; i < 3; ++i) m[i].Add1(g(i)), m[3 + i].Add1(x(i));
+  }
+  void Add2(const Eigen::Vector3d& g, const Eigen::Vector3d& x) {
+    for (int i = 0; i < 3; ++i) m[i].Add2(g(i)), m[3 + i].Add2(x(i));
+  }
+  StaticInterval Interval() const {
+    StaticInterval iv;
+    iv.i0 = a;
+    iv.i1 = b;
+    PositionMean& p = iv.mean;
+    p.start_s = t_a;
+    p.end_s = t_last;
+    p.n_samples = b - a;
+    for (int i = 0; i < 3; ++i) {
+      const SeriesStats g = m[i].Result(), x = m[3 + i].Result();
+      p.gyro(i) = g.mean, p.gyro_sd(i) = g.sd, p.gyro_sem(i) = g.sem;
+      p.accel(i) = x.mean, p.accel_sd(i) = x.sd, p.accel_sem(i) = x.sem;
+    }
+    return iv;
+  }
+};
+
+// The runs of window centres below one threshold, as they stream past. A run
+// of static centres [i, j) gives the interval [a, b): a the first sample at
+// or after t[i] + trim, b the first after t[j - 1] - trim (not before a); kept
+// when b > a + 1 and it lasts min_duration_s. A sample is added to the
+// interval's sums once a static centre trim_s later proves it inside, so no
+// sample is held longer than trim_s plus a window.
+struct Runs {
+  double multiplier = 0, threshold = 0;
+  bool in = false, have_a = false;
+  std::size_t scan = 0, next = 0;  // the search for a; the next sample to add
+  double t_i = 0;
+  Window cur;
+  std::vector<Window> found;
+};
+
+struct Kept {
+  double t;
+  Eigen::Vector3d g, a;
+};
+
+// What the first pass saw.
+struct Scan {
+  std::size_t n = 0, i_init = 0, finite = 0, quiet_below = 0;
+  bool have_i_init = false, have_base = false;
+  double t0 = 0, t_last = 0, base = std::numeric_limits<double>::quiet_NaN();
+  std::vector<double> early;   // s of centres h, h + 1, ... until the base is known
+  std::vector<double> init_t;  // t of the samples [0, i_init)
+  std::vector<Runs> runs;      // one per multiplier
+};
+
 // The base level only means something when the initial period is at rest.
 // Motion in it shows as moving-variance values far above the median of that
 // period; an initial period that moves throughout, as a base level far above
-// the quietest parts of the recording.
-void CheckInitialRest(const Recording& rec, const std::vector<double>& s, std::size_t i_init, double base,
-                      const StaticDetectorOptions& o) {
-  const std::size_t h = static_cast<std::size_t>(o.window_samples / 2);
+// the quietest parts of the recording (the 5 % quantile of the moving
+// variance: counted in the scan, its value found only for the message).
+void CheckInitialRest(SampleSource& src, const Scan& sc, const StaticDetectorOptions& o) {
+  const std::size_t h = static_cast<std::size_t>(o.window_samples / 2), i_init = sc.i_init;
+  const double base = sc.base;
   if (i_init <= 2 * h + 1) return;
-  std::vector<double> init(s.begin() + static_cast<long>(h), s.begin() + static_cast<long>(i_init - h));
+  std::vector<double> init(sc.early.begin(), sc.early.begin() + static_cast<long>(i_init - 2 * h));
   std::vector<double> sorted = init;
   std::nth_element(sorted.begin(), sorted.begin() + static_cast<long>(sorted.size() / 2), sorted.end());
   const double median = sorted[sorted.size() / 2];
   const double factor = std::max(3.0, *std::max_element(o.multipliers.begin(), o.multipliers.end()));
-  const double t0 = rec.t.front();
+  const double t0 = sc.t0;
   for (std::size_t k = 0; k < init.size(); ++k) {
     if (!(init[k] > factor * median)) continue;
-    const std::size_t at = std::min(k + 2 * h, rec.size() - 1);  // window centre k + h sees motion from sample k + 2h
-    const double t_move = rec.t[at] - t0;
+    const std::size_t at = std::min(k + 2 * h, sc.n - 1);  // window centre k + h sees motion from sample k + 2h
+    const double t_move = sc.init_t[at] - t0;
     // The motion has begun by t_move, within a window's length before it.
-    const double window_s = o.window_samples * (rec.t.back() - t0) / static_cast<double>(rec.size() - 1);
+    const double window_s = o.window_samples * (sc.t_last - t0) / static_cast<double>(sc.n - 1);
     const double still = std::floor(t_move - window_s);
     const double min_init = 2.0 * window_s;
     throw Error(fmt::format(
@@ -189,17 +307,135 @@ void CheckInitialRest(const Recording& rec, const std::vector<double>& s, std::s
         still >= min_init ? fmt::format("give --init {:g} (the still part), or record a longer rest at the start", still)
                           : fmt::format("start the recording with a rest of at least {:g} s", o.init_s)));
   }
-  std::vector<double> all;
-  for (double v : s)
-    if (std::isfinite(v)) all.push_back(v);
-  std::nth_element(all.begin(), all.begin() + static_cast<long>(all.size() / 20), all.end());
-  const double quiet = all[all.size() / 20];
+  // base > 2·factor·v holds for the smallest values only: the quantile is below that
+  // bound exactly when more values than its rank are.
+  if (sc.quiet_below <= sc.finite / 20) return;
+  const double quiet = SelectMovingVariance(src, o.window_samples, [](std::size_t n) { return n / 20; });
   if (base > 2 * factor * quiet)
     throw Error(fmt::format(
         "the initial rest period (the first {:g} s, option --init) is not at rest: its accelerometer variance is "
         "{:.3g} times that of the quietest parts of the recording; start the recording with a rest of at least {:g} s, "
         "or give --init S for the rest it starts with",
         o.init_s, base / quiet, o.init_s));
+}
+
+// The first pass: moving variance, base level from the initial period (or
+// `base` given), the runs of every multiplier with their first sums.
+Scan ScanSource(SampleSource& src, const StaticDetectorOptions& o, double base) {
+  Scan sc;
+  const std::size_t w = static_cast<std::size_t>(o.window_samples), h = w / 2;
+  const double factor = std::max(3.0, *std::max_element(o.multipliers.begin(), o.multipliers.end()));
+  const bool from_init = o.init_s > 0;
+  if (!from_init) sc.base = base, sc.have_base = std::isfinite(base) && base > 0;
+  bool stopped = !from_init && !sc.have_base;  // the base is unusable: the checks at the end say why
+  for (double k : o.multipliers) {
+    Runs r;
+    r.multiplier = k;
+    r.threshold = k * sc.base;
+    sc.runs.push_back(std::move(r));
+  }
+  std::deque<Kept> kept;
+  std::size_t kept0 = 0;  // index of kept.front()
+  auto at = [&](std::size_t i) -> const Kept& { return kept[i - kept0]; };
+  auto end_run = [&](Runs& r) {
+    if (r.have_a) {
+      r.cur.b = r.next;
+      if (r.cur.b > r.cur.a + 1 && r.cur.t_last - r.cur.t_a >= o.min_duration_s) r.found.push_back(std::move(r.cur));
+    }
+    r.in = r.have_a = false;
+    r.cur = Window{};
+  };
+  auto centre = [&](std::size_t c, double v) {
+    if (std::isfinite(v)) ++sc.finite;
+    if (sc.base > 2 * factor * v) ++sc.quiet_below;
+    const double tc = at(c).t;
+    for (Runs& r : sc.runs) {
+      if (!(v < r.threshold)) {
+        if (r.in) end_run(r);
+        continue;
+      }
+      if (!r.in) r.in = true, r.scan = c, r.t_i = tc;
+      if (!r.have_a) {
+        const double target = r.t_i + o.trim_s;
+        while (r.scan <= c && at(r.scan).t < target) ++r.scan;
+        if (r.scan > c) continue;
+        r.have_a = true;
+        r.cur.a = r.next = r.scan;
+        r.cur.t_a = at(r.scan).t;
+      }
+      const double last = tc - o.trim_s;
+      for (; r.next <= c && !(at(r.next).t > last); ++r.next) {
+        const Kept& x = at(r.next);
+        r.cur.Add1(x.g, x.a);
+        r.cur.t_last = x.t;
+      }
+    }
+  };
+  MovingVariance mv(o.window_samples);
+  ForEachSample(src, [&](std::size_t m, double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a) {
+    if (m == 0) sc.t0 = t;
+    sc.t_last = t;
+    sc.n = m + 1;
+    kept.push_back({t, g, a});
+    double v = 0;
+    const bool have_v = mv.Push(a, &v);
+    if (stopped) {
+      kept.clear();
+      kept0 = m + 1;
+      return;
+    }
+    if (have_v) {
+      if (sc.have_base) centre(m - h, v);
+      else sc.early.push_back(v);
+    }
+    if (from_init && !sc.have_i_init && t >= sc.t0 + o.init_s) {
+      // The initial period [0, i_init) is in: its base level, then the centres seen so far.
+      sc.have_i_init = true;
+      sc.i_init = m;
+      for (std::size_t i = 0; i < m; ++i) sc.init_t.push_back(at(i).t);
+      if (m >= w) {
+        Recording r0;
+        for (std::size_t i = 0; i < m; ++i) {
+          r0.t.push_back(at(i).t);
+          r0.gyro.push_back(at(i).g);
+          r0.accel.push_back(at(i).a);
+        }
+        sc.base = AverageWindow(r0, 0, m).accel_sd.cwiseAbs2().norm();
+      }
+      sc.have_base = std::isfinite(sc.base) && sc.base > 0;
+      if (!sc.have_base) {
+        stopped = true;
+        return;
+      }
+      for (Runs& r : sc.runs) r.threshold = r.multiplier * sc.base;
+      for (std::size_t k = 0; k < sc.early.size(); ++k) centre(h + k, sc.early[k]);
+    }
+    if (!sc.have_base) return;
+    // Keep only what a run may still add, and the window.
+    std::size_t need = m + 1 > h ? m + 1 - h : 0;  // the next centre
+    for (const Runs& r : sc.runs)
+      if (r.in) need = std::min(need, r.have_a ? r.next : r.scan);
+    while (kept0 < need) kept.pop_front(), ++kept0;
+  });
+  if (sc.have_base && !stopped)
+    for (Runs& r : sc.runs)
+      if (r.in) end_run(r);  // the last centres (closer than h to the end) are not static
+  return sc;
+}
+
+// The second pass: the squared deviations and batch sums of every window.
+void AverageWindows(SampleSource& src, Scan* sc) {
+  std::vector<std::size_t> q(sc->runs.size(), 0);
+  for (Runs& r : sc->runs)
+    for (Window& x : r.found)
+      for (auto& m : x.m) m.EndFirstPass();
+  ForEachSample(src, [&](std::size_t k, double, const Eigen::Vector3d& g, const Eigen::Vector3d& a) {
+    for (std::size_t i = 0; i < sc->runs.size(); ++i) {
+      std::vector<Window>& f = sc->runs[i].found;
+      while (q[i] < f.size() && k >= f[q[i]].b) ++q[i];
+      if (q[i] < f.size() && k >= f[q[i]].a) f[q[i]].Add2(g, a);
+    }
+  });
 }
 
 nlohmann::ordered_json Vec(const Eigen::Vector3d& v) { return nlohmann::ordered_json::array({v(0), v(1), v(2)}); }
@@ -233,43 +469,49 @@ std::vector<StaticInterval> WidenToStillSpan(const Recording& rec, const std::ve
 }
 
 StaticDetection DetectStatic(const Recording& rec, const StaticDetectorOptions& o) {
+  RecordingSource src(rec);
+  return DetectStatic(src, o);
+}
+
+StaticDetection DetectStatic(SampleSource& src, const StaticDetectorOptions& o) {
   if (const std::string e = o.Validate(); !e.empty()) throw UsageError(e);
-  const std::size_t n = rec.size();
-  if (n < static_cast<std::size_t>(o.window_samples) || rec.t.back() - rec.t.front() <= o.init_s)
+  // Base level: variance norm over the initial rest period (in the scan), or
+  // the 10th percentile of the moving variance (passes of its own).
+  const double quantile_base =
+      o.init_s > 0 ? 0.0 : SelectMovingVariance(src, o.window_samples, [](std::size_t n) { return n / 10; });
+  Scan sc = ScanSource(src, o, quantile_base);
+  const std::size_t n = sc.n;
+  if (n < static_cast<std::size_t>(o.window_samples) || sc.t_last - sc.t0 <= o.init_s)
     throw Error(fmt::format("recording too short: {} samples over {:.3g} s; need more than the initial rest period "
                             "of {} s (option init) and a window of {} samples",
-                            n, n ? rec.t.back() - rec.t.front() : 0.0, o.init_s, o.window_samples));
-  const std::size_t i_init = rec.LowerIndex(rec.t.front() + o.init_s);
+                            n, n ? sc.t_last - sc.t0 : 0.0, o.init_s, o.window_samples));
+  const std::size_t i_init = sc.i_init;
   if (o.init_s > 0 && i_init < static_cast<std::size_t>(o.window_samples))
     throw Error(fmt::format("the initial rest period of {} s holds {} samples; need at least the window ({})", o.init_s,
                             i_init, o.window_samples));
-  // Base level: variance norm over the initial rest period.
   StaticDetection d;
-  std::vector<double> s_quiet;
-  if (o.init_s > 0) {
-    const PositionMean m0 = AverageWindow(rec, 0, i_init);
-    d.init_variance = m0.accel_sd.cwiseAbs2().norm();
-  } else {
-    s_quiet = MovingVarianceNorm(rec.accel, o.window_samples);
-    std::vector<double> fin;
-    for (double v : s_quiet)
-      if (std::isfinite(v)) fin.push_back(v);
-    std::nth_element(fin.begin(), fin.begin() + static_cast<long>(fin.size() / 10), fin.end());
-    d.init_variance = fin[fin.size() / 10];
-  }
+  d.init_variance = sc.base;
   if (!std::isfinite(d.init_variance))
     throw Error("the accelerometer variance over the initial rest period is not finite (NaN or Inf in the data)");
   if (!(d.init_variance > 0))
     throw Error(fmt::format("the accelerometer outputs do not vary at all over the initial {} s; a variance threshold "
                             "cannot be set (quantized or synthetic data without noise?)", o.init_s));
-  const std::vector<double> s = o.init_s > 0 ? MovingVarianceNorm(rec.accel, o.window_samples) : s_quiet;
-  if (o.init_s > 0) CheckInitialRest(rec, s, i_init, d.init_variance, o);
+  if (o.init_s > 0) CheckInitialRest(src, sc, o);
+  AverageWindows(src, &sc);
+  // The intervals of each multiplier, labelled in time order.
+  std::vector<std::vector<StaticInterval>> sets;
+  for (const Runs& r : sc.runs) {
+    std::vector<StaticInterval> set;
+    for (std::size_t k = 0; k < r.found.size(); ++k) {
+      set.push_back(r.found[k].Interval());
+      set.back().mean.label = fmt::format("s{:02d}", k + 1);
+    }
+    sets.push_back(std::move(set));
+  }
 
   if (o.criterion_model == "stable") {
     // No fit: the middle of the longest run of multipliers that give the same
     // number of intervals (at least min_intervals): rests that do not depend on the threshold.
-    std::vector<std::vector<StaticInterval>> sets;
-    for (double k : o.multipliers) sets.push_back(IntervalsBelow(rec, s, k * d.init_variance, o));
     std::size_t best0 = 0, best_len = 0;
     for (std::size_t i = 0; i < sets.size();) {
       std::size_t j = i;
@@ -299,12 +541,13 @@ StaticDetection DetectStatic(const Recording& rec, const StaticDetectorOptions& 
   double best = std::numeric_limits<double>::infinity();
   std::size_t most = 0, fitted = 0;
   std::string first_refusal;  // the full message of the first refused fit, for its advice
-  for (double k : o.multipliers) {
+  for (std::size_t ki = 0; ki < o.multipliers.size(); ++ki) {
+    const double k = o.multipliers[ki];
     ThresholdCandidate c;
     c.multiplier = k;
     c.threshold = k * d.init_variance;
     c.chi2_per_dof = std::numeric_limits<double>::infinity();
-    std::vector<StaticInterval> iv = IntervalsBelow(rec, s, c.threshold, o);
+    std::vector<StaticInterval> iv = std::move(sets[ki]);
     c.intervals = iv.size();
     most = std::max(most, iv.size());
     if (iv.size() < o.min_intervals) {
@@ -417,11 +660,32 @@ std::string ToJson(const StaticDetection& d, const std::string& source, ValueUni
 }
 
 Session SessionTemplate(const Recording& rec, const StaticDetection& d, const SessionTemplateOptions& o) {
+  RecordingSource src(rec);
+  return SessionTemplate(src, d, o);
+}
+
+Session SessionTemplate(SampleSource& src, const StaticDetection& d, const SessionTemplateOptions& o) {
+  // One pass: the rate, and the samples of each motion [a.i1 - 1, b.i0] between consecutive rests.
+  std::size_t n = 0;
+  double t0 = 0, t_last = 0;
+  std::vector<Recording> motions(d.intervals.size() > 1 ? d.intervals.size() - 1 : 0);
+  std::size_t q = 0;
+  ForEachSample(src, [&](std::size_t m, double t, const Eigen::Vector3d& g, const Eigen::Vector3d& a) {
+    if (m == 0) t0 = t;
+    t_last = t;
+    n = m + 1;
+    while (q < motions.size() && m > d.intervals[q + 1].i0) ++q;
+    if (q < motions.size() && m + 1 >= d.intervals[q].i1) {
+      motions[q].t.push_back(t);
+      motions[q].gyro.push_back(g);
+      motions[q].accel.push_back(a);
+    }
+  });
   Session s;
   s.recording = o.recording.empty() ? std::vector<std::string>{"recording.csv"} : o.recording;
   s.gyro_unit = o.gyro_unit;
   s.accel_unit = o.accel_unit;
-  if (rec.size() > 1) s.sample_rate_hz = static_cast<double>(rec.size() - 1) / (rec.t.back() - rec.t.front());
+  if (n > 1) s.sample_rate_hz = static_cast<double>(n - 1) / (t_last - t0);
   s.procedure = "detected";
   if (o.gyro_prior && o.accel_prior) s.nominal = ImuModel{"", *o.gyro_prior, *o.accel_prior};
   // Specific force in the body frame: physical units as read; counts through the prior, else
@@ -472,15 +736,16 @@ Session SessionTemplate(const Recording& rec, const StaticDetection& d, const Se
   }
   for (std::size_t k = 0; k + 1 < d.intervals.size(); ++k) {
     const StaticInterval &a = d.intervals[k], &b = d.intervals[k + 1];
-    const Eigen::Matrix3d R = IntegrateRotation(rec, a.i1 - 1, b.i0, *M, a.mean.gyro, b.mean.gyro);
+    const Recording& mo = motions[k];  // samples a.i1 - 1 .. b.i0
+    const Eigen::Matrix3d R = IntegrateRotation(mo, 0, mo.size() - 1, *M, a.mean.gyro, b.mean.gyro);
     const Eigen::AngleAxisd aa(R);
     SessionRotation r;
     r.label = a.mean.label + "-" + b.mean.label;
     r.frame = "body";
     r.axis = aa.angle() > 0 ? aa.axis() : Eigen::Vector3d::UnitZ();
     r.angle_rad = aa.angle();
-    r.start_s = rec.t[a.i1 - 1];
-    r.end_s = rec.t[b.i0];
+    r.start_s = mo.t.front();
+    r.end_s = mo.t.back();
     s.rotations.push_back(r);
   }
   return s;

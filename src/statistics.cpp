@@ -74,34 +74,40 @@ double Chi2PValue(double chi2, int dof) {
 }
 
 SeriesStats BatchMeans(std::span<const double> x, std::size_t batches) {
+  BatchMeansTwoPass m(batches);
+  for (double v : x) m.Add1(v);
+  m.EndFirstPass();
+  for (double v : x) m.Add2(v);
+  return m.Result();
+}
+
+void BatchMeansTwoPass::EndFirstPass() {
+  if (n_ == 0) return;
+  dmean_ = s_ / static_cast<double>(n_);  // mean - origin
+  if (batches_ >= 2 && n_ / batches_ >= 2) {
+    len_ = n_ / batches_;
+    bm_.assign(batches_, 0.0);
+  }
+}
+
+SeriesStats BatchMeansTwoPass::Result() const {
   SeriesStats r;
-  const std::size_t n = x.size();
+  const std::size_t n = n_;
   if (n == 0) return r;
-  const double origin = x[0];
-  double s = 0;
-  for (double v : x) s += v - origin;
-  const double dmean = s / static_cast<double>(n);  // mean - origin
-  r.mean = origin + dmean;
-  double ss = 0;
-  for (double v : x) ss += (v - origin - dmean) * (v - origin - dmean);
+  r.mean = origin_ + dmean_;
+  const double ss = ss_;
   r.sd = std::sqrt(ss / static_cast<double>(n > 1 ? n - 1 : 1));
   const double white = r.sd / std::sqrt(static_cast<double>(n));
-  if (batches < 2 || n / batches < 2) {
+  if (bm_.empty()) {
     r.sem = white;
     return r;
   }
-  const std::size_t len = n / batches;
-  std::vector<double> bm(batches, 0.0);
   double bmean = 0;
-  for (std::size_t b = 0; b < batches; ++b) {
-    for (std::size_t k = b * len; k < (b + 1) * len; ++k) bm[b] += x[k] - origin;
-    bm[b] /= static_cast<double>(len);
-    bmean += bm[b];
-  }
-  const double nb = static_cast<double>(batches);
+  for (double m : bm_) bmean += m;
+  const double nb = static_cast<double>(batches_);
   bmean /= nb;
   double bss = 0;
-  for (double m : bm) bss += (m - bmean) * (m - bmean);
+  for (double m : bm_) bss += (m - bmean) * (m - bmean);
   const double var = bss / (nb - 1);
   r.sem = std::max(std::sqrt(var / nb), white);
   return r;

@@ -311,6 +311,69 @@ class RecordingReader {
   std::unique_ptr<Plausibility> plausible_;
 };
 
+/// A block of samples of a SampleSource: `n` times (s), gyro and accel outputs.
+struct SampleBlock {
+  const double* t = nullptr;
+  const Eigen::Vector3d* gyro = nullptr;
+  const Eigen::Vector3d* accel = nullptr;
+  std::size_t n = 0;
+};
+
+/// The samples of a recording in passes, block by block, for a consumer that
+/// reads them more than once instead of holding them (DetectStatic,
+/// docs/detect.md#memory). Every pass gives the same samples in order.
+class SampleSource {
+ public:
+  virtual ~SampleSource() = default;
+  /// Starts a pass (the first pass starts without it).
+  virtual void Rewind() = 0;
+  /// The next block, valid until the next call; false at the end of the pass.
+  /// A file's bad line throws Error (unless skipped) in the first pass.
+  virtual bool Next(SampleBlock* block) = 0;
+  /// The recording's name for messages (Recording::source).
+  virtual std::string source() const = 0;
+};
+
+/// A recording in memory as a SampleSource: one block, no copy.
+class RecordingSource : public SampleSource {
+ public:
+  explicit RecordingSource(const Recording& rec) : rec_(rec) {}
+  void Rewind() override { done_ = false; }
+  bool Next(SampleBlock* block) override;
+  std::string source() const override { return rec_.source; }
+
+ private:
+  const Recording& rec_;
+  bool done_ = false;
+};
+
+/// Recording files as a SampleSource: each pass reads the files again through
+/// a RecordingReader, `block_samples` samples at a time, so memory does not
+/// grow with the recording. Not for a pipe (stdin): it cannot be read twice.
+/// The first pass throws Error when no sample is left, as ReadRecording does.
+class FileSource : public SampleSource {
+ public:
+  FileSource(std::vector<std::string> files, ReaderOptions options, std::size_t block_samples = 1 << 16);
+  ~FileSource() override;
+  void Rewind() override;
+  bool Next(SampleBlock* block) override;
+  std::string source() const override { return source_; }
+  /// What the first pass read (skipped lines and their messages).
+  const ReadReport& report() const { return report_; }
+
+ private:
+  std::vector<std::string> files_;
+  ReaderOptions options_;
+  std::size_t block_;
+  std::unique_ptr<RecordingReader> reader_;
+  std::string source_;
+  bool first_pass_ = true;
+  std::size_t samples_ = 0;  // in this pass
+  ReadReport report_;
+  std::vector<double> t_;
+  std::vector<Eigen::Vector3d> gyro_, accel_;
+};
+
 /// Reads a whole recording into memory (t in s; gyro and accel in SI or counts);
 /// the recording's `source` names the file(s).
 /// Throws Error when no sample is left, with the first skipped line's message.

@@ -28,6 +28,7 @@
 
 #include "strapcal/calibration_result.hpp"
 #include "strapcal/position_mean.hpp"
+#include "strapcal/reader.hpp"
 #include "strapcal/recording.hpp"
 #include "strapcal/session.hpp"
 #include "strapcal/units.hpp"
@@ -81,10 +82,6 @@ struct StaticDetection {
 /// closer than h to either end are +inf.
 std::vector<double> MovingVarianceNorm(std::span<const Eigen::Vector3d> x, int window_samples);
 
-/// Intervals where s < threshold, trimmed and filtered (no choice of k).
-std::vector<StaticInterval> IntervalsBelow(const Recording& rec, const std::vector<double>& s, double threshold,
-                                           const StaticDetectorOptions& options);
-
 /// Each interval widened to the whole still span its detection proves: every
 /// window centred in it was below the threshold, so every sample of those
 /// windows was still; the interval [i0, i1) found after the edge trim grows
@@ -110,6 +107,12 @@ TriadModel EllipsoidPrior(Sensor sensor, const std::vector<PositionMean>& positi
 /// multiplier gives `min_intervals` intervals with a usable norm fit (one line
 /// per group of thresholds that gave the same, and advice for what was found).
 StaticDetection DetectStatic(const Recording& rec, const StaticDetectorOptions& options);
+/// The same on samples read in passes (a FileSource: the recording is never
+/// held): memory independent of its length beyond the window, the initial
+/// period and the intervals (docs/detect.md#memory). Two passes with
+/// init_s > 0; with init_s = 0 two or three more find the base level's
+/// quantile. DetectStatic(rec) is this on a RecordingSource: one detector.
+StaticDetection DetectStatic(SampleSource& source, const StaticDetectorOptions& options);
 
 /// The JSON text of a detection (format "strapcal-intervals", version 1;
 /// docs/detect.md). `source` names the recording; the units are those of its
@@ -143,5 +146,8 @@ struct SessionTemplateOptions {
 /// No site: the user adds it, or gives it to calibrate. `notes` say what was
 /// assumed.
 Session SessionTemplate(const Recording& rec, const StaticDetection& d, const SessionTemplateOptions& options = {});
+/// The same in one pass over `source` (the one DetectStatic read), holding
+/// only the samples of the motions between the rests.
+Session SessionTemplate(SampleSource& source, const StaticDetection& d, const SessionTemplateOptions& options = {});
 
 }  // namespace strapcal

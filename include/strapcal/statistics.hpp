@@ -5,6 +5,7 @@
 /// batch-means standard error of a mean (position means, rate-table runs).
 #include <cstddef>
 #include <span>
+#include <vector>
 
 namespace strapcal {
 
@@ -36,5 +37,37 @@ struct SeriesStats {
 /// than 2 samples per batch it is sd/sqrt(n). Sums run about the first value,
 /// so large offsets (counts) cost no precision. n = 0 gives zeros.
 SeriesStats BatchMeans(std::span<const double> x, std::size_t batches = 10);
+
+/// BatchMeans of a series seen twice without keeping it (a rest of a recording
+/// streamed from its file, docs/detect.md#memory): the same sums in the same
+/// order, so the same bits. Add1 every value (the first is the origin), then
+/// EndFirstPass, then Add2 the same values in the same order, then Result.
+/// BatchMeans is this on a span.
+class BatchMeansTwoPass {
+ public:
+  BatchMeansTwoPass() = default;
+  explicit BatchMeansTwoPass(std::size_t batches) : batches_(batches) {}
+  void Add1(double v) {
+    if (n_ == 0) origin_ = v;
+    s_ += v - origin_;
+    ++n_;
+  }
+  void EndFirstPass();
+  void Add2(double v) {
+    const double d = v - origin_ - dmean_;
+    ss_ += d * d;
+    if (b_ < bm_.size()) {
+      bm_[b_] += v - origin_;
+      if (++k_ == len_) k_ = 0, bm_[b_] /= static_cast<double>(len_), ++b_;
+    }
+  }
+  SeriesStats Result() const;
+  std::size_t size() const { return n_; }
+
+ private:
+  std::size_t batches_ = 10, n_ = 0, len_ = 0, b_ = 0, k_ = 0;
+  double origin_ = 0, s_ = 0, dmean_ = 0, ss_ = 0;
+  std::vector<double> bm_;  // batch means (sums until each batch ends)
+};
 
 }  // namespace strapcal
