@@ -223,12 +223,11 @@ double SelectMovingVariance(SampleSource& src, int window, std::size_t (*rank_of
 struct Window {
   std::size_t a = 0, b = 0;
   double t_a = 0, t_last = 0;  // t[a], t[b - 1] (s)
-  std::array<BatchMeansTwoPass, 6> m;
-  void Add1(const Eigen::Vector3d& g, const Eigen::Vector3d& x) {
-    for (int i = 0; i < 3; ++i) m[i].Add1(g(i)), m[3 + i].Add1(x(i));
-  }
-  void Add2(const Eigen::Vector3d& g, const Eigen::Vector3d& x) {
-    for (int i = 0; i < 3; ++i) m[i].Add2(g(i)), m[3 + i].Add2(x(i));
+  BatchMeansTwoPass<6> m;
+  static BatchMeansTwoPass<6>::Lanes Join(const Eigen::Vector3d& g, const Eigen::Vector3d& x) {
+    BatchMeansTwoPass<6>::Lanes v;
+    v << g(0), g(1), g(2), x(0), x(1), x(2);
+    return v;
   }
   StaticInterval Interval() const {
     StaticInterval iv;
@@ -239,7 +238,7 @@ struct Window {
     p.end_s = t_last;
     p.n_samples = b - a;
     for (int i = 0; i < 3; ++i) {
-      const SeriesStats g = m[i].Result(), x = m[3 + i].Result();
+      const SeriesStats g = m.Result(i), x = m.Result(3 + i);
       p.gyro(i) = g.mean, p.gyro_sd(i) = g.sd, p.gyro_sem(i) = g.sem;
       p.accel(i) = x.mean, p.accel_sd(i) = x.sd, p.accel_sem(i) = x.sem;
     }
@@ -265,6 +264,7 @@ struct Runs {
 struct Kept {
   double t;
   Eigen::Vector3d g, a;
+  BatchMeansTwoPass<6>::Lanes v;  // g and a side by side
 };
 
 // What the first pass saw.
@@ -366,7 +366,7 @@ Scan ScanSource(SampleSource& src, const StaticDetectorOptions& o, double base) 
       const double last = tc - o.trim_s;
       for (; r.next <= c && !(at(r.next).t > last); ++r.next) {
         const Kept& x = at(r.next);
-        r.cur.Add1(x.g, x.a);
+        r.cur.m.Add1(x.v);
         r.cur.t_last = x.t;
       }
     }
@@ -376,7 +376,7 @@ Scan ScanSource(SampleSource& src, const StaticDetectorOptions& o, double base) 
     if (m == 0) sc.t0 = t;
     sc.t_last = t;
     sc.n = m + 1;
-    kept.push_back({t, g, a});
+    kept.push_back({t, g, a, Window::Join(g, a)});
     double v = 0;
     const bool have_v = mv.Push(a, &v);
     if (stopped) {
@@ -427,13 +427,13 @@ Scan ScanSource(SampleSource& src, const StaticDetectorOptions& o, double base) 
 void AverageWindows(SampleSource& src, Scan* sc) {
   std::vector<std::size_t> q(sc->runs.size(), 0);
   for (Runs& r : sc->runs)
-    for (Window& x : r.found)
-      for (auto& m : x.m) m.EndFirstPass();
+    for (Window& x : r.found) x.m.EndFirstPass();
   ForEachSample(src, [&](std::size_t k, double, const Eigen::Vector3d& g, const Eigen::Vector3d& a) {
+    const BatchMeansTwoPass<6>::Lanes v = Window::Join(g, a);
     for (std::size_t i = 0; i < sc->runs.size(); ++i) {
       std::vector<Window>& f = sc->runs[i].found;
       while (q[i] < f.size() && k >= f[q[i]].b) ++q[i];
-      if (q[i] < f.size() && k >= f[q[i]].a) f[q[i]].Add2(g, a);
+      if (q[i] < f.size() && k >= f[q[i]].a) f[q[i]].m.Add2(v);
     }
   });
 }

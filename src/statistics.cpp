@@ -74,43 +74,11 @@ double Chi2PValue(double chi2, int dof) {
 }
 
 SeriesStats BatchMeans(std::span<const double> x, std::size_t batches) {
-  BatchMeansTwoPass m(batches);
-  for (double v : x) m.Add1(v);
+  BatchMeansTwoPass<1> m(batches);
+  for (double v : x) m.Add1(BatchMeansTwoPass<1>::Lanes::Constant(v));
   m.EndFirstPass();
-  for (double v : x) m.Add2(v);
+  for (double v : x) m.Add2(BatchMeansTwoPass<1>::Lanes::Constant(v));
   return m.Result();
-}
-
-void BatchMeansTwoPass::EndFirstPass() {
-  if (n_ == 0) return;
-  dmean_ = s_ / static_cast<double>(n_);  // mean - origin
-  if (batches_ >= 2 && n_ / batches_ >= 2) {
-    len_ = n_ / batches_;
-    bm_.assign(batches_, 0.0);
-  }
-}
-
-SeriesStats BatchMeansTwoPass::Result() const {
-  SeriesStats r;
-  const std::size_t n = n_;
-  if (n == 0) return r;
-  r.mean = origin_ + dmean_;
-  const double ss = ss_;
-  r.sd = std::sqrt(ss / static_cast<double>(n > 1 ? n - 1 : 1));
-  const double white = r.sd / std::sqrt(static_cast<double>(n));
-  if (bm_.empty()) {
-    r.sem = white;
-    return r;
-  }
-  double bmean = 0;
-  for (double m : bm_) bmean += m;
-  const double nb = static_cast<double>(batches_);
-  bmean /= nb;
-  double bss = 0;
-  for (double m : bm_) bss += (m - bmean) * (m - bmean);
-  const double var = bss / (nb - 1);
-  r.sem = std::max(std::sqrt(var / nb), white);
-  return r;
 }
 
 }  // namespace strapcal

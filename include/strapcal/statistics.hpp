@@ -3,6 +3,9 @@
 /// The statistics every estimator shares: the incomplete gamma function and
 /// the chi-square tail (model checks, Allan confidence intervals), and the
 /// batch-means standard error of a mean (position means, rate-table runs).
+#include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <span>
 #include <vector>
@@ -38,36 +41,65 @@ struct SeriesStats {
 /// so large offsets (counts) cost no precision. n = 0 gives zeros.
 SeriesStats BatchMeans(std::span<const double> x, std::size_t batches = 10);
 
-/// BatchMeans of a series seen twice without keeping it (a rest of a recording
-/// streamed from its file, docs/detect.md#memory): the same sums in the same
-/// order, so the same bits. Add1 every value (the first is the origin), then
-/// EndFirstPass, then Add2 the same values in the same order, then Result.
-/// BatchMeans is this on a span.
+/// BatchMeans of L series of equal length seen twice without keeping them
+/// (the six channels of a rest streamed from its file, docs/detect.md#memory):
+/// the same sums in the same order, lane by lane, so the same bits. Add1 every
+/// sample (the first is the origin), then EndFirstPass, then Add2 the same
+/// samples in the same order, then Result(lane). BatchMeans is this with L = 1.
+template <int L>
 class BatchMeansTwoPass {
  public:
+  using Lanes = Eigen::Array<double, L, 1>;
   BatchMeansTwoPass() = default;
   explicit BatchMeansTwoPass(std::size_t batches) : batches_(batches) {}
-  void Add1(double v) {
+  void Add1(const Lanes& v) {
     if (n_ == 0) origin_ = v;
     s_ += v - origin_;
     ++n_;
   }
-  void EndFirstPass();
-  void Add2(double v) {
-    const double d = v - origin_ - dmean_;
+  void EndFirstPass() {
+    if (n_ == 0) return;
+    dmean_ = s_ / static_cast<double>(n_);  // mean - origin
+    if (batches_ >= 2 && n_ / batches_ >= 2) {
+      len_ = n_ / batches_;
+      bm_.assign(batches_, Lanes::Zero());
+    }
+  }
+  void Add2(const Lanes& v) {
+    const Lanes d = v - origin_ - dmean_;
     ss_ += d * d;
     if (b_ < bm_.size()) {
       bm_[b_] += v - origin_;
       if (++k_ == len_) k_ = 0, bm_[b_] /= static_cast<double>(len_), ++b_;
     }
   }
-  SeriesStats Result() const;
-  std::size_t size() const { return n_; }
+  SeriesStats Result(int lane = 0) const {
+    SeriesStats r;
+    const std::size_t n = n_;
+    if (n == 0) return r;
+    r.mean = origin_(lane) + dmean_(lane);
+    const double ss = ss_(lane);
+    r.sd = std::sqrt(ss / static_cast<double>(n > 1 ? n - 1 : 1));
+    const double white = r.sd / std::sqrt(static_cast<double>(n));
+    if (bm_.empty()) {
+      r.sem = white;
+      return r;
+    }
+    double bmean = 0;
+    for (const Lanes& m : bm_) bmean += m(lane);
+    const double nb = static_cast<double>(batches_);
+    bmean /= nb;
+    double bss = 0;
+    for (const Lanes& m : bm_) bss += (m(lane) - bmean) * (m(lane) - bmean);
+    const double var = bss / (nb - 1);
+    r.sem = std::max(std::sqrt(var / nb), white);
+    return r;
+  }
 
  private:
   std::size_t batches_ = 10, n_ = 0, len_ = 0, b_ = 0, k_ = 0;
-  double origin_ = 0, s_ = 0, dmean_ = 0, ss_ = 0;
-  std::vector<double> bm_;  // batch means (sums until each batch ends)
+  Lanes origin_ = Lanes::Zero(), s_ = Lanes::Zero(), dmean_ = Lanes::Zero(), ss_ = Lanes::Zero();
+  std::vector<Lanes> bm_;  // batch means (sums until each batch ends)
 };
 
 }  // namespace strapcal
