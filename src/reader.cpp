@@ -1279,13 +1279,15 @@ FileSource::FileSource(std::vector<std::string> files, ReaderOptions options, st
 FileSource::~FileSource() = default;
 
 void FileSource::Rewind() {
-  if (first_pass_) report_ = reader_->report();  // a pass given up early: what it saw
+  if (!started_) return;  // the first pass has not begun: the reader is fresh
+  if (first_pass_) report_ = reader_->report();  // a first pass given up early: what it saw
   first_pass_ = false;
   reader_ = std::make_unique<RecordingReader>(files_, options_);
   samples_ = 0;
 }
 
 bool FileSource::Next(SampleBlock* b) {
+  started_ = true;
   t_.clear();
   gyro_.clear();
   accel_.clear();

@@ -7,6 +7,8 @@
 #include <cmath>
 #include <fmt/format.h>
 #include <fstream>
+#include <functional>
+#include <sstream>
 #include <nlohmann/json.hpp>
 
 #include "strapcal/error.hpp"
@@ -187,6 +189,204 @@ TEST(DetectCli, WritesIntervalsJsonForTheXsensPair) {
   for (const char* k : {"start_s", "end_s", "duration_s", "accel_mean", "accel_noise_sd", "gyro_mean", "gyro_noise_sd"})
     EXPECT_TRUE(first.contains(k)) << k;
   EXPECT_NEAR(first["accel_noise_sd"][0].get<double>(), 3.3, 0.5);  // README: ~3.3 counts in the initial rest
+}
+
+// --- Streaming (docs/detect.md#memory): a file read in passes gives what the recording in memory gives.
+
+// Every field of two detections, bit for bit.
+void ExpectSameDetection(const StaticDetection& a, const StaticDetection& b, const std::string& what) {
+  EXPECT_EQ(a.init_variance, b.init_variance) << what;
+  EXPECT_EQ(a.multiplier, b.multiplier) << what;
+  EXPECT_EQ(a.threshold, b.threshold) << what;
+  ASSERT_EQ(a.candidates.size(), b.candidates.size()) << what;
+  for (std::size_t k = 0; k < a.candidates.size(); ++k) {
+    EXPECT_EQ(a.candidates[k].intervals, b.candidates[k].intervals) << what << " k " << k;
+    EXPECT_EQ(a.candidates[k].note, b.candidates[k].note) << what << " k " << k;
+    if (!std::isnan(a.candidates[k].chi2_per_dof))
+      EXPECT_EQ(a.candidates[k].chi2_per_dof, b.candidates[k].chi2_per_dof) << what << " k " << k;
+  }
+  // The JSON holds every interval's window, means, noise and SEM at full precision.
+  EXPECT_EQ(ToJson(a, "r", ValueUnit::kCounts, ValueUnit::kCounts), ToJson(b, "r", ValueUnit::kCounts, ValueUnit::kCounts))
+      << what;
+}
+
+// The intervals of one threshold by the rule of the file comment, on the whole
+// moving-variance array: an oracle written apart from the streaming runs.
+std::vector<std::pair<std::size_t, std::size_t>> RunsBelow(const Recording& rec, double threshold,
+                                                           const StaticDetectorOptions& o) {
+  const std::vector<double> s = MovingVarianceNorm(rec.accel, o.window_samples);
+  std::vector<std::pair<std::size_t, std::size_t>> out;
+  for (std::size_t i = 0; i < s.size();) {
+    if (!(s[i] < threshold)) {
+      ++i;
+      continue;
+    }
+    std::size_t j = i;
+    while (j < s.size() && s[j] < threshold) ++j;
+    const std::size_t a = rec.LowerIndex(rec.t[i] + o.trim_s);
+    std::size_t b = j;
+    while (b > a && rec.t[b - 1] > rec.t[j - 1] - o.trim_s) --b;
+    if (b > a + 1 && rec.t[b - 1] - rec.t[a] >= o.min_duration_s) out.push_back({a, b});
+    i = j;
+  }
+  return out;
+}
+
+struct StreamCase {
+  std::string name, args;
+  double init_s;
+};
+
+TEST(StaticDetectorStreaming, AFileReadInPassesGivesTheDetectionOfTheRecordingInMemory) {
+  const std::vector<StreamCase> cases = {
+      {"st_paper24_s1", "--procedure paper24 --imu nav-fog --rate 100 --dwell 20 --seed 1", 15},
+      {"st_paper24_s2", "--procedure paper24 --imu tactical-fog --rate 100 --dwell 15 --seed 2", 0},
+      {"st_tilted12", "--procedure tilted12 --imu nav-fog --rate 50 --dwell 40 --seed 3", 30},
+      {"st_multipose", "--procedure multi-pose --imu nav-fog --rate 100 --seed 4", 9},
+  };
+  for (const StreamCase& c : cases) {
+    const std::string dir = test::FreshSession(c.name, c.args);
+    const std::vector<std::string> files = {dir + "/imu.csv"};
+    const ReaderOptions ro = ImuCsvReaderOptions();
+    const Recording rec = ReadRecording(files, ro);
+    StaticDetectorOptions o;
+    o.init_s = c.init_s;
+    const StaticDetection mem = DetectStatic(rec, o);
+    ASSERT_GE(mem.intervals.size(), 12u) << c.name;
+    // Each interval: the rule on the whole array, and AverageWindow's means.
+    const auto oracle = RunsBelow(rec, mem.threshold, o);
+    ASSERT_EQ(oracle.size(), mem.intervals.size()) << c.name;
+    for (std::size_t k = 0; k < oracle.size(); ++k) {
+      EXPECT_EQ(mem.intervals[k].i0, oracle[k].first) << c.name << " " << k;
+      EXPECT_EQ(mem.intervals[k].i1, oracle[k].second) << c.name << " " << k;
+      const PositionMean m = AverageWindow(rec, oracle[k].first, oracle[k].second);
+      EXPECT_EQ(mem.intervals[k].mean.accel, m.accel) << c.name << " " << k;
+      EXPECT_EQ(mem.intervals[k].mean.accel_sem, m.accel_sem) << c.name << " " << k;
+      EXPECT_EQ(mem.intervals[k].mean.gyro_sd, m.gyro_sd) << c.name << " " << k;
+    }
+    SessionTemplateOptions so;
+    so.gyro_unit = ValueUnit::kRadPerS;  // rotations integrated: the motions' samples are kept
+    const std::string mem_session = ToJson(SessionTemplate(rec, mem, so));
+    for (std::size_t block : {std::size_t{1}, std::size_t{997}, std::size_t{1} << 16}) {
+      FileSource src(files, ro, block);
+      const StaticDetection d = DetectStatic(src, o);
+      ExpectSameDetection(mem, d, fmt::format("{} block {}", c.name, block));
+      EXPECT_EQ(ToJson(SessionTemplate(src, d, so)), mem_session) << c.name << " block " << block;
+    }
+  }
+}
+
+// The recording's text with `edit` applied to its data lines (1-based, after the header).
+std::string EditedCopy(const std::string& from, const std::string& to,
+                       const std::function<bool(std::size_t, std::string*)>& keep) {
+  std::ifstream in(from);
+  std::ofstream out(to);
+  std::string line;
+  std::getline(in, line);
+  out << line << "\n";
+  for (std::size_t k = 1; std::getline(in, line); ++k)
+    if (keep(k, &line)) out << line << "\n";
+  return to;
+}
+
+TEST(StaticDetectorStreaming, SkippedBadLinesAndGapsGiveTheSameIntervalsInPassesAsInMemory) {
+  const std::string dir = test::FreshSession("st_edit", "--procedure paper24 --imu nav-fog --rate 100 --dwell 20");
+  const std::string tmp = test::TempDir("st_edit");
+  // A bad line inside a rest and one inside a motion; 40 lines (0.4 s) missing from a rest.
+  const std::string bad = EditedCopy(dir + "/imu.csv", tmp + "/bad.csv", [](std::size_t k, std::string* l) {
+    if (k == 4000 || k == 20345) *l = "1e5,oops,2,3,4,5,6";
+    return true;
+  });
+  const std::string gap = EditedCopy(dir + "/imu.csv", tmp + "/gap.csv",
+                                     [](std::size_t k, std::string*) { return k < 9000 || k >= 9040; });
+  for (const std::string& f : {bad, gap}) {
+    ReaderOptions ro = ImuCsvReaderOptions();
+    ro.skip_bad_lines = true;
+    ReadReport rep;
+    const Recording rec = ReadRecording({f}, ro, &rep);
+    StaticDetectorOptions o;
+    o.init_s = 15;  // the first rest lasts 20 s
+    const StaticDetection mem = DetectStatic(rec, o);
+    FileSource src({f}, ro, 4096);
+    const StaticDetection d = DetectStatic(src, o);
+    ExpectSameDetection(mem, d, f);
+    EXPECT_EQ(src.report().skipped, rep.skipped) << f;
+    EXPECT_EQ(src.report().first_skipped, rep.first_skipped) << f;
+    EXPECT_EQ(src.report().samples, rep.samples) << f;
+  }
+  // Without --skip-bad-lines the bad line is the error, as for a read into memory.
+  const ReaderOptions strict = ImuCsvReaderOptions();
+  std::string mem_error, stream_error;
+  try {
+    ReadRecording({bad}, strict);
+  } catch (const Error& e) {
+    mem_error = e.what();
+  }
+  try {
+    FileSource src({bad}, strict);
+    StaticDetectorOptions o;
+    o.init_s = 15;
+    DetectStatic(src, o);
+  } catch (const Error& e) {
+    stream_error = e.what();
+  }
+  EXPECT_FALSE(mem_error.empty());
+  EXPECT_EQ(stream_error, mem_error);
+}
+
+TEST(StaticDetectorStreaming, ErrorsOfAFileInPassesAreThoseOfTheRecordingInMemory) {
+  // A moving initial period (the first rest lasts 12 s of --init 30), and a recording shorter than it.
+  const std::string tmp = test::TempDir("st_errors");
+  for (const auto& [name, rec] : {std::pair{"moving", Synthetic(20, 12, 5, nullptr)},
+                                  std::pair{"short", Synthetic(0, 10, 5, nullptr)}}) {
+    const std::string f = tmp + "/" + name + ".csv";
+    {
+      std::ofstream out(f);
+      out << "t,gx,gy,gz,ax,ay,az\n";
+      for (std::size_t i = 0; i < rec.size(); ++i)
+        out << fmt::format("{:.17g},{},{},{},{:.17g},{:.17g},{:.17g}\n", rec.t[i], rec.gyro[i](0), rec.gyro[i](1),
+                           rec.gyro[i](2), rec.accel[i](0), rec.accel[i](1), rec.accel[i](2));
+    }
+    const Recording back = ReadRecording({f}, ImuCsvReaderOptions());
+    const std::string want = DetectionError(back);
+    FileSource src({f}, ImuCsvReaderOptions(), 333);
+    std::string got = "(no error)";
+    try {
+      DetectStatic(src, {});
+    } catch (const Error& e) {
+      got = e.what();
+    }
+    EXPECT_NE(want, "(no error)") << name;
+    EXPECT_EQ(got, want) << name;
+  }
+}
+
+TEST(DetectCli, WritesTheSameFilesForARecordingFileAsForThePipeItIsReadFromIntoMemory) {
+  const std::string dir = test::FreshSession("st_cli", "--procedure paper24 --imu nav-fog --rate 100 --dwell 20");
+  const std::string tmp = test::TempDir("st_cli");
+  const auto file = test::RunCli(fmt::format("detect {0}/imu.csv --out {1}/f.json --write-session {1}/f_session.json "
+                                             "--gyro-unit rad/s --init 15 -q", dir, tmp));
+  ASSERT_EQ(file.exit_code, 0) << file.err;
+  const std::string pipe = fmt::format("cat {0}/imu.csv | {1} detect /dev/stdin --out {2}/p.json --write-session "
+                                       "{2}/p_session.json --gyro-unit rad/s --init 15 -q", dir, STRAPCAL_CLI, tmp);
+  ASSERT_EQ(std::system(pipe.c_str()), 0);
+  auto slurp = [](const std::string& f) {
+    std::ifstream in(f);
+    std::stringstream ss;
+    ss << in.rdbuf();
+    return ss.str();
+  };
+  std::string f_json = slurp(tmp + "/f.json"), p_json = slurp(tmp + "/p.json");
+  ASSERT_FALSE(f_json.empty());
+  // Only the source differs.
+  const nlohmann::json fj = nlohmann::json::parse(f_json), pj = nlohmann::json::parse(p_json);
+  EXPECT_EQ(fj["intervals"], pj["intervals"]);
+  EXPECT_EQ(fj["candidates"], pj["candidates"]);
+  const nlohmann::json fs = nlohmann::json::parse(slurp(tmp + "/f_session.json")),
+                       ps = nlohmann::json::parse(slurp(tmp + "/p_session.json"));
+  EXPECT_EQ(fs["positions"], ps["positions"]);
+  EXPECT_EQ(fs["rotations"], ps["rotations"]);
+  EXPECT_GE(fs["rotations"].size(), 23u);
 }
 
 }  // namespace

@@ -367,7 +367,7 @@ class FileSource : public SampleSource {
   std::size_t block_;
   std::unique_ptr<RecordingReader> reader_;
   std::string source_;
-  bool first_pass_ = true;
+  bool first_pass_ = true, started_ = false;
   std::size_t samples_ = 0;  // in this pass
   ReadReport report_;
   std::vector<double> t_;
