@@ -9,7 +9,10 @@
 #include <cstring>
 #include <filesystem>
 #include <fmt/format.h>
+#include <condition_variable>
 #include <limits>
+#include <mutex>
+#include <thread>
 
 #include "parallel.hpp"
 #include "strapcal/error.hpp"
@@ -1270,37 +1273,114 @@ bool RecordingSource::Next(SampleBlock* b) {
   return true;
 }
 
+struct FileSource::Prefetch {
+  struct Block {
+    std::vector<double> t;
+    std::vector<Eigen::Vector3d> gyro, accel;
+    std::size_t n = 0;
+  };
+  Block blocks[2];
+  std::mutex mu;
+  std::condition_variable cv;
+  bool ready = false, stop = false;  // blocks[ready_block] is filled and not yet taken
+  int ready_block = 0, held = -1;    // held: the block the caller works on
+  std::exception_ptr error;          // with ready: the read of that block threw
+  std::thread worker;
+
+  // Fills the blocks in turn, each once the caller has let go of it.
+  void Work(RecordingReader* reader, std::size_t max) {
+    for (int w = 0;; w ^= 1) {
+      {
+        std::unique_lock lk(mu);
+        cv.wait(lk, [&] { return stop || held != w; });
+        if (stop) return;
+      }
+      Block& b = blocks[w];
+      b.t.clear();
+      b.gyro.clear();
+      b.accel.clear();
+      std::exception_ptr e;
+      try {
+        b.n = reader->Read(&b.t, &b.gyro, &b.accel, max);
+      } catch (...) {
+        e = std::current_exception();
+        b.n = 0;
+      }
+      std::unique_lock lk(mu);
+      cv.wait(lk, [&] { return stop || !ready; });
+      if (stop) return;
+      ready = true;
+      ready_block = w;
+      error = e;
+      cv.notify_all();
+      if (e || b.n == 0) return;
+    }
+  }
+};
+
 FileSource::FileSource(std::vector<std::string> files, ReaderOptions options, std::size_t block_samples)
     : files_(std::move(files)), options_(std::move(options)), block_(std::max<std::size_t>(block_samples, 1)) {
   reader_ = std::make_unique<RecordingReader>(files_, options_);
   source_ = reader_->source();
 }
 
-FileSource::~FileSource() = default;
+FileSource::~FileSource() { Stop(); }
+
+void FileSource::Stop() {
+  if (!prefetch_) return;
+  {
+    std::lock_guard lk(prefetch_->mu);
+    prefetch_->stop = true;
+  }
+  prefetch_->cv.notify_all();
+  if (prefetch_->worker.joinable()) prefetch_->worker.join();
+  prefetch_.reset();
+}
 
 void FileSource::Rewind() {
   if (!started_) return;  // the first pass has not begun: the reader is fresh
+  Stop();
   if (first_pass_) report_ = reader_->report();  // a first pass given up early: what it saw
   first_pass_ = false;
   reader_ = std::make_unique<RecordingReader>(files_, options_);
   samples_ = 0;
+  ended_ = false;
 }
 
-bool FileSource::Next(SampleBlock* b) {
+bool FileSource::Next(SampleBlock* out) {
   started_ = true;
-  t_.clear();
-  gyro_.clear();
-  accel_.clear();
-  const std::size_t got = reader_->Read(&t_, &gyro_, &accel_, block_);
-  samples_ += got;
-  if (got == 0) {
+  if (ended_) return false;
+  if (!prefetch_) {
+    prefetch_ = std::make_unique<Prefetch>();
+    prefetch_->worker = std::thread(&Prefetch::Work, prefetch_.get(), reader_.get(), block_);
+  }
+  Prefetch& p = *prefetch_;
+  int k = 0;
+  std::exception_ptr e;
+  {
+    std::unique_lock lk(p.mu);
+    p.held = -1;  // the caller is done with the last block
+    p.cv.notify_all();
+    p.cv.wait(lk, [&] { return p.ready; });
+    k = p.ready_block;
+    e = p.error;
+    p.ready = false;
+    p.held = k;
+    p.cv.notify_all();
+  }
+  const Prefetch::Block& b = p.blocks[k];
+  if (e || b.n == 0) {
+    Stop();  // the worker has returned
+    ended_ = true;
+    if (e) std::rethrow_exception(e);
     if (first_pass_) {
       report_ = reader_->report();
       if (samples_ == 0) throw NoSamples(*reader_);
     }
     return false;
   }
-  *b = {t_.data(), gyro_.data(), accel_.data(), got};
+  samples_ += b.n;
+  *out = {b.t.data(), b.gyro.data(), b.accel.data(), b.n};
   return true;
 }
 

@@ -349,8 +349,11 @@ class RecordingSource : public SampleSource {
 
 /// Recording files as a SampleSource: each pass reads the files again through
 /// a RecordingReader, `block_samples` samples at a time, so memory does not
-/// grow with the recording. Not for a pipe (stdin): it cannot be read twice.
-/// The first pass throws Error when no sample is left, as ReadRecording does.
+/// grow with the recording. A worker thread parses the next block while the
+/// caller works on this one (two blocks in memory); errors reach the caller
+/// in order, after the blocks before them. Not for a pipe (stdin): it cannot
+/// be read twice. The first pass throws Error when no sample is left, as
+/// ReadRecording does.
 class FileSource : public SampleSource {
  public:
   FileSource(std::vector<std::string> files, ReaderOptions options, std::size_t block_samples = 1 << 16);
@@ -362,16 +365,17 @@ class FileSource : public SampleSource {
   const ReadReport& report() const { return report_; }
 
  private:
+  struct Prefetch;  // the worker thread and its two blocks (reader.cpp)
+  void Stop();
   std::vector<std::string> files_;
   ReaderOptions options_;
   std::size_t block_;
   std::unique_ptr<RecordingReader> reader_;
   std::string source_;
-  bool first_pass_ = true, started_ = false;
+  bool first_pass_ = true, started_ = false, ended_ = false;
   std::size_t samples_ = 0;  // in this pass
   ReadReport report_;
-  std::vector<double> t_;
-  std::vector<Eigen::Vector3d> gyro_, accel_;
+  std::unique_ptr<Prefetch> prefetch_;
 };
 
 /// Reads a whole recording into memory (t in s; gyro and accel in SI or counts);
