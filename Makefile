@@ -66,7 +66,7 @@ tsan:
 	  -DSTRAPCAL_TSAN=ON -DSTRAPCAL_BUILD_BENCH=OFF
 	cmake --build build-tsan -j $(JOBS) --target strapcal_cli strapcal_allan_tests
 	TSAN_OPTIONS="halt_on_error=1 second_deadlock_stack=1" STRAPCAL_SANITIZED=1 \
-	  build-tsan/tests/strapcal_allan_tests --gtest_filter='Allan*:Batch*:Reader.*Threads*:Reader.ReadsInBlocks*:RotationIntegration.*Threads*:ParallelFor.*'
+	  build-tsan/tests/strapcal_allan_tests --gtest_filter='Allan*:Batch*:Reader.*Threads*:Reader.ReadsInBlocks*:RotationIntegration.*Threads*:ParallelFor.*:StaticDetectorStreaming.*:RestNoise.FittedNoiseTerms*:RestNoise.EachTermComes*:RotationIntegration.Xsens*:RotationIntegration.ResidualsBefore*'
 
 # libFuzzer targets (fuzz/), clang-19 with ASan + UBSan, each run for FUZZ_SECONDS
 # from its committed seeds (fuzz/corpus/<target>/); new inputs go to build-fuzz/corpus/.

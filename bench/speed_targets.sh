@@ -135,4 +135,4 @@ figure "calibrate the Xsens pair (imu_tk, 2 x 51175 samples), end to end" 0.03 \
 same result.json
 fi
 
-echo "memory: the peak above is the whole recording in memory (56 B a sample); issue 17's streaming target is not addressed here"
+echo "memory: calibrate's peak above holds the whole recording (56 B a sample); detect streams a recording file (flat peak, docs/detect.md#memory)"

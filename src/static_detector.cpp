@@ -51,13 +51,18 @@ namespace {
 // 4096 centres are those of the whole-array loop this replaced, so the same bits.
 class MovingVariance {
  public:
-  explicit MovingVariance(int window)
-      : w_(static_cast<std::size_t>(window)), h_(w_ / 2), ring_(w_ + 1) {}
+  // The ring grows with the samples up to w + 1: a window longer than the
+  // recording (the option is only bounded by the recording, which a stream
+  // does not know in advance) holds no more than the samples read.
+  explicit MovingVariance(int window) : w_(static_cast<std::size_t>(window)), h_(w_ / 2) {}
   std::size_t half() const { return h_; }
   bool Push(const Eigen::Vector3d& x, double* s) {
-    const std::size_t m = m_++, R = ring_.size(), w = w_, h = h_;
+    const std::size_t m = m_++, R = w_ + 1, w = w_, h = h_;
     if (m == 0) o_ = x;  // origin against cancellation on large offsets (counts)
-    ring_[m % R] = x;
+    if (m < R)
+      ring_.push_back(x);
+    else
+      ring_[m % R] = x;
     if (m < w) {
       const Eigen::Vector3d d = x - o_;
       s1_ += d;

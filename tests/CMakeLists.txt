@@ -58,7 +58,9 @@ endif()
 if(STRAPCAL_TSAN)
   add_executable(strapcal_allan_tests ${CMAKE_CURRENT_SOURCE_DIR}/allan_test.cpp ${CMAKE_CURRENT_SOURCE_DIR}/batch_test.cpp
                                     ${CMAKE_CURRENT_SOURCE_DIR}/reader_test.cpp ${CMAKE_CURRENT_SOURCE_DIR}/parallel_test.cpp
-                                    ${CMAKE_CURRENT_SOURCE_DIR}/rotation_integration_test.cpp)
+                                    ${CMAKE_CURRENT_SOURCE_DIR}/rotation_integration_test.cpp
+                                    ${CMAKE_CURRENT_SOURCE_DIR}/static_detector_test.cpp
+                                    ${CMAKE_CURRENT_SOURCE_DIR}/mean_covariance_test.cpp)
   target_link_libraries(strapcal_allan_tests PRIVATE strapcal nlohmann_json::nlohmann_json fmt::fmt GTest::gtest_main)
   target_compile_definitions(strapcal_allan_tests PRIVATE
     STRAPCAL_CLI="$<TARGET_FILE:strapcal_cli>" STRAPCAL_SOURCE_DIR="${PROJECT_SOURCE_DIR}"

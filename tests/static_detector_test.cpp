@@ -5,11 +5,13 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
 #include <fmt/format.h>
 #include <fstream>
 #include <functional>
 #include <sstream>
 #include <nlohmann/json.hpp>
+#include <sys/resource.h>
 
 #include "strapcal/error.hpp"
 #include "strapcal/reader.hpp"
@@ -125,6 +127,34 @@ TEST(StaticDetector, NamesAMovingInitialRestAndTheInitThatFits) {
 TEST(StaticDetector, RefusesARecordingShorterThanTheInitialRest) {
   const Recording r = Synthetic(0, 10, 5, nullptr);
   EXPECT_THROW(DetectStatic(r, {}), Error);
+}
+
+// A window far longer than the recording (the option is bounded only by the
+// recording, which a stream does not know in advance) is refused as too long
+// for the recording, without reserving the window: run in a child whose
+// address space is 3 GiB, as the adversary's (scripts/adversary.py); the ring
+// of 10^9 + 1 samples was 24 GB and died of bad_alloc there.
+TEST(StaticDetector, AWindowLongerThanTheRecordingIsRefusedWithoutReservingIt) {
+  if (std::getenv("STRAPCAL_SANITIZED")) GTEST_SKIP() << "the sanitizers' shadow memory needs more address space";
+  GTEST_FLAG_SET(death_test_style, "threadsafe");
+  const Recording r = Synthetic(6, 10, 5, nullptr);
+  StaticDetectorOptions o;
+  o.init_s = 10;
+  o.window_samples = 1000000001;
+  auto child = [&] {
+    const rlimit limit{rlim_t{3} << 30, rlim_t{3} << 30};
+    setrlimit(RLIMIT_AS, &limit);
+    int code = 4;
+    try {
+      DetectStatic(r, o);
+    } catch (const Error& e) {
+      code = std::string(e.what()).find("recording too short") != std::string::npos ? 0 : 2;
+    } catch (const std::bad_alloc&) {
+      code = 3;
+    }
+    std::_Exit(code);
+  };
+  EXPECT_EXIT(child(), ::testing::ExitedWithCode(0), "");
 }
 
 TEST(StaticDetector, MovingVarianceMatchesDirectComputation) {
