@@ -78,7 +78,9 @@ struct RotationIntegrationOptions {
   /// core, at most 8. Small problems (under ~4000 samples of motion per
   /// thread) use fewer. Serial by default because each evaluation waits for
   /// its slowest thread: on a busy machine two threads took 2-3x the wall
-  /// time of one (docs/rotation_integration.md).
+  /// time of one (docs/rotation_integration.md). Whatever it says, the start
+  /// search's candidate costs and the time offset's two shifted integrations
+  /// (coarse jobs, each serial inside) run side by side, one per core.
   unsigned threads = 1;
   std::string Validate() const;   ///< empty when valid
 };
