@@ -353,6 +353,27 @@ TEST(AllanCovariance, DiagonalIsTwoSigmaToTheFourthOverTheEdfForEachNoiseType) {
   EXPECT_TRUE(std::isnan(strapcal::AllanVarianceCovariance(n, 1, n, dt, c)));
 }
 
+// The covariance of the Allan variances at m_i and m_j of an n-sample record,
+// summed exactly over every lag h: 2 Σ_h N(h) R(h)² / (4 τ_i² τ_j² M_i M_j),
+// R the double second difference of the phase covariance g(h) (h in samples,
+// long double: far from the centre R is a small difference of large g).
+namespace {
+template <class G>
+double ExactAllanVarianceCovariance(double mi, double mj, std::size_t n, double dt, const G& g) {
+  const double Mi = n + 1.0 - 2 * mi, Mj = n + 1.0 - 2 * mj, alpha[3] = {1, -2, 1};
+  long double sum = 0;
+  for (double h = -(Mi - 1); h <= Mj - 1; h += 1) {
+    long double r = 0;
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) r += alpha[a] * alpha[b] * g(h + b * mj - a * mi);
+    const double pairs = std::min(Mi, Mj - h) - std::max(0.0, -h);
+    if (pairs > 0) sum += pairs * r * r;
+  }
+  const double ti = mi * dt, tj = mj * dt;
+  return static_cast<double>(2 * sum / (4 * ti * ti * tj * tj * Mi * Mj));
+}
+}  // namespace
+
 // Flicker FM is the one noise whose R(h) never vanishes: the covariance must
 // equal the exact sum 2 Σ_h N(h) R(h)² / (4 τ_i² τ_j² M_i M_j) over every lag
 // of the record, computed here from docs/allan.md's g(u) = c₀ u² ln u / (4 ln 2),
@@ -367,17 +388,7 @@ TEST(AllanCovariance, FlickerCovarianceEqualsTheExactSumOverEveryLagOfTheRecord)
     return u > 0 ? c0 * u * u * std::log(u) / (4 * std::log(2.0L)) : 0.0L;
   };
   for (const auto& [mi, mj] : {std::pair<int, int>{1, 32}, {4, 16}, {8, 8}}) {
-    const double Mi = n + 1.0 - 2 * mi, Mj = n + 1.0 - 2 * mj, alpha[3] = {1, -2, 1};
-    long double sum = 0;
-    for (double h = -(Mi - 1); h <= Mj - 1; h += 1) {
-      long double r = 0;
-      for (int a = 0; a < 3; ++a)
-        for (int b = 0; b < 3; ++b) r += alpha[a] * alpha[b] * g(h + b * mj - a * mi);
-      const double pairs = std::min(Mi, Mj - h) - std::max(0.0, -h);
-      if (pairs > 0) sum += pairs * r * r;
-    }
-    const double ti = mi * dt, tj = mj * dt;
-    const double exact = static_cast<double>(2 * sum / (4 * ti * ti * tj * tj * Mi * Mj));
+    const double exact = ExactAllanVarianceCovariance(mi, mj, n, dt, g);
     const double v = strapcal::AllanVarianceCovariance(mi, mj, n, dt, c);
     EXPECT_NEAR(v / exact, 1.0, 1e-8) << "m_i " << mi << " m_j " << mj;
   }
@@ -418,23 +429,12 @@ TEST(AllanCovariance, CachedQuadratureGivesTheDirectQuadraturesBitsWhateverCameB
 TEST(AllanCovariance, QuadratureBranchEqualsTheExactSumForEachRecordLengthAndNoiseType) {
   const double dt = 0.01;
   auto exact = [&](std::size_t mi_, std::size_t mj_, std::size_t n, const std::array<double, 5>& c) {
-    const double mi = static_cast<double>(mi_), mj = static_cast<double>(mj_);
     const long double un = c[1] * dt / 2, ub = c[2] * dt * dt / (4 * std::log(2.0L));
     auto g = [&](double h) {
       const long double a = std::abs(h);
       return -un * a + (a > 0 ? ub * a * a * std::log(a) : 0.0L);
     };
-    const double Mi = n + 1.0 - 2 * mi, Mj = n + 1.0 - 2 * mj, alpha[3] = {1, -2, 1};
-    long double sum = 0;
-    for (double h = -(Mi - 1); h <= Mj - 1; h += 1) {
-      long double r = 0;
-      for (int a = 0; a < 3; ++a)
-        for (int b = 0; b < 3; ++b) r += alpha[a] * alpha[b] * g(h + b * mj - a * mi);
-      const double pairs = std::min(Mi, Mj - h) - std::max(0.0, -h);
-      if (pairs > 0) sum += pairs * r * r;
-    }
-    const double ti = mi * dt, tj = mj * dt;
-    return static_cast<double>(2 * sum / (4 * ti * ti * tj * tj * Mi * Mj));
+    return ExactAllanVarianceCovariance(static_cast<double>(mi_), static_cast<double>(mj_), n, dt, g);
   };
   const std::array<double, 5> white = {0, 1e-6, 0, 0, 0}, flicker = {0, 1e-6, 2e-7, 0, 0};
   struct Case {
